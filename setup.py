@@ -1,0 +1,45 @@
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'skin_reflex'
+
+
+def data_folder(folder):
+    """Return the data_files entries of a folder, one per sub-folder (glob does not recurse)."""
+    entries = []
+    for root, _dirs, files in os.walk(folder):
+        if files:
+            entries.append((os.path.join('share', package_name, root),
+                            [os.path.join(root, f) for f in files]))
+    return entries
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ] + data_folder('urdf'),
+    package_data={package_name: ['data/*.urdf', 'data/*.yaml']},
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='skin_reflex developers',
+    maintainer_email='skin_reflex@example.com',
+    description='Self-organizing sensory-motor map for low-level touch reactions.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'kuka_sim = skin_reflex.nodes.kuka_sim:main',
+            'skin_bridge = skin_reflex.nodes.skin_bridge:main',
+            'pose_explorer = skin_reflex.nodes.pose_explorer:main',
+            'map_server = skin_reflex.nodes.map_server:main',
+            'reflex_mixer = skin_reflex.nodes.reflex_mixer:main',
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""skin_reflex: touch reflexes for a robot covered in artificial skin."""

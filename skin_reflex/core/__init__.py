@@ -1,0 +1,1 @@
+"""The paper's mathematics, free of ROS and of the simulator."""

@@ -1,0 +1,103 @@
+"""
+The skin datagram: one UDP packet per sensor unit sample, as HEX-O-SKIN sends them.
+
+Little-endian, 29 bytes (the README has the table)::
+
+    offset size type    field
+     0     2    char[2] magic b'HS'
+     2     1    uint8   version (1)
+     3     2    uint16  unit id
+     5     4    uint32  sequence number (per unit, wraps)
+     9     8    uint64  timestamp, microseconds
+    17     6    int16x3 accelerometer x, y, z, raw counts (10 bit, +-2 g: 3.91 mg each)
+    23     2    uint16  proximity, raw ticks
+    25     2    int16   temperature, 1/100 deg C
+    27     2    uint16  CRC-16/CCITT (binascii.crc_hqx, start 0xFFFF) of bytes 0-26
+"""
+
+import binascii
+from dataclasses import dataclass
+import struct
+
+MAGIC = b'HS'
+VERSION = 1
+_BODY = struct.Struct('<2sBHIQhhhHh')
+_CRC = struct.Struct('<H')
+SIZE = _BODY.size + _CRC.size
+
+STANDARD_GRAVITY = 9.80665
+ACCEL_RANGE_G = 2.0
+ACCEL_BITS = 10
+ACCEL_COUNT_MIN = -(1 << (ACCEL_BITS - 1))
+ACCEL_COUNT_MAX = (1 << (ACCEL_BITS - 1)) - 1
+ACCEL_M_S2_PER_COUNT = ACCEL_RANGE_G * STANDARD_GRAVITY / (1 << (ACCEL_BITS - 1))
+TEMPERATURE_C_PER_COUNT = 0.01
+SEQUENCE_MODULUS = 1 << 32
+
+
+class PacketError(ValueError):
+    """A datagram that cannot be decoded; ``kind`` says why (short, magic, checksum)."""
+
+    def __init__(self, kind, message):
+        super().__init__(message)
+        self.kind = kind
+
+
+@dataclass(frozen=True)
+class SkinSample:
+    """One decoded sample of one sensor unit, in raw units."""
+
+    unit_id: int
+    sequence: int
+    timestamp_us: int
+    accel_counts: tuple
+    proximity_ticks: int
+    temperature_counts: int
+
+    def accel_m_s2(self):
+        """Return the accelerometer reading in m/s^2 (unit frame)."""
+        return tuple(c * ACCEL_M_S2_PER_COUNT for c in self.accel_counts)
+
+    def temperature_c(self):
+        """Return the temperature in deg C."""
+        return self.temperature_counts * TEMPERATURE_C_PER_COUNT
+
+
+def _crc(data):
+    return binascii.crc_hqx(data, 0xFFFF)
+
+
+def encode(sample):
+    """Return the datagram bytes of a sample."""
+    body = _BODY.pack(MAGIC, VERSION, sample.unit_id, sample.sequence % SEQUENCE_MODULUS,
+                      sample.timestamp_us, *sample.accel_counts, sample.proximity_ticks,
+                      sample.temperature_counts)
+    return body + _CRC.pack(_crc(body))
+
+
+def decode(data):
+    """Return the SkinSample in a datagram, or raise PacketError saying what is wrong."""
+    if len(data) != SIZE:
+        raise PacketError('short' if len(data) < SIZE else 'long',
+                          f'datagram of {len(data)} bytes, expected {SIZE}')
+    body = data[:_BODY.size]
+    (crc,) = _CRC.unpack_from(data, _BODY.size)
+    if crc != _crc(body):
+        raise PacketError('checksum', f'checksum 0x{crc:04x} does not match the '
+                                      f'content (0x{_crc(body):04x})')
+    magic, version, unit_id, seq, stamp, ax, ay, az, prox, temp = _BODY.unpack(body)
+    if magic != MAGIC or version != VERSION:
+        raise PacketError('magic', f'not a skin datagram version {VERSION} '
+                                   f'(magic {magic!r}, version {version})')
+    return SkinSample(unit_id, seq, stamp, (ax, ay, az), prox, temp)
+
+
+def accel_to_counts(accel_m_s2):
+    """Return the 10-bit counts of an acceleration in m/s^2, saturated at +-2 g."""
+    return tuple(max(ACCEL_COUNT_MIN, min(ACCEL_COUNT_MAX, round(a / ACCEL_M_S2_PER_COUNT)))
+                 for a in accel_m_s2)
+
+
+def sequence_is_newer(sequence, last):
+    """Return True when ``sequence`` comes after ``last`` on the wrapping counter."""
+    return 0 < (sequence - last) % SEQUENCE_MODULUS < SEQUENCE_MODULUS // 2

@@ -1,0 +1,116 @@
+"""
+The exploration pattern of one DoF: eqs. 3-5 of the paper, cut by a window F(t).
+
+omega(t) = A sin(2 pi f t) F(t) for 0 <= t <= T and zero outside. The paper uses a
+rectangular F (eqs. 3-5 hold inside the window); for compliant robots it asks for a
+smooth velocity, acceleration and jerk, which the Hann window gives
+(F(t) = sin^2(pi t / T): acceleration starts and ends at zero, jerk is bounded).
+The duration must hold a whole number of periods so that phi(T) = phi(0).
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+WINDOWS = ('rectangular', 'hann')
+
+
+class PatternError(ValueError):
+    """A pattern that cannot be played: bad numbers or limits exceeded."""
+
+
+@dataclass(frozen=True)
+class ExplorationPattern:
+    """A windowed sine of joint velocity, the same for every DoF."""
+
+    amplitude_rad_s: float = 0.4
+    frequency_hz: float = 2.0
+    duration_s: float = 0.5
+    window: str = 'rectangular'
+
+    def __post_init__(self):
+        for name in ('amplitude_rad_s', 'frequency_hz', 'duration_s'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise PatternError(f'{name} must be a positive number, got {value!r}')
+        if self.window not in WINDOWS:
+            raise PatternError(
+                f'unknown window {self.window!r}, expected one of {", ".join(WINDOWS)}')
+        periods = self.duration_s * self.frequency_hz
+        if abs(periods - round(periods)) > 1e-6:
+            raise PatternError(
+                f'duration_s * frequency_hz = {periods:g} is not a whole number of periods: '
+                'the joint would not return to its start position')
+
+    @property
+    def _omega0(self):
+        return 2.0 * math.pi * self.frequency_hz
+
+    def _inside(self, t):
+        t = np.asarray(t, dtype=np.float64)
+        return t, (t >= 0.0) & (t <= self.duration_s)
+
+    def velocity(self, t):
+        """Return omega(t) in rad/s (eq. 3 times the window), zero outside the pattern."""
+        t, inside = self._inside(t)
+        w = self.amplitude_rad_s * np.sin(self._omega0 * t)
+        if self.window == 'hann':
+            w = w * np.sin(math.pi * t / self.duration_s) ** 2
+        return np.where(inside, w, 0.0)
+
+    def acceleration(self, t):
+        """Return alpha(t) = d omega / dt in rad/s^2 (eq. 4 for the rectangular window)."""
+        t, inside = self._inside(t)
+        a, w0 = self.amplitude_rad_s, self._omega0
+        if self.window == 'rectangular':
+            alpha = w0 * a * np.cos(w0 * t)
+        else:
+            wb = math.pi / self.duration_s
+            window = np.sin(wb * t) ** 2
+            d_window = wb * np.sin(2.0 * wb * t)
+            alpha = a * (w0 * np.cos(w0 * t) * window + np.sin(w0 * t) * d_window)
+        return np.where(inside, alpha, 0.0)
+
+    def position(self, t):
+        """Return phi(t) - phi(0) in rad (eq. 5 for the rectangular window)."""
+        t = np.asarray(t, dtype=np.float64)
+        tc = np.clip(t, 0.0, self.duration_s)
+        a, w0 = self.amplitude_rad_s, self._omega0
+        phi = a / w0 * (1.0 - np.cos(w0 * tc))
+        if self.window == 'hann':
+            # omega = A sin(w0 t) (1 - cos(wb t)) / 2 with wb = 2 pi / T, integrated in closed form
+            wb = 2.0 * math.pi / self.duration_s
+            cross = (1.0 - np.cos((w0 + wb) * tc)) / (w0 + wb)
+            if abs(w0 - wb) > 1e-12:
+                cross = cross + (1.0 - np.cos((w0 - wb) * tc)) / (w0 - wb)
+            phi = 0.5 * (phi - 0.5 * a * cross)
+        return phi
+
+    def peak_velocity(self):
+        """Return max |omega| in rad/s."""
+        return float(np.max(np.abs(self.velocity(self._grid()))))
+
+    def peak_acceleration(self):
+        """Return max |alpha| in rad/s^2."""
+        return float(np.max(np.abs(self.acceleration(self._grid()))))
+
+    def peak_displacement(self):
+        """Return max |phi - phi(0)| in rad: how far the joint leaves its pose."""
+        return float(np.max(np.abs(self.position(self._grid()))))
+
+    def _grid(self):
+        return np.linspace(0.0, self.duration_s, 20001)
+
+    def check_limits(self, max_velocity_rad_s, max_acceleration_rad_s2):
+        """Return self, or raise PatternError naming the limit that A and f exceed."""
+        v, acc = self.peak_velocity(), self.peak_acceleration()
+        where = (f'(A={self.amplitude_rad_s:g} rad/s, f={self.frequency_hz:g} Hz, '
+                 f'{self.window} window)')
+        if v > max_velocity_rad_s:
+            raise PatternError(f'pattern peak velocity {v:.3g} rad/s exceeds the limit '
+                               f'{max_velocity_rad_s:g} rad/s {where}')
+        if acc > max_acceleration_rad_s2:
+            raise PatternError(f'pattern peak acceleration {acc:.3g} rad/s^2 exceeds the limit '
+                               f'{max_acceleration_rad_s2:g} rad/s^2 {where}')
+        return self

@@ -1,0 +1,128 @@
+"""
+Per-unit reactions, psi gains and their mapping into joint velocities (II-C, eqs. 7-8).
+
+Every sensor unit runs the same small controller per modality m, giving a reaction
+rho_im in [0, 1]. A gain psi_im per unit and modality activates (psi > 0), inhibits
+(psi = 0) or inverts (psi < 0) it. Eq. 7 superposes a unit's modalities, eq. 8 maps
+every unit through its row of the selected tile and sums:
+
+    rho_i = sum_m psi_im rho_im                 (7)
+    omega = sum_i w_i rho_i                     (8)
+
+and the result is clamped to the joint velocity limits.
+"""
+
+import numpy as np
+
+PROXIMITY_THRESHOLD_TICKS = 350.0
+PROXIMITY_FULL_SCALE_TICKS = 1000.0
+DEFAULT_PSI = 0.4
+PROXIMITY_MODES = ('switch', 'proportional')
+
+
+def proximity_reaction(ticks, threshold_ticks=PROXIMITY_THRESHOLD_TICKS, mode='switch',
+                       full_scale_ticks=PROXIMITY_FULL_SCALE_TICKS):
+    """
+    Return rho per unit from raw proximity ticks; NaN (no data) gives 0.
+
+    ``switch``: 1 above the threshold (the paper's); ``proportional``: rises linearly
+    from 0 at the threshold to 1 at ``full_scale_ticks``.
+    """
+    ticks = np.nan_to_num(np.asarray(ticks, dtype=np.float64), nan=-np.inf)
+    if mode == 'switch':
+        return (ticks > threshold_ticks).astype(np.float64)
+    if mode == 'proportional':
+        span = max(full_scale_ticks - threshold_ticks, 1e-9)
+        return np.clip((ticks - threshold_ticks) / span, 0.0, 1.0)
+    raise ValueError(f'unknown proximity mode {mode!r}, expected one of {PROXIMITY_MODES}')
+
+
+class ChillDetector:
+    """Temperature reaction: 1 while a unit is colder than its slow baseline by a margin."""
+
+    def __init__(self, n_units, drop_threshold_k=1.0, baseline_time_constant_s=30.0):
+        self.drop_threshold_k = drop_threshold_k
+        self.baseline_time_constant_s = baseline_time_constant_s
+        self.baseline_c = np.full(n_units, np.nan)
+
+    def update(self, temperature_c, dt_s):
+        """Return rho per unit for a new temperature frame (deg C) after dt_s seconds."""
+        temperature_c = np.asarray(temperature_c, dtype=np.float64)
+        valid = np.isfinite(temperature_c)
+        fresh = valid & ~np.isfinite(self.baseline_c)
+        self.baseline_c[fresh] = temperature_c[fresh]
+        rho = np.zeros_like(temperature_c)
+        rho[valid] = (self.baseline_c[valid] - temperature_c[valid]
+                      > self.drop_threshold_k).astype(np.float64)
+        # the baseline follows slowly and not while chilled, so a lasting chill stays felt
+        gain = min(max(dt_s, 0.0) / self.baseline_time_constant_s, 1.0)
+        follow = valid & (rho == 0.0)
+        self.baseline_c[follow] += gain * (temperature_c[follow] - self.baseline_c[follow])
+        return rho
+
+
+class ImpactDetector:
+    """Vibration reaction: 1 for ``hold_s`` after a jump in a unit's acceleration."""
+
+    def __init__(self, n_units, threshold_m_s2=8.0, hold_s=0.2):
+        self.threshold_m_s2 = threshold_m_s2
+        self.hold_s = hold_s
+        self.previous = np.full((n_units, 3), np.nan)
+        self.remaining_s = np.zeros(n_units)
+
+    def update(self, accel_m_s2, dt_s):
+        """Return rho per unit for a new accelerometer frame (units x 3) after dt_s."""
+        accel = np.asarray(accel_m_s2, dtype=np.float64)
+        # a first difference is the simplest high-pass: smooth arm motion changes the
+        # reading little from one 1 ms sample to the next, an impact a lot
+        jump = np.linalg.norm(accel - self.previous, axis=1)
+        self.previous = accel
+        hit = np.nan_to_num(jump, nan=0.0) > self.threshold_m_s2
+        self.remaining_s = np.where(hit, self.hold_s, np.maximum(self.remaining_s - dt_s, 0.0))
+        return (self.remaining_s > 0.0).astype(np.float64)
+
+
+def superpose_unit_reactions(psi, rho):
+    """Return rho_i = sum_m psi_im rho_im per unit (eq. 7); both are units x modalities."""
+    psi = np.asarray(psi, dtype=np.float64)
+    rho = np.asarray(rho, dtype=np.float64)
+    if psi.shape != rho.shape:
+        raise ValueError(f'psi {psi.shape} and rho {rho.shape} must have the same shape')
+    return np.sum(psi * np.nan_to_num(rho, nan=0.0), axis=1)
+
+
+def map_to_joint_velocities(lateral, unit_reaction):
+    """Return omega = sum_i w_i rho_i (eq. 8); lateral is units x dofs, rho_i per unit."""
+    lateral = np.asarray(lateral, dtype=np.float64)
+    unit_reaction = np.asarray(unit_reaction, dtype=np.float64)
+    if lateral.ndim != 2 or lateral.shape[0] != unit_reaction.shape[0]:
+        raise ValueError(f'lateral {lateral.shape} does not fit {unit_reaction.shape[0]} '
+                         'unit reactions')
+    return lateral.T @ unit_reaction
+
+
+def clamp_velocities(omega, limits_rad_s):
+    """Return omega clamped to +-limits per joint; NaN becomes 0 (no motion)."""
+    omega = np.nan_to_num(np.asarray(omega, dtype=np.float64), nan=0.0)
+    limits = np.abs(np.asarray(limits_rad_s, dtype=np.float64))
+    return np.clip(omega, -limits, limits)
+
+
+PSI_ACTIONS = ('activate', 'inhibit', 'invert')
+
+
+def psi_for(action, magnitude):
+    """
+    Return the gains an action gives: activate +|psi|, inhibit 0, invert -|psi|.
+
+    ``magnitude`` is the gain strength to keep (per unit); inhibiting does not forget
+    it, so activating again restores the same strength.
+    """
+    magnitude = np.abs(np.asarray(magnitude, dtype=np.float64))
+    if action == 'activate':
+        return magnitude
+    if action == 'inhibit':
+        return np.zeros_like(magnitude)
+    if action == 'invert':
+        return -magnitude
+    raise ValueError(f'unknown psi action {action!r}, expected one of {PSI_ACTIONS}')

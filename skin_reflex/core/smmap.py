@@ -1,0 +1,239 @@
+"""
+Tiles, the sensory-motor map that stacks them, and its YAML file (II-B.3, II-C.2).
+
+A tile is the pose a set of weights was explored in plus the lateral weight table,
+one row per sensor unit and one column per DoF. The map selects the tile whose pose
+is nearest to the current joint pose (Euclidean distance, joints matched by name).
+
+The file (see the README) is YAML::
+
+    format: skin_reflex/sensory_motor_map
+    version: 1
+    su_ids: [1, 2, ...]                 # row order of every ``lateral`` table
+    dof_names: [joint_a, joint_b, ...]  # column order, and order of every ``pose``
+    tiles:
+      - pose: [0.0, 0.5, ...]
+        lateral: [[w_1a, w_1b, ...], ...]
+        duration_s: 11.8
+        created: '2026-12-12T14:00:00+00:00'
+        method: paper_eq6
+    tile_count: 1                       # written last: a truncated file lacks it
+"""
+
+from dataclasses import dataclass, field
+import datetime
+import math
+import os
+import tempfile
+
+import numpy as np
+import yaml
+
+FILE_FORMAT = 'skin_reflex/sensory_motor_map'
+FILE_VERSION = 1
+
+
+class MapError(ValueError):
+    """A tile, map or map file that is inconsistent; the message says what is wrong."""
+
+
+def _now_iso():
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')
+
+
+@dataclass
+class Tile:
+    """One explored pose: its joint positions and its lateral weight table."""
+
+    su_ids: tuple
+    dof_names: tuple
+    pose: np.ndarray       # (dofs,) joint positions in dof_names order, rad
+    lateral: np.ndarray    # (units, dofs) lateral weights
+    duration_s: float = 0.0
+    created: str = field(default_factory=_now_iso)
+    method: str = 'paper_eq6'
+
+    def __post_init__(self):
+        self.su_ids = tuple(int(i) for i in self.su_ids)
+        self.dof_names = tuple(str(n) for n in self.dof_names)
+        self.pose = np.asarray(self.pose, dtype=np.float64)
+        self.lateral = np.asarray(self.lateral, dtype=np.float64)
+        _check_labels(self.su_ids, self.dof_names)
+        n_units, n_dofs = len(self.su_ids), len(self.dof_names)
+        if self.pose.shape != (n_dofs,):
+            raise MapError(f'pose has shape {self.pose.shape}, expected ({n_dofs},) for '
+                           f'{n_dofs} dof_names')
+        if self.lateral.shape != (n_units, n_dofs):
+            raise MapError(f'lateral table has shape {self.lateral.shape}, expected '
+                           f'({n_units}, {n_dofs}) for {n_units} su_ids x {n_dofs} dof_names')
+        if not (np.all(np.isfinite(self.pose)) and np.all(np.isfinite(self.lateral))):
+            raise MapError('pose and lateral weights must be finite numbers')
+        if not (math.isfinite(self.duration_s) and self.duration_s >= 0.0):
+            raise MapError(f'duration_s must be a non-negative number, got {self.duration_s}')
+
+    def pose_by_name(self):
+        """Return the pose as {joint name: position}."""
+        return dict(zip(self.dof_names, self.pose.tolist()))
+
+    def reordered(self, su_ids, dof_names):
+        """Return this tile with rows and columns in the given order (same sets only)."""
+        su_ids, dof_names = tuple(su_ids), tuple(dof_names)
+        if set(su_ids) != set(self.su_ids) or len(su_ids) != len(self.su_ids):
+            raise MapError(f'tile units {sorted(self.su_ids)} do not match the map units '
+                           f'{sorted(su_ids)}')
+        if set(dof_names) != set(self.dof_names) or len(dof_names) != len(self.dof_names):
+            raise MapError(f'tile joints {sorted(self.dof_names)} do not match the map joints '
+                           f'{sorted(dof_names)}')
+        rows = [self.su_ids.index(i) for i in su_ids]
+        cols = [self.dof_names.index(n) for n in dof_names]
+        return Tile(su_ids, dof_names, self.pose[cols], self.lateral[np.ix_(rows, cols)],
+                    self.duration_s, self.created, self.method)
+
+
+def _check_labels(su_ids, dof_names):
+    if len(set(su_ids)) != len(su_ids):
+        raise MapError(f'su_ids contain duplicates: {list(su_ids)}')
+    if len(set(dof_names)) != len(dof_names):
+        raise MapError(f'dof_names contain duplicates: {list(dof_names)}')
+
+
+class SensoryMotorMap:
+    """The stack of tiles; all share one unit order and one joint order."""
+
+    def __init__(self, su_ids=(), dof_names=(), same_pose_tolerance_rad=1e-3):
+        self.su_ids = tuple(int(i) for i in su_ids)
+        self.dof_names = tuple(str(n) for n in dof_names)
+        _check_labels(self.su_ids, self.dof_names)
+        self.same_pose_tolerance_rad = same_pose_tolerance_rad
+        self.tiles = []
+
+    def __len__(self):
+        return len(self.tiles)
+
+    def add(self, tile):
+        """Add a tile, or replace the tile of the same pose; return (index, replaced)."""
+        if not self.tiles and not self.su_ids:
+            self.su_ids, self.dof_names = tile.su_ids, tile.dof_names
+        tile = tile.reordered(self.su_ids, self.dof_names)
+        for index, old in enumerate(self.tiles):
+            if np.linalg.norm(old.pose - tile.pose) <= self.same_pose_tolerance_rad:
+                self.tiles[index] = tile
+                return index, True
+        self.tiles.append(tile)
+        return len(self.tiles) - 1, False
+
+    def clear(self):
+        """Remove every tile (the unit and joint order stay)."""
+        self.tiles = []
+
+    def pose_vector(self, joint_positions):
+        """Return the map's dof_names positions from a {joint name: position} mapping."""
+        missing = [n for n in self.dof_names if n not in joint_positions]
+        if missing:
+            raise MapError(f'joint pose lacks the map joints {missing}')
+        return np.array([float(joint_positions[n]) for n in self.dof_names])
+
+    def nearest(self, joint_positions):
+        """Return (index, tile, distance) of the tile nearest to a joint pose, or None."""
+        if not self.tiles:
+            return None
+        current = self.pose_vector(joint_positions)
+        poses = np.stack([t.pose for t in self.tiles])
+        distances = np.linalg.norm(poses - current, axis=1)
+        index = int(np.argmin(distances))
+        return index, self.tiles[index], float(distances[index])
+
+    # --- the file --------------------------------------------------------------------
+
+    def to_dict(self):
+        """Return the map as the plain structure its YAML file holds."""
+        return {
+            'format': FILE_FORMAT,
+            'version': FILE_VERSION,
+            'su_ids': list(self.su_ids),
+            'dof_names': list(self.dof_names),
+            'tiles': [{
+                'pose': t.pose.tolist(),
+                'lateral': t.lateral.tolist(),
+                'duration_s': float(t.duration_s),
+                'created': t.created,
+                'method': t.method,
+            } for t in self.tiles],
+            'tile_count': len(self.tiles),
+        }
+
+    @classmethod
+    def from_dict(cls, data):
+        """Return the map a file's structure describes, or raise MapError saying why not."""
+        if not isinstance(data, dict):
+            raise MapError('the map file does not hold a YAML mapping')
+        if data.get('format') != FILE_FORMAT:
+            raise MapError(f'format is {data.get("format")!r}, expected {FILE_FORMAT!r}')
+        if data.get('version') != FILE_VERSION:
+            raise MapError(f'unsupported version {data.get("version")!r} '
+                           f'(this build reads version {FILE_VERSION})')
+        for key in ('su_ids', 'dof_names', 'tiles'):
+            if not isinstance(data.get(key), list):
+                raise MapError(f'{key!r} is missing or is not a list')
+        if not all(isinstance(i, int) and not isinstance(i, bool) for i in data['su_ids']):
+            raise MapError('su_ids must be integers')
+        if not all(isinstance(n, str) for n in data['dof_names']):
+            raise MapError('dof_names must be strings')
+        if data.get('tile_count') != len(data['tiles']):
+            raise MapError(f'tile_count is {data.get("tile_count")!r} but the file holds '
+                           f'{len(data["tiles"])} tiles (truncated?)')
+        smmap = cls(data['su_ids'], data['dof_names'])
+        for index, raw in enumerate(data['tiles']):
+            try:
+                if not isinstance(raw, dict):
+                    raise MapError('is not a mapping')
+                for key in ('pose', 'lateral', 'duration_s'):
+                    if key not in raw:
+                        raise MapError(f'lacks {key!r}')
+                try:
+                    pose = np.array(raw['pose'], dtype=np.float64)
+                    lateral = np.array(raw['lateral'], dtype=np.float64)
+                    duration_s = float(raw['duration_s'])
+                except (TypeError, ValueError) as err:
+                    raise MapError(f'holds a value that is not a number or a ragged table '
+                                   f'({err})') from None
+                tile = Tile(smmap.su_ids, smmap.dof_names, pose, lateral, duration_s,
+                            str(raw.get('created', '')), str(raw.get('method', 'unknown')))
+            except MapError as err:
+                raise MapError(f'tile {index} {err}') from None
+            smmap.tiles.append(tile)
+        return smmap
+
+    def save(self, path):
+        """Write the map file atomically: a temporary file beside it, then a rename."""
+        path = os.fspath(path)
+        directory = os.path.dirname(os.path.abspath(path))
+        os.makedirs(directory, exist_ok=True)
+        text = yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
+        fd, tmp = tempfile.mkstemp(prefix='.' + os.path.basename(path) + '.', dir=directory)
+        try:
+            with os.fdopen(fd, 'w', encoding='utf-8') as stream:
+                stream.write(text)
+                stream.flush()
+                os.fsync(stream.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+
+    @classmethod
+    def load(cls, path):
+        """Return the map in a file, or raise MapError saying what is wrong with it."""
+        try:
+            with open(path, encoding='utf-8') as stream:
+                data = yaml.safe_load(stream)
+        except OSError as err:
+            raise MapError(f'cannot read map file {path}: {err.strerror}') from None
+        except yaml.YAMLError as err:
+            raise MapError(f'map file {path} is not valid YAML (truncated or damaged?): '
+                           f'{err}') from None
+        try:
+            return cls.from_dict(data)
+        except MapError as err:
+            raise MapError(f'map file {path}: {err}') from None

@@ -1,0 +1,1 @@
+"""The few ROS helpers every node needs."""

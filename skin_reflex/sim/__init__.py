@@ -1,0 +1,1 @@
+"""The pybullet stand-in for the KUKA LBR and its HEX-O-SKIN."""

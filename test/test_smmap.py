@@ -1,0 +1,153 @@
+"""Tiles, the map's nearest-tile choice, and the map file."""
+
+import numpy as np
+import pytest
+from skin_reflex.core.smmap import MapError, SensoryMotorMap, Tile
+import yaml
+
+SU = (10, 11, 4)
+DOFS = ('j1', 'j2', 'j3')
+
+
+def tile(pose, scale=1.0, su=SU, dofs=DOFS):
+    lateral = scale * np.arange(len(su) * len(dofs), dtype=float).reshape(len(su), len(dofs))
+    return Tile(su, dofs, pose, lateral / 10.0, duration_s=12.0)
+
+
+def test_nearest_tile_matches_joints_by_name_not_by_order():
+    smmap = SensoryMotorMap()
+    smmap.add(tile([0.0, 0.0, 0.0]))
+    smmap.add(tile([0.0, 1.0, 0.0], scale=2.0))
+    # the current pose arrives in another order, with an extra joint the map does not use
+    index, chosen, distance = smmap.nearest({'j3': 0.0, 'gripper': 5.0, 'j2': 0.9, 'j1': 0.0})
+    assert index == 1 and distance == pytest.approx(0.1)
+    assert np.allclose(chosen.lateral, tile([0, 1, 0], scale=2.0).lateral)
+    index, _, distance = smmap.nearest({'j1': 0.0, 'j2': 0.3, 'j3': 0.4})
+    assert index == 0 and distance == pytest.approx(0.5)
+    with pytest.raises(MapError, match=r"lacks the map joints \['j3'\]"):
+        smmap.nearest({'j1': 0.0, 'j2': 0.0})
+
+
+def test_a_tile_in_another_order_is_stored_in_the_map_order():
+    smmap = SensoryMotorMap()
+    smmap.add(tile([0.0, 0.0, 0.0]))
+    reordered = tile([1.0, 2.0, 3.0]).reordered((4, 10, 11), ('j3', 'j1', 'j2'))
+    index, replaced = smmap.add(reordered)
+    assert (index, replaced) == (1, False)
+    assert np.allclose(smmap.tiles[1].pose, [1.0, 2.0, 3.0])
+    assert np.allclose(smmap.tiles[1].lateral, tile([1, 2, 3]).lateral)
+
+
+def test_a_tile_of_the_same_pose_replaces_the_old_one():
+    smmap = SensoryMotorMap()
+    smmap.add(tile([0.0, 0.5, 0.0]))
+    assert smmap.add(tile([0.0, 0.5, 0.0], scale=3.0)) == (0, True)
+    assert len(smmap) == 1 and smmap.tiles[0].lateral[1, 1] == pytest.approx(1.2)
+
+
+def test_tiles_of_other_units_or_joints_are_refused():
+    smmap = SensoryMotorMap()
+    smmap.add(tile([0.0, 0.0, 0.0]))
+    with pytest.raises(MapError, match='tile units'):
+        smmap.add(tile([0.0, 0.0, 0.0], su=(10, 11, 5)))
+    with pytest.raises(MapError, match='tile joints'):
+        smmap.add(tile([0.0, 0.0, 0.0], dofs=('j1', 'j2', 'j4')))
+    with pytest.raises(MapError, match=r'lateral table has shape \(2, 3\), expected \(3, 3\)'):
+        Tile(SU, DOFS, [0, 0, 0], np.zeros((2, 3)))
+    with pytest.raises(MapError, match='finite'):
+        Tile(SU, DOFS, [0, np.nan, 0], np.zeros((3, 3)))
+
+
+def test_empty_map_selects_nothing():
+    assert SensoryMotorMap().nearest({'j1': 0.0}) is None
+
+
+def test_file_round_trip(tmp_path):
+    smmap = SensoryMotorMap()
+    smmap.add(tile([0.0, 0.1, 0.2]))
+    smmap.add(tile([1.0, 0.1, 0.2], scale=-1.0))
+    path = tmp_path / 'maps' / 'map.yaml'
+    smmap.save(path)
+    loaded = SensoryMotorMap.load(path)
+    assert loaded.su_ids == SU and loaded.dof_names == DOFS and len(loaded) == 2
+    for a, b in zip(smmap.tiles, loaded.tiles):
+        assert np.array_equal(a.pose, b.pose) and np.array_equal(a.lateral, b.lateral)
+        assert (a.duration_s, a.created, a.method) == (b.duration_s, b.created, b.method)
+    data = yaml.safe_load(path.read_text())
+    assert data['format'] == 'skin_reflex/sensory_motor_map' and data['version'] == 1
+    assert data['tiles'][1]['lateral'][0] == [-0.0, -0.1, -0.2]
+    assert [p.name for p in path.parent.iterdir()] == ['map.yaml']   # no temporary left
+
+
+def test_saving_replaces_the_file_atomically(tmp_path, monkeypatch):
+    path = tmp_path / 'map.yaml'
+    smmap = SensoryMotorMap()
+    smmap.add(tile([0.0, 0.0, 0.0]))
+    smmap.save(path)
+    before = path.read_text()
+
+    def fail(*_args):
+        raise OSError(28, 'No space left on device')
+    # a failure while writing leaves the old file whole and no temporary behind
+    monkeypatch.setattr('os.fsync', fail)
+    smmap.add(tile([1.0, 0.0, 0.0]))
+    with pytest.raises(OSError):
+        smmap.save(path)
+    assert path.read_text() == before
+    assert [p.name for p in tmp_path.iterdir()] == ['map.yaml']
+
+
+def _saved(tmp_path):
+    smmap = SensoryMotorMap()
+    smmap.add(tile([0.0, 0.1, 0.2]))
+    smmap.add(tile([1.0, 0.1, 0.2]))
+    path = tmp_path / 'map.yaml'
+    smmap.save(path)
+    return path
+
+
+def test_truncated_file_is_refused(tmp_path):
+    path = _saved(tmp_path)
+    text = path.read_text()
+    # every cut, even one that leaves valid YAML (inside the last tile's method), is caught
+    for cut in range(len(text) // 4, len(text) - 1, 7):
+        path.write_text(text[:cut])
+        with pytest.raises(MapError) as err:
+            SensoryMotorMap.load(path)
+        assert 'map file' in str(err.value)
+
+
+def test_wrong_shape_is_refused_with_the_shape(tmp_path):
+    path = _saved(tmp_path)
+    data = yaml.safe_load(path.read_text())
+    data['tiles'][1]['lateral'].pop()
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(MapError, match=r'tile 1 lateral table has shape \(2, 3\), expected '
+                                       r'\(3, 3\)'):
+        SensoryMotorMap.load(path)
+
+
+@pytest.mark.parametrize('edit, message', [
+    (lambda d: d.update(version=7), 'unsupported version 7'),
+    (lambda d: d.update(format='something_else'), "format is 'something_else'"),
+    (lambda d: d['tiles'][0].pop('pose'), "tile 0 lacks 'pose'"),
+    (lambda d: d['tiles'][0].update(pose=[0.0, 'x', 1.0]), 'tile 0 holds a value that is not'),
+    (lambda d: d.update(su_ids=[10, 10, 4]), 'su_ids contain duplicates'),
+    (lambda d: d.update(dof_names='j1'), "'dof_names' is missing or is not a list"),
+])
+def test_inconsistent_files_are_refused(tmp_path, edit, message):
+    path = _saved(tmp_path)
+    data = yaml.safe_load(path.read_text())
+    edit(data)
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(MapError, match=message):
+        SensoryMotorMap.load(path)
+
+
+def test_missing_and_non_yaml_files_are_refused(tmp_path):
+    with pytest.raises(MapError, match='cannot read map file'):
+        SensoryMotorMap.load(tmp_path / 'nothing.yaml')
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('tiles: [unclosed\n')
+    with pytest.raises(MapError, match='not valid YAML'):
+        SensoryMotorMap.load(bad)
