@@ -69,9 +69,15 @@ def _crc(data):
 
 def encode(sample):
     """Return the datagram bytes of a sample."""
-    body = _BODY.pack(MAGIC, VERSION, sample.unit_id, sample.sequence % SEQUENCE_MODULUS,
-                      sample.timestamp_us, *sample.accel_counts, sample.proximity_ticks,
-                      sample.temperature_counts)
+    return encode_fields(sample.unit_id, sample.sequence, sample.timestamp_us,
+                         *sample.accel_counts, sample.proximity_ticks, sample.temperature_counts)
+
+
+def encode_fields(unit_id, sequence, timestamp_us, ax, ay, az, proximity_ticks,
+                  temperature_counts):
+    """Return the datagram bytes of a sample given field by field (the sim's fast path)."""
+    body = _BODY.pack(MAGIC, VERSION, unit_id, sequence % SEQUENCE_MODULUS, timestamp_us,
+                      ax, ay, az, proximity_ticks, temperature_counts)
     return body + _CRC.pack(_crc(body))
 
 

@@ -1,0 +1,286 @@
+"""
+kuka_sim: the pybullet stand-in for the KUKA's joint velocity interface and its skin.
+
+Subscribes ``/velocity_controller/commands`` (Float64MultiArray, ``data[i]`` for
+``joints[i]``), publishes ``/joint_states`` and ``/clock``, sends every skin unit's
+sample as a UDP datagram to the skin bridge, and offers virtual touches:
+``~/touch`` (std_msgs/String, YAML such as ``{units: [11], distance_mm: 1.0,
+duration_s: 2.0}``), ``~/release_touch`` and ``~/play_touch_script`` (std_srvs/Trigger).
+Ground truth for tests and the demo report: ``~/su_poses`` (Float32MultiArray, dims
+``unit`` x ``value``: x, y, z, nx, ny, nz in the world frame).
+"""
+
+import socket
+import threading
+import time
+
+from builtin_interfaces.msg import Time
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from skin_reflex.core import packet
+from skin_reflex.ros import messages
+from skin_reflex.ros.node_main import run, StartupError
+from skin_reflex.ros.params import declare, DOUBLE_ARRAY, STRING_ARRAY
+from skin_reflex.sim.robot import DEFAULT_POSE, default_urdf, SimError, SimulatedArm
+from skin_reflex.sim.skin import (load_touch_script, SimulatedSkin, TouchScriptError,
+                                  TouchScriptPlayer)
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import Trigger
+import yaml
+
+
+def _time_msg(t_s):
+    sec = int(t_s)
+    return Time(sec=sec, nanosec=int(round((t_s - sec) * 1e9)) % 1_000_000_000)
+
+
+class KukaSim(Node):
+    """The simulated arm with skin, stepped in its own thread at 1 kHz of sim time."""
+
+    def __init__(self):
+        super().__init__('kuka_sim')
+        p = {
+            'urdf': declare(self, 'urdf', default_urdf(), 'robot description; skin units are '
+                            'links named su_<id>', read_only=True),
+            'joints': declare(self, 'joints', [], 'command order of the velocity interface '
+                              '(empty: every movable joint of the URDF)', read_only=True,
+                              param_type=STRING_ARRAY),
+            'initial_positions': declare(self, 'initial_positions', [], 'start pose in joints '
+                                         'order, rad (empty: the default pose of the default '
+                                         'robot, else zeros)', read_only=True,
+                                         param_type=DOUBLE_ARRAY),
+            'time_step_s': declare(self, 'time_step_s', 0.001, 'physics and skin sample '
+                                   'period', (1e-4, 0.01), read_only=True),
+            'real_time_factor': declare(self, 'real_time_factor', 1.0, 'sim seconds per wall '
+                                        'second to aim for; 0 runs as fast as it can',
+                                        (0.0, 100.0)),
+            'gui': declare(self, 'gui', False, 'open the pybullet GUI', read_only=True),
+            'clock_rate_hz': declare(self, 'clock_rate_hz', 250.0, '/clock publication rate '
+                                     '(sim time)', (1.0, 10000.0), read_only=True),
+            'joint_state_rate_hz': declare(self, 'joint_state_rate_hz', 1000.0, '/joint_states '
+                                           'rate (sim time)', (1.0, 10000.0), read_only=True),
+            'command_timeout_s': declare(self, 'command_timeout_s', 0.1, 'no command for this '
+                                         'long stops the arm', (0.001, 10.0)),
+            'velocity_lag_s': declare(self, 'velocity_lag_s', 0.02, 'first-order velocity '
+                                      'tracking lag of the joints', (0.0, 1.0), read_only=True),
+            'max_force_scale': declare(self, 'max_force_scale', 1.0, 'joint motor force as a '
+                                       'fraction of the URDF effort (< 1: compliant, coupled '
+                                       'joints)', (0.01, 10.0), read_only=True),
+            'skin_address': declare(self, 'skin_address', '127.0.0.1', 'where the skin '
+                                    'datagrams go', read_only=True),
+            'skin_port': declare(self, 'skin_port', 47800, 'UDP port of the skin bridge',
+                                 (1, 65535), read_only=True),
+            'accel_noise_m_s2': declare(self, 'accel_noise_m_s2', 0.05, 'accelerometer noise '
+                                        '(rms)', (0.0, 5.0), read_only=True),
+            'touch_script': declare(self, 'touch_script', '', 'YAML touch script that '
+                                    '~/play_touch_script plays'),
+            'seed': declare(self, 'seed', 0, 'noise seed', (0, 2**31 - 1), read_only=True),
+        }
+        self.p = p
+        # parameters that may change while running, read by the loop without a service call
+        self.live = {k: p[k] for k in ('command_timeout_s', 'real_time_factor')}
+        self.add_post_set_parameters_callback(self.on_parameters_set)
+        try:
+            self.arm = SimulatedArm(p['urdf'], p['time_step_s'], p['velocity_lag_s'],
+                                    p['max_force_scale'], p['gui'])
+        except SimError as err:
+            raise StartupError(str(err)) from None
+        joints = list(p['joints']) or list(self.arm.joint_names)
+        unknown = [j for j in joints if j not in self.arm.joint_names]
+        if unknown:
+            self.arm.close()
+            raise StartupError(f'joints {unknown} are not movable joints of {p["urdf"]} '
+                               f'({self.arm.joint_names})')
+        self.joints = joints
+        self.command_index = np.array([self.arm.joint_names.index(j) for j in joints])
+        start = list(p['initial_positions'])
+        if not start:
+            start = (list(DEFAULT_POSE) if len(self.arm.joint_names) == len(DEFAULT_POSE)
+                     else [0.0] * len(joints))
+        if len(start) != len(joints):
+            self.arm.close()
+            raise StartupError(f'initial_positions has {len(start)} values for '
+                               f'{len(joints)} joints')
+        pose = np.zeros(self.arm.n_joints)
+        pose[self.command_index] = start
+        self.arm.reset(pose)
+        self.skin = SimulatedSkin(self.arm, accel_noise_m_s2=p['accel_noise_m_s2'],
+                                  seed=p['seed'])
+        self.skin.update()
+        self.lock = threading.Lock()
+        self.last_command = np.zeros(self.arm.n_joints)
+        self.last_command_s = -np.inf
+        self.stopped_by_timeout = True
+        self.player = None
+        self.sequence = 0
+
+        self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.skin_target = (p['skin_address'], p['skin_port'])
+        self.joint_state_pub = self.create_publisher(JointState, messages.JOINT_STATES,
+                                                     messages.RELIABLE)
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self.poses_pub = self.create_publisher(messages.Float32MultiArray, '~/su_poses', 10)
+        self.command_sub = self.create_subscription(Float64MultiArray, messages.COMMANDS,
+                                                    self.on_command, messages.RELIABLE)
+        self.touch_sub = self.create_subscription(String, '~/touch', self.on_touch, 10)
+        self.release_srv = self.create_service(Trigger, '~/release_touch', self.on_release)
+        self.script_srv = self.create_service(Trigger, '~/play_touch_script', self.on_script)
+        self.get_logger().info(
+            f'{len(joints)} joints {joints}, {len(self.skin.su_ids)} skin units '
+            f'{self.skin.su_ids}, skin datagrams to {self.skin_target[0]}:{self.skin_target[1]}')
+        self.running = True
+        self.loop_thread = threading.Thread(target=self.loop, daemon=True)
+        self.loop_thread.start()
+
+    def on_parameters_set(self, parameters):
+        for parameter in parameters:
+            if parameter.name in self.live:
+                self.live[parameter.name] = parameter.value
+
+    # --- inputs --------------------------------------------------------------------------
+
+    def on_command(self, msg):
+        data = np.asarray(msg.data, dtype=np.float64)
+        if data.shape != (len(self.joints),):
+            self.get_logger().warn(
+                f'command of {data.size} values rejected: expected {len(self.joints)} for '
+                f'{self.joints}', throttle_duration_sec=1.0)
+            return
+        if not np.all(np.isfinite(data)):
+            self.get_logger().warn(f'command with NaN or infinity rejected: {data.tolist()}',
+                                   throttle_duration_sec=1.0)
+            return
+        command = np.zeros(self.arm.n_joints)
+        command[self.command_index] = data
+        with self.lock:
+            self.last_command = command
+            self.last_command_s = self.arm.time_s
+
+    def on_touch(self, msg):
+        try:
+            events = load_touch_script('[' + msg.data + ']' if not msg.data.lstrip()
+                                       .startswith('[') else msg.data, self.skin.su_ids)
+        except TouchScriptError as err:
+            self.get_logger().error(f'touch rejected: {err}')
+            return
+        with self.lock:
+            self.player = TouchScriptPlayer(self.skin, events, self.arm.time_s)
+        self.get_logger().info(f'touch: {msg.data}')
+
+    def on_release(self, request, response):
+        with self.lock:
+            self.player = None
+            self.skin.release()
+        response.success, response.message = True, 'all hands taken away'
+        return response
+
+    def on_script(self, request, response):
+        path = self.get_parameter('touch_script').value
+        try:
+            events = load_touch_script(path, self.skin.su_ids)
+        except TouchScriptError as err:
+            response.success, response.message = False, str(err)
+            return response
+        with self.lock:
+            self.player = TouchScriptPlayer(self.skin, events, self.arm.time_s)
+        response.success = True
+        response.message = f'playing {len(events)} touches from {path}'
+        return response
+
+    # --- the loop ------------------------------------------------------------------------
+
+    def loop(self):
+        """Step the world at the sim's pace until the node shuts down."""
+        dt = self.arm.time_step_s
+        self.js_every = max(1, round(1.0 / (self.p['joint_state_rate_hz'] * dt)))
+        self.clock_every = max(1, round(1.0 / (self.p['clock_rate_hz'] * dt)))
+        self.poses_every = max(1, round(0.01 / dt))
+        self.state_msg = JointState(name=list(self.joints))
+        wall_start, sim_start = time.monotonic(), self.arm.time_s
+        step = 0
+        while self.running and rclpy.ok():
+            step += 1
+            try:
+                self.step_once()
+                self.publish_step(step)
+            except Exception:  # noqa: B902  the context may go away while shutting down
+                if not rclpy.ok() or not self.running:
+                    return
+                raise
+            rtf = self.live['real_time_factor']
+            if rtf > 0.0:
+                ahead = (self.arm.time_s - sim_start) / rtf - (time.monotonic() - wall_start)
+                if ahead > 0.0:
+                    time.sleep(ahead)
+                elif ahead < -0.05:
+                    # far behind: do not try to catch up in a burst
+                    wall_start, sim_start = time.monotonic(), self.arm.time_s
+
+    def publish_step(self, step):
+        """Publish /clock, /joint_states and the unit poses when their turn has come."""
+        now = self.arm.time_s
+        if step % self.clock_every == 0:
+            self.clock_pub.publish(Clock(clock=_time_msg(now)))
+        if step % self.js_every == 0:
+            q, v, e = self.arm.joint_states()
+            state = self.state_msg
+            state.header.stamp = _time_msg(now)
+            state.position = q[self.command_index].tolist()
+            state.velocity = v[self.command_index].tolist()
+            state.effort = e[self.command_index].tolist()
+            self.joint_state_pub.publish(state)
+        if step % self.poses_every == 0:
+            values = np.hstack([self.skin.positions, self.skin.normals()])
+            self.poses_pub.publish(messages.to_multiarray(values, ('unit', 'value')))
+
+    def step_once(self):
+        """Apply the command (or stop on timeout), step physics, send the skin's samples."""
+        timeout = self.live['command_timeout_s']
+        with self.lock:
+            if self.arm.time_s - self.last_command_s > timeout:
+                if not self.stopped_by_timeout:
+                    self.get_logger().warn(f'no command for {timeout:g} s: stopping the arm')
+                self.stopped_by_timeout = True
+                self.arm.stop()
+            else:
+                self.stopped_by_timeout = False
+                self.arm.command_velocity(self.last_command)
+            if self.player is not None:
+                self.player.step(self.arm.time_s)
+            self.arm.step()
+            self.skin.update()
+            frame = self.skin.sample()
+        stamp_us = int(round(self.arm.time_s * 1e6))
+        self.sequence += 1
+        rows = zip(self.skin.su_ids, frame.accel_counts.tolist(), frame.proximity_ticks.tolist(),
+                   frame.temperature_counts.tolist())
+        try:
+            for unit, (ax, ay, az), prox, temp in rows:
+                self.socket.sendto(packet.encode_fields(unit, self.sequence, stamp_us, ax, ay,
+                                                        az, prox, temp), self.skin_target)
+        except OSError as err:
+            self.get_logger().error(f'skin datagram not sent: {err}', throttle_duration_sec=5.0)
+
+    def close(self):
+        self.running = False
+        if self.loop_thread.is_alive():
+            self.loop_thread.join(timeout=2.0)
+        self.socket.close()
+        self.arm.close()
+
+
+def touch_yaml(units, distance_mm=1.0, duration_s=1.0, **extra):
+    """Return the ~/touch message text for a touch of some units."""
+    return yaml.safe_dump({'at_s': 0.0, 'units': list(units), 'distance_mm': distance_mm,
+                           'duration_s': duration_s, **extra}, default_flow_style=True).strip()
+
+
+def main(args=None):
+    return run(KukaSim, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,245 @@
+"""
+skin_bridge: the skin's UDP datagrams in, 1 kHz skin frames out.
+
+Publishes ``/skin/accel`` (Float32MultiArray, dims ``unit`` x ``axis``, m/s^2 in each
+unit's frame), ``/skin/proximity`` (dims ``unit``, raw ticks) and ``/skin/temperature``
+(dims ``unit``, deg C, every ``temperature_decimation`` frames), rows in the order of
+the transient-local ``/skin/units`` (UInt16MultiArray of unit ids). The ids come from
+the ``su_ids`` parameter or are discovered from the first ``discovery_s`` of traffic.
+
+A frame goes out when every live unit has sent a new sample, or when a unit sends a
+second sample before the others did. Rows of dead units (silent for
+``silence_timeout_s`` or with values frozen for ``freeze_samples`` samples) are NaN.
+Short, long, corrupt, unknown-unit and out-of-order datagrams are counted and dropped;
+counters and unit health go out on ``/diagnostics`` at 1 Hz.
+"""
+
+import array
+import socket
+import threading
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from skin_reflex.core import packet
+from skin_reflex.ros import messages
+from skin_reflex.ros.node_main import run, StartupError
+from skin_reflex.ros.params import declare, INTEGER_ARRAY
+from std_msgs.msg import UInt16MultiArray
+
+
+COUNTERS = ('received', 'frames', 'short', 'long', 'checksum', 'magic', 'unknown_unit',
+            'out_of_order')
+
+
+class SkinBridge(Node):
+    """Decodes skin datagrams and publishes skin frames."""
+
+    def __init__(self):
+        super().__init__('skin_bridge')
+        self.address = declare(self, 'listen_address', '127.0.0.1', 'UDP address to listen '
+                               'on', read_only=True)
+        self.port = declare(self, 'listen_port', 47800, 'UDP port to listen on', (1, 65535),
+                            read_only=True)
+        su_ids = declare(self, 'su_ids', [], 'unit ids, in row order (empty: discover them)',
+                         read_only=True, param_type=INTEGER_ARRAY)
+        self.discovery_s = declare(self, 'discovery_s', 0.2, 'how long to listen before the '
+                                   'discovered unit list is fixed', (0.001, 60.0),
+                                   read_only=True)
+        self.silence_timeout_s = declare(self, 'silence_timeout_s', 0.05, 'a unit silent for '
+                                         'this long is dead', (0.001, 10.0))
+        self.freeze_samples = declare(self, 'freeze_samples', 500, 'a unit whose raw values '
+                                      'do not change for this many samples is dead',
+                                      (2, 1_000_000))
+        self.temperature_decimation = declare(self, 'temperature_decimation', 100, 'publish '
+                                              'temperature every N frames', (1, 100000),
+                                              read_only=True)
+        self.counters = dict.fromkeys(COUNTERS, 0)
+        self.lock = threading.Lock()
+        self.units_pub = self.create_publisher(UInt16MultiArray, messages.SKIN_UNITS,
+                                               messages.LATCHED)
+        self.accel_pub = self.create_publisher(messages.Float32MultiArray, messages.SKIN_ACCEL,
+                                               messages.RELIABLE)
+        self.prox_pub = self.create_publisher(messages.Float32MultiArray,
+                                              messages.SKIN_PROXIMITY, messages.RELIABLE)
+        self.temp_pub = self.create_publisher(messages.Float32MultiArray,
+                                              messages.SKIN_TEMPERATURE, messages.RELIABLE)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.su_ids = None
+        self.discovered = set()
+        self.discovery_start_s = None
+        if su_ids:
+            if len(set(su_ids)) != len(su_ids) or min(su_ids) < 0 or max(su_ids) > 65535:
+                raise StartupError(f'su_ids must be distinct ids 0..65535, got {su_ids}')
+            self.set_units(list(su_ids))
+        try:
+            self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
+            self.socket.bind((self.address, self.port))
+            self.socket.settimeout(0.1)
+        except OSError as err:
+            raise StartupError(f'cannot listen on {self.address}:{self.port}: {err}') from None
+        self.diag_timer = self.create_timer(1.0, self.publish_diagnostics)
+        self.running = True
+        self.thread = threading.Thread(target=self.receive_loop, daemon=True)
+        self.thread.start()
+        self.get_logger().info(f'listening on {self.address}:{self.port}, units '
+                               f'{self.su_ids if self.su_ids else "to be discovered"}')
+
+    def set_units(self, su_ids):
+        n = len(su_ids)
+        self.su_ids = list(su_ids)
+        self.row = {u: i for i, u in enumerate(self.su_ids)}
+        self.accel = np.full((n, 3), np.nan, dtype=np.float32)
+        self.prox = np.full(n, np.nan, dtype=np.float32)
+        self.temp = np.full(n, np.nan, dtype=np.float32)
+        self.last_seq = [None] * n
+        self.last_seen_s = np.full(n, -np.inf)
+        self.last_raw = [None] * n
+        self.same_count = np.zeros(n, dtype=np.int64)
+        self.pending = np.zeros(n, dtype=bool)
+        self.n_pending = 0
+        self.n_alive = n
+        self.frame_count = 0
+        self.units_pub.publish(messages.to_multiarray(np.array(self.su_ids), ('unit',),
+                                                      UInt16MultiArray))
+        self.accel_msg = messages.to_multiarray(self.accel, ('unit', 'axis'))
+        self.prox_msg = messages.to_multiarray(self.prox, ('unit',))
+        self.temp_msg = messages.to_multiarray(self.temp, ('unit',))
+
+    def now_s(self):
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # --- receiving -----------------------------------------------------------------------
+
+    def receive_loop(self):
+        while self.running and rclpy.ok():
+            try:
+                data = self.socket.recv(256)
+            except socket.timeout:
+                continue
+            except OSError:
+                if self.running:
+                    self.get_logger().error('skin socket failed', throttle_duration_sec=5.0)
+                continue
+            with self.lock:
+                self.on_datagram(data)
+
+    def on_datagram(self, data):
+        """Decode one datagram and, when a frame is complete, publish it."""
+        self.counters['received'] += 1
+        try:
+            sample = packet.decode(data)
+        except packet.PacketError as err:
+            self.counters[err.kind] += 1
+            return
+        now = self.now_s()
+        if self.su_ids is None:
+            self.discover(sample.unit_id, now)
+            return
+        i = self.row.get(sample.unit_id)
+        if i is None:
+            self.counters['unknown_unit'] += 1
+            return
+        last = self.last_seq[i]
+        if last is not None and not packet.sequence_is_newer(sample.sequence, last):
+            self.counters['out_of_order'] += 1
+            return
+        self.last_seq[i] = sample.sequence
+        raw = (sample.accel_counts, sample.proximity_ticks)
+        self.same_count[i] = self.same_count[i] + 1 if raw == self.last_raw[i] else 0
+        self.last_raw[i] = raw
+        self.last_seen_s[i] = now
+        if self.pending[i]:
+            # a second sample before the others sent theirs: they are late or dead
+            self.publish_frame(now)
+        self.accel[i] = sample.accel_m_s2()
+        self.prox[i] = sample.proximity_ticks
+        self.temp[i] = sample.temperature_c()
+        self.pending[i] = True
+        self.n_pending += 1
+        # the live units are counted once a frame, not on every datagram
+        if self.n_pending >= self.n_alive:
+            self.publish_frame(now)
+
+    def discover(self, unit_id, now):
+        if self.discovery_start_s is None:
+            self.discovery_start_s = now
+        self.discovered.add(unit_id)
+        if now - self.discovery_start_s >= self.discovery_s:
+            self.set_units(sorted(self.discovered))
+            self.get_logger().info(f'discovered {len(self.su_ids)} units: {self.su_ids}')
+
+    def alive(self, now):
+        """Return which units are alive: heard recently and not frozen."""
+        silent = now - self.last_seen_s > self.silence_timeout_s
+        frozen = self.same_count >= self.freeze_samples
+        return ~(silent | frozen)
+
+    def publish_frame(self, now):
+        alive = self.alive(now)
+        frozen = self.same_count >= self.freeze_samples
+        invalid = (~alive & ~self.pending) | frozen
+        accel, prox = self.accel.copy(), self.prox.copy()
+        accel[invalid] = np.nan
+        prox[invalid] = np.nan
+        self.accel_msg.data = array.array('f', accel.tobytes())
+        self.prox_msg.data = array.array('f', prox.tobytes())
+        self.accel_pub.publish(self.accel_msg)
+        self.prox_pub.publish(self.prox_msg)
+        self.frame_count += 1
+        if self.frame_count % self.temperature_decimation == 0:
+            temp = self.temp.copy()
+            temp[invalid] = np.nan
+            self.temp_msg.data = array.array('f', temp.tobytes())
+            self.temp_pub.publish(self.temp_msg)
+        self.counters['frames'] += 1
+        self.pending[:] = False
+        self.n_pending = 0
+        self.n_alive = max(int(alive.sum()), 1)
+
+    # --- health ----------------------------------------------------------------------------
+
+    def publish_diagnostics(self):
+        with self.lock:
+            now = self.now_s()
+            counters = dict(self.counters)
+            dropped = sum(counters[k] for k in COUNTERS[2:])
+            units = []
+            if self.su_ids is not None:
+                alive = self.alive(now)
+                for i, unit in enumerate(self.su_ids):
+                    if self.same_count[i] >= self.freeze_samples:
+                        level, text = DiagnosticStatus.ERROR, 'dead: values frozen'
+                    elif not alive[i]:
+                        silent = now - self.last_seen_s[i]
+                        level = DiagnosticStatus.ERROR
+                        text = ('dead: never heard' if not np.isfinite(silent)
+                                else f'dead: silent for {silent:.3f} s')
+                    else:
+                        level, text = DiagnosticStatus.OK, 'alive'
+                    units.append(DiagnosticStatus(
+                        level=level, name=f'skin_bridge: unit {unit}', message=text,
+                        hardware_id=f'su_{unit}'))
+        summary = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if dropped else DiagnosticStatus.OK,
+            name='skin_bridge: datagrams',
+            message=f'{counters["received"]} received, {dropped} dropped',
+            values=[KeyValue(key=k, value=str(v)) for k, v in counters.items()])
+        msg = DiagnosticArray(status=[summary] + units)
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+
+    def close(self):
+        self.running = False
+        self.thread.join(timeout=1.0)
+        self.socket.close()
+
+
+def main(args=None):
+    return run(SkinBridge, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

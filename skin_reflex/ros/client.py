@@ -1,0 +1,93 @@
+"""
+A client of the running graph, as ros2 topic echo, service call and param set are.
+
+It has its own Context and executor, so that tests and the demo
+talk to the real nodes over DDS.
+"""
+
+import time
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
+
+from skin_reflex.bringup import wait_until
+
+
+class GraphClient:
+    """One rclpy node in its own context, with helpers that wait by condition."""
+
+    def __init__(self, name='skin_reflex_client', env_domain_id=None, use_sim_time=False):
+        self.context = Context()
+        kwargs = {} if env_domain_id is None else {'domain_id': int(env_domain_id)}
+        rclpy.init(context=self.context, **kwargs)
+        self.node = Node(name, context=self.context,
+                         parameter_overrides=[Parameter('use_sim_time', value=use_sim_time)])
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.latest = {}
+        self.counts = {}
+        self.recorders = {}
+
+    def spin(self, timeout_s=0.01):
+        self.executor.spin_once(timeout_sec=timeout_s)
+
+    def spin_for(self, duration_s):
+        end = time.monotonic() + duration_s
+        while time.monotonic() < end:
+            self.spin(min(0.05, max(end - time.monotonic(), 0.0)))
+
+    def wait(self, condition, timeout_s, what='condition'):
+        wait_until(condition, timeout_s, self.spin, what)
+
+    def subscribe(self, msg_type, topic, qos=10, record=False):
+        """Keep the latest message of a topic (and all of them with record=True)."""
+        self.counts[topic] = 0
+        if record:
+            self.recorders[topic] = []
+
+        def callback(msg, topic=topic):
+            self.latest[topic] = msg
+            self.counts[topic] += 1
+            if topic in self.recorders:
+                self.recorders[topic].append((self.node.get_clock().now().nanoseconds * 1e-9,
+                                              msg))
+        return self.node.create_subscription(msg_type, topic, callback, qos)
+
+    def wait_for_message(self, topic, timeout_s=10.0, after=None):
+        """Return the next message on a subscribed topic (after ``after`` messages)."""
+        start = self.counts[topic] if after is None else after
+        self.wait(lambda: self.counts[topic] > start, timeout_s, f'a message on {topic}')
+        return self.latest[topic]
+
+    def call(self, srv_type, name, request=None, timeout_s=30.0):
+        """Call a service and return its response, as ``ros2 service call`` does."""
+        client = self.node.create_client(srv_type, name)
+        try:
+            self.wait(client.service_is_ready, min(timeout_s, 15.0), f'service {name}')
+            future = client.call_async(request if request is not None else srv_type.Request())
+            self.wait(future.done, timeout_s, f'the answer of {name}')
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def set_parameters(self, node_name, **values):
+        """Set parameters of a node through its SetParameters service; return the results."""
+        from rcl_interfaces.srv import SetParameters
+        request = SetParameters.Request(
+            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
+        return self.call(SetParameters, f'/{node_name}/set_parameters', request).results
+
+    def get_parameters(self, node_name, *names):
+        """Return the values of a node's parameters through its GetParameters service."""
+        from rcl_interfaces.srv import GetParameters
+        response = self.call(GetParameters, f'/{node_name}/get_parameters',
+                             GetParameters.Request(names=list(names)))
+        return [parameter_value_to_python(v) for v in response.values]
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)

@@ -1,0 +1,81 @@
+"""
+numpy <-> std_msgs MultiArray, JointState by name, and the QoS profiles the nodes share.
+
+Every topic of the system and its type is named here once.
+"""
+
+import array
+
+import numpy as np
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from std_msgs.msg import Float32MultiArray, MultiArrayDimension, UInt16MultiArray
+
+# topics
+COMMANDS = '/velocity_controller/commands'
+JOINT_STATES = '/joint_states'
+SKIN_ACCEL = '/skin/accel'
+SKIN_PROXIMITY = '/skin/proximity'
+SKIN_TEMPERATURE = '/skin/temperature'
+SKIN_UNITS = '/skin/units'
+ACTIVE_TILE = '/sensory_motor_map/active_tile'
+ACTIVE_TILE_INFO = '/sensory_motor_map/active_tile_info'
+NEW_TILE = '/sensory_motor_map/new_tile'
+TILE_RESULT = '/sensory_motor_map/tile_result'
+MARKERS = '/skin_reflex/markers'
+
+# reliable, kept for a late joiner: maps, layouts, the unit list
+LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# reliable stream: commands, joint states, skin frames
+RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def to_multiarray(values, labels, msg_type=Float32MultiArray):
+    """Return a MultiArray message of a numpy array, one labelled dim per axis."""
+    values = np.ascontiguousarray(values)
+    if values.ndim != len(labels):
+        raise ValueError(f'{values.ndim}-d array for dims {labels}')
+    msg = msg_type()
+    stride = int(values.size)
+    for label, size in zip(labels, values.shape):
+        msg.layout.dim.append(MultiArrayDimension(label=label, size=int(size), stride=stride))
+        stride = stride // max(int(size), 1)
+    if msg_type is Float32MultiArray:
+        msg.data = array.array('f', values.astype(np.float32).tobytes())
+    elif msg_type is UInt16MultiArray:
+        msg.data = array.array('H', values.astype(np.uint16).tobytes())
+    else:
+        msg.data = values.ravel().tolist()
+    return msg
+
+
+def from_multiarray(msg, labels):
+    """Return the numpy array of a MultiArray message, checking its dims and length."""
+    dims = msg.layout.dim
+    if [d.label for d in dims] != list(labels):
+        raise ValueError(f'dims {[d.label for d in dims]}, expected {list(labels)}')
+    shape = tuple(int(d.size) for d in dims)
+    data = np.asarray(msg.data)
+    expected = int(np.prod(shape)) if shape else 0
+    if data.size != expected:
+        raise ValueError(f'{data.size} values for dims {dict(zip(labels, shape))}')
+    return data.reshape(shape)
+
+
+def positions_by_name(joint_state):
+    """Return {name: position} of a JointState, or raise ValueError if it is malformed."""
+    if len(joint_state.name) != len(joint_state.position):
+        raise ValueError(f'JointState with {len(joint_state.name)} names and '
+                         f'{len(joint_state.position)} positions')
+    positions = dict(zip(joint_state.name, joint_state.position))
+    if not all(np.isfinite(list(positions.values()))):
+        raise ValueError('JointState positions contain NaN or infinity')
+    return positions
+
+
+def stamp_to_s(stamp):
+    """Return a builtin_interfaces Time in seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9

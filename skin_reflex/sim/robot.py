@@ -1,0 +1,165 @@
+"""
+The simulated arm: a pybullet multibody with a joint velocity interface like the KUKA's.
+
+Any URDF works whose skin units are links named ``su_<id>``; the movable joints and the
+units are found by name, never assumed. Velocity commands are clamped to the URDF
+limits, pass a first-order lag (``velocity_lag_s``, the real arm's tracking delay) and
+drive pybullet velocity motors whose force is a fraction of the URDF effort
+(``max_force_scale``): below 1 the joints yield under load and the dynamics of the
+distributed mass couple them, as the paper's compliant arm does (its Fig. 3).
+"""
+
+import os
+import re
+
+import numpy as np
+import pybullet
+import pybullet_data  # noqa: F401  (pybullet_data ships the assets pybullet may look for)
+
+SU_LINK = re.compile(r'^su_(\d+)$')
+ROBOT_COLLISION_GROUP = 1
+HAND_COLLISION_GROUP = 2
+
+
+DEFAULT_URDF_NAME = 'kuka_lbr_skin.urdf'
+# the default robot's pose for the demo and the tests: elbow bent, gripper frame level
+DEFAULT_POSE = (0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0)
+
+
+def default_urdf():
+    """Return the path of the package's KUKA LBR with 15 skin units."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        path = os.path.join(get_package_share_directory('skin_reflex'), 'urdf',
+                            DEFAULT_URDF_NAME)
+        if os.path.exists(path):
+            return path
+    except (ImportError, LookupError, OSError, ValueError):
+        pass
+    # a source checkout or an editable install: the urdf/ folder beside the package
+    return os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
+        os.path.abspath(__file__)))), 'urdf', DEFAULT_URDF_NAME)
+
+
+class SimError(RuntimeError):
+    """A robot description the simulation cannot use; the message says why."""
+
+
+class SimulatedArm:
+    """A fixed-base arm in its own pybullet world, stepped at ``time_step_s``."""
+
+    def __init__(self, urdf_path, time_step_s=0.001, velocity_lag_s=0.02,
+                 max_force_scale=1.0, gui=False):
+        self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
+        self.time_step_s = float(time_step_s)
+        self.velocity_lag_s = max(float(velocity_lag_s), 0.0)
+        try:
+            self.body = pybullet.loadURDF(
+                str(urdf_path), useFixedBase=True, physicsClientId=self.client,
+                flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        except pybullet.error as err:
+            pybullet.disconnect(self.client)
+            raise SimError(f'cannot load URDF {urdf_path}: {err}') from None
+        pybullet.setGravity(0, 0, -9.81, physicsClientId=self.client)
+        pybullet.setTimeStep(self.time_step_s, physicsClientId=self.client)
+        self.joint_indices, self.joint_names = [], []
+        lower, upper, vmax, effort = [], [], [], []
+        self.su_ids, self.su_links = [], []
+        for j in range(pybullet.getNumJoints(self.body, physicsClientId=self.client)):
+            info = pybullet.getJointInfo(self.body, j, physicsClientId=self.client)
+            link = info[12].decode()
+            match = SU_LINK.match(link)
+            if match:
+                self.su_ids.append(int(match.group(1)))
+                self.su_links.append(j)
+            if info[2] in (pybullet.JOINT_REVOLUTE, pybullet.JOINT_PRISMATIC):
+                self.joint_indices.append(j)
+                self.joint_names.append(info[1].decode())
+                lo, hi = (info[8], info[9]) if info[8] < info[9] else (-np.inf, np.inf)
+                lower.append(lo)
+                upper.append(hi)
+                vmax.append(info[11] if info[11] > 0 else 1.0)
+                effort.append(info[10] if info[10] > 0 else 100.0)
+            pybullet.setCollisionFilterGroupMask(self.body, j, ROBOT_COLLISION_GROUP,
+                                                 ROBOT_COLLISION_GROUP,
+                                                 physicsClientId=self.client)
+        if not self.joint_indices:
+            self.close()
+            raise SimError(f'URDF {urdf_path} has no movable joint')
+        if not self.su_links:
+            self.close()
+            raise SimError(f'URDF {urdf_path} has no skin unit (links named su_<id>)')
+        if len(set(self.su_ids)) != len(self.su_ids):
+            self.close()
+            raise SimError(f'URDF {urdf_path} names a skin unit id twice: {self.su_ids}')
+        order = np.argsort(self.su_ids)
+        self.su_ids = [self.su_ids[i] for i in order]
+        self.su_links = [self.su_links[i] for i in order]
+        self.lower_limits = np.array(lower)
+        self.upper_limits = np.array(upper)
+        self.velocity_limits = np.array(vmax)
+        self.max_forces = np.array(effort) * float(max_force_scale)
+        n = len(self.joint_indices)
+        self.command = np.zeros(n)
+        self.target = np.zeros(n)
+        self.time_s = 0.0
+        self._apply_motors()
+
+    @property
+    def n_joints(self):
+        return len(self.joint_indices)
+
+    def reset(self, positions):
+        """Put the joints at positions (joint order), at rest, and drop any command."""
+        for index, q in zip(self.joint_indices, positions):
+            pybullet.resetJointState(self.body, index, float(q), 0.0, physicsClientId=self.client)
+        self.command[:] = 0.0
+        self.target[:] = 0.0
+        self._apply_motors()
+
+    def command_velocity(self, velocities):
+        """Take a velocity command (rad/s, joint order), clamped to the limits; return it."""
+        velocities = np.asarray(velocities, dtype=np.float64)
+        if velocities.shape != (self.n_joints,) or not np.all(np.isfinite(velocities)):
+            raise ValueError(f'a command needs {self.n_joints} finite velocities')
+        self.command = np.clip(velocities, -self.velocity_limits, self.velocity_limits)
+        return self.command
+
+    def stop(self):
+        """Command zero velocity on every joint."""
+        self.command = np.zeros(self.n_joints)
+
+    def step(self):
+        """Advance the world by one time step."""
+        if self.velocity_lag_s > 0.0:
+            gain = self.time_step_s / (self.velocity_lag_s + self.time_step_s)
+            self.target += gain * (self.command - self.target)
+        else:
+            self.target = self.command.copy()
+        # a joint at its position limit may only move back from it
+        q = np.array([s[0] for s in pybullet.getJointStates(
+            self.body, self.joint_indices, physicsClientId=self.client)])
+        self.target = np.where((q <= self.lower_limits) & (self.target < 0), 0.0, self.target)
+        self.target = np.where((q >= self.upper_limits) & (self.target > 0), 0.0, self.target)
+        self._apply_motors()
+        pybullet.stepSimulation(physicsClientId=self.client)
+        self.time_s += self.time_step_s
+
+    def _apply_motors(self):
+        pybullet.setJointMotorControlArray(
+            self.body, self.joint_indices, pybullet.VELOCITY_CONTROL,
+            targetVelocities=self.target.tolist(), forces=self.max_forces.tolist(),
+            physicsClientId=self.client)
+
+    def joint_states(self):
+        """Return (positions, velocities, efforts) of the movable joints."""
+        states = pybullet.getJointStates(self.body, self.joint_indices,
+                                         physicsClientId=self.client)
+        return (np.array([s[0] for s in states]), np.array([s[1] for s in states]),
+                np.array([s[3] for s in states]))
+
+    def close(self):
+        """Disconnect from pybullet."""
+        if self.client is not None and pybullet.isConnected(self.client):
+            pybullet.disconnect(self.client)
+        self.client = None

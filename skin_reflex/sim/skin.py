@@ -1,0 +1,358 @@
+"""
+The simulated HEX-O-SKIN: accelerometer, proximity and temperature of every ``su_<id>`` link.
+
+Accelerometer (like the BMA150): the specific force a - g at the unit's origin, in the
+unit's own frame, +-2 g, 10 bit, with noise. pybullet gives no accelerations and its
+link velocities are those of the link's centre of mass, so the velocity of the unit's
+origin is v_com + omega x (p_origin - p_com), and its acceleration the change of that
+velocity over one time step.
+
+Proximity (like the GP2SD60): a ray along the unit's +z against the hands in the scene
+(never the robot: the ray's collision mask only sees the hand group). Raw ticks from
+the distance d::
+
+    ticks(d) = 30 + 970 exp(-d / 1.856 mm)
+
+360 ticks at 2.0 mm, 350 at 2.06 mm (the paper: 350 ticks, "closer than roughly 2 mm"),
+96 at 5 mm, 30 (nothing seen) beyond the 30 mm range.
+
+Temperature: each unit relaxes to the ambient temperature, and towards a hand's
+temperature while one is within 10 mm.
+
+Touch: a virtual hand (a flat box) held at a given distance in front of a unit, either
+following the unit (a person keeping a hand near the skin) or fixed in the world.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+import pybullet
+from skin_reflex.core import packet
+from skin_reflex.sim.robot import HAND_COLLISION_GROUP
+import yaml
+
+
+PROXIMITY_BASE_TICKS = 30.0
+PROXIMITY_SPAN_TICKS = 970.0
+PROXIMITY_DECAY_M = 1.856e-3
+PROXIMITY_RANGE_M = 0.030
+GRAVITY = np.array([0.0, 0.0, -9.81])
+HAND_HALF_EXTENTS = (0.012, 0.012, 0.005)   # a fingertip: covers one unit
+WARMING_RANGE_M = 0.010
+# a hand's mask admits only group 1, which is what a ray belongs to (Bullet's default
+# filter group): rays see hands, while the robot's mask (group 1 only) and the hands'
+# own group 2 keep hands from colliding with the robot or with each other
+HAND_RAY_MASK = 1
+
+
+def distance_to_ticks(distance_m):
+    """Return the noise-free raw proximity ticks for a distance in metres (inf: nothing)."""
+    d = np.asarray(distance_m, dtype=np.float64)
+    return PROXIMITY_BASE_TICKS + PROXIMITY_SPAN_TICKS * np.exp(-np.maximum(d, 0.0)
+                                                                / PROXIMITY_DECAY_M)
+
+
+def _rotation_matrices(quaternions):
+    """Return the (n, 3, 3) rotation matrices of (n, 4) quaternions x, y, z, w."""
+    x, y, z, w = np.asarray(quaternions, dtype=np.float64).T
+    m = np.empty((len(x), 3, 3))
+    m[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    m[:, 0, 1] = 2 * (x * y - z * w)
+    m[:, 0, 2] = 2 * (x * z + y * w)
+    m[:, 1, 0] = 2 * (x * y + z * w)
+    m[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    m[:, 1, 2] = 2 * (y * z - x * w)
+    m[:, 2, 0] = 2 * (x * z - y * w)
+    m[:, 2, 1] = 2 * (y * z + x * w)
+    m[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return m
+
+
+def _cross(a, b):
+    """Return row-wise a x b of (n, 3) arrays (np.cross costs more for small arrays)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+@dataclass
+class Hand:
+    """A virtual hand in front of one unit."""
+
+    body: int
+    distance_m: float
+    follow: bool
+    temperature_c: float
+    until_s: float
+    anchor: tuple = None   # world position and orientation when fixed
+
+
+@dataclass
+class SkinFrame:
+    """One sample of every unit: raw counts, as the datagrams carry them."""
+
+    accel_counts: np.ndarray      # (units, 3) int
+    proximity_ticks: np.ndarray   # (units,) int
+    temperature_counts: np.ndarray  # (units,) int
+
+
+class SimulatedSkin:
+    """The skin units of a SimulatedArm."""
+
+    def __init__(self, arm, accel_noise_m_s2=0.05, proximity_noise_ticks=2.0,
+                 temperature_noise_c=0.02, ambient_c=25.0, seed=0):
+        self.arm = arm
+        self.su_ids = list(arm.su_ids)
+        self.accel_noise_m_s2 = accel_noise_m_s2
+        self.proximity_noise_ticks = proximity_noise_ticks
+        self.temperature_noise_c = temperature_noise_c
+        self.ambient_c = ambient_c
+        self.rng = np.random.default_rng(seed)
+        self.temperature_c = np.full(len(self.su_ids), float(ambient_c))
+        self.hands = {}
+        self.taps = {}
+        self._previous_velocity = None
+        self.positions = self.rotations = None
+        self.accel_m_s2 = np.zeros((len(self.su_ids), 3))
+        self.distances_m = np.full(len(self.su_ids), np.inf)
+        self._hand_shape = pybullet.createCollisionShape(
+            pybullet.GEOM_BOX, halfExtents=HAND_HALF_EXTENTS, physicsClientId=arm.client)
+        self._hand_visual = pybullet.createVisualShape(
+            pybullet.GEOM_BOX, halfExtents=HAND_HALF_EXTENTS, rgbaColor=(0.95, 0.75, 0.6, 0.8),
+            physicsClientId=arm.client)
+        self._spare_hands = []
+        self._update_kinematics()
+
+    # --- kinematics and the accelerometer ----------------------------------------------
+
+    def _update_kinematics(self):
+        states = pybullet.getLinkStates(self.arm.body, self.arm.su_links, computeLinkVelocity=1,
+                                        computeForwardKinematics=1,
+                                        physicsClientId=self.arm.client)
+        com, _, _, _, origin, quat, v_com, omega = (np.array(f) for f in zip(*states))
+        self.positions = origin
+        self.rotations = _rotation_matrices(quat)
+        return v_com + _cross(omega, origin - com)
+
+    def update(self):
+        """Read the world after a step: unit poses, accelerations, hands, temperatures."""
+        velocity = self._update_kinematics()
+        dt = self.arm.time_step_s
+        if self._previous_velocity is not None:
+            accel = (velocity - self._previous_velocity) / dt
+        else:
+            accel = np.zeros_like(velocity)
+        self._previous_velocity = velocity
+        force_world = accel - GRAVITY
+        self.accel_m_s2 = np.einsum('nji,nj->ni', self.rotations, force_world)
+        self._update_hands()
+        self.distances_m = self.proximity_distances()
+        self._update_temperature(dt)
+
+    def sample(self):
+        """Return a SkinFrame of raw counts with sensor noise (call after update)."""
+        noise = self.rng.standard_normal((len(self.su_ids), 5))
+        accel = self.accel_m_s2 + noise[:, :3] * self.accel_noise_m_s2
+        if self.taps:
+            accel += self._tap_signal()
+        counts = np.clip(np.round(accel / packet.ACCEL_M_S2_PER_COUNT),
+                         packet.ACCEL_COUNT_MIN, packet.ACCEL_COUNT_MAX).astype(np.int64)
+        ticks = distance_to_ticks(self.distances_m) + noise[:, 3] * self.proximity_noise_ticks
+        ticks = np.clip(np.round(ticks), 0, 1023).astype(np.int64)
+        temp = self.temperature_c + noise[:, 4] * self.temperature_noise_c
+        temp_counts = np.round(temp / packet.TEMPERATURE_C_PER_COUNT).astype(np.int64)
+        return SkinFrame(counts, ticks, temp_counts)
+
+    def normals(self):
+        """Return each unit's surface normal (its +z) in the world frame."""
+        return self.rotations[:, :, 2]
+
+    # --- proximity ---------------------------------------------------------------------
+
+    def proximity_distances(self):
+        """Return the distance along each unit's +z to the nearest hand, inf if none."""
+        if not self.hands:
+            return np.full(len(self.su_ids), np.inf)
+        normals = self.normals()
+        start = self.positions + 1e-4 * normals
+        end = self.positions + PROXIMITY_RANGE_M * normals
+        hits = pybullet.rayTestBatch(start.tolist(), end.tolist(),
+                                     collisionFilterMask=HAND_COLLISION_GROUP,
+                                     physicsClientId=self.arm.client)
+        fractions = np.array([h[2] if h[0] >= 0 else np.inf for h in hits])
+        return 1e-4 + fractions * (PROXIMITY_RANGE_M - 1e-4)
+
+    # --- touch -------------------------------------------------------------------------
+
+    def index_of(self, unit_id):
+        """Return the row of a unit id, or raise KeyError naming the known ids."""
+        try:
+            return self.su_ids.index(int(unit_id))
+        except ValueError:
+            raise KeyError(f'no skin unit {unit_id} (units: {self.su_ids})') from None
+
+    def touch(self, unit_id, distance_m=0.001, duration_s=math.inf, follow=True,
+              temperature_c=31.0):
+        """Hold a virtual hand distance_m in front of a unit for duration_s seconds."""
+        index = self.index_of(unit_id)
+        if not (math.isfinite(distance_m) and 0.0 <= distance_m <= PROXIMITY_RANGE_M):
+            raise ValueError(f'touch distance {distance_m} m is outside 0..{PROXIMITY_RANGE_M}')
+        self.release(unit_id)
+        body = self._spare_hands.pop() if self._spare_hands else pybullet.createMultiBody(
+            baseMass=0.0, baseCollisionShapeIndex=self._hand_shape,
+            baseVisualShapeIndex=self._hand_visual, physicsClientId=self.arm.client)
+        # the hand is seen by the rays and collides with nothing
+        pybullet.setCollisionFilterGroupMask(body, -1, HAND_COLLISION_GROUP, HAND_RAY_MASK,
+                                             physicsClientId=self.arm.client)
+        hand = Hand(body, float(distance_m), bool(follow), float(temperature_c),
+                    self.arm.time_s + duration_s)
+        self.hands[self.su_ids[index]] = hand
+        self._place_hand(index, hand)
+        if not follow:
+            hand.anchor = pybullet.getBasePositionAndOrientation(
+                body, physicsClientId=self.arm.client)
+
+    def release(self, unit_id=None):
+        """Take the hand away from one unit, or from all of them."""
+        ids = list(self.hands) if unit_id is None else [int(unit_id)]
+        for uid in ids:
+            hand = self.hands.pop(uid, None)
+            if hand is not None:
+                pybullet.resetBasePositionAndOrientation(hand.body, (0, 0, -10), (0, 0, 0, 1),
+                                                         physicsClientId=self.arm.client)
+                self._spare_hands.append(hand.body)
+
+    def tap(self, unit_id, amplitude_m_s2=30.0, duration_s=0.05):
+        """Give a unit an impact: a decaying 150 Hz vibration along its z axis."""
+        self.taps[self.su_ids[self.index_of(unit_id)]] = (self.arm.time_s, amplitude_m_s2,
+                                                          duration_s)
+
+    def _tap_signal(self):
+        signal = np.zeros((len(self.su_ids), 3))
+        for uid, (start, amplitude, duration) in list(self.taps.items()):
+            age = self.arm.time_s - start
+            if age > duration:
+                del self.taps[uid]
+                continue
+            signal[self.su_ids.index(uid), 2] = (amplitude * math.exp(-age / (duration / 3))
+                                                 * math.sin(2 * math.pi * 150.0 * age))
+        return signal
+
+    def _place_hand(self, index, hand):
+        normal = self.rotations[index][:, 2]
+        centre = self.positions[index] + (hand.distance_m + HAND_HALF_EXTENTS[2]) * normal
+        quat = _quaternion_from_matrix(self.rotations[index])
+        pybullet.resetBasePositionAndOrientation(hand.body, centre.tolist(), quat,
+                                                 physicsClientId=self.arm.client)
+
+    def _update_hands(self):
+        for uid, hand in list(self.hands.items()):
+            if self.arm.time_s >= hand.until_s:
+                self.release(uid)
+            elif hand.follow:
+                self._place_hand(self.su_ids.index(uid), hand)
+
+    def _update_temperature(self, dt):
+        target = np.full(len(self.su_ids), self.ambient_c)
+        rate = np.full(len(self.su_ids), dt / 5.0)
+        if self.hands:
+            for uid, hand in self.hands.items():
+                i = self.su_ids.index(uid)
+                if self.distances_m[i] < WARMING_RANGE_M:
+                    target[i], rate[i] = hand.temperature_c, dt / 1.0
+        self.temperature_c += np.minimum(rate, 1.0) * (target - self.temperature_c)
+
+
+def _quaternion_from_matrix(m):
+    w = math.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2.0
+    x = math.copysign(math.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2.0,
+                      m[2, 1] - m[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2.0,
+                      m[0, 2] - m[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2.0,
+                      m[1, 0] - m[0, 1])
+    return (x, y, z, w)
+
+
+class TouchScriptError(ValueError):
+    """A touch script that cannot be played; the message says which event and why."""
+
+
+@dataclass
+class TouchEvent:
+    """One scripted touch: hands on units at a time, for a while (or a tap)."""
+
+    at_s: float
+    units: tuple
+    distance_mm: float = 1.0
+    duration_s: float = 1.0
+    follow: bool = True
+    temperature_c: float = 31.0
+    tap: bool = False
+
+
+def load_touch_script(path_or_text, known_units=None):
+    """Return the TouchEvents of a YAML touch script (a file path or the YAML text)."""
+    try:
+        if '\n' in str(path_or_text) or str(path_or_text).lstrip().startswith(('[', '{')):
+            data = yaml.safe_load(path_or_text)
+        else:
+            with open(path_or_text, encoding='utf-8') as stream:
+                data = yaml.safe_load(stream)
+    except OSError as err:
+        raise TouchScriptError(f'cannot read touch script {path_or_text}: {err.strerror}') \
+            from None
+    except yaml.YAMLError as err:
+        raise TouchScriptError(f'touch script is not valid YAML: {err}') from None
+    events_raw = data.get('touches') if isinstance(data, dict) else data
+    if not isinstance(events_raw, list):
+        raise TouchScriptError('a touch script is a list of touches (or {touches: [...]})')
+    events = []
+    for n, raw in enumerate(events_raw):
+        try:
+            if not isinstance(raw, dict):
+                raise TypeError('is not a mapping')
+            unknown = set(raw) - set(TouchEvent.__dataclass_fields__)
+            if unknown:
+                raise TypeError(f'has unknown keys {sorted(unknown)}')
+            units = raw.get('units', raw.get('unit'))
+            units = tuple(int(u) for u in (units if isinstance(units, list) else [units]))
+            event = TouchEvent(**{**raw, 'units': units})
+            event.at_s, event.distance_mm = float(event.at_s), float(event.distance_mm)
+            event.duration_s = float(event.duration_s)
+            if event.at_s < 0 or event.duration_s <= 0 or not 0 <= event.distance_mm <= 30:
+                raise ValueError('needs at_s >= 0, duration_s > 0 and 0 <= distance_mm <= 30')
+            if known_units is not None and not set(units) <= set(known_units):
+                raise ValueError(f'names units {sorted(set(units) - set(known_units))} '
+                                 'the robot does not have')
+        except (TypeError, ValueError) as err:
+            raise TouchScriptError(f'touch {n}: {err}') from None
+        events.append(event)
+    return sorted(events, key=lambda e: e.at_s)
+
+
+class TouchScriptPlayer:
+    """Plays TouchEvents on a SimulatedSkin against the sim clock."""
+
+    def __init__(self, skin, events, start_s):
+        self.skin = skin
+        self.pending = list(events)
+        self.start_s = start_s
+
+    @property
+    def done(self):
+        return not self.pending
+
+    def step(self, now_s):
+        """Start every event whose time has come."""
+        while self.pending and now_s - self.start_s >= self.pending[0].at_s:
+            event = self.pending.pop(0)
+            for unit in event.units:
+                if event.tap:
+                    self.skin.tap(unit)
+                else:
+                    self.skin.touch(unit, event.distance_mm / 1000.0, event.duration_s,
+                                    event.follow, event.temperature_c)

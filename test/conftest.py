@@ -1,0 +1,35 @@
+"""Shared fixtures: an isolated ROS domain per test module, real node processes, a client."""
+
+import itertools
+import os
+
+import pytest
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_PYTHON_CHECK_FIELDS', '1')
+
+_domains = itertools.count(10 + (os.getpid() % 60) * 3)
+
+
+def next_domain_id():
+    """Return a ROS domain id no other test module of this run uses."""
+    return 10 + (next(_domains) - 10) % 190
+
+
+@pytest.fixture(scope='module')
+def domain_id():
+    return next_domain_id()
+
+
+@pytest.fixture(scope='module')
+def graph(domain_id, tmp_path_factory):
+    """Yield (bringup, client) in one isolated domain; stop every node afterwards."""
+    from skin_reflex.bringup import Bringup
+    from skin_reflex.ros.client import GraphClient
+    bringup = Bringup(domain_id, str(tmp_path_factory.mktemp('logs')))
+    client = GraphClient(env_domain_id=domain_id)
+    try:
+        yield bringup, client
+    finally:
+        client.close()
+        bringup.stop()

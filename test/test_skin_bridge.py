@@ -1,0 +1,151 @@
+"""
+The skin_bridge node over DDS, fed with datagrams from this test through real UDP.
+
+No sim: the test is the skin, so it knows every value the bridge must decode.
+"""
+
+import socket
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import pytest
+from skin_reflex.bringup import NodeProcess
+from skin_reflex.core import packet
+from skin_reflex.core.packet import SkinSample
+from skin_reflex.ros import messages
+from skin_reflex.ros.messages import from_multiarray
+from std_msgs.msg import Float32MultiArray, UInt16MultiArray
+
+UNITS = [3, 7, 11]
+
+
+@pytest.fixture(scope='module')
+def bridge(graph, domain_id):
+    bringup, client = graph
+    port = 41000 + domain_id
+    # wall time: there is no sim, hence no /clock
+    bringup.nodes['skin_bridge'] = NodeProcess(
+        'skin_bridge', {'listen_port': port, 'su_ids': UNITS, 'freeze_samples': 30,
+                        'temperature_decimation': 1, 'silence_timeout_s': 0.05},
+        bringup.env, bringup.log_dir, use_sim_time=False)
+    for topic in (messages.SKIN_ACCEL, messages.SKIN_PROXIMITY, messages.SKIN_TEMPERATURE):
+        client.subscribe(Float32MultiArray, topic, messages.RELIABLE)
+    client.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED)
+    client.subscribe(DiagnosticArray, '/diagnostics')
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    client.wait_for_message(messages.SKIN_UNITS, 30.0)
+    yield Skin(bringup, client, sender, port)
+    sender.close()
+
+
+class Skin:
+    """The test's side of the wire: sends samples, reads what the bridge made of them."""
+
+    def __init__(self, bringup, client, sender, port):
+        self.bringup, self.client, self.sender, self.port = bringup, client, sender, port
+        self.sequence = dict.fromkeys(UNITS + [99], 0)
+
+    def sample(self, unit, accel=(10, -20, 256), prox=400, temp=2512, sequence=None):
+        if sequence is None:
+            self.sequence[unit] += 1
+            sequence = self.sequence[unit]
+        return packet.encode(SkinSample(unit, sequence % 2**32, 1000 * abs(sequence), accel,
+                                        prox, temp))
+
+    def send(self, data):
+        self.sender.sendto(data, ('127.0.0.1', self.port))
+
+    def frame(self, units=UNITS, **fields):
+        """Send one sample of each unit (varying values) and return the next frame."""
+        count = self.client.counts[messages.SKIN_PROXIMITY]
+        for unit in units:
+            jitter = self.sequence[unit] % 5
+            values = {'accel': (10 + jitter, -20, 256), 'prox': 400 + unit, **fields}
+            self.send(self.sample(unit, **values))
+        self.client.wait_for_message(messages.SKIN_PROXIMITY, 10.0, after=count)
+        self.client.spin_for(0.05)   # frames still on their way
+        return (from_multiarray(self.client.latest[messages.SKIN_ACCEL], ('unit', 'axis')),
+                from_multiarray(self.client.latest[messages.SKIN_PROXIMITY], ('unit',)))
+
+    def diagnostics(self):
+        """Return ({counter: value}, {unit status name: message}) of the next diagnostics."""
+        msg = self.client.wait_for_message('/diagnostics', 5.0)
+        summary = next(s for s in msg.status if s.name == 'skin_bridge: datagrams')
+        units = {s.name: s.message for s in msg.status if 'unit' in s.name}
+        return {kv.key: int(kv.value) for kv in summary.values}, units
+
+
+def test_every_field_of_a_datagram_arrives_decoded(bridge):
+    assert list(bridge.client.latest[messages.SKIN_UNITS].data) == UNITS
+    accel, prox = bridge.frame(accel=(-512, 100, 511), prox=1023, temp=-1234)
+    scale = 2 * 9.80665 / 512
+    assert np.allclose(accel, [[-512 * scale, 100 * scale, 511 * scale]] * 3, atol=1e-4)
+    assert prox.tolist() == [1023.0] * 3
+    bridge.client.wait(lambda: bridge.client.latest.get(messages.SKIN_TEMPERATURE) is not None,
+                       5.0, 'a temperature frame')
+    temp = from_multiarray(bridge.client.latest[messages.SKIN_TEMPERATURE], ('unit',))
+    assert np.allclose(temp, -12.34, atol=1e-3)
+    layout = bridge.client.latest[messages.SKIN_ACCEL].layout
+    assert [(d.label, d.size, d.stride) for d in layout.dim] == [('unit', 3, 9), ('axis', 3, 3)]
+
+
+def test_rows_follow_the_unit_order(bridge):
+    _, prox = bridge.frame()
+    assert prox.tolist() == [403.0, 407.0, 411.0]
+
+
+def test_each_kind_of_bad_datagram_is_counted_and_dropped(bridge):
+    before, _ = bridge.diagnostics()
+    good = bridge.sample(7)
+    corrupt = bytearray(good)
+    corrupt[20] ^= 0xFF
+    bridge.send(good[:-3])                                   # short
+    bridge.send(good + b'\x00')                              # long
+    bridge.send(bytes(corrupt))                              # checksum
+    bridge.send(bridge.sample(99))                           # unknown unit
+    bridge.send(good)
+    bridge.send(bridge.sample(7, sequence=bridge.sequence[7] - 5))   # out of order
+    bridge.send(b'\x00' * 29)                                # checksum of garbage
+    bridge.client.spin_for(0.2)
+
+    def counted():
+        after, _ = bridge.diagnostics()
+        return all(after[k] - before[k] >= n for k, n in (
+            ('short', 1), ('long', 1), ('checksum', 2), ('unknown_unit', 1),
+            ('out_of_order', 1)))
+    bridge.client.wait(counted, 10.0, 'the bad datagrams to be counted')
+    bridge.bringup.check_alive()
+    # and it goes on working (the first frame may still show the pause as NaN rows)
+    bridge.frame()
+    accel, prox = bridge.frame()
+    assert np.all(np.isfinite(prox)), prox
+
+
+def test_a_silent_unit_is_reported_dead_and_its_rows_are_nan(bridge):
+    bridge.frame()
+    # units 3 and 7 go on at about 100 Hz, unit 11 falls silent; a unit's second sample
+    # closes a frame without waiting for the silent one
+    count = bridge.client.counts[messages.SKIN_PROXIMITY]
+    for _ in range(20):
+        for unit in (3, 7):
+            bridge.send(bridge.sample(unit, accel=(bridge.sequence[unit] % 7, 0, 256)))
+        bridge.client.spin_for(0.01)
+    bridge.client.wait(lambda: bridge.client.counts[messages.SKIN_PROXIMITY] > count + 10,
+                       10.0, 'frames without unit 11')
+    prox = from_multiarray(bridge.client.latest[messages.SKIN_PROXIMITY], ('unit',))
+    assert np.isfinite(prox[0]) and np.isfinite(prox[1]) and np.isnan(prox[2]), prox
+    bridge.client.wait(lambda: bridge.diagnostics()[1]['skin_bridge: unit 11']
+                       .startswith('dead: silent'), 5.0, 'unit 11 reported dead')
+
+
+def test_a_unit_whose_values_freeze_is_reported_dead(bridge):
+    for _ in range(40):
+        count = bridge.client.counts[messages.SKIN_PROXIMITY]
+        bridge.send(bridge.sample(3, accel=(1, 2, 3), prox=500))
+        for unit in (7, 11):
+            bridge.send(bridge.sample(unit, accel=(bridge.sequence[unit] % 7, 0, 256)))
+        bridge.client.wait_for_message(messages.SKIN_PROXIMITY, 10.0, after=count)
+    prox = from_multiarray(bridge.client.latest[messages.SKIN_PROXIMITY], ('unit',))
+    assert np.isnan(prox[0]) and np.isfinite(prox[1])
+    bridge.client.wait(lambda: bridge.diagnostics()[1]['skin_bridge: unit 3']
+                       == 'dead: values frozen', 5.0, 'unit 3 reported frozen')
