@@ -5,6 +5,7 @@ No sim: the test is the skin, so it knows every value the bridge must decode.
 """
 
 import socket
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
@@ -49,8 +50,9 @@ class Skin:
         if sequence is None:
             self.sequence[unit] += 1
             sequence = self.sequence[unit]
-        return packet.encode(SkinSample(unit, sequence % 2**32, 1000 * abs(sequence), accel,
-                                        prox, temp))
+        # stamped like a real skin: microseconds of its own clock
+        return packet.encode(SkinSample(unit, sequence % 2**32, int(time.monotonic() * 1e6),
+                                        accel, prox, temp))
 
     def send(self, data):
         self.sender.sendto(data, ('127.0.0.1', self.port))

@@ -59,8 +59,9 @@ class SkinBridge(Node):
         self.lock = threading.Lock()
         self.units_pub = self.create_publisher(UInt16MultiArray, messages.SKIN_UNITS,
                                                messages.LATCHED)
+        # a deep history: a recorder that falls behind for a moment loses no frame
         self.accel_pub = self.create_publisher(messages.Float32MultiArray, messages.SKIN_ACCEL,
-                                               messages.RELIABLE)
+                                               messages.RECORDING)
         self.prox_pub = self.create_publisher(messages.Float32MultiArray,
                                               messages.SKIN_PROXIMITY, messages.RELIABLE)
         self.temp_pub = self.create_publisher(messages.Float32MultiArray,
@@ -96,6 +97,8 @@ class SkinBridge(Node):
         self.temp = np.full(n, np.nan, dtype=np.float32)
         self.last_seq = [None] * n
         self.last_seen_s = np.full(n, -np.inf)
+        self.last_stamp_us = np.full(n, -np.inf)
+        self.stream_us = -np.inf
         self.last_raw = [None] * n
         self.same_count = np.zeros(n, dtype=np.int64)
         self.pending = np.zeros(n, dtype=bool)
@@ -123,8 +126,13 @@ class SkinBridge(Node):
                 if self.running:
                     self.get_logger().error('skin socket failed', throttle_duration_sec=5.0)
                 continue
-            with self.lock:
-                self.on_datagram(data)
+            try:
+                with self.lock:
+                    self.on_datagram(data)
+            except Exception:  # noqa: B902  the context may go away while shutting down
+                if self.running and rclpy.ok():
+                    raise
+                return
 
     def on_datagram(self, data):
         """Decode one datagram and, when a frame is complete, publish it."""
@@ -151,6 +159,8 @@ class SkinBridge(Node):
         self.same_count[i] = self.same_count[i] + 1 if raw == self.last_raw[i] else 0
         self.last_raw[i] = raw
         self.last_seen_s[i] = now
+        self.last_stamp_us[i] = sample.timestamp_us
+        self.stream_us = max(self.stream_us, sample.timestamp_us)
         if self.pending[i]:
             # a second sample before the others sent theirs: they are late or dead
             self.publish_frame(now)
@@ -172,8 +182,15 @@ class SkinBridge(Node):
             self.get_logger().info(f'discovered {len(self.su_ids)} units: {self.su_ids}')
 
     def alive(self, now):
-        """Return which units are alive: heard recently and not frozen."""
-        silent = now - self.last_seen_s > self.silence_timeout_s
+        """Return which units are alive: heard recently and not frozen.
+
+        Silence is judged on the samples' own timestamps (a unit whose last sample is
+        older than the newest sample of any unit by the timeout), so that a bridge
+        that falls behind its input under load does not take every unit for dead; the
+        node clock only tells when the whole skin has gone quiet.
+        """
+        silent = self.stream_us - self.last_stamp_us > self.silence_timeout_s * 1e6
+        silent |= now - self.last_seen_s > max(self.silence_timeout_s, 0.5)
         frozen = self.same_count >= self.freeze_samples
         return ~(silent | frozen)
 

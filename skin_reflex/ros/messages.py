@@ -31,6 +31,14 @@ LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
 RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+# only the newest message matters (pacing, touch detection): the reader drops the rest
+LATEST = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
+# every message of a few seconds matters (recording at 1 kHz)
+RECORDING = QoSProfile(depth=5000, history=HistoryPolicy.KEEP_LAST,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
 
 
 def to_multiarray(values, labels, msg_type=Float32MultiArray):

@@ -1,0 +1,81 @@
+#!/usr/bin/env python3
+"""
+Benchmark: the sim's real-time factor and the bridge's sustained datagram rate and loss.
+
+Runs the default system (kuka_sim, skin_bridge, map_server, reflex_mixer, pose_explorer
+when they exist) for ``--seconds`` of wall time on an isolated ROS domain, then prints:
+sim seconds per wall second, datagrams sent by the sim (15 units x sim steps) and
+received by the bridge per wall second, and the loss between the two.
+
+    .venv/bin/python bench/bench_sim_bridge.py [--seconds 20] [--only-sim-bridge]
+"""
+
+import argparse
+import importlib.util
+import os
+import tempfile
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock
+from skin_reflex.bringup import Bringup
+from skin_reflex.ros.client import GraphClient
+from skin_reflex.ros.messages import stamp_to_s
+
+
+def bridge_counters(msg):
+    for status in msg.status:
+        if status.name == 'skin_bridge: datagrams':
+            return {kv.key: int(kv.value) for kv in status.values}
+    return None
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    parser.add_argument('--seconds', type=float, default=20.0)
+    parser.add_argument('--only-sim-bridge', action='store_true')
+    args = parser.parse_args()
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    domain = 150 + os.getpid() % 50
+    bringup = Bringup(domain, tempfile.mkdtemp(prefix='bench_'))
+    bringup.start('kuka_sim')
+    bringup.start('skin_bridge')
+    others = [] if args.only_sim_bridge else [
+        n for n in ('map_server', 'reflex_mixer', 'pose_explorer')
+        if importlib.util.find_spec(f'skin_reflex.nodes.{n}')]
+    for name in others:
+        bringup.start(name)
+    client = GraphClient(env_domain_id=domain)
+    client.subscribe(Clock, '/clock')
+    client.subscribe(DiagnosticArray, '/diagnostics')
+    try:
+        client.wait(lambda: '/diagnostics' in client.latest and bridge_counters(
+            client.latest['/diagnostics']) is not None, 60.0, 'the bridge')
+        client.spin_for(3.0)   # settle: discovery done, every node up
+        c0 = bridge_counters(client.wait_for_message('/diagnostics', 5.0))
+        s0, t0 = stamp_to_s(client.latest['/clock'].clock), time.monotonic()
+        client.spin_for(args.seconds)
+        c1 = bridge_counters(client.wait_for_message('/diagnostics', 5.0))
+        s1, t1 = stamp_to_s(client.latest['/clock'].clock), time.monotonic()
+        bringup.check_alive()
+    finally:
+        client.close()
+        bringup.stop()
+    wall, sim = t1 - t0, s1 - s0
+    sent = round(sim / 0.001) * 15
+    received = c1['received'] - c0['received']
+    dropped = sum(c1[k] - c0[k] for k in ('short', 'long', 'checksum', 'magic',
+                                            'unknown_unit', 'out_of_order'))
+    loss = max(sent - received, 0) / sent if sent else float('nan')
+    print(f'nodes running: kuka_sim, skin_bridge{"".join(", " + n for n in others)}')
+    print(f'real-time factor (sim s / wall s): {sim / wall:.3f}')
+    print(f'datagrams sent by the sim: {sent / wall:.0f}/s of wall time '
+          f'({sent / sim:.0f}/s of sim time)')
+    print(f'datagrams received by the bridge: {received / wall:.0f}/s, dropped as bad: '
+          f'{dropped}')
+    print(f'frames published: {(c1["frames"] - c0["frames"]) / wall:.0f}/s of wall time')
+    print(f'loss: {100 * loss:.3f} % (target < 0.1 %)')
+
+
+if __name__ == '__main__':
+    main()

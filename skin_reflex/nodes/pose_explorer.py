@@ -1,0 +1,473 @@
+"""
+pose_explorer: explores poses and sends their tiles to the map server (II-B).
+
+``~/explore`` (std_srvs/Trigger) explores the current pose: each joint in turn plays
+the pattern (``amplitude_rad_s``, ``frequency_hz``, ``duration_s``, ``window``) while
+``/skin/accel`` and ``/joint_states`` are recorded from ``pre_s`` before to ``post_s``
+after it; eq. 6 turns each record into one column of lateral weights, and the tile goes
+to the map server on ``/sensory_motor_map/new_tile``. ``~/explore_key_poses`` moves to
+each pose of ``key_poses_file`` (a YAML list of ``{joint name: position}``), explores it
+and moves on. Progress goes to ``~/progress`` (std_msgs/String) and the log; the
+answer says what was stored, or why nothing was.
+
+While it explores, it alone commands the arm: it switches the reflex mixer off through
+the mixer's ``~/react`` service first and restores it afterwards.
+
+An exploration aborts (no tile stored, a zero command sent) when skin frames stop for
+``skin_timeout_s``, a unit is touched (proximity above ``touch_threshold_ticks``) or a
+unit dies; a joint that does not come back to the pose within ``return_tolerance_rad``
+is retried up to ``max_retries`` times, then the exploration aborts.
+"""
+
+import os
+import threading
+import time
+import uuid
+
+import numpy as np
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from skin_reflex.core.pattern import ExplorationPattern, PatternError, WINDOWS
+from skin_reflex.core.smmap import Tile
+from skin_reflex.core.weights import lateral_weights, METHOD_PAPER
+from skin_reflex.nodes.map_server import tile_to_yaml
+from skin_reflex.ros import messages
+from skin_reflex.ros.node_main import run, StartupError
+from skin_reflex.ros.params import declare, STRING_ARRAY
+from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
+from std_srvs.srv import SetBool, Trigger
+import yaml
+
+
+class ExplorationAborted(RuntimeError):
+    """An exploration that had to stop; the message says why."""
+
+
+class PoseExplorer(Node):
+    """Plays the exploration pattern joint by joint and extracts the tile."""
+
+    def __init__(self):
+        super().__init__('pose_explorer')
+        self.joints = list(declare(self, 'joints', [], 'joints to explore, in command order '
+                                   '(empty: every joint of /joint_states)', read_only=True,
+                                   param_type=STRING_ARRAY))
+        self.amplitude = declare(self, 'amplitude_rad_s', 0.4, 'pattern amplitude A',
+                                 (0.01, 5.0))
+        self.frequency = declare(self, 'frequency_hz', 2.0, 'pattern frequency f', (0.1, 50.0))
+        self.duration = declare(self, 'duration_s', 0.5, 'pattern length (whole periods)',
+                                (0.01, 10.0))
+        self.window = declare(self, 'window', 'rectangular', f'window F(t), one of {WINDOWS}')
+        self.pre_s = declare(self, 'pre_s', 0.5, 'recording before the pattern', (0.0, 5.0))
+        self.post_s = declare(self, 'post_s', 0.5, 'recording after the pattern', (0.0, 5.0))
+        self.max_velocity = declare(self, 'max_velocity_rad_s', 1.0, 'the pattern must stay '
+                                    'below this velocity', (0.01, 10.0))
+        self.max_acceleration = declare(self, 'max_acceleration_rad_s2', 10.0, 'the pattern '
+                                        'must stay below this acceleration', (0.01, 100.0))
+        self.noise_floor = declare(self, 'noise_floor_m_s2', 0.5, 'Ax + Ay + Az below this: '
+                                   'the joint does not move the unit, weight 0', (0.0, 100.0))
+        self.return_tolerance = declare(self, 'return_tolerance_rad', 0.02, 'a joint must come '
+                                        'back this close to the pose', (1e-4, 1.0))
+        self.max_retries = declare(self, 'max_retries', 1, 'retries of a joint that did not '
+                                   'come back', (0, 10))
+        self.move_speed = declare(self, 'move_speed_rad_s', 0.4, 'speed of moves between '
+                                  'poses', (0.01, 2.0))
+        self.move_tolerance = declare(self, 'move_tolerance_rad', 0.003, 'a move ends this '
+                                      'close to its target', (1e-4, 0.1))
+        self.touch_threshold = declare(self, 'touch_threshold_ticks', 350.0, 'a touched unit '
+                                       'aborts the exploration', (0.0, 1023.0))
+        # generous: frames are timed when the executor gets to them, not when they were sent
+        self.skin_timeout_s = declare(self, 'skin_timeout_s', 0.5, 'no skin frame for this '
+                                      'long aborts', (0.001, 5.0))
+        self.key_poses_file = declare(self, 'key_poses_file', '', 'YAML list of {joint: '
+                                      'position} poses for ~/explore_key_poses')
+        self.mixer = declare(self, 'mixer_node', '/reflex_mixer', 'the reflex mixer to keep '
+                             'quiet while exploring')
+        self.trace_dir = declare(self, 'trace_dir', '', 'where to write each exploration\'s '
+                                 'records (npz), for reports; empty: none')
+        self.add_post_set_parameters_callback(self.on_parameters)
+
+        # the data (skin frames, joint states, answers) flows through a second node with
+        # its own single-threaded executor, so that it keeps flowing while a service
+        # callback of this node runs a whole exploration; one thread each is also faster
+        # than a multi-threaded executor at 1 kHz
+        use_sim_time = self.get_parameter('use_sim_time').value
+        self.data = Node('pose_explorer_data', parameter_overrides=[
+            Parameter('use_sim_time', value=use_sim_time)])
+        self.data_executor = SingleThreadedExecutor()
+        self.data_executor.add_node(self.data)
+        self.cv = threading.Condition()
+        self.js = None
+        self.js_count = 0
+        self.su_ids = None
+        self.recording = None
+        self.last_frame_s = None
+        self.max_prox = None
+        self.command_pub = self.create_publisher(Float64MultiArray, messages.COMMANDS,
+                                                 messages.RELIABLE)
+        self.tile_pub = self.create_publisher(String, messages.NEW_TILE, messages.RELIABLE)
+        self.progress_pub = self.create_publisher(String, '~/progress', 10)
+        self.results = {}
+        self.data.create_subscription(UInt16MultiArray, messages.SKIN_UNITS, self.on_units,
+                                      messages.LATCHED)
+        # every accelerometer frame is needed (a deep queue: none is lost while the
+        # executor is busy), of joint states and proximity only the latest. They stay
+        # subscribed: destroying subscriptions under a multi-threaded executor races it
+        self.data.create_subscription(JointState, messages.JOINT_STATES, self.on_joint_states,
+                                      messages.LATEST)
+        self.data.create_subscription(messages.Float32MultiArray, messages.SKIN_ACCEL,
+                                      self.on_accel, messages.RECORDING)
+        self.data.create_subscription(messages.Float32MultiArray, messages.SKIN_PROXIMITY,
+                                      self.on_proximity, messages.LATEST)
+        self.data.create_subscription(String, messages.TILE_RESULT, self.on_tile_result, 10)
+        self.react_client = self.data.create_client(SetBool, f'{self.mixer}/react')
+        self.explore_srv = self.create_service(Trigger, '~/explore', self.on_explore)
+        self.key_srv = self.create_service(Trigger, '~/explore_key_poses', self.on_key_poses)
+        self.data_thread = threading.Thread(target=self.data_executor.spin, daemon=True)
+        self.data_thread.start()
+        try:
+            self.pattern()
+        except PatternError as err:
+            raise StartupError(str(err)) from None
+
+    def on_parameters(self, parameters):
+        names = {'amplitude_rad_s': 'amplitude', 'frequency_hz': 'frequency',
+                 'duration_s': 'duration', 'key_poses_file': 'key_poses_file',
+                 'window': 'window', 'noise_floor_m_s2': 'noise_floor'}
+        for p in parameters:
+            if p.name in names:
+                setattr(self, names[p.name], p.value)
+
+    def pattern(self):
+        """Return the exploration pattern of the parameters, checked against the limits."""
+        return ExplorationPattern(self.amplitude, self.frequency, self.duration,
+                                  self.window).check_limits(self.max_velocity,
+                                                            self.max_acceleration)
+
+    # --- data --------------------------------------------------------------------------------
+
+    def on_units(self, msg):
+        self.su_ids = [int(u) for u in msg.data]
+
+    def on_tile_result(self, msg):
+        try:
+            result = yaml.safe_load(msg.data)
+            self.results[str(result['id'])] = result
+        except (yaml.YAMLError, KeyError, TypeError):
+            self.get_logger().warn(f'tile result not understood: {msg.data!r}')
+
+    def on_joint_states(self, msg):
+        with self.cv:
+            self.js = msg
+            self.js_count += 1
+            if self.recording is not None:
+                self.recording['js'].append((messages.stamp_to_s(msg.header.stamp),
+                                             list(msg.name), list(msg.position)))
+            self.cv.notify_all()
+
+    def on_accel(self, msg):
+        self.last_frame_s = self.now_s()
+        if self.recording is None:
+            return
+        try:
+            accel = messages.from_multiarray(msg, ('unit', 'axis'))
+        except ValueError as err:
+            self.get_logger().warn(f'skin frame ignored: {err}', throttle_duration_sec=2.0)
+            return
+        with self.cv:
+            if self.recording is not None:
+                self.recording['accel'].append(accel.copy())
+
+    def on_proximity(self, msg):
+        if self.recording is None:
+            return
+        try:
+            prox = messages.from_multiarray(msg, ('unit',))
+        except ValueError:
+            return
+        with self.cv:
+            if self.recording is not None:
+                self.max_prox = np.fmax(self.max_prox, prox) if self.max_prox is not None \
+                    else prox.copy()
+
+    def now_s(self):
+        # the data node's clock: it keeps receiving /clock while a service runs
+        return self.data.get_clock().now().nanoseconds * 1e-9
+
+    def close(self):
+        self.data_executor.shutdown(timeout_sec=1.0)
+        self.data.destroy_node()
+
+    def next_tick(self, timeout_s=2.0):
+        """Wait for the next /joint_states; return (sim time, {name: position})."""
+        with self.cv:
+            count = self.js_count
+            if not self.cv.wait_for(lambda: self.js_count > count, timeout_s):
+                raise ExplorationAborted('no /joint_states: is the arm running?')
+            msg = self.js
+        return messages.stamp_to_s(msg.header.stamp), messages.positions_by_name(msg)
+
+    def wait_for_skin(self, timeout_s):
+        """Wait (wall time) until the unit list is known and skin frames arrive."""
+        with self.cv:
+            self.last_frame_s = None
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self.cv:
+                if self.su_ids and self.last_frame_s is not None:
+                    return
+            time.sleep(0.01)
+        raise ExplorationAborted('no skin frames (/skin/units, /skin/accel): is the skin '
+                                 'bridge running?')
+
+    def command(self, joints, velocities):
+        self.command_pub.publish(Float64MultiArray(data=[float(v) for v in velocities]))
+
+    def stop_arm(self, joints):
+        self.command(joints, np.zeros(len(joints)))
+
+    # --- the procedure ---------------------------------------------------------------------------
+
+    def progress(self, text):
+        self.get_logger().info(text)
+        self.progress_pub.publish(String(data=text))
+
+    def set_mixer(self, react):
+        """Switch the mixer's reactions; return True if it answered."""
+        if not self.react_client.wait_for_service(timeout_sec=1.0):
+            return False
+        done = threading.Event()
+        future = self.react_client.call_async(SetBool.Request(data=react))
+        future.add_done_callback(lambda _: done.set())
+        return done.wait(5.0) and future.result() is not None
+
+    def session(self, body):
+        """Run body(joints) with the skin subscribed and the mixer quiet; return its text."""
+        mixer_quiet = self.set_mixer(False)
+        if not mixer_quiet:
+            self.get_logger().info(f'no reflex mixer answers on {self.mixer}/react: '
+                                   'exploring without one')
+        joints = None
+        try:
+            self.wait_for_skin(10.0)
+            self.next_tick(10.0)
+            joints = self.joints or list(self.js.name)
+            return True, body(joints)
+        except (ExplorationAborted, PatternError, ValueError) as err:
+            if joints is not None:
+                self.stop_arm(joints)
+            self.progress(f'aborted: {err}')
+            return False, f'nothing stored: {err}'
+        finally:
+            with self.cv:
+                self.recording = None
+            if mixer_quiet:
+                self.set_mixer(True)
+
+    def on_explore(self, request, response):
+        response.success, response.message = self.session(
+            lambda joints: self.explore_pose(joints, 'pose'))
+        return response
+
+    def on_key_poses(self, request, response):
+        try:
+            poses = load_poses(self.key_poses_file)
+        except ValueError as err:
+            response.success, response.message = False, str(err)
+            return response
+
+        def body(joints):
+            stored = []
+            for n, pose in enumerate(poses, start=1):
+                unknown = sorted(set(pose) - set(joints))
+                if unknown:
+                    raise ExplorationAborted(f'pose {n} names unknown joints {unknown}')
+                self.progress(f'pose {n}/{len(poses)}: moving there')
+                self.move_to(joints, pose)
+                stored.append(self.explore_pose(joints, f'pose {n}/{len(poses)}'))
+            return '; '.join(stored)
+        response.success, response.message = self.session(body)
+        return response
+
+    def move_to(self, joints, pose, timeout_s=60.0):
+        """Drive the joints to a pose ({name: position}) with a clamped P-controller."""
+        t0, q = self.next_tick()
+        while True:
+            error = np.array([pose.get(j, q[j]) - q[j] for j in joints])
+            if np.max(np.abs(error)) < self.move_tolerance:
+                break
+            velocity = np.clip(3.0 * error, -self.move_speed, self.move_speed)
+            self.command(joints, velocity)
+            t, q = self.next_tick()
+            if t - t0 > timeout_s:
+                raise ExplorationAborted(f'did not reach the pose in {timeout_s:g} s '
+                                         f'(error {np.max(np.abs(error)):.3f} rad)')
+        self.hold(joints, 0.2)
+
+    def hold(self, joints, duration_s):
+        t0, _ = self.next_tick()
+        t = t0
+        while t - t0 < duration_s:
+            self.stop_arm(joints)
+            t, _ = self.next_tick()
+
+    def explore_pose(self, joints, label):
+        """Explore the current pose; send its tile; return what the map server said."""
+        if not self.su_ids:
+            raise ExplorationAborted('no /skin/units: is the skin bridge running?')
+        pattern = self.pattern()
+        started = self.now_s()
+        _, q0 = self.next_tick()
+        pose = {j: q0[j] for j in joints}
+        lateral = np.zeros((len(self.su_ids), len(joints)))
+        traces = {}
+        for d, joint in enumerate(joints):
+            for attempt in range(self.max_retries + 1):
+                self.progress(f'{label}: dof {d + 1}/{len(joints)} {joint}'
+                              + (f' (retry {attempt})' if attempt else ''))
+                record = self.play(joints, d, pattern)
+                back = abs(record['q_end'][joint] - pose[joint])
+                if back <= self.return_tolerance:
+                    break
+                self.get_logger().warn(f'{joint} ended {back:.4f} rad from the pose')
+                self.move_to(joints, pose)
+            else:
+                raise ExplorationAborted(f'{joint} did not come back to the pose within '
+                                         f'{self.return_tolerance:g} rad')
+            accel = fill_gaps(np.stack(record['accel']), self.su_ids, joint)
+            result = lateral_weights(accel, 1.0 / 0.001, pattern.frequency_hz,
+                                     noise_floor_m_s2=self.noise_floor)
+            lateral[:, d] = result.weights
+            traces[joint] = record
+            self.move_to(joints, pose)
+        duration = self.now_s() - started
+        tile = Tile(self.su_ids, joints, [pose[j] for j in joints], lateral, duration,
+                    method=METHOD_PAPER)
+        self.write_trace(label, tile, traces)
+        return self.send_tile(tile)
+
+    def play(self, joints, d, pattern):
+        """Play the pattern on joint d with recording around it; return the record."""
+        with self.cv:
+            self.recording = {'accel': [], 'js': [], 'command': []}
+            self.max_prox = None
+            self.last_frame_s = self.now_s()
+        t0, _ = self.next_tick()
+        t = t0
+        total = self.pre_s + pattern.duration_s + self.post_s
+        velocity = np.zeros(len(joints))
+        while t - t0 < total:
+            velocity[:] = 0.0
+            velocity[d] = pattern.velocity(t - t0 - self.pre_s)
+            self.command(joints, velocity)
+            self.recording['command'].append((t, float(velocity[d])))
+            t, q = self.next_tick()
+            with self.cv:
+                touched = (self.max_prox is not None
+                           and np.nanmax(self.max_prox, initial=0.0) > self.touch_threshold)
+            if touched:
+                units = [u for u, p in zip(self.su_ids, self.max_prox)
+                         if p > self.touch_threshold]
+                raise ExplorationAborted(f'units {units} were touched while exploring')
+        self.stop_arm(joints)
+        expected = int(total / 0.001)
+        deadline = time.monotonic() + 10.0
+        while len(self.recording['accel']) < expected and time.monotonic() < deadline:
+            time.sleep(0.01)   # frames still queued
+        with self.cv:
+            record, self.recording = self.recording, None
+        record['q_end'] = q
+        record['accel'] = record['accel'][:expected]
+        if len(record['accel']) < 0.98 * expected:
+            raise ExplorationAborted(f'skin frames stopped: only {len(record["accel"])} of '
+                                     f'{expected} in {total:g} s')
+        return record
+
+    def send_tile(self, tile):
+        request_id = uuid.uuid4().hex
+        self.tile_pub.publish(String(data=tile_to_yaml(tile, request_id)))
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            if request_id in self.results:
+                result = self.results.pop(request_id)
+                self.progress(result['message'])
+                if not result['stored']:
+                    raise ExplorationAborted(result['message'])
+                return result['message']
+            time.sleep(0.01)
+        raise ExplorationAborted('the map server did not answer (is map_server running?)')
+
+    def write_trace(self, label, tile, traces):
+        if not self.trace_dir:
+            return
+        os.makedirs(self.trace_dir, exist_ok=True)
+        stamp = f'{int(time.time() * 1000)}'
+        arrays = {'su_ids': np.array(tile.su_ids), 'joints': np.array(tile.dof_names),
+                  'pose': tile.pose, 'lateral': tile.lateral}
+        for d, (joint, record) in enumerate(traces.items()):
+            arrays[f'accel_{d}'] = np.stack(record['accel']).astype(np.float32)
+            arrays[f'command_{d}'] = np.array(record['command'])
+            names = record['js'][0][1]
+            arrays[f'q_{d}'] = np.array([[t] + [pos[names.index(j)] for j in tile.dof_names]
+                                         for t, _, pos in record['js']])
+        np.savez_compressed(os.path.join(self.trace_dir, f'exploration_{stamp}.npz'), **arrays)
+
+
+def fill_gaps(accel, su_ids, joint, max_gap_fraction=0.02):
+    """Return a record with its few NaN samples (a late frame) held from the one before.
+
+    A unit missing from more than ``max_gap_fraction`` of the frames died: abort.
+    """
+    valid = np.isfinite(accel).all(axis=2)
+    missing = 1.0 - valid.mean(axis=0)
+    dead = [u for u, m in zip(su_ids, missing) if m > max_gap_fraction]
+    if dead:
+        raise ExplorationAborted(f'skin units {dead} died while exploring {joint} '
+                                 f'(missing in {100 * missing.max():.0f} % of the frames)')
+    filled = accel.copy()
+    for n in range(len(filled)):
+        gap = ~valid[n]
+        if gap.any():
+            filled[n, gap] = filled[n - 1, gap] if n else np.nanmean(accel[:, gap], axis=0)
+    return filled
+
+
+def load_poses(path):
+    """Return the poses of a YAML file (a list of {joint: position}), or raise ValueError."""
+    if not path:
+        raise ValueError('no key_poses_file set')
+    try:
+        with open(path, encoding='utf-8') as stream:
+            data = yaml.safe_load(stream)
+    except OSError as err:
+        raise ValueError(f'cannot read poses file {path}: {err.strerror}') from None
+    except yaml.YAMLError as err:
+        raise ValueError(f'poses file {path} is not valid YAML: {err}') from None
+    if isinstance(data, dict) and 'poses' in data:
+        data = data['poses']
+    if not isinstance(data, list) or not data:
+        raise ValueError(f'poses file {path} must hold a non-empty list of '
+                         '{joint name: position} maps')
+    poses = []
+    for n, pose in enumerate(data, start=1):
+        if not isinstance(pose, dict) or not pose:
+            raise ValueError(f'pose {n} of {path} is not a {{joint name: position}} map')
+        try:
+            values = {str(k): float(v) for k, v in pose.items()}
+        except (TypeError, ValueError):
+            raise ValueError(f'pose {n} of {path} holds a position that is not a number') \
+                from None
+        if not all(np.isfinite(list(values.values()))):
+            raise ValueError(f'pose {n} of {path} holds NaN or infinity')
+        poses.append(values)
+    return poses
+
+
+def main(args=None):
+    return run(PoseExplorer, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
+

@@ -1,0 +1,367 @@
+"""
+reflex_mixer: every unit's reactions (eq. 7) through the active tile into joint velocities (eq. 8).
+
+On every ``/skin/proximity`` frame (1 kHz) it computes rho per unit and modality, the
+psi-weighted sum per unit, and the tile-weighted sum per joint, clamps it to the
+velocity limits and publishes it on ``/velocity_controller/commands`` (``data[i]`` for
+``joints[i]``). Modalities: ``proximity`` (raw ticks over a threshold, the paper's),
+``temperature`` (a chill: colder than the unit's slow baseline) and ``vibration`` (an
+impact: a jump in the acceleration); the list is the ``modalities`` parameter.
+
+Gains: ``psi.<modality>`` (one value per unit in ``/skin/units`` order, or one for all;
+default 0.4), set live with ``ros2 param set``; ``~/<modality>/activate``, ``inhibit`` and
+``invert`` (std_srvs/Trigger) set every unit to +|psi|, 0 and -|psi|.
+
+``~/react`` (std_srvs/SetBool) switches reacting on and off. Off, the mixer publishes
+nothing at all (one zero command as it turns off), so that the pose explorer is the only
+node commanding the arm while it explores. On, with nothing touched it sends zero
+commands at ``keepalive_period_s`` only.
+
+Safety: skin frames older than ``stale_timeout_s``, no tile (or one not refreshed for
+``tile_timeout_s``), or a tile farther than ``max_tile_distance_rad`` from the pose give
+zero velocity and a throttled warning. ``/skin_reflex/markers`` shows each unit's
+normal, coloured by its reaction, in the unit's own frame ``su_<id>`` for RViz.
+"""
+
+import math
+
+from geometry_msgs.msg import Point, Quaternion
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from skin_reflex.core import reaction
+from skin_reflex.ros import messages
+from skin_reflex.ros.node_main import run
+from skin_reflex.ros.params import declare, DOUBLE_ARRAY, STRING_ARRAY
+from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import Marker, MarkerArray
+import yaml
+
+MODALITIES = ('proximity', 'temperature', 'vibration')
+
+
+class ReflexMixer(Node):
+    """The paper's reaction controller of every unit, superposed and mapped."""
+
+    def __init__(self):
+        super().__init__('reflex_mixer')
+        self.joints = list(declare(self, 'joints', [], 'command order (empty: the active '
+                                   "tile's joint order)", read_only=True,
+                                   param_type=STRING_ARRAY))
+        self.max_velocity = declare(self, 'max_velocity_rad_s', 0.5, 'clamp on every joint '
+                                    'velocity command', (0.0, 10.0))
+        self.modalities = list(declare(self, 'modalities', list(MODALITIES), 'modalities '
+                                       f'to react to, of {MODALITIES}', read_only=True,
+                                       param_type=STRING_ARRAY))
+        unknown = [m for m in self.modalities if m not in MODALITIES]
+        if unknown:
+            from skin_reflex.ros.node_main import StartupError
+            raise StartupError(f'unknown modalities {unknown}; known: {list(MODALITIES)}')
+        self.psi = {}
+        self.psi_magnitude = {}
+        for m in self.modalities:
+            value = declare(self, f'psi.{m}', [reaction.DEFAULT_PSI], f'{m} gain per unit '
+                            '(+ activates, 0 inhibits, - inverts); one value: every unit',
+                            param_type=DOUBLE_ARRAY)
+            self.psi[m] = np.array(value, dtype=float)
+            self.psi_magnitude[m] = np.where(np.abs(self.psi[m]) > 0, np.abs(self.psi[m]),
+                                             reaction.DEFAULT_PSI)
+        self.threshold_ticks = declare(self, 'proximity_threshold_ticks',
+                                       reaction.PROXIMITY_THRESHOLD_TICKS, 'proximity ticks '
+                                       'above which a unit is touched', (0.0, 1023.0))
+        self.proximity_mode = declare(self, 'proximity_mode', 'switch', 'switch (the '
+                                      "paper's) or proportional")
+        self.stale_timeout_s = declare(self, 'stale_timeout_s', 0.02, 'older skin data '
+                                       'stops the arm', (0.001, 1.0))
+        self.tile_timeout_s = declare(self, 'tile_timeout_s', 0.5, 'a tile not refreshed '
+                                      'for this long counts as none', (0.01, 60.0))
+        self.max_tile_distance = declare(self, 'max_tile_distance_rad', 0.6, 'farther from '
+                                         'the nearest tile, no motion', (0.0, 100.0))
+        self.keepalive_period_s = declare(self, 'keepalive_period_s', 0.05, 'zero commands '
+                                          'are repeated this often', (0.001, 0.09))
+        self.reacting = declare(self, 'react', True, 'react from the start')
+        chill_k = declare(self, 'chill_threshold_k', 1.0, 'a unit this much colder than its '
+                          'baseline feels a chill', (0.01, 50.0), read_only=True)
+        impact = declare(self, 'impact_threshold_m_s2', 8.0, 'a jump in acceleration this '
+                         'large between samples is an impact', (0.1, 100.0), read_only=True)
+        self.add_on_set_parameters_callback(self.validate_parameters)
+        self.add_post_set_parameters_callback(self.apply_parameters)
+        self.chill_k, self.impact_m_s2 = chill_k, impact
+
+        self.su_ids = None
+        self.rho = {}
+        self.tile = None
+        self.tile_info = None
+        self.tile_rx_s = -math.inf
+        self.prox_rx_s = -math.inf
+        self.last_publish_s = -math.inf
+        self.last_command = None
+        self.unit_reaction = None
+        self.command_pub = self.create_publisher(Float64MultiArray, messages.COMMANDS,
+                                                 messages.RELIABLE)
+        self.marker_pub = self.create_publisher(MarkerArray, messages.MARKERS, 10)
+        self.create_subscription(UInt16MultiArray, messages.SKIN_UNITS, self.on_units,
+                                 messages.LATCHED)
+        self.create_subscription(messages.Float32MultiArray, messages.SKIN_PROXIMITY,
+                                 self.on_proximity, messages.RELIABLE)
+        if 'vibration' in self.modalities:
+            self.create_subscription(messages.Float32MultiArray, messages.SKIN_ACCEL,
+                                     self.on_accel, messages.RELIABLE)
+        if 'temperature' in self.modalities:
+            self.create_subscription(messages.Float32MultiArray, messages.SKIN_TEMPERATURE,
+                                     self.on_temperature, messages.RELIABLE)
+        self.create_subscription(messages.Float32MultiArray, messages.ACTIVE_TILE,
+                                 self.on_tile, messages.LATCHED)
+        self.create_subscription(String, messages.ACTIVE_TILE_INFO, self.on_tile_info,
+                                 messages.LATCHED)
+        self.react_srv = self.create_service(SetBool, '~/react', self.on_react)
+        self.psi_srvs = [self.create_service(Trigger, f'~/{m}/{action}',
+                                             lambda req, resp, m=m, a=action:
+                                             self.on_psi_action(m, a, resp))
+                         for m in self.modalities for action in reaction.PSI_ACTIONS]
+        self.watchdog = self.create_timer(self.keepalive_period_s, self.on_watchdog)
+        self.marker_timer = self.create_timer(0.2, self.publish_markers)
+        self.get_logger().info(f'modalities {self.modalities}, reacting: {self.reacting}')
+
+    def now_s(self):
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # --- parameters ------------------------------------------------------------------------
+
+    def validate_parameters(self, parameters):
+        for p in parameters:
+            if p.name.startswith('psi.'):
+                modality = p.name[4:]
+                if modality not in self.modalities:
+                    return SetParametersResult(successful=False,
+                                               reason=f'no modality {modality!r}')
+                if p.type_ != Parameter.Type.DOUBLE_ARRAY:
+                    return SetParametersResult(successful=False,
+                                               reason=f'{p.name} takes a list of numbers')
+                values = np.array(p.value, dtype=float)
+                n = len(self.su_ids) if self.su_ids is not None else None
+                if (n is not None and values.size not in (1, n)) or not np.all(np.isfinite(values)):
+                    return SetParametersResult(
+                        successful=False, reason=f'{p.name} needs 1 or {n or "n_units"} '
+                        f'finite values, got {list(values)}')
+                if np.any(np.abs(values) > 10.0):
+                    return SetParametersResult(successful=False,
+                                               reason=f'{p.name} values must lie in -10..10')
+            if p.name == 'proximity_mode' and p.value not in reaction.PROXIMITY_MODES:
+                return SetParametersResult(successful=False, reason='proximity_mode must be '
+                                           f'one of {reaction.PROXIMITY_MODES}')
+        return SetParametersResult(successful=True)
+
+    def apply_parameters(self, parameters):
+        for p in parameters:
+            if p.name.startswith('psi.'):
+                m = p.name[4:]
+                self.psi[m] = np.array(p.value, dtype=float)
+                strength = np.abs(self.psi[m])
+                if np.any(strength > 0):
+                    self.psi_magnitude[m] = np.where(strength > 0, strength,
+                                                     np.max(strength))
+            elif p.name in ('max_velocity_rad_s', 'proximity_threshold_ticks', 'proximity_mode',
+                            'stale_timeout_s', 'tile_timeout_s', 'react'):
+                attr = {'max_velocity_rad_s': 'max_velocity',
+                        'proximity_threshold_ticks': 'threshold_ticks',
+                        'react': 'reacting'}.get(p.name, p.name)
+                setattr(self, attr, p.value)
+            elif p.name == 'max_tile_distance_rad':
+                self.max_tile_distance = p.value
+
+    def on_psi_action(self, modality, action, response):
+        values = reaction.psi_for(action, self.psi_magnitude[modality])
+        result = self.set_parameters([Parameter(f'psi.{modality}', value=values.tolist())])[0]
+        response.success = result.successful
+        response.message = (f'{modality} {action}d: psi = {np.round(values, 3).tolist()}'
+                            if result.successful else result.reason)
+        self.get_logger().info(response.message)
+        return response
+
+    def on_react(self, request, response):
+        if not request.data and self.reacting:
+            self.publish_command(np.zeros(self.command_size()), force=True)
+        self.set_parameters([Parameter('react', value=bool(request.data))])
+        response.success = True
+        response.message = 'reacting' if request.data else 'quiet: not commanding the arm'
+        self.get_logger().info(response.message)
+        return response
+
+    # --- inputs ----------------------------------------------------------------------------
+
+    def on_units(self, msg):
+        su_ids = [int(u) for u in msg.data]
+        if su_ids == self.su_ids:
+            return
+        self.su_ids = su_ids
+        n = len(su_ids)
+        self.chill = reaction.ChillDetector(n, self.chill_k)
+        self.impact = reaction.ImpactDetector(n, self.impact_m_s2)
+        self.rho = {m: np.zeros(n) for m in self.modalities}
+        self.temp_rx_s = self.accel_rx_s = None
+        self.get_logger().info(f'{n} skin units: {su_ids}')
+
+    def frame(self, msg, labels):
+        """Return a skin frame as an array, or None (with a log line) if it does not fit."""
+        if self.su_ids is None:
+            return None
+        try:
+            values = messages.from_multiarray(msg, labels)
+        except ValueError as err:
+            self.get_logger().warn(f'skin frame ignored: {err}', throttle_duration_sec=2.0)
+            return None
+        if values.shape[0] != len(self.su_ids):
+            self.get_logger().warn(f'skin frame of {values.shape[0]} units ignored: '
+                                   f'{len(self.su_ids)} units known', throttle_duration_sec=2.0)
+            return None
+        return values
+
+    def on_accel(self, msg):
+        accel = self.frame(msg, ('unit', 'axis'))
+        if accel is not None:
+            now = self.now_s()
+            dt = 0.001 if self.accel_rx_s is None else max(now - self.accel_rx_s, 0.0)
+            self.accel_rx_s = now
+            self.rho['vibration'] = self.impact.update(accel, dt)
+
+    def on_temperature(self, msg):
+        temp = self.frame(msg, ('unit',))
+        if temp is not None:
+            now = self.now_s()
+            dt = 0.0 if self.temp_rx_s is None else max(now - self.temp_rx_s, 0.0)
+            self.temp_rx_s = now
+            self.rho['temperature'] = self.chill.update(temp, dt)
+
+    def on_tile(self, msg):
+        try:
+            self.tile = messages.from_multiarray(msg, ('unit', 'dof')).astype(np.float64)
+        except ValueError as err:
+            self.get_logger().warn(f'active tile ignored: {err}', throttle_duration_sec=2.0)
+            return
+        self.tile_rx_s = self.now_s()
+
+    def on_tile_info(self, msg):
+        try:
+            info = yaml.safe_load(msg.data)
+            info['su_ids'] = [int(u) for u in info['su_ids']]
+            info['dof_names'] = [str(n) for n in info['dof_names']]
+            info['distance'] = float(info['distance'])
+        except (yaml.YAMLError, KeyError, TypeError, ValueError) as err:
+            self.get_logger().warn(f'active tile info ignored: {err}', throttle_duration_sec=2.0)
+            return
+        self.tile_info = info
+
+    def on_proximity(self, msg):
+        prox = self.frame(msg, ('unit',))
+        if prox is None:
+            return
+        self.prox_rx_s = self.now_s()
+        self.rho['proximity'] = reaction.proximity_reaction(prox, self.threshold_ticks,
+                                                            self.proximity_mode)
+        if self.reacting:
+            self.publish_command(self.compute())
+
+    # --- eqs. 7 and 8 ------------------------------------------------------------------------
+
+    def psi_matrix(self):
+        n = len(self.su_ids)
+        return np.stack([np.broadcast_to(self.psi[m], (n,)) if self.psi[m].size in (1, n)
+                         else np.zeros(n) for m in self.modalities], axis=1)
+
+    def tile_problem(self, now):
+        """Return why no tile may be used now, or None."""
+        if self.tile is None or self.tile_info is None:
+            return 'no tile: no motion'
+        if now - self.tile_rx_s > self.tile_timeout_s:
+            return f'the active tile is {now - self.tile_rx_s:.2f} s old: no motion'
+        if self.tile.shape != (len(self.tile_info['su_ids']), len(self.tile_info['dof_names'])):
+            return 'the active tile does not match its labels: no motion'
+        if self.tile_info['distance'] > self.max_tile_distance:
+            return (f'the nearest tile is {self.tile_info["distance"]:.2f} rad away '
+                    f'(limit {self.max_tile_distance:.2f}): no motion')
+        return None
+
+    def compute(self):
+        """Return the joint velocity command of the current reactions (command order)."""
+        now = self.now_s()
+        problem = self.tile_problem(now)
+        rho = np.stack([self.rho[m] for m in self.modalities], axis=1)
+        self.unit_reaction = reaction.superpose_unit_reactions(self.psi_matrix(), rho)  # eq. 7
+        if problem is not None:
+            if np.any(self.unit_reaction != 0):
+                self.get_logger().warn(problem, throttle_duration_sec=2.0)
+            return np.zeros(self.command_size())
+        row_of = {u: i for i, u in enumerate(self.su_ids)}
+        rows = [row_of.get(u) for u in self.tile_info['su_ids']]
+        tile_reaction = np.array([self.unit_reaction[r] if r is not None else 0.0
+                                  for r in rows])
+        omega_tile = reaction.map_to_joint_velocities(self.tile, tile_reaction)  # eq. 8
+        names = self.tile_info['dof_names']
+        joints = self.joints or names
+        column = {n: i for i, n in enumerate(names)}
+        omega = np.array([omega_tile[column[j]] if j in column else 0.0 for j in joints])
+        return reaction.clamp_velocities(omega, np.full(len(joints), self.max_velocity))
+
+    def command_size(self):
+        if self.joints:
+            return len(self.joints)
+        return len(self.tile_info['dof_names']) if self.tile_info else 0
+
+    def publish_command(self, command, force=False):
+        if command.size == 0:
+            return
+        now = self.now_s()
+        idle = not np.any(command)
+        if idle and not force and now - self.last_publish_s < self.keepalive_period_s:
+            return
+        self.command_pub.publish(Float64MultiArray(data=command.astype(float).tolist()))
+        self.last_publish_s = now
+        self.last_command = command
+
+    def on_watchdog(self):
+        if not self.reacting:
+            return
+        now = self.now_s()
+        if now - self.prox_rx_s > self.stale_timeout_s:
+            if self.su_ids is not None and np.isfinite(self.prox_rx_s):
+                self.get_logger().warn(f'skin data is {now - self.prox_rx_s:.3f} s old: '
+                                       'zero velocity', throttle_duration_sec=2.0)
+            self.publish_command(np.zeros(self.command_size()), force=True)
+
+    # --- RViz --------------------------------------------------------------------------------
+
+    def publish_markers(self):
+        if self.su_ids is None:
+            return
+        rho_i = (self.unit_reaction if self.unit_reaction is not None
+                 else np.zeros(len(self.su_ids)))
+        touched = self.rho.get('proximity', np.zeros(len(self.su_ids))) > 0
+        markers = MarkerArray()
+        # an arrow points along its pose's x: turn x onto the unit's z (its normal)
+        along_z = Quaternion(x=0.0, y=-math.sqrt(0.5), z=0.0, w=math.sqrt(0.5))
+        for k, unit in enumerate(self.su_ids):
+            marker = Marker(ns='skin_units', id=int(unit), type=Marker.ARROW,
+                            action=Marker.ADD)
+            marker.header.frame_id = f'su_{unit}'
+            marker.header.stamp = self.get_clock().now().to_msg()
+            marker.pose.orientation = along_z
+            marker.pose.position = Point()
+            marker.scale.x = 0.03 + 0.1 * float(min(abs(rho_i[k]), 1.0))
+            marker.scale.y = marker.scale.z = 0.006
+            marker.color.a = 1.0
+            marker.color.r = 1.0 if touched[k] else 0.1
+            marker.color.g = 0.2
+            marker.color.b = 0.1 if touched[k] else 0.9
+            markers.markers.append(marker)
+        self.marker_pub.publish(markers)
+
+
+def main(args=None):
+    return run(ReflexMixer, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
