@@ -64,8 +64,8 @@ def main():
     wall, sim = t1 - t0, s1 - s0
     sent = round(sim / 0.001) * 15
     received = c1['received'] - c0['received']
-    dropped = sum(c1[k] - c0[k] for k in ('short', 'long', 'checksum', 'magic',
-                                            'unknown_unit', 'out_of_order'))
+    bad = ('short', 'long', 'checksum', 'magic', 'unknown_unit', 'out_of_order')
+    dropped = sum(c1[k] - c0[k] for k in bad)
     loss = max(sent - received, 0) / sent if sent else float('nan')
     print(f'nodes running: kuka_sim, skin_bridge{"".join(", " + n for n in others)}')
     print(f'real-time factor (sim s / wall s): {sim / wall:.3f}')

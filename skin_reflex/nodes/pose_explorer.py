@@ -84,7 +84,7 @@ class PoseExplorer(Node):
                                       'position} poses for ~/explore_key_poses')
         self.mixer = declare(self, 'mixer_node', '/reflex_mixer', 'the reflex mixer to keep '
                              'quiet while exploring')
-        self.trace_dir = declare(self, 'trace_dir', '', 'where to write each exploration\'s '
+        self.trace_dir = declare(self, 'trace_dir', '', "where to write each exploration's "
                                  'records (npz), for reports; empty: none')
         self.add_post_set_parameters_callback(self.on_parameters)
 
@@ -415,7 +415,8 @@ class PoseExplorer(Node):
 
 
 def fill_gaps(accel, su_ids, joint, max_gap_fraction=0.02):
-    """Return a record with its few NaN samples (a late frame) held from the one before.
+    """
+    Return a record with its few NaN samples (a late frame) held from the one before.
 
     A unit missing from more than ``max_gap_fraction`` of the frames died: abort.
     """
@@ -470,4 +471,3 @@ def main(args=None):
 
 if __name__ == '__main__':
     raise SystemExit(main())
-

@@ -84,7 +84,7 @@ class ReflexMixer(Node):
         self.reacting = declare(self, 'react', True, 'react from the start')
         chill_k = declare(self, 'chill_threshold_k', 1.0, 'a unit this much colder than its '
                           'baseline feels a chill', (0.01, 50.0), read_only=True)
-        impact = declare(self, 'impact_threshold_m_s2', 8.0, 'a jump in acceleration this '
+        impact = declare(self, 'impact_threshold_m_s2', 25.0, 'a jump in acceleration this '
                          'large between samples is an impact', (0.1, 100.0), read_only=True)
         self.add_on_set_parameters_callback(self.validate_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)
@@ -142,7 +142,8 @@ class ReflexMixer(Node):
                                                reason=f'{p.name} takes a list of numbers')
                 values = np.array(p.value, dtype=float)
                 n = len(self.su_ids) if self.su_ids is not None else None
-                if (n is not None and values.size not in (1, n)) or not np.all(np.isfinite(values)):
+                wrong_size = n is not None and values.size not in (1, n)
+                if wrong_size or not np.all(np.isfinite(values)):
                     return SetParametersResult(
                         successful=False, reason=f'{p.name} needs 1 or {n or "n_units"} '
                         f'finite values, got {list(values)}')

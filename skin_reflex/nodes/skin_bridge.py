@@ -182,7 +182,8 @@ class SkinBridge(Node):
             self.get_logger().info(f'discovered {len(self.su_ids)} units: {self.su_ids}')
 
     def alive(self, now):
-        """Return which units are alive: heard recently and not frozen.
+        """
+        Return which units are alive: heard recently and not frozen.
 
         Silence is judged on the samples' own timestamps (a unit whose last sample is
         older than the newest sample of any unit by the timeout), so that a bridge

@@ -225,7 +225,7 @@ class SimulatedSkin:
                                                          physicsClientId=self.arm.client)
                 self._spare_hands.append(hand.body)
 
-    def tap(self, unit_id, amplitude_m_s2=30.0, duration_s=0.05):
+    def tap(self, unit_id, amplitude_m_s2=60.0, duration_s=0.05):
         """Give a unit an impact: a decaying 150 Hz vibration along its z axis."""
         self.taps[self.su_ids[self.index_of(unit_id)]] = (self.arm.time_s, amplitude_m_s2,
                                                           duration_s)
