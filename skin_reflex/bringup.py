@@ -78,10 +78,6 @@ class Bringup:
         self.nodes[name] = NodeProcess(name, params, self.env, self.log_dir)
         return self.nodes[name]
 
-    def restart(self, name, **params):
-        self.nodes[name].stop()
-        return self.start(name, **params)
-
     def check_alive(self):
         """Raise RuntimeError with a node's output when it has died."""
         for node in self.nodes.values():

@@ -15,7 +15,7 @@ JOINT = 'lbr_iiwa_joint_1'
 def sim(graph, domain_id):
     bringup, client = graph
     bringup.start('kuka_sim', skin_port=40000 + domain_id, command_timeout_s=0.1)
-    client.subscribe(JointState, messages.JOINT_STATES, messages.RELIABLE, record=True)
+    client.subscribe(JointState, messages.JOINT_STATES, messages.RELIABLE)
     client.subscribe(Clock, '/clock')
     publisher = client.node.create_publisher(Float64MultiArray, messages.COMMANDS,
                                              messages.RELIABLE)

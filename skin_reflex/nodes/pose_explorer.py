@@ -13,10 +13,11 @@ answer says what was stored, or why nothing was.
 While it explores, it alone commands the arm: it switches the reflex mixer off through
 the mixer's ``~/react`` service first and restores it afterwards.
 
-An exploration aborts (no tile stored, a zero command sent) when skin frames stop for
-``skin_timeout_s``, a unit is touched (proximity above ``touch_threshold_ticks``) or a
-unit dies; a joint that does not come back to the pose within ``return_tolerance_rad``
-is retried up to ``max_retries`` times, then the exploration aborts.
+An exploration aborts (no tile stored, a zero command sent) when skin frames stop (fewer
+than 98 % of a record's frames arrive), a unit is touched (proximity above
+``touch_threshold_ticks``) or a unit dies; a joint that does not come back to the pose
+within ``return_tolerance_rad`` is retried up to ``max_retries`` times, then the
+exploration aborts.
 """
 
 import os
@@ -77,9 +78,6 @@ class PoseExplorer(Node):
                                       'close to its target', (1e-4, 0.1))
         self.touch_threshold = declare(self, 'touch_threshold_ticks', 350.0, 'a touched unit '
                                        'aborts the exploration', (0.0, 1023.0))
-        # generous: frames are timed when the executor gets to them, not when they were sent
-        self.skin_timeout_s = declare(self, 'skin_timeout_s', 0.5, 'no skin frame for this '
-                                      'long aborts', (0.001, 5.0))
         self.key_poses_file = declare(self, 'key_poses_file', '', 'YAML list of {joint: '
                                       'position} poses for ~/explore_key_poses')
         self.mixer = declare(self, 'mixer_node', '/reflex_mixer', 'the reflex mixer to keep '
@@ -102,7 +100,7 @@ class PoseExplorer(Node):
         self.js_count = 0
         self.su_ids = None
         self.recording = None
-        self.last_frame_s = None
+        self.frame_count = 0
         self.max_prox = None
         self.command_pub = self.create_publisher(Float64MultiArray, messages.COMMANDS,
                                                  messages.RELIABLE)
@@ -167,7 +165,7 @@ class PoseExplorer(Node):
             self.cv.notify_all()
 
     def on_accel(self, msg):
-        self.last_frame_s = self.now_s()
+        self.frame_count += 1
         if self.recording is None:
             return
         try:
@@ -210,22 +208,20 @@ class PoseExplorer(Node):
 
     def wait_for_skin(self, timeout_s):
         """Wait (wall time) until the unit list is known and skin frames arrive."""
-        with self.cv:
-            self.last_frame_s = None
+        frames = self.frame_count
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            with self.cv:
-                if self.su_ids and self.last_frame_s is not None:
-                    return
+            if self.su_ids and self.frame_count > frames:
+                return
             time.sleep(0.01)
         raise ExplorationAborted('no skin frames (/skin/units, /skin/accel): is the skin '
                                  'bridge running?')
 
-    def command(self, joints, velocities):
+    def command(self, velocities):
         self.command_pub.publish(Float64MultiArray(data=[float(v) for v in velocities]))
 
     def stop_arm(self, joints):
-        self.command(joints, np.zeros(len(joints)))
+        self.command(np.zeros(len(joints)))
 
     # --- the procedure ---------------------------------------------------------------------------
 
@@ -298,7 +294,7 @@ class PoseExplorer(Node):
             if np.max(np.abs(error)) < self.move_tolerance:
                 break
             velocity = np.clip(3.0 * error, -self.move_speed, self.move_speed)
-            self.command(joints, velocity)
+            self.command(velocity)
             t, q = self.next_tick()
             if t - t0 > timeout_s:
                 raise ExplorationAborted(f'did not reach the pose in {timeout_s:g} s '
@@ -352,7 +348,6 @@ class PoseExplorer(Node):
         with self.cv:
             self.recording = {'accel': [], 'js': [], 'command': []}
             self.max_prox = None
-            self.last_frame_s = self.now_s()
         t0, _ = self.next_tick()
         t = t0
         total = self.pre_s + pattern.duration_s + self.post_s
@@ -360,7 +355,7 @@ class PoseExplorer(Node):
         while t - t0 < total:
             velocity[:] = 0.0
             velocity[d] = pattern.velocity(t - t0 - self.pre_s)
-            self.command(joints, velocity)
+            self.command(velocity)
             self.recording['command'].append((t, float(velocity[d])))
             t, q = self.next_tick()
             with self.cv:

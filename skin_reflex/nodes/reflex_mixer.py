@@ -32,7 +32,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from skin_reflex.core import reaction
 from skin_reflex.ros import messages
-from skin_reflex.ros.node_main import run
+from skin_reflex.ros.node_main import run, StartupError
 from skin_reflex.ros.params import declare, DOUBLE_ARRAY, STRING_ARRAY
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
@@ -57,7 +57,6 @@ class ReflexMixer(Node):
                                        param_type=STRING_ARRAY))
         unknown = [m for m in self.modalities if m not in MODALITIES]
         if unknown:
-            from skin_reflex.ros.node_main import StartupError
             raise StartupError(f'unknown modalities {unknown}; known: {list(MODALITIES)}')
         self.psi = {}
         self.psi_magnitude = {}

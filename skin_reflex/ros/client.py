@@ -29,7 +29,6 @@ class GraphClient:
         self.executor.add_node(self.node)
         self.latest = {}
         self.counts = {}
-        self.recorders = {}
 
     def spin(self, timeout_s=0.01):
         self.executor.spin_once(timeout_sec=timeout_s)
@@ -42,18 +41,13 @@ class GraphClient:
     def wait(self, condition, timeout_s, what='condition'):
         wait_until(condition, timeout_s, self.spin, what)
 
-    def subscribe(self, msg_type, topic, qos=10, record=False):
-        """Keep the latest message of a topic (and all of them with record=True)."""
+    def subscribe(self, msg_type, topic, qos=10):
+        """Keep the latest message of a topic and count them."""
         self.counts[topic] = 0
-        if record:
-            self.recorders[topic] = []
 
         def callback(msg, topic=topic):
             self.latest[topic] = msg
             self.counts[topic] += 1
-            if topic in self.recorders:
-                self.recorders[topic].append((self.node.get_clock().now().nanoseconds * 1e-9,
-                                              msg))
         return self.node.create_subscription(msg_type, topic, callback, qos)
 
     def wait_for_message(self, topic, timeout_s=10.0, after=None):

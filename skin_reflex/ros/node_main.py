@@ -3,26 +3,21 @@
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 
 
 class StartupError(RuntimeError):
     """A node cannot start with its parameters; the message says why."""
 
 
-def run(node_class, args=None, threads=1):
+def run(node_class, args=None):
     """Create the node, spin it until shutdown, and clean up; return the exit code."""
     rclpy.init(args=args)
     node = None
     code = 0
     try:
         node = node_class()
-        if threads > 1:
-            executor = MultiThreadedExecutor(num_threads=threads)
-            executor.add_node(node)
-            executor.spin()
-        else:
-            rclpy.spin(node)
+        rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as err:
