@@ -27,6 +27,7 @@ import os
 import tempfile
 
 import numpy as np
+from skin_reflex.core.yaml_file import read_yaml_file
 import yaml
 
 FILE_FORMAT = 'skin_reflex/sensory_motor_map'
@@ -225,14 +226,7 @@ class SensoryMotorMap:
     @classmethod
     def load(cls, path):
         """Return the map in a file, or raise MapError saying what is wrong with it."""
-        try:
-            with open(path, encoding='utf-8') as stream:
-                data = yaml.safe_load(stream)
-        except OSError as err:
-            raise MapError(f'cannot read map file {path}: {err.strerror}') from None
-        except yaml.YAMLError as err:
-            raise MapError(f'map file {path} is not valid YAML (truncated or damaged?): '
-                           f'{err}') from None
+        data = read_yaml_file(path, 'map file', MapError)
         try:
             return cls.from_dict(data)
         except MapError as err:

@@ -33,6 +33,7 @@ from sensor_msgs.msg import JointState
 from skin_reflex.core.pattern import ExplorationPattern, PatternError, WINDOWS
 from skin_reflex.core.smmap import Tile
 from skin_reflex.core.weights import lateral_weights, METHOD_PAPER
+from skin_reflex.core.yaml_file import read_yaml_file
 from skin_reflex.nodes.map_server import tile_to_yaml
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, StartupError
@@ -433,13 +434,7 @@ def load_poses(path):
     """Return the poses of a YAML file (a list of {joint: position}), or raise ValueError."""
     if not path:
         raise ValueError('no key_poses_file set')
-    try:
-        with open(path, encoding='utf-8') as stream:
-            data = yaml.safe_load(stream)
-    except OSError as err:
-        raise ValueError(f'cannot read poses file {path}: {err.strerror}') from None
-    except yaml.YAMLError as err:
-        raise ValueError(f'poses file {path} is not valid YAML: {err}') from None
+    data = read_yaml_file(path, 'poses file')
     if isinstance(data, dict) and 'poses' in data:
         data = data['poses']
     if not isinstance(data, list) or not data:

@@ -29,6 +29,7 @@ import math
 import numpy as np
 import pybullet
 from skin_reflex.core import packet
+from skin_reflex.core.yaml_file import read_yaml_file
 from skin_reflex.sim.robot import HAND_COLLISION_GROUP
 import yaml
 
@@ -296,17 +297,13 @@ class TouchEvent:
 
 def load_touch_script(path_or_text, known_units=None):
     """Return the TouchEvents of a YAML touch script (a file path or the YAML text)."""
-    try:
-        if '\n' in str(path_or_text) or str(path_or_text).lstrip().startswith(('[', '{')):
+    if '\n' in str(path_or_text) or str(path_or_text).lstrip().startswith(('[', '{')):
+        try:
             data = yaml.safe_load(path_or_text)
-        else:
-            with open(path_or_text, encoding='utf-8') as stream:
-                data = yaml.safe_load(stream)
-    except OSError as err:
-        raise TouchScriptError(f'cannot read touch script {path_or_text}: {err.strerror}') \
-            from None
-    except yaml.YAMLError as err:
-        raise TouchScriptError(f'touch script is not valid YAML: {err}') from None
+        except yaml.YAMLError as err:
+            raise TouchScriptError(f'touch script is not valid YAML: {err}') from None
+    else:
+        data = read_yaml_file(path_or_text, 'touch script', TouchScriptError)
     events_raw = data.get('touches') if isinstance(data, dict) else data
     if not isinstance(events_raw, list):
         raise TouchScriptError('a touch script is a list of touches (or {touches: [...]})')
