@@ -40,6 +40,12 @@ from visualization_msgs.msg import Marker, MarkerArray
 import yaml
 
 MODALITIES = ('proximity', 'temperature', 'vibration')
+# parameters applied live: parameter name -> attribute
+LIVE_PARAMETERS = {
+    'max_velocity_rad_s': 'max_velocity', 'proximity_threshold_ticks': 'threshold_ticks',
+    'proximity_mode': 'proximity_mode', 'stale_timeout_s': 'stale_timeout_s',
+    'tile_timeout_s': 'tile_timeout_s', 'max_tile_distance_rad': 'max_tile_distance',
+    'react': 'reacting'}
 
 
 class ReflexMixer(Node):
@@ -91,6 +97,8 @@ class ReflexMixer(Node):
 
         self.su_ids = None
         self.rho = {}
+        self.rx_s = {}
+        self.mapping = None
         self.tile = None
         self.tile_info = None
         self.tile_rx_s = -math.inf
@@ -163,14 +171,8 @@ class ReflexMixer(Node):
                 if np.any(strength > 0):
                     self.psi_magnitude[m] = np.where(strength > 0, strength,
                                                      np.max(strength))
-            elif p.name in ('max_velocity_rad_s', 'proximity_threshold_ticks', 'proximity_mode',
-                            'stale_timeout_s', 'tile_timeout_s', 'react'):
-                attr = {'max_velocity_rad_s': 'max_velocity',
-                        'proximity_threshold_ticks': 'threshold_ticks',
-                        'react': 'reacting'}.get(p.name, p.name)
-                setattr(self, attr, p.value)
-            elif p.name == 'max_tile_distance_rad':
-                self.max_tile_distance = p.value
+            elif p.name in LIVE_PARAMETERS:
+                setattr(self, LIVE_PARAMETERS[p.name], p.value)
 
     def on_psi_action(self, modality, action, response):
         values = reaction.psi_for(action, self.psi_magnitude[modality])
@@ -201,7 +203,8 @@ class ReflexMixer(Node):
         self.chill = reaction.ChillDetector(n, self.chill_k)
         self.impact = reaction.ImpactDetector(n, self.impact_m_s2)
         self.rho = {m: np.zeros(n) for m in self.modalities}
-        self.temp_rx_s = self.accel_rx_s = None
+        self.rx_s = {}
+        self.mapping = None
         self.get_logger().info(f'{n} skin units: {su_ids}')
 
     def frame(self, msg, labels):
@@ -219,21 +222,22 @@ class ReflexMixer(Node):
             return None
         return values
 
+    def elapsed_s(self, stream, first_s):
+        """Return the time since the last frame of a stream (first_s for its first frame)."""
+        now = self.now_s()
+        last = self.rx_s.get(stream)
+        self.rx_s[stream] = now
+        return first_s if last is None else max(now - last, 0.0)
+
     def on_accel(self, msg):
         accel = self.frame(msg, ('unit', 'axis'))
         if accel is not None:
-            now = self.now_s()
-            dt = 0.001 if self.accel_rx_s is None else max(now - self.accel_rx_s, 0.0)
-            self.accel_rx_s = now
-            self.rho['vibration'] = self.impact.update(accel, dt)
+            self.rho['vibration'] = self.impact.update(accel, self.elapsed_s('accel', 0.001))
 
     def on_temperature(self, msg):
         temp = self.frame(msg, ('unit',))
         if temp is not None:
-            now = self.now_s()
-            dt = 0.0 if self.temp_rx_s is None else max(now - self.temp_rx_s, 0.0)
-            self.temp_rx_s = now
-            self.rho['temperature'] = self.chill.update(temp, dt)
+            self.rho['temperature'] = self.chill.update(temp, self.elapsed_s('temp', 0.0))
 
     def on_tile(self, msg):
         try:
@@ -252,6 +256,9 @@ class ReflexMixer(Node):
         except (yaml.YAMLError, KeyError, TypeError, ValueError) as err:
             self.get_logger().warn(f'active tile info ignored: {err}', throttle_duration_sec=2.0)
             return
+        if self.tile_info is None or (info['su_ids'], info['dof_names']) != (
+                self.tile_info['su_ids'], self.tile_info['dof_names']):
+            self.mapping = None
         self.tile_info = info
 
     def on_proximity(self, msg):
@@ -294,16 +301,26 @@ class ReflexMixer(Node):
             if np.any(self.unit_reaction != 0):
                 self.get_logger().warn(problem, throttle_duration_sec=2.0)
             return np.zeros(self.command_size())
-        row_of = {u: i for i, u in enumerate(self.su_ids)}
-        rows = [row_of.get(u) for u in self.tile_info['su_ids']]
-        tile_reaction = np.array([self.unit_reaction[r] if r is not None else 0.0
-                                  for r in rows])
+        rows, columns = self.tile_mapping()
+        tile_reaction = np.where(rows >= 0, self.unit_reaction[rows], 0.0)
         omega_tile = reaction.map_to_joint_velocities(self.tile, tile_reaction)  # eq. 8
-        names = self.tile_info['dof_names']
-        joints = self.joints or names
-        column = {n: i for i, n in enumerate(names)}
-        omega = np.array([omega_tile[column[j]] if j in column else 0.0 for j in joints])
-        return reaction.clamp_velocities(omega, np.full(len(joints), self.max_velocity))
+        omega = np.where(columns >= 0, omega_tile[columns], 0.0)
+        return reaction.clamp_velocities(omega, np.full(len(omega), self.max_velocity))
+
+    def tile_mapping(self):
+        """
+        Return (skin row of each tile row, tile column of each command joint), -1: none.
+
+        Computed when the unit list or the tile's labels change, not on every frame.
+        """
+        if self.mapping is None:
+            row_of = {u: i for i, u in enumerate(self.su_ids)}
+            names = self.tile_info['dof_names']
+            column = {n: i for i, n in enumerate(names)}
+            self.mapping = (
+                np.array([row_of.get(u, -1) for u in self.tile_info['su_ids']], dtype=int),
+                np.array([column.get(j, -1) for j in self.joints or names], dtype=int))
+        return self.mapping
 
     def command_size(self):
         if self.joints:

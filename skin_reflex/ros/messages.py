@@ -23,22 +23,20 @@ NEW_TILE = '/sensory_motor_map/new_tile'
 TILE_RESULT = '/sensory_motor_map/tile_result'
 MARKERS = '/skin_reflex/markers'
 
-# reliable, kept for a late joiner: maps, layouts, the unit list
-LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# reliable stream: commands, joint states, skin frames
-RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+
+def _reliable(depth, durability=DurabilityPolicy.VOLATILE):
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+
+# kept for a late joiner: maps, layouts, the unit list
+LATCHED = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
+# a stream: commands, joint states, skin frames
+RELIABLE = _reliable(10)
 # only the newest message matters (pacing, touch detection): the reader drops the rest
-LATEST = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                    reliability=ReliabilityPolicy.RELIABLE,
-                    durability=DurabilityPolicy.VOLATILE)
+LATEST = _reliable(1)
 # every message of a few seconds matters (recording at 1 kHz)
-RECORDING = QoSProfile(depth=5000, history=HistoryPolicy.KEEP_LAST,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+RECORDING = _reliable(5000)
 
 
 def to_multiarray(values, labels, msg_type=Float32MultiArray):
