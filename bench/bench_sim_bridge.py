@@ -4,8 +4,8 @@ Benchmark: the sim's real-time factor and the bridge's sustained datagram rate a
 
 Runs the default system (kuka_sim, skin_bridge, map_server, reflex_mixer, pose_explorer
 when they exist) for ``--seconds`` of wall time on an isolated ROS domain, then prints:
-sim seconds per wall second, datagrams sent by the sim (15 units x sim steps) and
-received by the bridge per wall second, and the loss between the two.
+sim seconds per wall second, datagrams sent by the sim and received by the bridge per
+wall second, and the loss: samples missing from the units' sequence numbers.
 
     .venv/bin/python bench/bench_sim_bridge.py [--seconds 20] [--only-sim-bridge]
 """
@@ -19,6 +19,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from skin_reflex.bringup import Bringup
+from skin_reflex.nodes.skin_bridge import BAD
 from skin_reflex.ros.client import GraphClient
 from skin_reflex.ros.messages import stamp_to_s
 
@@ -62,15 +63,19 @@ def main():
         client.close()
         bringup.stop()
     wall, sim = t1 - t0, s1 - s0
-    sent = round(sim / 0.001) * 15
     received = c1['received'] - c0['received']
-    bad = ('short', 'long', 'checksum', 'magic', 'unknown_unit', 'out_of_order')
-    dropped = sum(c1[k] - c0[k] for k in bad)
-    loss = max(sent - received, 0) / sent if sent else float('nan')
+    dropped = sum(c1[k] - c0[k] for k in BAD)
+    # loss from the gaps in the units' sequence numbers, counted by the bridge itself:
+    # the clock and the counters are not read at the same instant, so sent - received
+    # over a window is off by tens of milliseconds of traffic
+    missing = c1['missing'] - c0['missing']
+    sent = received + missing
+    loss = missing / sent if sent else float('nan')
     print(f'nodes running: kuka_sim, skin_bridge{"".join(", " + n for n in others)}')
     print(f'real-time factor (sim s / wall s): {sim / wall:.3f}')
     print(f'datagrams sent by the sim: {sent / wall:.0f}/s of wall time '
           f'({sent / sim:.0f}/s of sim time)')
+    print(f'samples missing (sequence gaps): {missing}')
     print(f'datagrams received by the bridge: {received / wall:.0f}/s, dropped as bad: '
           f'{dropped}')
     print(f'frames published: {(c1["frames"] - c0["frames"]) / wall:.0f}/s of wall time')

@@ -123,6 +123,15 @@ def test_each_kind_of_bad_datagram_is_counted_and_dropped(bridge):
     assert np.all(np.isfinite(prox)), prox
 
 
+def test_samples_lost_on_the_way_are_counted_from_sequence_gaps(bridge):
+    bridge.frame()
+    before, _ = bridge.diagnostics()
+    bridge.sequence[3] += 3          # three samples of unit 3 never sent
+    bridge.frame()
+    bridge.client.wait(lambda: bridge.diagnostics()[0]['missing'] - before['missing'] == 3,
+                       5.0, 'three missing samples counted')
+
+
 def test_a_silent_unit_is_reported_dead_and_its_rows_are_nan(bridge):
     bridge.frame()
     # units 3 and 7 go on at about 100 Hz, unit 11 falls silent; a unit's second sample

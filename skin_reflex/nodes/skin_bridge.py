@@ -10,7 +10,8 @@ the ``su_ids`` parameter or are discovered from the first ``discovery_s`` of tra
 A frame goes out when every live unit has sent a new sample, or when a unit sends a
 second sample before the others did. Rows of dead units (silent for
 ``silence_timeout_s`` or with values frozen for ``freeze_samples`` samples) are NaN.
-Short, long, corrupt, unknown-unit and out-of-order datagrams are counted and dropped;
+Short, long, corrupt, unknown-unit and out-of-order datagrams are counted and dropped,
+samples lost on the way are counted from the gaps in each unit's sequence numbers;
 counters and unit health go out on ``/diagnostics`` at 1 Hz.
 """
 
@@ -29,8 +30,10 @@ from skin_reflex.ros.params import declare, INTEGER_ARRAY
 from std_msgs.msg import UInt16MultiArray
 
 
-COUNTERS = ('received', 'frames', 'short', 'long', 'checksum', 'magic', 'unknown_unit',
-            'out_of_order')
+# datagrams dropped as bad, each kind counted
+BAD = ('short', 'long', 'checksum', 'magic', 'unknown_unit', 'out_of_order')
+# missing: samples never received, from the gaps in each unit's sequence numbers
+COUNTERS = ('received', 'frames', 'missing') + BAD
 
 
 class SkinBridge(Node):
@@ -154,6 +157,8 @@ class SkinBridge(Node):
         if last is not None and not packet.sequence_is_newer(sample.sequence, last):
             self.counters['out_of_order'] += 1
             return
+        if last is not None:
+            self.counters['missing'] += (sample.sequence - last) % packet.SEQUENCE_MODULUS - 1
         self.last_seq[i] = sample.sequence
         raw = (sample.accel_counts, sample.proximity_ticks)
         self.same_count[i] = self.same_count[i] + 1 if raw == self.last_raw[i] else 0
@@ -223,7 +228,7 @@ class SkinBridge(Node):
         with self.lock:
             now = self.now_s()
             counters = dict(self.counters)
-            dropped = sum(counters[k] for k in COUNTERS[2:])
+            dropped = sum(counters[k] for k in BAD)
             units = []
             if self.su_ids is not None:
                 alive = self.alive(now)
