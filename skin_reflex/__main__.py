@@ -1,14 +1,194 @@
-"""``python -m skin_reflex demo | explore``: not built yet; says so instead of pretending."""
+"""
+``python -m skin_reflex demo | explore``: the whole system, started as processes.
 
+``demo [--out demo_report]``: every node on the simulated arm; explores the key poses of
+``config/key_poses.yaml``, plays the touches of ``config/demo_touches.yaml`` and writes
+the report (map, tile pictures, exploration traces, touch table, summary.json).
+
+``explore --urdf FILE --poses FILE --map-out FILE``: the sim, the skin bridge, the map
+server and the explorer, headless, on any URDF whose skin units are ``su_<id>`` links;
+explores each pose of the poses file (a YAML list of ``{joint name: position}``) and
+writes the map. A bad URDF or poses file: one clear error and exit code 2.
+"""
+
+import argparse
+import os
+import shutil
 import sys
+import tempfile
+import time
+
+import numpy as np
+from skin_reflex import report
+from skin_reflex.bringup import Bringup, start_system
+from skin_reflex.core.smmap import MapError, SensoryMotorMap
+from skin_reflex.core.yaml_file import read_yaml_file
+from skin_reflex.nodes.pose_explorer import load_poses
+from skin_reflex.paths import share_path
+from skin_reflex.ros.client import GraphClient
+from skin_reflex.sim.robot import SimError, SimulatedArm
+from skin_reflex.trials import TouchTrials
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+import yaml
+
+PROGRESS = '/pose_explorer/progress'
+
+
+def isolated_domain():
+    """Return a ROS domain id and a UDP port for a graph of our own on this machine."""
+    domain = 100 + os.getpid() % 90
+    return domain, 45000 + domain
+
+
+def start(out_dir, **system):
+    """Start the system in an isolated domain; return (bringup, client)."""
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    domain, port = isolated_domain()
+    bringup = start_system(Bringup(domain, os.path.join(out_dir, 'logs')), port, **system)
+    client = GraphClient('skin_reflex_cli', env_domain_id=domain)
+    client.subscribe(String, PROGRESS, on_message=lambda m: print(f'  {m.data}', flush=True))
+    return bringup, client
+
+
+def explore_poses(client, timeout_s):
+    """Call ~/explore_key_poses; return its answer."""
+    client.wait(lambda: client.node.count_publishers(PROGRESS) > 0, 60.0, 'the explorer')
+    return client.call(Trigger, '/pose_explorer/explore_key_poses', timeout_s=timeout_s)
+
+
+# --- explore ---------------------------------------------------------------------------------
+
+def explore(args):
+    try:
+        arm = SimulatedArm(args.urdf)
+        joints = list(arm.joint_names)
+        arm.close()
+        poses = load_poses(args.poses)
+    except (SimError, ValueError) as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+    for n, pose in enumerate(poses, start=1):
+        unknown = sorted(set(pose) - set(joints))
+        if unknown:
+            print(f'error: pose {n} of {args.poses} names joints {unknown} that {args.urdf} '
+                  f'does not have (it has {joints})', file=sys.stderr)
+            return 2
+    out_dir = os.path.dirname(os.path.abspath(args.map_out))
+    os.makedirs(out_dir, exist_ok=True)
+    work = tempfile.mkdtemp(prefix='skin_reflex_explore_')
+    # the map server writes beside the result; the result appears only when all is done
+    partial = os.path.join(work, 'map.yaml')
+    print(f'exploring {len(poses)} poses of {args.poses} on {args.urdf} '
+          f'({len(joints)} joints)', flush=True)
+    bringup, client = start(work, map_file=partial, urdf=os.path.abspath(args.urdf),
+                            key_poses_file=os.path.abspath(args.poses), mixer=False)
+    try:
+        answer = explore_poses(client, timeout_s=120.0 + 120.0 * len(poses))
+        bringup.check_alive()
+    except (RuntimeError, TimeoutError) as err:
+        print(f'error: {err} (logs in {work}/logs)', file=sys.stderr)
+        return 1
+    finally:
+        client.close()
+        bringup.stop()
+    if not answer.success:
+        print(f'error: {answer.message} (logs in {work}/logs)', file=sys.stderr)
+        return 1
+    shutil.copyfile(partial, args.map_out + '.tmp')
+    os.replace(args.map_out + '.tmp', args.map_out)
+    print(f'{answer.message}\nmap written to {args.map_out}', flush=True)
+    return 0
+
+
+# --- demo ----------------------------------------------------------------------------------
+
+def demo(args):
+    started = time.monotonic()
+    out = os.path.abspath(args.out)
+    shutil.rmtree(out, ignore_errors=True)
+    os.makedirs(out)
+    map_file, traces = os.path.join(out, 'map.yaml'), os.path.join(out, 'traces')
+    scenarios = read_yaml_file(share_path('config', 'demo_touches.yaml'), 'demo touches')
+    print('starting kuka_sim, skin_bridge, map_server, reflex_mixer, pose_explorer', flush=True)
+    bringup, client = start(out, map_file=map_file, trace_dir=traces,
+                            key_poses_file=share_path('config', 'key_poses.yaml'))
+    results = []
+    try:
+        trials = TouchTrials(client, list(range(1, 16)))
+        trials.wait_ready()
+        print('exploring the key poses', flush=True)
+        answer = explore_poses(client, timeout_s=600.0)
+        if not answer.success:
+            raise RuntimeError(answer.message)
+        print(f'  {answer.message}', flush=True)
+        for scenario in scenarios:
+            back = client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
+            if not back.success:
+                raise RuntimeError(back.message)
+            psi = [float(scenario.get('psi', {}).get(u, 0.4)) for u in range(1, 16)]
+            result = client.set_parameters('reflex_mixer', **{'psi.proximity': psi})[0]
+            if not result.successful:
+                raise RuntimeError(f'psi.proximity not set: {result.reason}')
+            moved = trials.touch(scenario['touch'], duration_s=0.15)[scenario['measure']]
+            results.append({'name': scenario['name'], 'touched': scenario['touch'],
+                            'measured': scenario['measure'],
+                            'displacement_mm': 1000.0 * moved,
+                            'direction': 'away' if moved < 0 else 'toward'})
+            print(f'  {scenario["name"]}: unit {scenario["measure"]} moved '
+                  f'{1000.0 * moved:+.1f} mm along its normal', flush=True)
+        client.set_parameters('reflex_mixer', **{'psi.proximity': [0.4]})
+        bringup.check_alive()
+    except (RuntimeError, TimeoutError) as err:
+        print(f'demo failed: {err} (logs in {out}/logs)', file=sys.stderr)
+        return 1
+    finally:
+        client.close()
+        bringup.stop()
+    try:
+        smmap = SensoryMotorMap.load(map_file)
+    except MapError as err:
+        print(f'demo failed: {err}', file=sys.stderr)
+        return 1
+    pictures = report.tile_pictures(smmap, out) + report.exploration_traces(traces, out)
+    report.touch_table(results, out)
+    by_name = {r['name']: r['displacement_mm'] for r in results}
+    alone, together, cancel, follow = (by_name[s['name']] for s in scenarios)
+    summary = {
+        'tiles': [{'pose': t.pose_by_name(), 'exploration_s': round(t.duration_s, 1)}
+                  for t in smmap.tiles],
+        'touches': results,
+        'checks': {
+            'unit 11 alone evades': alone < 0,
+            'units 11-14 together move unit 11 farther than 11 alone': together < alone,
+            'units 10 and 11 together move unit 11 much less than 11 alone':
+                abs(cancel) < 0.5 * abs(alone),
+            'unit 4 inverted follows the hand': follow > 0,
+        },
+        'pictures': [os.path.basename(p) for p in pictures],
+        'wall_time_s': round(time.monotonic() - started, 1),
+    }
+    report.write_summary(summary, out)
+    print(yaml.safe_dump({'checks': summary['checks'], 'wall_time_s': summary['wall_time_s']},
+                         sort_keys=False).rstrip())
+    print(f'report in {out}: map.yaml, {len(pictures)} pictures, touch_table.md, '
+          'summary.json')
+    return 0 if all(summary['checks'].values()) else 1
 
 
 def main(argv=None):
-    argv = sys.argv[1:] if argv is None else argv
-    command = argv[0] if argv else ''
-    print(f'skin_reflex {command}: not implemented yet (see the README, "Status"). The nodes '
-          'run with python -m skin_reflex.nodes.<name>.', file=sys.stderr)
-    return 2
+    parser = argparse.ArgumentParser(prog='python -m skin_reflex',
+                                     description=__doc__.strip().split('\n')[0])
+    commands = parser.add_subparsers(dest='command', required=True)
+    d = commands.add_parser('demo', help='the whole system on the simulated arm, with a report')
+    d.add_argument('--out', default='demo_report')
+    e = commands.add_parser('explore', help='explore poses of any su_<id> URDF, write a map')
+    e.add_argument('--urdf', required=True)
+    e.add_argument('--poses', required=True)
+    e.add_argument('--map-out', required=True)
+    args = parser.parse_args(argv)
+    np.set_printoptions(precision=3, suppress=True)
+    return demo(args) if args.command == 'demo' else explore(args)
 
 
 if __name__ == '__main__':

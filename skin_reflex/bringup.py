@@ -90,6 +90,23 @@ class Bringup:
             node.stop()
 
 
+def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace_dir='',
+                 mixer=True, initial_positions=None):
+    """Start the whole system (or all but the mixer) in a Bringup; return the Bringup."""
+    sim = {'skin_port': port}
+    if urdf:
+        sim['urdf'] = urdf
+    if initial_positions:
+        sim['initial_positions'] = [float(q) for q in initial_positions]
+    bringup.start('kuka_sim', **sim)
+    bringup.start('skin_bridge', listen_port=port)
+    bringup.start('map_server', map_file=map_file)
+    if mixer:
+        bringup.start('reflex_mixer')
+    bringup.start('pose_explorer', key_poses_file=key_poses_file, trace_dir=trace_dir)
+    return bringup
+
+
 def wait_until(condition, timeout_s, spin=None, what='condition'):
     """Call spin() until condition() is true; raise TimeoutError after timeout_s."""
     deadline = time.monotonic() + timeout_s

@@ -4,14 +4,16 @@ The whole loop over DDS with the real nodes and the real pybullet sim.
 Explore a pose, then touch units and measure in the sim how they move along their normals.
 """
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from skin_reflex.core.smmap import SensoryMotorMap
-from skin_reflex.nodes.kuka_sim import touch_yaml
 from skin_reflex.ros import messages
-from skin_reflex.ros.messages import from_multiarray
-from std_msgs.msg import Float32MultiArray, String
+from skin_reflex.trials import TouchTrials
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
+import yaml
 
 ROW = {u: u - 1 for u in range(1, 16)}    # the sim's units are 1..15 in order
 
@@ -26,17 +28,23 @@ def system(graph, domain_id, tmp_path_factory):
     bringup.start('map_server', map_file=map_file)
     bringup.start('reflex_mixer')
     bringup.start('pose_explorer')
-    client.subscribe(Float32MultiArray, '/kuka_sim/su_poses')
+    trials = TouchTrials(client, list(range(1, 16)))
     client.subscribe(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
-    client.wait_for_message('/kuka_sim/su_poses', 60.0)
+    trials.wait_ready()
     answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=400.0)
     assert answer.success, answer.message
-    return bringup, client, map_file
+    return SimpleNamespace(bringup=bringup, client=client, trials=trials, map_file=map_file)
+
+
+def touch(client, trials, units, measured=11):
+    """Return how far unit 11 moved along its normal for a touch, from the explored pose."""
+    back = client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
+    assert back.success, back.message
+    return trials.touch(units, duration_s=0.15)[measured]
 
 
 def test_exploring_a_pose_gives_the_papers_fig8_result(system):
-    _, _, map_file = system
-    smmap = SensoryMotorMap.load(map_file)
+    smmap = SensoryMotorMap.load(system.map_file)
     assert len(smmap) == 1 and smmap.su_ids == tuple(range(1, 16))
     lateral = smmap.tiles[0].lateral
     top = lateral[[ROW[u] for u in (11, 12, 13, 14)]]
@@ -53,41 +61,66 @@ def test_exploring_a_pose_gives_the_papers_fig8_result(system):
     assert np.argmax(np.abs(lateral[ROW[4]])) == 1
 
 
-def displacement_along_normal(client, unit, touch_s, **touch):
-    """Touch a unit for touch_s of sim time; return how far it moved along its normal."""
-    start = from_multiarray(client.wait_for_message('/kuka_sim/su_poses'), ('unit', 'value'))
-    units = touch.pop('units', [unit])
-    publisher = client.node.create_publisher(String, '/kuka_sim/touch', 10)
-    client.wait(lambda: publisher.get_subscription_count() > 0, 10.0, 'the touch topic')
-    publisher.publish(String(data=touch_yaml(units, 1.0, touch_s)))
-    client.spin_for(0.5)
-    # the hand is gone after touch_s of sim time; wait until the unit stops moving
-    previous = None
-    for _ in range(200):
-        now = from_multiarray(client.wait_for_message('/kuka_sim/su_poses'), ('unit', 'value'))
-        if previous is not None and np.linalg.norm(now[ROW[unit], :3]
-                                                   - previous[ROW[unit], :3]) < 1e-6:
-            break
-        previous = now
-        client.spin_for(0.2)
-    client.node.destroy_publisher(publisher)
-    normal = start[ROW[unit], 3:]
-    return float(np.dot(now[ROW[unit], :3] - start[ROW[unit], :3], normal))
-
-
 def test_touching_unit_11_moves_it_away_inverted_toward_inhibited_not(system):
     """The hand is on the unit's +z side: evading is a motion along -normal."""
-    bringup, client, _ = system
-    away = displacement_along_normal(client, 11, 0.2)
+    bringup, client, trials = system.bringup, system.client, system.trials
+    away = touch(client, trials, [11])
     assert away < -0.005, away
     client.call(Trigger, '/reflex_mixer/proximity/invert')
-    toward = displacement_along_normal(client, 11, 0.2)
+    toward = touch(client, trials, [11])
     assert toward > 0.005, toward
     client.call(Trigger, '/reflex_mixer/proximity/inhibit')
-    still = displacement_along_normal(client, 11, 0.2)
+    still = touch(client, trials, [11])
     # what is left is the velocity-controlled arm settling at rest, not a reaction
     assert abs(still) < 0.1 * abs(away), (still, away)
     client.call(Trigger, '/reflex_mixer/proximity/activate')
-    again = displacement_along_normal(client, 11, 0.2)
+    again = touch(client, trials, [11])
     assert again == pytest.approx(away, rel=0.5)
     bringup.check_alive()
+
+
+def test_more_units_react_more_and_opposite_units_cancel(system):
+    client, trials = system.client, system.trials
+    alone = touch(client, trials, [11])
+    together = touch(client, trials, [11, 12, 13, 14])
+    opposite = touch(client, trials, [10, 11])
+    assert together < alone < 0, (together, alone)
+    assert abs(opposite) < 0.5 * abs(alone), (opposite, alone)
+
+
+def test_psi_set_through_set_parameters(system):
+    client, trials = system.client, system.trials
+    refused = client.set_parameters('reflex_mixer', **{'psi.proximity': [0.4, 0.4, 0.4]})[0]
+    assert not refused.successful and 'needs 1 or 15' in refused.reason
+    assert client.set_parameters('reflex_mixer', **{'psi.proximity': [0.0]})[0].successful
+    assert client.get_parameters('reflex_mixer', 'psi.proximity')[0] == [0.0]
+    alone = touch(client, trials, [11])
+    assert client.set_parameters('reflex_mixer', **{'psi.proximity': [0.4]})[0].successful
+    evade = touch(client, trials, [11])
+    assert abs(alone) < 0.1 * abs(evade), (alone, evade)
+
+
+def test_a_restarted_map_server_reloads_the_map_and_selects_the_same_tile(system):
+    bringup, client = system.bringup, system.client
+    client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
+    before = yaml.safe_load(client.wait_for_message(messages.ACTIVE_TILE_INFO).data)
+    bringup.nodes['map_server'].stop()
+    count = client.counts[messages.ACTIVE_TILE_INFO]
+    bringup.start('map_server', map_file=system.map_file)
+    after = yaml.safe_load(client.wait_for_message(messages.ACTIVE_TILE_INFO, 60.0,
+                                                   after=count).data)
+    assert after['index'] == before['index'] and after['tiles'] == before['tiles']
+    assert after['distance'] == pytest.approx(before['distance'], abs=0.01)
+    assert 'loaded 1 tiles' in bringup.nodes['map_server'].output()
+
+
+def test_stale_skin_data_gives_zero_velocity(system):
+    bringup, client = system.bringup, system.client
+    client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RELIABLE)
+    bringup.nodes['skin_bridge'].stop()
+    count = client.counts[messages.COMMANDS]
+    client.wait(lambda: client.counts[messages.COMMANDS] > count + 3, 30.0,
+                'the mixer to command after the skin stopped')
+    assert list(client.latest[messages.COMMANDS].data) == [0.0] * 7
+    client.wait(lambda: 'zero velocity' in bringup.nodes['reflex_mixer'].output(), 10.0,
+                'the stale-data warning')

@@ -64,7 +64,7 @@ class ChillDetector:
 class ImpactDetector:
     """Vibration reaction: 1 for ``hold_s`` after a jump in a unit's acceleration."""
 
-    def __init__(self, n_units, threshold_m_s2=25.0, hold_s=0.2):
+    def __init__(self, n_units, threshold_m_s2=40.0, hold_s=0.2):
         self.threshold_m_s2 = threshold_m_s2
         self.hold_s = hold_s
         self.previous = np.full((n_units, 3), np.nan)

@@ -129,8 +129,9 @@ class KukaSim(Node):
         self.release_srv = self.create_service(Trigger, '~/release_touch', self.on_release)
         self.script_srv = self.create_service(Trigger, '~/play_touch_script', self.on_script)
         self.get_logger().info(
-            f'{len(joints)} joints {joints}, {len(self.skin.su_ids)} skin units '
-            f'{self.skin.su_ids}, skin datagrams to {self.skin_target[0]}:{self.skin_target[1]}')
+            f'from {p["urdf"]}: {len(joints)} joints {joints}, {len(self.skin.su_ids)} skin '
+            f'units {self.skin.su_ids}, skin datagrams to {self.skin_target[0]}:'
+            f'{self.skin_target[1]}')
         self.running = True
         self.loop_thread = threading.Thread(target=self.loop, daemon=True)
         self.loop_thread.start()

@@ -7,8 +7,9 @@ the pattern (``amplitude_rad_s``, ``frequency_hz``, ``duration_s``, ``window``) 
 after it; eq. 6 turns each record into one column of lateral weights, and the tile goes
 to the map server on ``/sensory_motor_map/new_tile``. ``~/explore_key_poses`` moves to
 each pose of ``key_poses_file`` (a YAML list of ``{joint name: position}``), explores it
-and moves on. Progress goes to ``~/progress`` (std_msgs/String) and the log; the
-answer says what was stored, or why nothing was.
+and moves on; ``~/return_to_pose`` drives the arm back to the last explored pose.
+Progress goes to ``~/progress`` (std_msgs/String) and the log; the answer says what was
+stored, or why nothing was.
 
 While it explores, it alone commands the arm: it switches the reflex mixer off through
 the mixer's ``~/react`` service first and restores it afterwards.
@@ -123,6 +124,8 @@ class PoseExplorer(Node):
         self.react_client = self.data.create_client(SetBool, f'{self.mixer}/react')
         self.explore_srv = self.create_service(Trigger, '~/explore', self.on_explore)
         self.key_srv = self.create_service(Trigger, '~/explore_key_poses', self.on_key_poses)
+        self.return_srv = self.create_service(Trigger, '~/return_to_pose', self.on_return)
+        self.explored_pose = None
         self.data_thread = threading.Thread(target=self.data_executor.spin, daemon=True)
         self.data_thread.start()
         try:
@@ -267,6 +270,17 @@ class PoseExplorer(Node):
             lambda joints: self.explore_pose(joints, 'pose'))
         return response
 
+    def on_return(self, request, response):
+        if self.explored_pose is None:
+            response.success, response.message = False, 'no pose explored yet'
+            return response
+
+        def body(joints):
+            self.move_to(joints, self.explored_pose)
+            return 'back at the last explored pose'
+        response.success, response.message = self.session(body)
+        return response
+
     def on_key_poses(self, request, response):
         try:
             poses = load_poses(self.key_poses_file)
@@ -317,6 +331,7 @@ class PoseExplorer(Node):
         started = self.now_s()
         _, q0 = self.next_tick()
         pose = {j: q0[j] for j in joints}
+        self.explored_pose = pose
         lateral = np.zeros((len(self.su_ids), len(joints)))
         traces = {}
         for d, joint in enumerate(joints):

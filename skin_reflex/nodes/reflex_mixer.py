@@ -89,7 +89,7 @@ class ReflexMixer(Node):
         self.reacting = declare(self, 'react', True, 'react from the start')
         chill_k = declare(self, 'chill_threshold_k', 1.0, 'a unit this much colder than its '
                           'baseline feels a chill', (0.01, 50.0), read_only=True)
-        impact = declare(self, 'impact_threshold_m_s2', 25.0, 'a jump in acceleration this '
+        impact = declare(self, 'impact_threshold_m_s2', 40.0, 'a jump in acceleration this '
                          'large between samples is an impact', (0.1, 100.0), read_only=True)
         self.add_on_set_parameters_callback(self.validate_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)

@@ -41,13 +41,15 @@ class GraphClient:
     def wait(self, condition, timeout_s, what='condition'):
         wait_until(condition, timeout_s, self.spin, what)
 
-    def subscribe(self, msg_type, topic, qos=10):
-        """Keep the latest message of a topic and count them."""
+    def subscribe(self, msg_type, topic, qos=10, on_message=None):
+        """Keep the latest message of a topic and count them; on_message(msg) sees each."""
         self.counts[topic] = 0
 
         def callback(msg, topic=topic):
             self.latest[topic] = msg
             self.counts[topic] += 1
+            if on_message is not None:
+                on_message(msg)
         return self.node.create_subscription(msg_type, topic, callback, qos)
 
     def wait_for_message(self, topic, timeout_s=10.0, after=None):

@@ -9,12 +9,12 @@ drive pybullet velocity motors whose force is a fraction of the URDF effort
 distributed mass couple them, as the paper's compliant arm does (its Fig. 3).
 """
 
-import os
 import re
 
 import numpy as np
 import pybullet
 import pybullet_data  # noqa: F401  (pybullet_data ships the assets pybullet may look for)
+from skin_reflex.paths import share_path
 
 SU_LINK = re.compile(r'^su_(\d+)$')
 ROBOT_COLLISION_GROUP = 1
@@ -28,17 +28,7 @@ DEFAULT_POSE = (0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0)
 
 def default_urdf():
     """Return the path of the package's KUKA LBR with 15 skin units."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        path = os.path.join(get_package_share_directory('skin_reflex'), 'urdf',
-                            DEFAULT_URDF_NAME)
-        if os.path.exists(path):
-            return path
-    except (ImportError, LookupError, OSError, ValueError):
-        pass
-    # a source checkout or an editable install: the urdf/ folder beside the package
-    return os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
-        os.path.abspath(__file__)))), 'urdf', DEFAULT_URDF_NAME)
+    return share_path('urdf', DEFAULT_URDF_NAME)
 
 
 class SimError(RuntimeError):

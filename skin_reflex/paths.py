@@ -1,0 +1,17 @@
+"""Where the package's data folders (urdf/, config/) are: installed, or in the checkout."""
+
+import os
+
+
+def share_path(folder, name):
+    """Return the path of a data file: share/skin_reflex/<folder>/<name> or the checkout's."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        path = os.path.join(get_package_share_directory('skin_reflex'), folder, name)
+        if os.path.exists(path):
+            return path
+    except (ImportError, LookupError, OSError, ValueError):
+        pass
+    # a source checkout or an editable install: the folder beside the package
+    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                        folder, name)

@@ -1,0 +1,57 @@
+"""The package builds with colcon as on a real Jazzy install, and ros2 run finds each node."""
+
+import os
+import shutil
+import subprocess
+import sys
+
+from skin_reflex.bringup import NODES, ros_env
+from skin_reflex.ros.client import GraphClient
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def test_colcon_build_installs_every_executable_where_ros2_run_looks(tmp_path, domain_id):
+    colcon = shutil.which('colcon', path=os.path.dirname(sys.executable))
+    assert colcon, 'colcon is installed with the test requirements'
+    build = subprocess.run(
+        [colcon, 'build', '--base-paths', ROOT, '--build-base', str(tmp_path / 'build'),
+         '--install-base', str(tmp_path / 'install'), '--packages-select', 'skin_reflex'],
+        cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert build.returncode == 0, build.stdout + build.stderr
+    prefix = tmp_path / 'install' / 'skin_reflex'
+    lib = prefix / 'lib' / 'skin_reflex'
+    assert sorted(os.listdir(lib)) == sorted(NODES)
+    share = prefix / 'share'
+    assert (share / 'ament_index' / 'resource_index' / 'packages' / 'skin_reflex').exists()
+    assert (share / 'skin_reflex' / 'package.xml').exists()
+    assert (share / 'skin_reflex' / 'urdf' / 'kuka_lbr_skin.urdf').exists()
+    assert (share / 'skin_reflex' / 'config' / 'key_poses.yaml').exists()
+
+    # what sourcing install/setup.bash and `ros2 run skin_reflex <node>` amount to
+    env = ros_env(domain_id)
+    site = next((prefix / 'lib').glob('python3*/site-packages'))
+    env['PYTHONPATH'] = os.pathsep.join([str(site), env.get('PYTHONPATH', '')])
+    env['AMENT_PREFIX_PATH'] = str(prefix)
+    logs = {n: open(tmp_path / f'{n}.log', 'w') for n in NODES}
+    processes = [subprocess.Popen([str(lib / n), '--ros-args', '-p',
+                                   f'skin_port:={47500 + domain_id}'] if n == 'kuka_sim' else
+                                  [str(lib / n), '--ros-args', '-p',
+                                   f'listen_port:={47500 + domain_id}'] if n == 'skin_bridge'
+                                  else [str(lib / n)], env=env, stdout=logs[n],
+                                  stderr=subprocess.STDOUT, cwd=tmp_path) for n in NODES]
+    client = GraphClient(env_domain_id=domain_id)
+    try:
+        client.wait(lambda: set(NODES) <= set(client.node.get_node_names()), 60.0,
+                    'every node in the graph')
+        assert all(p.poll() is None for p in processes)
+    finally:
+        client.close()
+        for p in processes:
+            p.terminate()
+            p.wait(10)
+        for log in logs.values():
+            log.close()
+    # the installed kuka_sim found the installed URDF through the ament index
+    installed_urdf = share / 'skin_reflex' / 'urdf' / 'kuka_lbr_skin.urdf'
+    assert f'from {installed_urdf}' in (tmp_path / 'kuka_sim.log').read_text()
