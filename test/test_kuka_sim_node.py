@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from skin_reflex.nodes.kuka_sim import time_msg
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import stamp_to_s
 from std_msgs.msg import Float64MultiArray
@@ -80,3 +81,10 @@ def test_a_wrong_length_or_nan_command_is_rejected_and_the_arm_stays_safe(sim):
     assert 'command of 3 values rejected: expected 7' in log
     assert 'command with NaN or infinity rejected' in log
     bringup.check_alive()
+
+
+@pytest.mark.parametrize('t_s, expected', [
+    (12.0 - 1e-10, (12, 0)), (11.9999999, (11, 999999900)), (0.0015, (0, 1500000))])
+def test_sim_time_stamps_never_lose_a_second_to_rounding(t_s, expected):
+    stamp = time_msg(t_s)
+    assert (stamp.sec, stamp.nanosec) == expected

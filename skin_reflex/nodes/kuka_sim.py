@@ -32,9 +32,11 @@ from std_srvs.srv import Trigger
 import yaml
 
 
-def _time_msg(t_s):
-    sec = int(t_s)
-    return Time(sec=sec, nanosec=int(round((t_s - sec) * 1e9)) % 1_000_000_000)
+def time_msg(t_s):
+    """Return a builtin_interfaces Time of seconds (rounded to whole nanoseconds)."""
+    # split the rounded nanoseconds, not the seconds: 11.9999999996 s is 12 s, not 11 s
+    sec, nanosec = divmod(int(round(t_s * 1e9)), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 class KukaSim(Node):
@@ -224,11 +226,11 @@ class KukaSim(Node):
         """Publish /clock, /joint_states and the unit poses when their turn has come."""
         now = self.arm.time_s
         if step % self.clock_every == 0:
-            self.clock_pub.publish(Clock(clock=_time_msg(now)))
+            self.clock_pub.publish(Clock(clock=time_msg(now)))
         if step % self.js_every == 0:
             q, v, e = self.arm.joint_states()
             state = self.state_msg
-            state.header.stamp = _time_msg(now)
+            state.header.stamp = time_msg(now)
             state.position = q[self.command_index].tolist()
             state.velocity = v[self.command_index].tolist()
             state.effort = e[self.command_index].tolist()
