@@ -12,6 +12,7 @@ writes the map. A bad URDF or poses file: one clear error and exit code 2.
 """
 
 import argparse
+import contextlib
 import os
 import shutil
 import sys
@@ -41,14 +42,20 @@ def isolated_domain():
     return domain, 45000 + domain
 
 
-def start(out_dir, **system):
-    """Start the system in an isolated domain; return (bringup, client)."""
+@contextlib.contextmanager
+def running_system(out_dir, **system):
+    """Run the system in an isolated domain for a with-block; yield (bringup, client)."""
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     domain, port = isolated_domain()
     bringup = start_system(Bringup(domain, os.path.join(out_dir, 'logs')), port, **system)
     client = GraphClient('skin_reflex_cli', env_domain_id=domain)
-    client.subscribe(String, PROGRESS, on_message=lambda m: print(f'  {m.data}', flush=True))
-    return bringup, client
+    try:
+        client.subscribe(String, PROGRESS,
+                         on_message=lambda m: print(f'  {m.data}', flush=True))
+        yield bringup, client
+    finally:
+        client.close()
+        bringup.stop()
 
 
 def explore_poses(client, timeout_s):
@@ -81,17 +88,15 @@ def explore(args):
     partial = os.path.join(work, 'map.yaml')
     print(f'exploring {len(poses)} poses of {args.poses} on {args.urdf} '
           f'({len(joints)} joints)', flush=True)
-    bringup, client = start(work, map_file=partial, urdf=os.path.abspath(args.urdf),
-                            key_poses_file=os.path.abspath(args.poses), mixer=False)
     try:
-        answer = explore_poses(client, timeout_s=120.0 + 120.0 * len(poses))
-        bringup.check_alive()
+        with running_system(work, map_file=partial, urdf=os.path.abspath(args.urdf),
+                            key_poses_file=os.path.abspath(args.poses),
+                            mixer=False) as (bringup, client):
+            answer = explore_poses(client, timeout_s=120.0 + 120.0 * len(poses))
+            bringup.check_alive()
     except (RuntimeError, TimeoutError) as err:
         print(f'error: {err} (logs in {work}/logs)', file=sys.stderr)
         return 1
-    finally:
-        client.close()
-        bringup.stop()
     if not answer.success:
         print(f'error: {answer.message} (logs in {work}/logs)', file=sys.stderr)
         return 1
@@ -103,6 +108,36 @@ def explore(args):
 
 # --- demo ----------------------------------------------------------------------------------
 
+def play_demo(bringup, client, scenarios):
+    """Explore the key poses, play the touch scenarios; return what each did."""
+    results = []
+    trials = TouchTrials(client, list(range(1, 16)))
+    trials.wait_ready()
+    print('exploring the key poses', flush=True)
+    answer = explore_poses(client, timeout_s=600.0)
+    if not answer.success:
+        raise RuntimeError(answer.message)
+    print(f'  {answer.message}', flush=True)
+    for scenario in scenarios:
+        back = client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
+        if not back.success:
+            raise RuntimeError(back.message)
+        psi = [float(scenario.get('psi', {}).get(u, 0.4)) for u in range(1, 16)]
+        result = client.set_parameters('reflex_mixer', **{'psi.proximity': psi})[0]
+        if not result.successful:
+            raise RuntimeError(f'psi.proximity not set: {result.reason}')
+        moved = trials.touch(scenario['touch'], duration_s=0.15)[scenario['measure']]
+        results.append({'name': scenario['name'], 'touched': scenario['touch'],
+                        'measured': scenario['measure'],
+                        'displacement_mm': 1000.0 * moved,
+                        'direction': 'away' if moved < 0 else 'toward'})
+        print(f'  {scenario["name"]}: unit {scenario["measure"]} moved '
+              f'{1000.0 * moved:+.1f} mm along its normal', flush=True)
+    client.set_parameters('reflex_mixer', **{'psi.proximity': [0.4]})
+    bringup.check_alive()
+    return results
+
+
 def demo(args):
     started = time.monotonic()
     out = os.path.abspath(args.out)
@@ -111,40 +146,13 @@ def demo(args):
     map_file, traces = os.path.join(out, 'map.yaml'), os.path.join(out, 'traces')
     scenarios = read_yaml_file(share_path('config', 'demo_touches.yaml'), 'demo touches')
     print('starting kuka_sim, skin_bridge, map_server, reflex_mixer, pose_explorer', flush=True)
-    bringup, client = start(out, map_file=map_file, trace_dir=traces,
-                            key_poses_file=share_path('config', 'key_poses.yaml'))
-    results = []
     try:
-        trials = TouchTrials(client, list(range(1, 16)))
-        trials.wait_ready()
-        print('exploring the key poses', flush=True)
-        answer = explore_poses(client, timeout_s=600.0)
-        if not answer.success:
-            raise RuntimeError(answer.message)
-        print(f'  {answer.message}', flush=True)
-        for scenario in scenarios:
-            back = client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
-            if not back.success:
-                raise RuntimeError(back.message)
-            psi = [float(scenario.get('psi', {}).get(u, 0.4)) for u in range(1, 16)]
-            result = client.set_parameters('reflex_mixer', **{'psi.proximity': psi})[0]
-            if not result.successful:
-                raise RuntimeError(f'psi.proximity not set: {result.reason}')
-            moved = trials.touch(scenario['touch'], duration_s=0.15)[scenario['measure']]
-            results.append({'name': scenario['name'], 'touched': scenario['touch'],
-                            'measured': scenario['measure'],
-                            'displacement_mm': 1000.0 * moved,
-                            'direction': 'away' if moved < 0 else 'toward'})
-            print(f'  {scenario["name"]}: unit {scenario["measure"]} moved '
-                  f'{1000.0 * moved:+.1f} mm along its normal', flush=True)
-        client.set_parameters('reflex_mixer', **{'psi.proximity': [0.4]})
-        bringup.check_alive()
+        with running_system(out, map_file=map_file, trace_dir=traces, key_poses_file=share_path(
+                'config', 'key_poses.yaml')) as (bringup, client):
+            results = play_demo(bringup, client, scenarios)
     except (RuntimeError, TimeoutError) as err:
         print(f'demo failed: {err} (logs in {out}/logs)', file=sys.stderr)
         return 1
-    finally:
-        client.close()
-        bringup.stop()
     try:
         smmap = SensoryMotorMap.load(map_file)
     except MapError as err:
