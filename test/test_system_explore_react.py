@@ -12,7 +12,7 @@ from skin_reflex.core.smmap import SensoryMotorMap
 from skin_reflex.ros import messages
 from skin_reflex.trials import TouchTrials
 from std_msgs.msg import Float64MultiArray, String
-from std_srvs.srv import Trigger
+from std_srvs.srv import SetBool, Trigger
 import yaml
 
 ROW = {u: u - 1 for u in range(1, 16)}    # the sim's units are 1..15 in order
@@ -30,6 +30,7 @@ def system(graph, domain_id, tmp_path_factory):
     bringup.start('pose_explorer')
     trials = TouchTrials(client, list(range(1, 16)))
     client.subscribe(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
+    client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RELIABLE)
     trials.wait_ready()
     answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=400.0)
     assert answer.success, answer.message
@@ -100,6 +101,20 @@ def test_psi_set_through_set_parameters(system):
     assert abs(alone) < 0.1 * abs(evade), (alone, evade)
 
 
+def test_react_switches_the_mixer_between_quiet_and_commanding(system):
+    client = system.client
+    client.wait_for_message(messages.COMMANDS, 10.0)       # keepalive zeros while reacting
+    off = client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=False))
+    assert off.success and 'quiet' in off.message
+    client.spin_for(0.5)                                     # the last zero command arrives
+    count = client.counts[messages.COMMANDS]
+    client.spin_for(1.0)
+    assert client.counts[messages.COMMANDS] == count         # quiet: nothing at all
+    on = client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=True))
+    assert on.success
+    client.wait_for_message(messages.COMMANDS, 10.0, after=count)
+
+
 def test_a_restarted_map_server_reloads_the_map_and_selects_the_same_tile(system):
     bringup, client = system.bringup, system.client
     client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
@@ -116,7 +131,6 @@ def test_a_restarted_map_server_reloads_the_map_and_selects_the_same_tile(system
 
 def test_stale_skin_data_gives_zero_velocity(system):
     bringup, client = system.bringup, system.client
-    client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RELIABLE)
     bringup.nodes['skin_bridge'].stop()
     count = client.counts[messages.COMMANDS]
     client.wait(lambda: client.counts[messages.COMMANDS] > count + 3, 30.0,
