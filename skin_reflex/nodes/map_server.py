@@ -84,7 +84,7 @@ class MapServer(Node):
                                               messages.LATCHED)
         self.result_pub = self.create_publisher(String, messages.TILE_RESULT, 10)
         self.js_sub = self.create_subscription(JointState, messages.JOINT_STATES,
-                                               self.on_joint_states, messages.RELIABLE)
+                                               self.on_joint_states, messages.LATEST)
         self.tile_sub = self.create_subscription(String, messages.NEW_TILE, self.on_new_tile,
                                                  messages.RELIABLE)
         self.save_srv = self.create_service(Trigger, '~/save', self.on_save)
