@@ -102,6 +102,7 @@ def explore(args):
         return 1
     shutil.copyfile(partial, args.map_out + '.tmp')
     os.replace(args.map_out + '.tmp', args.map_out)
+    shutil.rmtree(work, ignore_errors=True)   # kept only when something went wrong
     print(f'{answer.message}\nmap written to {args.map_out}', flush=True)
     return 0
 
