@@ -24,6 +24,7 @@ from skin_reflex.core import packet
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, StartupError
 from skin_reflex.ros.params import declare, DOUBLE_ARRAY, STRING_ARRAY
+from skin_reflex.ros.polling import PolledReader
 from skin_reflex.sim.robot import DEFAULT_POSE, default_urdf, SimError, SimulatedArm
 from skin_reflex.sim.skin import (load_touch_script, SimulatedSkin, TouchScriptError,
                                   TouchScriptPlayer)
@@ -60,7 +61,9 @@ class KukaSim(Node):
                                         'second to aim for; 0 runs as fast as it can',
                                         (0.0, 100.0)),
             'gui': declare(self, 'gui', False, 'open the pybullet GUI', read_only=True),
-            'clock_rate_hz': declare(self, 'clock_rate_hz', 250.0, '/clock publication rate '
+            # every node on sim time wakes up for each /clock message: 100 Hz, 10 ms of
+            # resolution, is plenty for timers and timeouts; data carry their own stamps
+            'clock_rate_hz': declare(self, 'clock_rate_hz', 100.0, '/clock publication rate '
                                      '(sim time)', (1.0, 10000.0), read_only=True),
             'joint_state_rate_hz': declare(self, 'joint_state_rate_hz', 1000.0, '/joint_states '
                                            'rate (sim time)', (1.0, 10000.0), read_only=True),
@@ -125,8 +128,11 @@ class KukaSim(Node):
                                                      messages.RELIABLE)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.poses_pub = self.create_publisher(messages.Float32MultiArray, '~/su_poses', 10)
-        self.command_sub = self.create_subscription(Float64MultiArray, messages.COMMANDS,
-                                                    self.on_command, messages.RELIABLE)
+        # the commands are taken by the physics loop before each step (no executor
+        # wake-up per command); the last valid one holds, as in ros2_control
+        self.reader = PolledReader('kuka_sim_commands', context=self.context)
+        self.command_sub = self.reader.subscribe(Float64MultiArray, messages.COMMANDS,
+                                                 messages.RELIABLE)
         self.touch_sub = self.create_subscription(String, '~/touch', self.on_touch, 10)
         self.release_srv = self.create_service(Trigger, '~/release_touch', self.on_release)
         self.script_srv = self.create_service(Trigger, '~/play_touch_script', self.on_script)
@@ -242,6 +248,8 @@ class KukaSim(Node):
     def step_once(self):
         """Apply the command (or stop on timeout), step physics, send the skin's samples."""
         timeout = self.live['command_timeout_s']
+        for command in self.command_sub.take_all():
+            self.on_command(command)   # in order: each bad one is rejected and logged
         with self.lock:
             if self.arm.time_s - self.last_command_s > timeout:
                 if not self.stopped_by_timeout:
@@ -272,6 +280,7 @@ class KukaSim(Node):
         if self.loop_thread.is_alive():
             self.loop_thread.join(timeout=2.0)
         self.socket.close()
+        self.reader.close()
         self.arm.close()
 
 

@@ -10,7 +10,13 @@ dof_names) and answers each on ``/sensory_motor_map/tile_result`` (String, YAML:
 ``/joint_states`` (joints by name) and publishes, transient local:
 ``/sensory_motor_map/active_tile`` (Float32MultiArray, dims ``unit`` x ``dof``) and
 ``/sensory_motor_map/active_tile_info`` (String, YAML: index, distance, pose by joint name,
-su_ids and dof_names: the row and column labels of the table).
+su_ids and dof_names: the row and column labels of the table). When no new joint state
+has come for ``joint_state_timeout_s`` it stops publishing, so that the mixer's tile goes
+stale and the arm stops.
+
+``/joint_states`` comes at 1 kHz and only the newest matters every 100 ms: it is read
+with a polled subscription (``skin_reflex.ros.polling``), so the executor does not wake
+for every message.
 """
 
 import numpy as np
@@ -20,6 +26,7 @@ from skin_reflex.core.smmap import MapError, SensoryMotorMap, Tile
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run
 from skin_reflex.ros.params import declare
+from skin_reflex.ros.polling import PolledReader
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 import yaml
@@ -63,6 +70,9 @@ class MapServer(Node):
                                 '(empty: keep the map in memory only)', read_only=True)
         period = declare(self, 'select_period_s', 0.1, 'how often the nearest tile is '
                          'selected', (0.001, 10.0), read_only=True)
+        self.joint_state_timeout_s = declare(
+            self, 'joint_state_timeout_s', 0.5, 'no new /joint_states for this long: stop '
+            'publishing the active tile', (0.001, 60.0), read_only=True)
         self.smmap = SensoryMotorMap()
         if self.map_file:
             try:
@@ -77,28 +87,48 @@ class MapServer(Node):
                                             'saving over the damaged file')
                     self.map_file = ''
         self.positions = None
+        self.positions_s = None
+        self.stale = False
         self.active = None
         self.tile_pub = self.create_publisher(messages.Float32MultiArray, messages.ACTIVE_TILE,
                                               messages.LATCHED)
         self.info_pub = self.create_publisher(String, messages.ACTIVE_TILE_INFO,
                                               messages.LATCHED)
         self.result_pub = self.create_publisher(String, messages.TILE_RESULT, 10)
-        self.js_sub = self.create_subscription(JointState, messages.JOINT_STATES,
-                                               self.on_joint_states, messages.LATEST)
+        self.reader = PolledReader('map_server_joint_states', context=self.context)
+        self.js_sub = self.reader.subscribe(JointState, messages.JOINT_STATES, messages.LATEST)
         self.tile_sub = self.create_subscription(String, messages.NEW_TILE, self.on_new_tile,
                                                  messages.RELIABLE)
         self.save_srv = self.create_service(Trigger, '~/save', self.on_save)
         self.clear_srv = self.create_service(Trigger, '~/clear', self.on_clear)
         self.timer = self.create_timer(period, self.select)
 
-    def on_joint_states(self, msg):
-        try:
-            self.positions = messages.positions_by_name(msg)
-        except ValueError as err:
-            self.get_logger().warn(f'joint state ignored: {err}', throttle_duration_sec=5.0)
+    def now_s(self):
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def read_joint_states(self):
+        """Take the newest joint state; return False when there is none fresh enough."""
+        now = self.now_s()
+        msg = self.js_sub.newest()
+        if msg is not None:
+            try:
+                self.positions = messages.positions_by_name(msg)
+                self.positions_s = now
+            except ValueError as err:
+                self.get_logger().warn(f'joint state ignored: {err}', throttle_duration_sec=5.0)
+        if self.positions_s is None:
+            return False
+        stale = now - self.positions_s > self.joint_state_timeout_s
+        if stale and not self.stale:
+            self.get_logger().warn(f'no /joint_states for {self.joint_state_timeout_s:g} s: '
+                                   'active tile no longer published')
+        elif self.stale and not stale:
+            self.get_logger().info('/joint_states back: publishing the active tile')
+        self.stale = stale
+        return not stale
 
     def select(self):
-        if self.positions is None or not len(self.smmap):
+        if not self.read_joint_states() or not len(self.smmap):
             return
         try:
             index, tile, distance = self.smmap.nearest(self.positions)
@@ -155,6 +185,9 @@ class MapServer(Node):
             return response
         response.success, response.message = True, 'map cleared'
         return response
+
+    def close(self):
+        self.reader.close()
 
 
 def main(args=None):

@@ -39,6 +39,7 @@ from skin_reflex.nodes.map_server import tile_to_yaml
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, StartupError
 from skin_reflex.ros.params import declare, STRING_ARRAY
+from skin_reflex.ros.polling import PolledReader
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
 import yaml
@@ -88,21 +89,20 @@ class PoseExplorer(Node):
                                  'records (npz), for reports; empty: none')
         self.add_post_set_parameters_callback(self.on_parameters)
 
-        # the data (skin frames, joint states, answers) flows through a second node with
-        # its own single-threaded executor, so that it keeps flowing while a service
-        # callback of this node runs a whole exploration; one thread each is also faster
-        # than a multi-threaded executor at 1 kHz
+        # the answers (unit list, tile results, the mixer's) and /clock come through a
+        # second node with its own single-threaded executor, so that they keep flowing
+        # while a service callback of this node runs a whole exploration. The 1 kHz
+        # streams are polled (skin_reflex.ros.polling) and only subscribed during a
+        # session: an idle explorer costs nothing
         use_sim_time = self.get_parameter('use_sim_time').value
         self.data = Node('pose_explorer_data', parameter_overrides=[
             Parameter('use_sim_time', value=use_sim_time)])
         self.data_executor = SingleThreadedExecutor()
         self.data_executor.add_node(self.data)
-        self.cv = threading.Condition()
-        self.js = None
-        self.js_count = 0
+        self.streams = None
+        self.last_js = None
         self.su_ids = None
         self.recording = None
-        self.frame_count = 0
         self.max_prox = None
         self.command_pub = self.create_publisher(Float64MultiArray, messages.COMMANDS,
                                                  messages.RELIABLE)
@@ -111,15 +111,6 @@ class PoseExplorer(Node):
         self.results = {}
         self.data.create_subscription(UInt16MultiArray, messages.SKIN_UNITS, self.on_units,
                                       messages.LATCHED)
-        # every accelerometer frame is needed (a deep queue: none is lost while the
-        # executor is busy), of joint states and proximity only the latest. They stay
-        # subscribed: destroying subscriptions under a multi-threaded executor races it
-        self.data.create_subscription(JointState, messages.JOINT_STATES, self.on_joint_states,
-                                      messages.LATEST)
-        self.data.create_subscription(messages.Float32MultiArray, messages.SKIN_ACCEL,
-                                      self.on_accel, messages.RECORDING)
-        self.data.create_subscription(messages.Float32MultiArray, messages.SKIN_PROXIMITY,
-                                      self.on_proximity, messages.LATEST)
         self.data.create_subscription(String, messages.TILE_RESULT, self.on_tile_result, 10)
         self.react_client = self.data.create_client(SetBool, f'{self.mixer}/react')
         self.explore_srv = self.create_service(Trigger, '~/explore', self.on_explore)
@@ -159,63 +150,83 @@ class PoseExplorer(Node):
         except (yaml.YAMLError, KeyError, TypeError):
             self.get_logger().warn(f'tile result not understood: {msg.data!r}')
 
-    def on_joint_states(self, msg):
-        with self.cv:
-            self.js = msg
-            self.js_count += 1
-            if self.recording is not None:
-                self.recording['js'].append((messages.stamp_to_s(msg.header.stamp),
-                                             list(msg.name), list(msg.position)))
-            self.cv.notify_all()
-
-    def on_accel(self, msg):
-        self.frame_count += 1
-        if self.recording is None:
-            return
-        try:
-            accel = messages.from_multiarray(msg, ('unit', 'axis'))
-        except ValueError as err:
-            self.get_logger().warn(f'skin frame ignored: {err}', throttle_duration_sec=2.0)
-            return
-        with self.cv:
-            if self.recording is not None:
-                self.recording['accel'].append(accel.copy())
-
-    def on_proximity(self, msg):
-        if self.recording is None:
-            return
-        try:
-            prox = messages.from_multiarray(msg, ('unit',))
-        except ValueError:
-            return
-        with self.cv:
-            if self.recording is not None:
-                self.max_prox = np.fmax(self.max_prox, prox) if self.max_prox is not None \
-                    else prox.copy()
-
     def now_s(self):
         # the data node's clock: it keeps receiving /clock while a service runs
         return self.data.get_clock().now().nanoseconds * 1e-9
 
     def close(self):
+        self.close_streams()
         self.data_executor.shutdown(timeout_sec=1.0)
         self.data.destroy_node()
 
+    # --- the 1 kHz streams, polled during a session -----------------------------------------
+
+    def open_streams(self):
+        """Subscribe to joint states and skin frames (polled) for one session."""
+        reader = PolledReader('pose_explorer_streams', context=self.context)
+        # every accelerometer frame is needed (a deep queue: none is lost between two
+        # polls); every proximity frame too, for touch detection; of joint states the newest
+        self.streams = {
+            'reader': reader,
+            'js': reader.subscribe(JointState, messages.JOINT_STATES, messages.LATEST),
+            'accel': reader.subscribe(messages.Float32MultiArray, messages.SKIN_ACCEL,
+                                      messages.RECORDING),
+            'prox': reader.subscribe(messages.Float32MultiArray, messages.SKIN_PROXIMITY,
+                                     messages.RECORDING),
+            'frames': 0}
+
+    def close_streams(self):
+        if self.streams is not None:
+            self.streams['reader'].close()
+            self.streams = None
+
+    def collect_frames(self):
+        """Take the skin frames that arrived; keep them if a record is running."""
+        accel_msgs = self.streams['accel'].take_all()
+        prox_msgs = self.streams['prox'].take_all()
+        self.streams['frames'] += len(accel_msgs)
+        if self.recording is None:
+            return
+        for msg in accel_msgs:
+            try:
+                self.recording['accel'].append(messages.from_multiarray(msg, ('unit', 'axis')))
+            except ValueError as err:
+                self.get_logger().warn(f'skin frame ignored: {err}', throttle_duration_sec=2.0)
+        for msg in prox_msgs:
+            try:
+                prox = messages.from_multiarray(msg, ('unit',))
+            except ValueError:
+                continue
+            self.max_prox = prox if self.max_prox is None else np.fmax(self.max_prox, prox)
+
     def next_tick(self, timeout_s=2.0):
-        """Wait for the next /joint_states; return (sim time, {name: position})."""
-        with self.cv:
-            count = self.js_count
-            if not self.cv.wait_for(lambda: self.js_count > count, timeout_s):
+        """
+        Wait for the next /joint_states; return (sim time, {name: position}).
+
+        The skin frames that arrived meanwhile are collected on the way.
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self.collect_frames()
+            msg = self.streams['js'].newest()
+            if msg is not None:
+                break
+            left = deadline - time.monotonic()
+            if left <= 0.0:
                 raise ExplorationAborted('no /joint_states: is the arm running?')
-            msg = self.js
-        return messages.stamp_to_s(msg.header.stamp), messages.positions_by_name(msg)
+            self.streams['js'].wait(min(left, 0.1))
+        t = messages.stamp_to_s(msg.header.stamp)
+        self.last_js = msg
+        if self.recording is not None:
+            self.recording['js'].append((t, list(msg.name), list(msg.position)))
+        return t, messages.positions_by_name(msg)
 
     def wait_for_skin(self, timeout_s):
         """Wait (wall time) until the unit list is known and skin frames arrive."""
-        frames = self.frame_count
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            if self.su_ids and self.frame_count > frames:
+            self.collect_frames()
+            if self.su_ids and self.streams['frames']:
                 return
             time.sleep(0.01)
         raise ExplorationAborted('no skin frames (/skin/units, /skin/accel): is the skin '
@@ -249,10 +260,11 @@ class PoseExplorer(Node):
             self.get_logger().info(f'no reflex mixer answers on {self.mixer}/react: '
                                    'exploring without one')
         joints = None
+        self.open_streams()
         try:
             self.wait_for_skin(10.0)
             self.next_tick(10.0)
-            joints = self.joints or list(self.js.name)
+            joints = self.joints or list(self.last_js.name)
             return True, body(joints)
         except (ExplorationAborted, PatternError, ValueError) as err:
             if joints is not None:
@@ -260,8 +272,8 @@ class PoseExplorer(Node):
             self.progress(f'aborted: {err}')
             return False, f'nothing stored: {err}'
         finally:
-            with self.cv:
-                self.recording = None
+            self.recording = None
+            self.close_streams()
             if mixer_quiet:
                 self.set_mixer(True)
 
@@ -361,9 +373,9 @@ class PoseExplorer(Node):
 
     def play(self, joints, d, pattern):
         """Play the pattern on joint d with recording around it; return the record."""
-        with self.cv:
-            self.recording = {'accel': [], 'js': [], 'command': []}
-            self.max_prox = None
+        self.collect_frames()   # older frames are not part of the record
+        self.recording = {'accel': [], 'js': [], 'command': []}
+        self.max_prox = None
         t0, _ = self.next_tick()
         t = t0
         total = self.pre_s + pattern.duration_s + self.post_s
@@ -374,9 +386,8 @@ class PoseExplorer(Node):
             self.command(velocity)
             self.recording['command'].append((t, float(velocity[d])))
             t, q = self.next_tick()
-            with self.cv:
-                touched = (self.max_prox is not None
-                           and np.nanmax(self.max_prox, initial=0.0) > self.touch_threshold)
+            touched = (self.max_prox is not None
+                       and np.nanmax(self.max_prox, initial=0.0) > self.touch_threshold)
             if touched:
                 units = [u for u, p in zip(self.su_ids, self.max_prox)
                          if p > self.touch_threshold]
@@ -385,9 +396,9 @@ class PoseExplorer(Node):
         expected = int(total / 0.001)
         deadline = time.monotonic() + 10.0
         while len(self.recording['accel']) < expected and time.monotonic() < deadline:
-            time.sleep(0.01)   # frames still queued
-        with self.cv:
-            record, self.recording = self.recording, None
+            time.sleep(0.005)   # frames still on their way
+            self.collect_frames()
+        record, self.recording = self.recording, None
         record['q_end'] = q
         record['accel'] = record['accel'][:expected]
         if len(record['accel']) < 0.98 * expected:

@@ -4,9 +4,13 @@ reflex_mixer: every unit's reactions (eq. 7) through the active tile into joint 
 On every ``/skin/proximity`` frame (1 kHz) it computes rho per unit and modality, the
 psi-weighted sum per unit, and the tile-weighted sum per joint, clamps it to the
 velocity limits and publishes it on ``/velocity_controller/commands`` (``data[i]`` for
-``joints[i]``). Modalities: ``proximity`` (raw ticks over a threshold, the paper's),
-``temperature`` (a chill: colder than the unit's slow baseline) and ``vibration`` (an
-impact: a jump in the acceleration); the list is the ``modalities`` parameter.
+``joints[i]``). The skin frames are read by a thread of their own that waits on them
+(``skin_reflex.ros.polling``), not by the executor, which serves everything slow
+(tiles, parameters, services, timers); one lock keeps the two apart.
+
+Modalities: ``proximity`` (raw ticks over a threshold, the paper's), ``temperature`` (a
+chill: colder than the unit's slow baseline) and ``vibration`` (an impact: a jump in the
+acceleration); the list is the ``modalities`` parameter.
 
 Gains: ``psi.<modality>`` (one value per unit in ``/skin/units`` order, or one for all;
 default 0.4), set live with ``ros2 param set``; ``~/<modality>/activate``, ``inhibit`` and
@@ -23,7 +27,10 @@ zero velocity and a throttled warning. ``/skin_reflex/markers`` shows each unit'
 normal, coloured by its reaction, in the unit's own frame ``su_<id>`` for RViz.
 """
 
+import functools
 import math
+import threading
+import traceback
 
 from geometry_msgs.msg import Point, Quaternion
 import numpy as np
@@ -34,6 +41,7 @@ from skin_reflex.core import reaction
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, StartupError
 from skin_reflex.ros.params import declare, DOUBLE_ARRAY, STRING_ARRAY
+from skin_reflex.ros.polling import PolledReader
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import Marker, MarkerArray
@@ -46,6 +54,15 @@ LIVE_PARAMETERS = {
     'proximity_mode': 'proximity_mode', 'stale_timeout_s': 'stale_timeout_s',
     'tile_timeout_s': 'tile_timeout_s', 'max_tile_distance_rad': 'max_tile_distance',
     'react': 'reacting'}
+
+
+def holding_lock(method):
+    """Run a method with the node's lock held (executor callbacks vs. the 1 kHz loop)."""
+    @functools.wraps(method)
+    def locked(self, *args):
+        with self.lock:
+            return method(self, *args)
+    return locked
 
 
 class ReflexMixer(Node):
@@ -95,6 +112,7 @@ class ReflexMixer(Node):
         self.add_post_set_parameters_callback(self.apply_parameters)
         self.chill_k, self.impact_m_s2 = chill_k, impact
 
+        self.lock = threading.RLock()
         self.su_ids = None
         self.rho = {}
         self.rx_s = {}
@@ -111,11 +129,14 @@ class ReflexMixer(Node):
         self.marker_pub = self.create_publisher(MarkerArray, messages.MARKERS, 10)
         self.create_subscription(UInt16MultiArray, messages.SKIN_UNITS, self.on_units,
                                  messages.LATCHED)
-        self.create_subscription(messages.Float32MultiArray, messages.SKIN_PROXIMITY,
-                                 self.on_proximity, messages.RELIABLE)
-        if 'vibration' in self.modalities:
-            self.create_subscription(messages.Float32MultiArray, messages.SKIN_ACCEL,
-                                     self.on_accel, messages.RELIABLE)
+        # the 1 kHz skin frames, polled by the reaction loop; the accelerometer frames are
+        # taken with each proximity frame
+        self.reader = PolledReader('reflex_mixer_skin', context=self.context)
+        self.prox_sub = self.reader.subscribe(messages.Float32MultiArray,
+                                              messages.SKIN_PROXIMITY, messages.RELIABLE)
+        self.accel_sub = (self.reader.subscribe(messages.Float32MultiArray,
+                                                messages.SKIN_ACCEL, messages.RELIABLE)
+                          if 'vibration' in self.modalities else None)
         if 'temperature' in self.modalities:
             self.create_subscription(messages.Float32MultiArray, messages.SKIN_TEMPERATURE,
                                      self.on_temperature, messages.RELIABLE)
@@ -130,6 +151,9 @@ class ReflexMixer(Node):
                          for m in self.modalities for action in reaction.PSI_ACTIONS]
         self.watchdog = self.create_timer(self.keepalive_period_s, self.on_watchdog)
         self.marker_timer = self.create_timer(0.2, self.publish_markers)
+        self.running = True
+        self.loop_thread = threading.Thread(target=self.reaction_loop, daemon=True)
+        self.loop_thread.start()
         self.get_logger().info(f'modalities {self.modalities}, reacting: {self.reacting}')
 
     def now_s(self):
@@ -162,6 +186,7 @@ class ReflexMixer(Node):
                                            f'one of {reaction.PROXIMITY_MODES}')
         return SetParametersResult(successful=True)
 
+    @holding_lock
     def apply_parameters(self, parameters):
         for p in parameters:
             if p.name.startswith('psi.'):
@@ -174,6 +199,7 @@ class ReflexMixer(Node):
             elif p.name in LIVE_PARAMETERS:
                 setattr(self, LIVE_PARAMETERS[p.name], p.value)
 
+    @holding_lock
     def on_psi_action(self, modality, action, response):
         values = reaction.psi_for(action, self.psi_magnitude[modality])
         result = self.set_parameters([Parameter(f'psi.{modality}', value=values.tolist())])[0]
@@ -183,6 +209,7 @@ class ReflexMixer(Node):
         self.get_logger().info(response.message)
         return response
 
+    @holding_lock
     def on_react(self, request, response):
         if not request.data and self.reacting:
             self.publish_command(np.zeros(self.command_size()), force=True)
@@ -194,6 +221,7 @@ class ReflexMixer(Node):
 
     # --- inputs ----------------------------------------------------------------------------
 
+    @holding_lock
     def on_units(self, msg):
         su_ids = [int(u) for u in msg.data]
         if su_ids == self.su_ids:
@@ -229,16 +257,24 @@ class ReflexMixer(Node):
         self.rx_s[stream] = now
         return first_s if last is None else max(now - last, 0.0)
 
-    def on_accel(self, msg):
-        accel = self.frame(msg, ('unit', 'axis'))
-        if accel is not None:
-            self.rho['vibration'] = self.impact.update(accel, self.elapsed_s('accel', 0.001))
+    def read_accel(self):
+        """Take the accelerometer frames that arrived and update the impact reaction."""
+        frames = self.accel_sub.take_all()
+        if not frames:
+            return
+        dt = self.elapsed_s('accel', 0.001 * len(frames)) / len(frames)
+        for msg in frames:
+            accel = self.frame(msg, ('unit', 'axis'))
+            if accel is not None:
+                self.rho['vibration'] = self.impact.update(accel, dt)
 
+    @holding_lock
     def on_temperature(self, msg):
         temp = self.frame(msg, ('unit',))
         if temp is not None:
             self.rho['temperature'] = self.chill.update(temp, self.elapsed_s('temp', 0.0))
 
+    @holding_lock
     def on_tile(self, msg):
         try:
             self.tile = messages.from_multiarray(msg, ('unit', 'dof')).astype(np.float64)
@@ -247,6 +283,7 @@ class ReflexMixer(Node):
             return
         self.tile_rx_s = self.now_s()
 
+    @holding_lock
     def on_tile_info(self, msg):
         try:
             info = yaml.safe_load(msg.data)
@@ -261,10 +298,29 @@ class ReflexMixer(Node):
             self.mapping = None
         self.tile_info = info
 
+    def reaction_loop(self):
+        """Wait for proximity frames and react to the newest; until the node closes."""
+        while self.running and self.context.ok():
+            try:
+                if not self.prox_sub.wait(0.1):
+                    continue
+                msg = self.prox_sub.newest()
+                if msg is not None:
+                    with self.lock:
+                        self.on_proximity(msg)
+            except Exception:  # noqa: B902  one bad frame must not end the reflexes
+                if not (self.running and self.context.ok()):
+                    return   # the context went away while shutting down
+                # the watchdog sees no fresh frame and stops the arm
+                self.get_logger().error(f'reaction failed:\n{traceback.format_exc()}',
+                                        throttle_duration_sec=2.0)
+
     def on_proximity(self, msg):
         prox = self.frame(msg, ('unit',))
         if prox is None:
             return
+        if self.accel_sub is not None:
+            self.read_accel()
         self.prox_rx_s = self.now_s()
         self.rho['proximity'] = reaction.proximity_reaction(prox, self.threshold_ticks,
                                                             self.proximity_mode)
@@ -338,6 +394,7 @@ class ReflexMixer(Node):
         self.last_publish_s = now
         self.last_command = command
 
+    @holding_lock
     def on_watchdog(self):
         if not self.reacting:
             return
@@ -350,6 +407,7 @@ class ReflexMixer(Node):
 
     # --- RViz --------------------------------------------------------------------------------
 
+    @holding_lock
     def publish_markers(self):
         if self.su_ids is None:
             return
@@ -374,6 +432,11 @@ class ReflexMixer(Node):
             marker.color.b = 0.1 if touched[k] else 0.9
             markers.markers.append(marker)
         self.marker_pub.publish(markers)
+
+    def close(self):
+        self.running = False
+        self.loop_thread.join(timeout=1.0)
+        self.reader.close()
 
 
 def main(args=None):

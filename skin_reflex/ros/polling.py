@@ -1,0 +1,79 @@
+"""
+Subscriptions that no executor wakes up for: messages wait until the node takes them.
+
+rclpy's executors spend tens of microseconds of Python on every message they hand to a
+callback, so a node that reads a 1 kHz topic (``/joint_states``, the skin frames) only
+now and then, the map server every 100 ms or the explorer while it explores, would burn
+a fifth of a core on messages it does not look at. A ``PolledReader`` keeps its
+subscriptions on a node of its own that is never added to an executor: the middleware
+keeps each topic's newest messages (as many as the QoS depth) and ``take`` fetches them
+when the node wants them, with the same take that rclpy's executor does. A thread of the
+node's own that must run on every message (the mixer's 1 kHz loop) blocks in ``wait``,
+on a wait set of that one subscription, as ``rclpy.wait_for_message`` does: a fifth of
+the cost of an executor wake-up.
+"""
+
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+
+
+class PolledSubscription:
+    """One polled topic; take its messages with ``take``, ``take_all`` or ``newest``."""
+
+    def __init__(self, subscription, context):
+        self.subscription = subscription
+        self.context = context
+        self.wait_set = None
+
+    def take(self):
+        """Return the oldest message not taken yet, or None."""
+        handle = self.subscription.handle
+        with handle:
+            taken = handle.take_message(self.subscription.msg_type, False)
+        return None if taken is None else taken[0]
+
+    def take_all(self):
+        """Return every message not taken yet, oldest first."""
+        messages = []
+        msg = self.take()
+        while msg is not None:
+            messages.append(msg)
+            msg = self.take()
+        return messages
+
+    def wait(self, timeout_s):
+        """Block (the GIL released) until a message is ready or timeout_s passed."""
+        if self.wait_set is None:
+            self.wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)
+        handle = self.subscription.handle
+        with handle:
+            self.wait_set.clear_entities()
+            self.wait_set.add_subscription(handle)
+            self.wait_set.wait(int(timeout_s * 1e9))
+            return bool(self.wait_set.get_ready_entities('subscription'))
+
+    def newest(self):
+        """Return the newest message not taken yet (dropping older ones), or None."""
+        taken = self.take_all()
+        return taken[-1] if taken else None
+
+
+class PolledReader:
+    """A never-spun node of polled subscriptions; ``close`` it when done."""
+
+    def __init__(self, name, context=None):
+        # no parameter services: nobody would ever answer them
+        self.node = Node(name, context=context, start_parameter_services=False,
+                         enable_rosout=False)
+
+    def subscribe(self, msg_type, topic, qos):
+        """Subscribe to a topic; return its PolledSubscription."""
+        return PolledSubscription(self.node.create_subscription(
+            msg_type, topic, _never_called, qos), self.node.context)
+
+    def close(self):
+        self.node.destroy_node()
+
+
+def _never_called(msg):
+    raise AssertionError('a polled subscription is never spun')
