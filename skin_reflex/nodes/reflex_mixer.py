@@ -5,8 +5,9 @@ On every ``/skin/proximity`` frame (1 kHz) it computes rho per unit and modality
 psi-weighted sum per unit, and the tile-weighted sum per joint, clamps it to the
 velocity limits and publishes it on ``/velocity_controller/commands`` (``data[i]`` for
 ``joints[i]``). The skin frames are read by a thread of their own that waits on them
-(``skin_reflex.ros.polling``), not by the executor, which serves everything slow
-(tiles, parameters, services, timers); one lock keeps the two apart.
+(``skin_reflex.ros.polling``) and reacts to the newest good one, not by the executor,
+which serves everything slow (tiles, parameters, services, timers); one lock keeps the
+two apart.
 
 Modalities: ``proximity`` (raw ticks over a threshold, the paper's), ``temperature`` (a
 chill: colder than the unit's slow baseline) and ``vibration`` (an impact: a jump in the
@@ -248,6 +249,10 @@ class ReflexMixer(Node):
             self.get_logger().warn(f'skin frame of {values.shape[0]} units ignored: '
                                    f'{len(self.su_ids)} units known', throttle_duration_sec=2.0)
             return None
+        if values.shape[1:] not in ((), (3,)):
+            self.get_logger().warn(f'skin frame of shape {values.shape} ignored: 3 axes per '
+                                   'unit expected', throttle_duration_sec=2.0)
+            return None
         return values
 
     def elapsed_s(self, stream, first_s):
@@ -302,12 +307,10 @@ class ReflexMixer(Node):
         """Wait for proximity frames and react to the newest; until the node closes."""
         while self.running and self.context.ok():
             try:
-                if not self.prox_sub.wait(0.1):
-                    continue
-                msg = self.prox_sub.newest()
-                if msg is not None:
+                if self.prox_sub.wait(0.1):
+                    frames = self.prox_sub.take_all()
                     with self.lock:
-                        self.on_proximity(msg)
+                        self.on_proximity_frames(frames)
             except Exception:  # noqa: B902  one bad frame must not end the reflexes
                 if not (self.running and self.context.ok()):
                     return   # the context went away while shutting down
@@ -315,8 +318,12 @@ class ReflexMixer(Node):
                 self.get_logger().error(f'reaction failed:\n{traceback.format_exc()}',
                                         throttle_duration_sec=2.0)
 
-    def on_proximity(self, msg):
-        prox = self.frame(msg, ('unit',))
+    def on_proximity_frames(self, frames):
+        """React to the newest good frame of those that came (each bad one is logged)."""
+        prox = None
+        for msg in frames:
+            values = self.frame(msg, ('unit',))
+            prox = values if values is not None else prox
         if prox is None:
             return
         if self.accel_sub is not None:

@@ -1,0 +1,135 @@
+"""
+The reflex_mixer node over DDS, fed by this test (wall time, no sim).
+
+The test is the skin bridge and the map server, so it knows the command that eqs. 7 and
+8 must give.
+"""
+
+import math
+import time
+
+import numpy as np
+import pytest
+from skin_reflex.ros import messages
+from skin_reflex.ros.messages import to_multiarray
+from std_msgs.msg import Float32MultiArray, Float64MultiArray, String, UInt16MultiArray
+import yaml
+
+UNITS = [1, 2, 3]
+JOINTS = ['j1', 'j2']
+TILE = np.array([[0.5, -0.25], [-1.0, 0.75], [0.0, 0.1]])
+GRAVITY = [0.0, 0.0, 9.81]
+
+
+class FakeSkinAndMap:
+    """Publishes what the bridge and the map server would, at 100 Hz of wall time."""
+
+    def __init__(self, client):
+        self.client = client
+        node = client.node
+        self.units_pub = node.create_publisher(UInt16MultiArray, messages.SKIN_UNITS,
+                                               messages.LATCHED)
+        self.tile_pub = node.create_publisher(Float32MultiArray, messages.ACTIVE_TILE,
+                                              messages.LATCHED)
+        self.info_pub = node.create_publisher(String, messages.ACTIVE_TILE_INFO,
+                                              messages.LATCHED)
+        self.prox_pub = node.create_publisher(Float32MultiArray, messages.SKIN_PROXIMITY,
+                                              messages.RELIABLE)
+        self.accel_pub = node.create_publisher(Float32MultiArray, messages.SKIN_ACCEL,
+                                               messages.RELIABLE)
+        self.units_pub.publish(to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
+
+    def publish_tile(self):
+        self.tile_pub.publish(to_multiarray(TILE, ('unit', 'dof')))
+        self.info_pub.publish(String(data=yaml.safe_dump(
+            {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
+
+    def play(self, duration_s, proximity, accel=None):
+        """Send frames: proximity ticks per unit, accel (units x 3) or gravity."""
+        accel = np.array([GRAVITY] * len(UNITS) if accel is None else accel)
+        end = time.monotonic() + duration_s
+        n = 0
+        while time.monotonic() < end:
+            if n % 10 == 0:
+                self.publish_tile()
+            self.accel_pub.publish(to_multiarray(accel, ('unit', 'axis')))
+            self.prox_pub.publish(to_multiarray(np.array(proximity, dtype=float), ('unit',)))
+            self.client.spin_for(0.01)
+            n += 1
+
+
+@pytest.fixture(scope='module')
+def mixer(graph):
+    bringup, client = graph
+    bringup.start('reflex_mixer', use_sim_time=False, joints=JOINTS,
+                  modalities=['proximity', 'vibration'], stale_timeout_s=0.5,
+                  tile_timeout_s=2.0, max_velocity_rad_s=0.5)
+    seen = []
+    client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
+                     on_message=lambda msg: seen.append(np.array(msg.data)))
+    client.seen_commands = seen
+    fake = FakeSkinAndMap(client)
+    client.wait(lambda: fake.prox_pub.get_subscription_count() > 0
+                and fake.accel_pub.get_subscription_count() > 0
+                and '3 skin units' in bringup.nodes['reflex_mixer'].output(), 30.0,
+                'the mixer')
+    return bringup, client, fake
+
+
+def command(client):
+    return np.array(client.latest[messages.COMMANDS].data)
+
+
+def settle(client, fake, expected, **frames):
+    """Play frames until the command is the expected one (or time out)."""
+    deadline = time.monotonic() + 20.0
+    while time.monotonic() < deadline:
+        fake.play(0.1, **frames)
+        if messages.COMMANDS in client.latest and np.allclose(command(client), expected,
+                                                              atol=1e-6):
+            return
+    raise AssertionError(f'command {command(client)} never became {expected}')
+
+
+def test_a_touched_unit_gives_psi_times_its_tile_row(mixer):
+    _, client, fake = mixer
+    settle(client, fake, 0.4 * TILE[0], proximity=[400, 0, 0])           # eqs. 7, 8
+    settle(client, fake, 0.4 * (TILE[0] + TILE[2]), proximity=[400, 0, 1000])
+    settle(client, fake, [0.0, 0.0], proximity=[0, 0, 0])
+
+
+def test_commands_are_clamped_to_the_velocity_limit(mixer):
+    _, client, fake = mixer
+    # TILE[1] + 0.4 * TILE[2] = [-1.0, 0.79]
+    result = client.set_parameters('reflex_mixer', **{'psi.proximity': [0.4, 1.0, 0.4]})
+    assert result[0].successful
+    settle(client, fake, [-0.5, 0.5], proximity=[0, 400, 400])
+    client.set_parameters('reflex_mixer', **{'psi.proximity': [0.4]})
+    settle(client, fake, [0.0, 0.0], proximity=[0, 0, 0])
+
+
+def test_an_impact_on_the_accelerometer_reacts_through_the_polled_frames(mixer):
+    _, client, fake = mixer
+    hit = [GRAVITY, [0.0, 50.0, 9.81], GRAVITY]      # a 50 m/s^2 jump on unit 2
+    expected = 0.4 * TILE[1]
+    client.seen_commands.clear()
+    deadline = time.monotonic() + 20.0
+    while not any(np.allclose(c, expected, atol=1e-6) for c in client.seen_commands):
+        assert time.monotonic() < deadline, f'no command {expected} after impacts'
+        fake.play(0.05, proximity=[0, 0, 0])
+        fake.play(0.05, proximity=[0, 0, 0], accel=hit)
+    # no more jumps: the reaction ends after its 0.2 s hold
+    settle(client, fake, [0.0, 0.0], proximity=[0, 0, 0], accel=hit)
+
+
+def test_bad_frames_are_logged_and_ignored_and_nan_means_no_touch(mixer):
+    bringup, client, fake = mixer
+    fake.prox_pub.publish(to_multiarray(np.array([400.0, 0.0]), ('unit',)))
+    fake.accel_pub.publish(to_multiarray(np.zeros((3, 2)), ('unit', 'axis')))
+    fake.prox_pub.publish(to_multiarray(np.zeros(3), ('unit',)))   # takes the accel frame
+    log = bringup.nodes['reflex_mixer'].output
+    client.wait(lambda: 'skin frame of 2 units ignored' in log()
+                and 'skin frame of shape (3, 2) ignored' in log(), 10.0, 'the log lines')
+    settle(client, fake, 0.4 * TILE[2], proximity=[math.nan, 0, 400])
+    assert 'reaction failed' not in log()
+    bringup.check_alive()
