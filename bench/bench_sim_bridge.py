@@ -2,16 +2,18 @@
 """
 Benchmark: the sim's real-time factor and the bridge's sustained datagram rate and loss.
 
-Runs the default system (kuka_sim, skin_bridge, map_server, reflex_mixer, pose_explorer
-when they exist) for ``--seconds`` of wall time on an isolated ROS domain, then prints:
-sim seconds per wall second, datagrams sent by the sim and received by the bridge per
-wall second, and the loss: samples missing from the units' sequence numbers.
+Runs the default system (kuka_sim, skin_bridge, map_server, reflex_mixer, pose_explorer)
+on an isolated ROS domain and measures it in phases: ``idle`` (``--seconds`` of wall
+time, nothing moves); with ``--busy`` also ``exploring`` (one whole ~/explore of the
+current pose) and ``reacting`` (unit 11 touched for ``--seconds``: the mixer commands
+the arm at 1 kHz). Per phase it prints sim seconds per wall second, datagrams sent by
+the sim and received by the bridge per wall second, and the loss: samples missing from
+the units' sequence numbers, as the bridge counts them.
 
-    .venv/bin/python bench/bench_sim_bridge.py [--seconds 20] [--only-sim-bridge]
+    .venv/bin/python bench/bench_sim_bridge.py [--seconds 20] [--busy] [--only-sim-bridge]
 """
 
 import argparse
-import importlib.util
 import os
 import tempfile
 import time
@@ -19,9 +21,13 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from skin_reflex.bringup import Bringup
+from skin_reflex.nodes.kuka_sim import touch_yaml
 from skin_reflex.nodes.skin_bridge import BAD
 from skin_reflex.ros.client import GraphClient
 from skin_reflex.ros.messages import stamp_to_s
+from skin_reflex.trials import TOUCH
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
 
 
 def bridge_counters(msg):
@@ -31,9 +37,43 @@ def bridge_counters(msg):
     return None
 
 
+class Phase:
+    """Counters and clock at the start of a phase; report() prints the figures."""
+
+    def __init__(self, client, label):
+        self.client, self.label = client, label
+        self.c0 = bridge_counters(client.wait_for_message('/diagnostics', 5.0))
+        self.s0, self.t0 = stamp_to_s(client.latest['/clock'].clock), time.monotonic()
+
+    def report(self):
+        c1 = bridge_counters(self.client.wait_for_message('/diagnostics', 5.0))
+        s1, t1 = stamp_to_s(self.client.latest['/clock'].clock), time.monotonic()
+        c0 = self.c0
+        wall, sim = t1 - self.t0, s1 - self.s0
+        received = c1['received'] - c0['received']
+        dropped = sum(c1[k] - c0[k] for k in BAD)
+        # loss from the gaps in the units' sequence numbers, counted by the bridge itself:
+        # the clock and the counters are not read at the same instant, so sent - received
+        # over a window is off by tens of milliseconds of traffic
+        missing = c1['missing'] - c0['missing']
+        sent = received + missing
+        loss = missing / sent if sent else float('nan')
+        print(f'--- {self.label}: {wall:.1f} s of wall time')
+        print(f'real-time factor (sim s / wall s): {sim / wall:.3f}')
+        print(f'datagrams sent by the sim: {sent / wall:.0f}/s of wall time '
+              f'({sent / sim:.0f}/s of sim time)')
+        print(f'samples missing (sequence gaps): {missing}')
+        print(f'datagrams received by the bridge: {received / wall:.0f}/s, dropped as bad: '
+              f'{dropped}')
+        print(f'frames published: {(c1["frames"] - c0["frames"]) / wall:.0f}/s of wall time')
+        print(f'loss: {100 * loss:.3f} % (target < 0.1 %)', flush=True)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--seconds', type=float, default=20.0)
+    parser.add_argument('--busy', action='store_true', help='also measure while exploring '
+                        'and while reacting to a touch')
     parser.add_argument('--only-sim-bridge', action='store_true')
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -41,45 +81,34 @@ def main():
     bringup = Bringup(domain, tempfile.mkdtemp(prefix='bench_'))
     bringup.start('kuka_sim')
     bringup.start('skin_bridge')
-    others = [] if args.only_sim_bridge else [
-        n for n in ('map_server', 'reflex_mixer', 'pose_explorer')
-        if importlib.util.find_spec(f'skin_reflex.nodes.{n}')]
+    others = [] if args.only_sim_bridge else ['map_server', 'reflex_mixer', 'pose_explorer']
     for name in others:
         bringup.start(name)
     client = GraphClient(env_domain_id=domain)
     client.subscribe(Clock, '/clock')
     client.subscribe(DiagnosticArray, '/diagnostics')
+    print(f'nodes running: kuka_sim, skin_bridge{"".join(", " + n for n in others)}')
     try:
         client.wait(lambda: '/diagnostics' in client.latest and bridge_counters(
             client.latest['/diagnostics']) is not None, 60.0, 'the bridge')
         client.spin_for(3.0)   # settle: discovery done, every node up
-        c0 = bridge_counters(client.wait_for_message('/diagnostics', 5.0))
-        s0, t0 = stamp_to_s(client.latest['/clock'].clock), time.monotonic()
+        phase = Phase(client, 'idle')
         client.spin_for(args.seconds)
-        c1 = bridge_counters(client.wait_for_message('/diagnostics', 5.0))
-        s1, t1 = stamp_to_s(client.latest['/clock'].clock), time.monotonic()
+        phase.report()
+        if args.busy and not args.only_sim_bridge:
+            phase = Phase(client, 'exploring')
+            answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=300.0)
+            phase.report()
+            print(f'explorer: {answer.message}')
+            touch = client.node.create_publisher(String, TOUCH, 10)
+            phase = Phase(client, 'reacting (unit 11 touched)')
+            touch.publish(String(data=touch_yaml([11], 1.0, args.seconds * 10)))
+            client.spin_for(args.seconds)
+            phase.report()
         bringup.check_alive()
     finally:
         client.close()
         bringup.stop()
-    wall, sim = t1 - t0, s1 - s0
-    received = c1['received'] - c0['received']
-    dropped = sum(c1[k] - c0[k] for k in BAD)
-    # loss from the gaps in the units' sequence numbers, counted by the bridge itself:
-    # the clock and the counters are not read at the same instant, so sent - received
-    # over a window is off by tens of milliseconds of traffic
-    missing = c1['missing'] - c0['missing']
-    sent = received + missing
-    loss = missing / sent if sent else float('nan')
-    print(f'nodes running: kuka_sim, skin_bridge{"".join(", " + n for n in others)}')
-    print(f'real-time factor (sim s / wall s): {sim / wall:.3f}')
-    print(f'datagrams sent by the sim: {sent / wall:.0f}/s of wall time '
-          f'({sent / sim:.0f}/s of sim time)')
-    print(f'samples missing (sequence gaps): {missing}')
-    print(f'datagrams received by the bridge: {received / wall:.0f}/s, dropped as bad: '
-          f'{dropped}')
-    print(f'frames published: {(c1["frames"] - c0["frames"]) / wall:.0f}/s of wall time')
-    print(f'loss: {100 * loss:.3f} % (target < 0.1 %)')
 
 
 if __name__ == '__main__':

@@ -83,6 +83,16 @@ def encode_fields(unit_id, sequence, timestamp_us, ax, ay, az, proximity_ticks,
 
 def decode(data):
     """Return the SkinSample in a datagram, or raise PacketError saying what is wrong."""
+    unit_id, seq, stamp, ax, ay, az, prox, temp = decode_fields(data)
+    return SkinSample(unit_id, seq, stamp, (ax, ay, az), prox, temp)
+
+
+def decode_fields(data):
+    """
+    Return a datagram's fields as a tuple, or raise PacketError (the bridge's fast path).
+
+    (unit id, sequence, timestamp_us, ax, ay, az, proximity ticks, temperature counts).
+    """
     if len(data) != SIZE:
         raise PacketError('short' if len(data) < SIZE else 'long',
                           f'datagram of {len(data)} bytes, expected {SIZE}')
@@ -91,11 +101,11 @@ def decode(data):
     if crc != _crc(body):
         raise PacketError('checksum', f'checksum 0x{crc:04x} does not match the '
                                       f'content (0x{_crc(body):04x})')
-    magic, version, unit_id, seq, stamp, ax, ay, az, prox, temp = _BODY.unpack(body)
-    if magic != MAGIC or version != VERSION:
+    fields = _BODY.unpack(body)
+    if fields[0] != MAGIC or fields[1] != VERSION:
         raise PacketError('magic', f'not a skin datagram version {VERSION} '
-                                   f'(magic {magic!r}, version {version})')
-    return SkinSample(unit_id, seq, stamp, (ax, ay, az), prox, temp)
+                                   f'(magic {fields[0]!r}, version {fields[1]})')
+    return fields[2:]
 
 
 def accel_to_counts(accel_m_s2):

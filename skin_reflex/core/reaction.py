@@ -28,12 +28,13 @@ def proximity_reaction(ticks, threshold_ticks=PROXIMITY_THRESHOLD_TICKS, mode='s
     ``switch``: 1 above the threshold (the paper's); ``proportional``: rises linearly
     from 0 at the threshold to 1 at ``full_scale_ticks``.
     """
-    ticks = np.nan_to_num(np.asarray(ticks, dtype=np.float64), nan=-np.inf)
+    ticks = np.asarray(ticks, dtype=np.float64)
     if mode == 'switch':
-        return (ticks > threshold_ticks).astype(np.float64)
+        return (ticks > threshold_ticks).astype(np.float64)   # NaN > x is False
     if mode == 'proportional':
         span = max(full_scale_ticks - threshold_ticks, 1e-9)
-        return np.clip((ticks - threshold_ticks) / span, 0.0, 1.0)
+        rho = np.clip((ticks - threshold_ticks) / span, 0.0, 1.0)
+        return np.where(np.isnan(rho), 0.0, rho)
     raise ValueError(f'unknown proximity mode {mode!r}, expected one of {PROXIMITY_MODES}')
 
 
@@ -88,7 +89,7 @@ def superpose_unit_reactions(psi, rho):
     rho = np.asarray(rho, dtype=np.float64)
     if psi.shape != rho.shape:
         raise ValueError(f'psi {psi.shape} and rho {rho.shape} must have the same shape')
-    return np.sum(psi * np.nan_to_num(rho, nan=0.0), axis=1)
+    return np.sum(psi * np.where(np.isnan(rho), 0.0, rho), axis=1)
 
 
 def map_to_joint_velocities(lateral, unit_reaction):

@@ -118,6 +118,7 @@ class ReflexMixer(Node):
         self.rho = {}
         self.rx_s = {}
         self.mapping = None
+        self.psi_cache = None
         self.tile = None
         self.tile_info = None
         self.tile_rx_s = -math.inf
@@ -193,6 +194,7 @@ class ReflexMixer(Node):
             if p.name.startswith('psi.'):
                 m = p.name[4:]
                 self.psi[m] = np.array(p.value, dtype=float)
+                self.psi_cache = None
                 strength = np.abs(self.psi[m])
                 if np.any(strength > 0):
                     self.psi_magnitude[m] = np.where(strength > 0, strength,
@@ -234,6 +236,7 @@ class ReflexMixer(Node):
         self.rho = {m: np.zeros(n) for m in self.modalities}
         self.rx_s = {}
         self.mapping = None
+        self.psi_cache = None
         self.get_logger().info(f'{n} skin units: {su_ids}')
 
     def frame(self, msg, labels):
@@ -255,19 +258,18 @@ class ReflexMixer(Node):
             return None
         return values
 
-    def elapsed_s(self, stream, first_s):
+    def elapsed_s(self, stream, first_s, now):
         """Return the time since the last frame of a stream (first_s for its first frame)."""
-        now = self.now_s()
         last = self.rx_s.get(stream)
         self.rx_s[stream] = now
         return first_s if last is None else max(now - last, 0.0)
 
-    def read_accel(self):
+    def read_accel(self, now):
         """Take the accelerometer frames that arrived and update the impact reaction."""
         frames = self.accel_sub.take_all()
         if not frames:
             return
-        dt = self.elapsed_s('accel', 0.001 * len(frames)) / len(frames)
+        dt = self.elapsed_s('accel', 0.001 * len(frames), now) / len(frames)
         for msg in frames:
             accel = self.frame(msg, ('unit', 'axis'))
             if accel is not None:
@@ -277,7 +279,8 @@ class ReflexMixer(Node):
     def on_temperature(self, msg):
         temp = self.frame(msg, ('unit',))
         if temp is not None:
-            self.rho['temperature'] = self.chill.update(temp, self.elapsed_s('temp', 0.0))
+            dt = self.elapsed_s('temp', 0.0, self.now_s())
+            self.rho['temperature'] = self.chill.update(temp, dt)
 
     @holding_lock
     def on_tile(self, msg):
@@ -326,20 +329,25 @@ class ReflexMixer(Node):
             prox = values if values is not None else prox
         if prox is None:
             return
+        now = self.now_s()
         if self.accel_sub is not None:
-            self.read_accel()
-        self.prox_rx_s = self.now_s()
+            self.read_accel(now)
+        self.prox_rx_s = now
         self.rho['proximity'] = reaction.proximity_reaction(prox, self.threshold_ticks,
                                                             self.proximity_mode)
         if self.reacting:
-            self.publish_command(self.compute())
+            self.publish_command(self.compute(now), now)
 
     # --- eqs. 7 and 8 ------------------------------------------------------------------------
 
     def psi_matrix(self):
-        n = len(self.su_ids)
-        return np.stack([np.broadcast_to(self.psi[m], (n,)) if self.psi[m].size in (1, n)
-                         else np.zeros(n) for m in self.modalities], axis=1)
+        """Return psi, units x modalities; made again only when psi or the units change."""
+        if self.psi_cache is None:
+            n = len(self.su_ids)
+            self.psi_cache = np.stack([
+                np.broadcast_to(self.psi[m], (n,)) if self.psi[m].size in (1, n)
+                else np.zeros(n) for m in self.modalities], axis=1)
+        return self.psi_cache
 
     def tile_problem(self, now):
         """Return why no tile may be used now, or None."""
@@ -354,9 +362,8 @@ class ReflexMixer(Node):
                     f'(limit {self.max_tile_distance:.2f}): no motion')
         return None
 
-    def compute(self):
+    def compute(self, now):
         """Return the joint velocity command of the current reactions (command order)."""
-        now = self.now_s()
         problem = self.tile_problem(now)
         rho = np.stack([self.rho[m] for m in self.modalities], axis=1)
         self.unit_reaction = reaction.superpose_unit_reactions(self.psi_matrix(), rho)  # eq. 7
@@ -390,10 +397,10 @@ class ReflexMixer(Node):
             return len(self.joints)
         return len(self.tile_info['dof_names']) if self.tile_info else 0
 
-    def publish_command(self, command, force=False):
+    def publish_command(self, command, now=None, force=False):
         if command.size == 0:
             return
-        now = self.now_s()
+        now = self.now_s() if now is None else now
         idle = not np.any(command)
         if idle and not force and now - self.last_publish_s < self.keepalive_period_s:
             return

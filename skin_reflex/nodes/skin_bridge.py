@@ -16,8 +16,10 @@ counters and unit health go out on ``/diagnostics`` at 1 Hz.
 """
 
 import array
+import math
 import socket
 import threading
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
@@ -95,27 +97,26 @@ class SkinBridge(Node):
         n = len(su_ids)
         self.su_ids = list(su_ids)
         self.row = {u: i for i, u in enumerate(self.su_ids)}
-        self.accel = np.full((n, 3), np.nan, dtype=np.float32)
-        self.prox = np.full(n, np.nan, dtype=np.float32)
-        self.temp = np.full(n, np.nan, dtype=np.float32)
+        # per unit, in plain lists: one datagram costs a few list stores, no numpy
+        self.accel = [(0, 0, 0)] * n          # raw counts
+        self.prox = [0] * n
+        self.temp = [0] * n
+        self.heard = [False] * n
         self.last_seq = [None] * n
-        self.last_seen_s = np.full(n, -np.inf)
-        self.last_stamp_us = np.full(n, -np.inf)
-        self.stream_us = -np.inf
+        self.last_seen_s = [-math.inf] * n    # time.monotonic() of the last datagram
+        self.last_stamp_us = [-math.inf] * n
+        self.stream_us = -math.inf
         self.last_raw = [None] * n
-        self.same_count = np.zeros(n, dtype=np.int64)
-        self.pending = np.zeros(n, dtype=bool)
+        self.same_count = [0] * n
+        self.pending = [False] * n
         self.n_pending = 0
         self.n_alive = n
         self.frame_count = 0
         self.units_pub.publish(messages.to_multiarray(np.array(self.su_ids), ('unit',),
                                                       UInt16MultiArray))
-        self.accel_msg = messages.to_multiarray(self.accel, ('unit', 'axis'))
-        self.prox_msg = messages.to_multiarray(self.prox, ('unit',))
-        self.temp_msg = messages.to_multiarray(self.temp, ('unit',))
-
-    def now_s(self):
-        return self.get_clock().now().nanoseconds * 1e-9
+        self.accel_msg = messages.to_multiarray(np.zeros((n, 3)), ('unit', 'axis'))
+        self.prox_msg = messages.to_multiarray(np.zeros(n), ('unit',))
+        self.temp_msg = messages.to_multiarray(np.zeros(n), ('unit',))
 
     # --- receiving -----------------------------------------------------------------------
 
@@ -131,47 +132,48 @@ class SkinBridge(Node):
                 continue
             try:
                 with self.lock:
-                    self.on_datagram(data)
+                    self.on_datagram(data, time.monotonic())
             except Exception:  # noqa: B902  the context may go away while shutting down
                 if self.running and rclpy.ok():
                     raise
                 return
 
-    def on_datagram(self, data):
-        """Decode one datagram and, when a frame is complete, publish it."""
+    def on_datagram(self, data, now):
+        """Decode one datagram (received at monotonic time now); publish complete frames."""
         self.counters['received'] += 1
         try:
-            sample = packet.decode(data)
+            unit, sequence, stamp_us, ax, ay, az, prox, temp = packet.decode_fields(data)
         except packet.PacketError as err:
             self.counters[err.kind] += 1
             return
-        now = self.now_s()
         if self.su_ids is None:
-            self.discover(sample.unit_id, now)
+            self.discover(unit, now)
             return
-        i = self.row.get(sample.unit_id)
+        i = self.row.get(unit)
         if i is None:
             self.counters['unknown_unit'] += 1
             return
         last = self.last_seq[i]
-        if last is not None and not packet.sequence_is_newer(sample.sequence, last):
-            self.counters['out_of_order'] += 1
-            return
         if last is not None:
-            self.counters['missing'] += (sample.sequence - last) % packet.SEQUENCE_MODULUS - 1
-        self.last_seq[i] = sample.sequence
-        raw = (sample.accel_counts, sample.proximity_ticks)
+            if not packet.sequence_is_newer(sequence, last):
+                self.counters['out_of_order'] += 1
+                return
+            self.counters['missing'] += (sequence - last) % packet.SEQUENCE_MODULUS - 1
+        self.last_seq[i] = sequence
+        raw = (ax, ay, az, prox)
         self.same_count[i] = self.same_count[i] + 1 if raw == self.last_raw[i] else 0
         self.last_raw[i] = raw
         self.last_seen_s[i] = now
-        self.last_stamp_us[i] = sample.timestamp_us
-        self.stream_us = max(self.stream_us, sample.timestamp_us)
+        self.last_stamp_us[i] = stamp_us
+        if stamp_us > self.stream_us:
+            self.stream_us = stamp_us
         if self.pending[i]:
             # a second sample before the others sent theirs: they are late or dead
             self.publish_frame(now)
-        self.accel[i] = sample.accel_m_s2()
-        self.prox[i] = sample.proximity_ticks
-        self.temp[i] = sample.temperature_c()
+        self.accel[i] = (ax, ay, az)
+        self.prox[i] = prox
+        self.temp[i] = temp
+        self.heard[i] = True
         self.pending[i] = True
         self.n_pending += 1
         # the live units are counted once a frame, not on every datagram
@@ -188,23 +190,26 @@ class SkinBridge(Node):
 
     def alive(self, now):
         """
-        Return which units are alive: heard recently and not frozen.
+        Return which units are alive: heard recently and not frozen (a bool array).
 
         Silence is judged on the samples' own timestamps (a unit whose last sample is
         older than the newest sample of any unit by the timeout), so that a bridge
         that falls behind its input under load does not take every unit for dead; the
-        node clock only tells when the whole skin has gone quiet.
+        monotonic clock only tells when the whole skin has gone quiet.
         """
-        silent = self.stream_us - self.last_stamp_us > self.silence_timeout_s * 1e6
-        silent |= now - self.last_seen_s > max(self.silence_timeout_s, 0.5)
-        frozen = self.same_count >= self.freeze_samples
-        return ~(silent | frozen)
+        silent = (self.stream_us - np.array(self.last_stamp_us)
+                  > self.silence_timeout_s * 1e6)
+        silent |= now - np.array(self.last_seen_s) > max(self.silence_timeout_s, 0.5)
+        return ~(silent | self.frozen())
+
+    def frozen(self):
+        return np.array(self.same_count) >= self.freeze_samples
 
     def publish_frame(self, now):
         alive = self.alive(now)
-        frozen = self.same_count >= self.freeze_samples
-        invalid = (~alive & ~self.pending) | frozen
-        accel, prox = self.accel.copy(), self.prox.copy()
+        invalid = (~alive & ~np.array(self.pending)) | self.frozen() | ~np.array(self.heard)
+        accel = np.array(self.accel, dtype=np.float32) * np.float32(packet.ACCEL_M_S2_PER_COUNT)
+        prox = np.array(self.prox, dtype=np.float32)
         accel[invalid] = np.nan
         prox[invalid] = np.nan
         self.accel_msg.data = array.array('f', accel.tobytes())
@@ -213,12 +218,13 @@ class SkinBridge(Node):
         self.prox_pub.publish(self.prox_msg)
         self.frame_count += 1
         if self.frame_count % self.temperature_decimation == 0:
-            temp = self.temp.copy()
+            temp = np.array(self.temp, dtype=np.float32) * np.float32(
+                packet.TEMPERATURE_C_PER_COUNT)
             temp[invalid] = np.nan
             self.temp_msg.data = array.array('f', temp.tobytes())
             self.temp_pub.publish(self.temp_msg)
         self.counters['frames'] += 1
-        self.pending[:] = False
+        self.pending = [False] * len(self.su_ids)
         self.n_pending = 0
         self.n_alive = max(int(alive.sum()), 1)
 
@@ -226,7 +232,7 @@ class SkinBridge(Node):
 
     def publish_diagnostics(self):
         with self.lock:
-            now = self.now_s()
+            now = time.monotonic()
             counters = dict(self.counters)
             dropped = sum(counters[k] for k in BAD)
             units = []

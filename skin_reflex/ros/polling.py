@@ -13,17 +13,25 @@ on a wait set of that one subscription, as ``rclpy.wait_for_message`` does: a fi
 the cost of an executor wake-up.
 """
 
+import threading
+
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 
 class PolledSubscription:
-    """One polled topic; take its messages with ``take``, ``take_all`` or ``newest``."""
+    """
+    One polled topic; take its messages with ``take``, ``take_all`` or ``newest``.
+
+    Meant for one thread; ``wait`` holds a lock, so that a second thread waiting on the
+    same subscription queues behind the first instead of sharing its wait set.
+    """
 
     def __init__(self, subscription, context):
         self.subscription = subscription
         self.context = context
         self.wait_set = None
+        self.wait_lock = threading.Lock()
 
     def take(self):
         """Return the oldest message not taken yet, or None."""
@@ -43,10 +51,10 @@ class PolledSubscription:
 
     def wait(self, timeout_s):
         """Block (the GIL released) until a message is ready or timeout_s passed."""
-        if self.wait_set is None:
-            self.wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)
         handle = self.subscription.handle
-        with handle:
+        with self.wait_lock, handle:
+            if self.wait_set is None:
+                self.wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)
             self.wait_set.clear_entities()
             self.wait_set.add_subscription(handle)
             self.wait_set.wait(int(timeout_s * 1e9))

@@ -54,22 +54,6 @@ def distance_to_ticks(distance_m):
                                                                 / PROXIMITY_DECAY_M)
 
 
-def _rotation_matrices(quaternions):
-    """Return the (n, 3, 3) rotation matrices of (n, 4) quaternions x, y, z, w."""
-    x, y, z, w = np.asarray(quaternions, dtype=np.float64).T
-    m = np.empty((len(x), 3, 3))
-    m[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    m[:, 0, 1] = 2 * (x * y - z * w)
-    m[:, 0, 2] = 2 * (x * z + y * w)
-    m[:, 1, 0] = 2 * (x * y + z * w)
-    m[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    m[:, 1, 2] = 2 * (y * z - x * w)
-    m[:, 2, 0] = 2 * (x * z - y * w)
-    m[:, 2, 1] = 2 * (y * z + x * w)
-    m[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return m
-
-
 def _cross(a, b):
     """Return row-wise a x b of (n, 3) arrays (np.cross costs more for small arrays)."""
     out = np.empty_like(a)
@@ -133,9 +117,13 @@ class SimulatedSkin:
         states = pybullet.getLinkStates(self.arm.body, self.arm.su_links, computeLinkVelocity=1,
                                         computeForwardKinematics=1,
                                         physicsClientId=self.arm.client)
-        com, _, _, _, origin, quat, v_com, omega = (np.array(f) for f in zip(*states))
+        # per link: COM position, link origin, link orientation, COM velocity, angular
+        # velocity (getLinkState's fields 0, 4, 5, 6, 7), one array for all links
+        flat = np.array([st[0] + st[4] + st[6] + st[7] for st in states])
+        com, origin, v_com, omega = flat[:, 0:3], flat[:, 3:6], flat[:, 6:9], flat[:, 9:12]
         self.positions = origin
-        self.rotations = _rotation_matrices(quat)
+        self.rotations = np.array([pybullet.getMatrixFromQuaternion(st[5]) for st in states]
+                                  ).reshape(-1, 3, 3)
         return v_com + _cross(omega, origin - com)
 
     def update(self):
