@@ -127,6 +127,23 @@ def test_sign_convention_moving_along_minus_z_first_is_positive():
     assert w[0] < -0.9 and w[1] > 0.9
 
 
+def test_a_noisy_first_sample_does_not_decide_the_sign():
+    """
+    A weak minimum with a strong maximum: the record's mean lies above the rest level.
+    A first sample two counts below rest must not reach half the minimum through the
+    filter's start-up (odd padding extrapolated it there, in a system test under load).
+    """
+    t = np.arange(1500) / RATE_HZ
+    z = (0.6 * np.exp(-((t - 0.6) / 0.04) ** 2) - 0.2 * np.exp(-((t - 0.75) / 0.04) ** 2)
+         + 0.6 * np.exp(-((t - 1.0) / 0.04) ** 2))
+    z[0] -= 2 * ACCEL_M_S2_PER_COUNT
+    record = np.zeros((1500, 1, 3))
+    record[:, 0, 2] = z - 5.04
+    record[:, 0, 0] = 0.1 * np.sin(2 * math.pi * 2.0 * t)
+    result = lateral_weights(record, RATE_HZ, 2.0)
+    assert result.signs[0] == -1.0   # half the maximum (at 0.6 s) comes first
+
+
 def test_a_joint_that_does_not_move_a_unit_gives_zero_with_a_noise_floor():
     rng = np.random.default_rng(2)
     still = np.stack([np.tile([0.0, 0.0, 9.81], (1500, 1))

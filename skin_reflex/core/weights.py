@@ -6,10 +6,11 @@ the unit's own frame) becomes one signed lateral weight per unit:
 
 1. subtract each axis' mean (sensor offsets, the nearly constant rotated gravity);
 2. low-pass with a bandwidth B larger than 10 f. The filter is a 2nd-order Butterworth
-   run forwards and backwards (scipy ``sosfiltfilt``): the Butterworth passband is
-   maximally flat, so the pattern's amplitudes are not bent, the low order suits the
-   short 1.5 s record as the paper asks, and running it both ways removes the phase
-   lag that would otherwise shift where half the minimum and half the maximum fall;
+   run forwards and backwards (scipy ``sosfiltfilt``, the record padded with its mirror
+   image): the Butterworth passband is maximally flat, so the pattern's amplitudes are
+   not bent, the low order suits the short 1.5 s record as the paper asks, and running
+   it both ways removes the phase lag that would otherwise shift where half the minimum
+   and half the maximum fall;
 3. amplitude per axis: maximum minus minimum;
 4. sign from the z axis: +1 when half the minimum comes first (the unit first moves
    along its own -z, away from what its proximity sensor sees, out of phase with the
@@ -47,7 +48,10 @@ def lowpass(record, sample_rate_hz, bandwidth_hz, order=2):
         raise ValueError(f'bandwidth {bandwidth_hz:g} Hz must lie between 0 and the Nyquist '
                          f'frequency {sample_rate_hz / 2.0:g} Hz')
     sos = signal.butter(order, bandwidth_hz, fs=sample_rate_hz, output='sos')
-    return signal.sosfiltfilt(sos, record, axis=0)
+    # the record starts and ends at rest: padded with its mirror image ('even'), the
+    # filter starts on more rest; the default point reflection ('odd') extrapolates a
+    # noisy first sample and can take it past half the minimum, flipping eq. 6's sign
+    return signal.sosfiltfilt(sos, record, axis=0, padtype='even')
 
 
 def _first_index(mask):
