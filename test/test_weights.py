@@ -130,6 +130,7 @@ def test_sign_convention_moving_along_minus_z_first_is_positive():
 def test_a_noisy_first_sample_does_not_decide_the_sign():
     """
     A weak minimum with a strong maximum: the record's mean lies above the rest level.
+
     A first sample two counts below rest must not reach half the minimum through the
     filter's start-up (odd padding extrapolated it there, in a system test under load).
     """
