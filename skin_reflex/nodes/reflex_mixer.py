@@ -18,9 +18,9 @@ default 0.4), set live with ``ros2 param set``; ``~/<modality>/activate``, ``inh
 ``invert`` (std_srvs/Trigger) set every unit to +|psi|, 0 and -|psi|.
 
 ``~/react`` (std_srvs/SetBool) switches reacting on and off. Off, the mixer publishes
-nothing at all (one zero command as it turns off), so that the pose explorer is the only
-node commanding the arm while it explores. On, with nothing touched it sends zero
-commands at ``keepalive_period_s`` only.
+nothing at all (one zero command as it turns off) and drops the skin frames unread, so
+that the pose explorer is the only node commanding the arm while it explores. On, with
+nothing touched it sends zero commands at ``keepalive_period_s`` only.
 
 Safety: skin frames older than ``stale_timeout_s``, no tile (or one not refreshed for
 ``tile_timeout_s``), or a tile farther than ``max_tile_distance_rad`` from the pose give
@@ -200,6 +200,11 @@ class ReflexMixer(Node):
                     self.psi_magnitude[m] = np.where(strength > 0, strength,
                                                      np.max(strength))
             elif p.name in LIVE_PARAMETERS:
+                if p.name == 'react' and p.value and not self.reacting and self.su_ids:
+                    # the frames seen before going quiet are no baseline for a jump or age
+                    self.impact = reaction.ImpactDetector(len(self.su_ids), self.impact_m_s2)
+                    self.rx_s.pop('accel', None)
+                    self.prox_rx_s = -math.inf
                 setattr(self, LIVE_PARAMETERS[p.name], p.value)
 
     @holding_lock
@@ -323,6 +328,11 @@ class ReflexMixer(Node):
 
     def on_proximity_frames(self, frames):
         """React to the newest good frame of those that came (each bad one is logged)."""
+        if not self.reacting:
+            # quiet (the explorer has the arm): the frames are dropped unread
+            if self.accel_sub is not None:
+                self.accel_sub.take_all()
+            return
         prox = None
         for msg in frames:
             values = self.frame(msg, ('unit',))
