@@ -7,8 +7,8 @@ on an isolated ROS domain and measures it in phases: ``idle`` (``--seconds`` of 
 time, nothing moves); with ``--busy`` also ``exploring`` (one whole ~/explore of the
 current pose) and ``reacting`` (unit 11 touched for ``--seconds``: the mixer commands
 the arm at 1 kHz). Per phase it prints sim seconds per wall second, datagrams sent by
-the sim and received by the bridge per wall second, and the loss: samples missing from
-the units' sequence numbers, as the bridge counts them.
+the sim and received by the bridge per wall second, the loss: samples missing from the
+units' sequence numbers, as the bridge counts them, and each node's CPU (Linux /proc).
 
     .venv/bin/python bench/bench_sim_bridge.py [--seconds 20] [--busy] [--only-sim-bridge]
 """
@@ -37,13 +37,24 @@ def bridge_counters(msg):
     return None
 
 
-class Phase:
-    """Counters and clock at the start of a phase; report() prints the figures."""
+def cpu_seconds(pid):
+    """Return the CPU time (user + system, every thread) of a process, from /proc."""
+    with open(f'/proc/{pid}/stat', encoding='ascii') as stream:
+        fields = stream.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
-    def __init__(self, client, label):
-        self.client, self.label = client, label
+
+class Phase:
+    """Counters, clock and CPU times at the start of a phase; report() prints the figures."""
+
+    def __init__(self, client, label, bringup):
+        self.client, self.label, self.bringup = client, label, bringup
         self.c0 = bridge_counters(client.wait_for_message('/diagnostics', 5.0))
         self.s0, self.t0 = stamp_to_s(client.latest['/clock'].clock), time.monotonic()
+        self.cpu0 = self.cpu()
+
+    def cpu(self):
+        return {name: cpu_seconds(node.process.pid) for name, node in self.bringup.nodes.items()}
 
     def report(self):
         c1 = bridge_counters(self.client.wait_for_message('/diagnostics', 5.0))
@@ -66,7 +77,11 @@ class Phase:
         print(f'datagrams received by the bridge: {received / wall:.0f}/s, dropped as bad: '
               f'{dropped}')
         print(f'frames published: {(c1["frames"] - c0["frames"]) / wall:.0f}/s of wall time')
-        print(f'loss: {100 * loss:.3f} % (target < 0.1 %)', flush=True)
+        print(f'loss: {100 * loss:.3f} % (target < 0.1 %)')
+        cpu = self.cpu()
+        print('CPU, % of one core: ' + ', '.join(
+            f'{name} {100 * (cpu[name] - self.cpu0[name]) / wall:.0f}' for name in cpu),
+            flush=True)
 
 
 def main():
@@ -92,16 +107,16 @@ def main():
         client.wait(lambda: '/diagnostics' in client.latest and bridge_counters(
             client.latest['/diagnostics']) is not None, 60.0, 'the bridge')
         client.spin_for(3.0)   # settle: discovery done, every node up
-        phase = Phase(client, 'idle')
+        phase = Phase(client, 'idle', bringup)
         client.spin_for(args.seconds)
         phase.report()
         if args.busy and not args.only_sim_bridge:
-            phase = Phase(client, 'exploring')
+            phase = Phase(client, 'exploring', bringup)
             answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=300.0)
             phase.report()
             print(f'explorer: {answer.message}')
             touch = client.node.create_publisher(String, TOUCH, 10)
-            phase = Phase(client, 'reacting (unit 11 touched)')
+            phase = Phase(client, 'reacting (unit 11 touched)', bringup)
             touch.publish(String(data=touch_yaml([11], 1.0, args.seconds * 10)))
             client.spin_for(args.seconds)
             phase.report()
