@@ -8,8 +8,11 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from sensor_msgs.msg import JointState
 from skin_reflex.core.smmap import SensoryMotorMap
 from skin_reflex.ros import messages
+from skin_reflex.ros.messages import stamp_to_s
+from skin_reflex.ros.polling import PolledReader
 from skin_reflex.trials import TouchTrials
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
@@ -127,6 +130,32 @@ def test_a_restarted_map_server_reloads_the_map_and_selects_the_same_tile(system
     assert after['index'] == before['index'] and after['tiles'] == before['tiles']
     assert after['distance'] == pytest.approx(before['distance'], abs=0.01)
     assert 'loaded 1 tiles' in bringup.nodes['map_server'].output()
+
+
+def test_ctrl_c_while_exploring_stops_cleanly_and_the_arm_stops(system):
+    bringup, client = system.bringup, system.client
+    progress = '/pose_explorer/progress'
+    client.subscribe(String, progress)
+    explore = client.node.create_client(Trigger, '/pose_explorer/explore')
+    client.wait(explore.service_is_ready, 30.0, 'the explorer')
+    explore.call_async(Trigger.Request())
+    client.wait(lambda: progress in client.latest and 'dof 2/7' in client.latest[progress].data,
+                120.0, 'the exploration of the second joint')
+    explorer = bringup.nodes['pose_explorer']
+    assert explorer.stop() == 0                          # SIGINT, as Ctrl-C
+    assert 'Traceback' not in explorer.output()
+    # nobody commands the arm any more: the sim's command timeout stops it
+    reader = PolledReader('test_joint_states', context=client.context)
+    joint_states = reader.subscribe(JointState, messages.JOINT_STATES, messages.LATEST)
+    start = stamp_to_s(client.wait_for_message('/clock').clock)
+    client.wait(lambda: stamp_to_s(client.latest['/clock'].clock) > start + 0.5, 30.0,
+                '0.5 s of sim time')
+    client.wait(lambda: joint_states.wait(0.0), 10.0, 'a joint state')
+    assert np.max(np.abs(joint_states.newest().velocity)) < 0.01
+    reader.close()
+    # the explorer left the mixer quiet (the safe side); a user switches it back on
+    assert client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=True)).success
+    bringup.start('pose_explorer')
 
 
 def test_stale_skin_data_gives_zero_velocity(system):

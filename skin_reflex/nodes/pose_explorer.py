@@ -117,7 +117,7 @@ class PoseExplorer(Node):
         self.key_srv = self.create_service(Trigger, '~/explore_key_poses', self.on_key_poses)
         self.return_srv = self.create_service(Trigger, '~/return_to_pose', self.on_return)
         self.explored_pose = None
-        self.data_thread = threading.Thread(target=self.data_executor.spin, daemon=True)
+        self.data_thread = threading.Thread(target=self.spin_data, daemon=True)
         self.data_thread.start()
         try:
             self.pattern()
@@ -149,6 +149,13 @@ class PoseExplorer(Node):
             self.results[str(result['id'])] = result
         except (yaml.YAMLError, KeyError, TypeError):
             self.get_logger().warn(f'tile result not understood: {msg.data!r}')
+
+    def spin_data(self):
+        try:
+            self.data_executor.spin()
+        except Exception:  # noqa: B902  Ctrl-C shuts the context down under the executor
+            if self.context.ok():
+                raise
 
     def now_s(self):
         # the data node's clock: it keeps receiving /clock while a service runs
@@ -271,10 +278,16 @@ class PoseExplorer(Node):
                 self.stop_arm(joints)
             self.progress(f'aborted: {err}')
             return False, f'nothing stored: {err}'
+        except Exception:  # noqa: B902  Ctrl-C shuts the context down mid-exploration
+            if self.context.ok():
+                raise
+            # nothing can be published any more: the arm's command timeout stops it
+            print('[pose_explorer] shut down while exploring: nothing stored', flush=True)
+            return False, 'nothing stored: the node shut down'
         finally:
             self.recording = None
             self.close_streams()
-            if mixer_quiet:
+            if mixer_quiet and self.context.ok():
                 self.set_mixer(True)
 
     def on_explore(self, request, response):
