@@ -9,6 +9,12 @@ the report (map, tile pictures, exploration traces, touch table, summary.json).
 server and the explorer, headless, on any URDF whose skin units are ``su_<id>`` links;
 explores each pose of the poses file (a YAML list of ``{joint name: position}``) and
 writes the map. A bad URDF or poses file: one clear error and exit code 2.
+
+``record --out DIR [--topics T ...] [--seconds S] [--storage mcap|sqlite3]``,
+``replay BAG [--topics T ...] [--rate R]`` and ``bag-info BAG``: rosbag2 bags of a
+running session on the graph of ``ROS_DOMAIN_ID``, as ``ros2 bag record``, ``play`` and
+``info`` do (which the PyPI install lacks). A missing or damaged bag: one clear error and
+exit code 2.
 """
 
 import argparse
@@ -21,11 +27,13 @@ import time
 
 import numpy as np
 from skin_reflex import report
+from skin_reflex.bag import BagError, BagReader
 from skin_reflex.bringup import Bringup, start_system
 from skin_reflex.core.smmap import MapError, SensoryMotorMap
 from skin_reflex.core.yaml_file import read_yaml_file
 from skin_reflex.nodes.pose_explorer import load_poses
 from skin_reflex.paths import share_path
+from skin_reflex.ros import bag_session
 from skin_reflex.ros.client import GraphClient
 from skin_reflex.sim.robot import SimError, SimulatedArm
 from skin_reflex.trials import TouchTrials
@@ -185,6 +193,51 @@ def demo(args):
     return 0 if all(summary['checks'].values()) else 1
 
 
+def record(args):
+    client = GraphClient('skin_reflex_recorder_cli')
+    try:
+        counts = bag_session.record(client, args.out, args.topics or bag_session.SESSION_TOPICS,
+                                    args.seconds, args.storage, progress=print)
+    except BagError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+    finally:
+        client.close()
+    for topic, n in sorted(counts.items()):
+        print(f'  {topic}: {n} messages')
+    print(f'bag written: {args.out}')
+    return 0
+
+
+def replay(args):
+    client = GraphClient('skin_reflex_player_cli')
+    try:
+        count = bag_session.replay(client, args.bag, args.topics, args.rate, progress=print)
+    except BagError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+    finally:
+        client.close()
+    print(f'played {count} messages')
+    return 0
+
+
+def bag_info(args):
+    try:
+        with BagReader(args.bag) as bag:
+            topics = bag.topics()
+            print(f'{args.bag}: {sum(n for _, n in topics.values())} messages, '
+                  f'{bag.duration_s():.3f} s')
+            for topic, (msgtype, n) in sorted(topics.items()):
+                print(f'  {topic}  {msgtype}  {n}')
+            bag.check()
+    except BagError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+    print('every message read back: the storage matches metadata.yaml')
+    return 0
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='python -m skin_reflex',
                                      description=__doc__.strip().split('\n')[0])
@@ -195,9 +248,21 @@ def main(argv=None):
     e.add_argument('--urdf', required=True)
     e.add_argument('--poses', required=True)
     e.add_argument('--map-out', required=True)
+    r = commands.add_parser('record', help='record topics of the running graph into a bag')
+    r.add_argument('--out', required=True, help='bag directory to create')
+    r.add_argument('--topics', nargs='+', help='default: the session topics')
+    r.add_argument('--seconds', type=float, default=10.0)
+    r.add_argument('--storage', choices=['mcap', 'sqlite3'], default='mcap')
+    p = commands.add_parser('replay', help="publish a bag's messages again")
+    p.add_argument('bag')
+    p.add_argument('--topics', nargs='+', help='default: every topic of the bag')
+    p.add_argument('--rate', type=float, default=1.0)
+    i = commands.add_parser('bag-info', help="a bag's topics, and a check that all read back")
+    i.add_argument('bag')
     args = parser.parse_args(argv)
     np.set_printoptions(precision=3, suppress=True)
-    return demo(args) if args.command == 'demo' else explore(args)
+    return {'demo': demo, 'explore': explore, 'record': record, 'replay': replay,
+            'bag-info': bag_info}[args.command](args)
 
 
 if __name__ == '__main__':

@@ -27,17 +27,18 @@ class PolledSubscription:
     same subscription queues behind the first instead of sharing its wait set.
     """
 
-    def __init__(self, subscription, context):
+    def __init__(self, subscription, context, raw=False):
         self.subscription = subscription
         self.context = context
+        self.raw = raw
         self.wait_set = None
         self.wait_lock = threading.Lock()
 
     def take(self):
-        """Return the oldest message not taken yet, or None."""
+        """Return the oldest message not taken yet (its CDR bytes if raw), or None."""
         handle = self.subscription.handle
         with handle:
-            taken = handle.take_message(self.subscription.msg_type, False)
+            taken = handle.take_message(self.subscription.msg_type, self.raw)
         return None if taken is None else taken[0]
 
     def take_all(self):
@@ -74,10 +75,10 @@ class PolledReader:
         self.node = Node(name, context=context, start_parameter_services=False,
                          enable_rosout=False)
 
-    def subscribe(self, msg_type, topic, qos):
-        """Subscribe to a topic; return its PolledSubscription."""
+    def subscribe(self, msg_type, topic, qos, raw=False):
+        """Subscribe to a topic; return its PolledSubscription (raw: CDR bytes, a recorder's)."""
         return PolledSubscription(self.node.create_subscription(
-            msg_type, topic, _never_called, qos), self.node.context)
+            msg_type, topic, _never_called, qos, raw=raw), self.node.context, raw)
 
     def close(self):
         self.node.destroy_node()

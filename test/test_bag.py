@@ -1,0 +1,167 @@
+"""
+rosbag2 bags: reading, recording and replaying.
+
+The real bags of other projects (test/data/bags, a copy of ../shared/bags with their
+licences in its README) are read; a session of the real sim and
+skin bridge is recorded over DDS and replayed.
+"""
+
+from pathlib import Path
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import Imu, JointState
+from skin_reflex.bag import BagError, BagReader, BagWriter
+from skin_reflex.ros import bag_session, messages
+from skin_reflex.ros.messages import from_multiarray
+from skin_reflex.ros.polling import PolledReader
+from std_msgs.msg import Float32MultiArray, UInt16MultiArray
+
+BAGS = Path(__file__).resolve().parent / 'data' / 'bags'
+
+
+def messages_of(path, topic, msg_type):
+    with BagReader(path) as bag:
+        return [deserialize_message(data, msg_type) for _, _, _, data in bag.messages([topic])]
+
+
+@pytest.mark.parametrize('name', ['standard_types_mcap', 'standard_types_sqlite3'])
+def test_standard_types_decode_with_the_jazzy_messages(name):
+    states = messages_of(BAGS / name, '/test/sensor_msgs/joint_state', JointState)
+    assert len(states) == 2
+    assert states[0].name == ['joint1', 'joint2', 'joint3']
+    assert states[0].position.tolist() == pytest.approx([0.1, 0.2, 0.3])
+    with BagReader(BAGS / name) as bag:
+        assert sum(bag.check().values()) == 188
+        multiarrays = [t for t, (msgtype, _) in bag.topics().items()
+                       if msgtype == 'std_msgs/msg/Float32MultiArray']
+    assert multiarrays
+    frames = messages_of(BAGS / name, multiarrays[0], Float32MultiArray)
+    assert len(frames) == 2 and len(frames[0].data) > 0
+
+
+def test_a_bag_split_over_five_files_reads_whole():
+    with BagReader(BAGS / 'rosbag2_multifile_mcap') as bag:
+        counts = bag.check()
+        assert counts == {t: n for t, (_, n) in bag.topics().items()}
+        assert sum(counts.values()) == 6074 and len(counts) == 8
+
+
+def test_a_real_robots_imu_reads_gravity():
+    imu = messages_of(BAGS / 'jackal_imu_mcap', '/imu/data', Imu)
+    assert len(imu) == 3061
+    g = np.linalg.norm([[m.linear_acceleration.x, m.linear_acceleration.y,
+                         m.linear_acceleration.z] for m in imu], axis=1)
+    assert np.median(g) == pytest.approx(9.8, abs=0.5)
+    assert np.std(g) > 0.0          # real sensor noise
+
+
+@pytest.mark.parametrize('name', ['rosbag2_talker_mcap', 'rosbag2_talker_sqlite3'])
+def test_storage_that_disagrees_with_its_metadata_is_an_error_not_a_short_read(name):
+    with BagReader(BAGS / name) as bag:
+        assert bag.topics()['/topic'] == ('std_msgs/msg/String', 10)
+        with pytest.raises(BagError, match='/topic: 0 of 10'):
+            bag.check()
+
+
+def test_an_empty_bag_is_empty():
+    with BagReader(BAGS / 'rosbag2_empty_bag') as bag:
+        assert set(bag.check().values()) == {0}
+
+
+def test_missing_not_a_bag_and_damaged_bags_are_refused(tmp_path):
+    with pytest.raises(BagError, match='no bag at'):
+        BagReader(tmp_path / 'nothing')
+    with pytest.raises(BagError, match='not a rosbag2 bag'):
+        BagReader(tmp_path)
+    damaged = tmp_path / 'damaged'
+    damaged.mkdir()
+    (damaged / 'metadata.yaml').write_text('rosbag2_bagfile_information: [1, 2')
+    with pytest.raises(BagError, match='cannot open the bag'):
+        BagReader(damaged)
+
+
+def test_a_written_bag_reads_back_and_is_never_written_over(tmp_path):
+    path = tmp_path / 'bag'
+    writer = BagWriter(path, 'sqlite3')
+    writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+    for n in range(5):
+        writer.write('/joint_states', 1000 + n, serialize_message(
+            JointState(name=['a'], position=[float(n)])))
+    writer.close()
+    positions = [m.position[0] for m in messages_of(path, '/joint_states', JointState)]
+    assert positions == [0.0, 1.0, 2.0, 3.0, 4.0]
+    with pytest.raises(BagError, match='exists already'):
+        BagWriter(path)
+    with pytest.raises(BagError, match='not a ROS 2 Jazzy type'):
+        BagWriter(tmp_path / 'other').add_topic('/x', 'my_msgs/msg/Unknown')
+
+
+def test_bag_info_cli_checks_the_bag(tmp_path):
+    def info(path):
+        return subprocess.run([sys.executable, '-m', 'skin_reflex', 'bag-info', str(path)],
+                              capture_output=True, text=True, timeout=60)
+    good = info(BAGS / 'jackal_imu_mcap')
+    assert good.returncode == 0 and '/imu/data  sensor_msgs/msg/Imu  3061' in good.stdout
+    bad = info(BAGS / 'rosbag2_talker_sqlite3')
+    assert bad.returncode == 2 and 'error:' in bad.stderr and '0 of 10' in bad.stderr
+    copy = tmp_path / 'copy'
+    shutil.copytree(BAGS / 'rosbag2_empty_bag', copy)
+    assert info(copy).returncode == 0
+
+
+@pytest.fixture(scope='module')
+def recorded(graph, domain_id, tmp_path_factory):
+    """Record 1 s of the real sim and skin bridge; then stop them, so replay is alone."""
+    bringup, client = graph
+    port = 44000 + domain_id
+    bringup.start('kuka_sim', skin_port=port)
+    bringup.start('skin_bridge', listen_port=port)
+    path = tmp_path_factory.mktemp('bags') / 'session'
+    topics = (messages.JOINT_STATES, messages.SKIN_PROXIMITY, messages.SKIN_UNITS)
+    client.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED)
+    client.wait_for_message(messages.SKIN_UNITS, 60.0)
+    counts = bag_session.record(client, path, topics, duration_s=1.0, discovery_s=10.0)
+    bringup.nodes.pop('kuka_sim').stop()
+    bringup.nodes.pop('skin_bridge').stop()
+    return client, path, counts
+
+
+def test_a_recorded_session_holds_every_topic_and_decodes(recorded):
+    _, path, counts = recorded
+    assert counts[messages.SKIN_UNITS] == 1                       # latched: caught
+    assert counts[messages.JOINT_STATES] > 100 and counts[messages.SKIN_PROXIMITY] > 100
+    with BagReader(path) as bag:
+        assert bag.check() == counts
+        assert bag.latched(messages.SKIN_UNITS) and not bag.latched(messages.JOINT_STATES)
+    frame = messages_of(path, messages.SKIN_PROXIMITY, Float32MultiArray)[0]
+    assert from_multiarray(frame, ('unit',)).shape == (15,)
+    units = messages_of(path, messages.SKIN_UNITS, UInt16MultiArray)[0]
+    assert list(units.data) == list(range(1, 16))
+
+
+def test_replay_publishes_every_recorded_message_again(recorded):
+    client, path, counts = recorded
+    reader = PolledReader('test_replay_listener', context=client.context)
+    prox = reader.subscribe(Float32MultiArray, messages.SKIN_PROXIMITY, messages.RECORDING)
+    units = reader.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED)
+    played = bag_session.replay(client, path, [messages.SKIN_PROXIMITY, messages.SKIN_UNITS])
+    assert played == counts[messages.SKIN_PROXIMITY] + counts[messages.SKIN_UNITS]
+    got = []
+    client.wait(lambda: got.extend(prox.take_all()) or len(got) >= counts[
+        messages.SKIN_PROXIMITY], 20.0, 'the replayed frames')
+    assert len(got) == counts[messages.SKIN_PROXIMITY]
+    assert list(units.newest().data) == list(range(1, 16))
+    reader.close()
+
+
+def test_replaying_a_missing_bag_or_topic_is_a_clear_error(recorded, tmp_path):
+    client, path, _ = recorded
+    with pytest.raises(BagError, match='no bag at'):
+        bag_session.replay(client, tmp_path / 'none')
+    with pytest.raises(BagError, match='has no topic /nothing'):
+        bag_session.replay(client, path, ['/nothing'])
