@@ -159,8 +159,10 @@ def test_replay_publishes_every_recorded_message_again(recorded):
     reader.close()
 
 
-def test_replaying_a_missing_bag_or_topic_is_a_clear_error(recorded, tmp_path):
+def test_a_missing_bag_or_topic_or_an_existing_output_is_a_clear_error(recorded, tmp_path):
     client, path, _ = recorded
+    with pytest.raises(BagError, match='exists already'):
+        bag_session.record(client, path)
     with pytest.raises(BagError, match='no bag at'):
         bag_session.replay(client, tmp_path / 'none')
     with pytest.raises(BagError, match='has no topic /nothing'):

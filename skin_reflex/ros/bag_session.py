@@ -11,6 +11,7 @@ as rosbag2's. The player publishes the bytes again at the recorded pace.
 """
 
 import importlib
+from pathlib import Path
 import time
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -59,6 +60,8 @@ def record(client, out, topics=SESSION_TOPICS, duration_s=10.0, storage='mcap',
     also when recording is interrupted (Ctrl-C).
     """
     say = progress or (lambda text: None)
+    if Path(out).exists():
+        raise BagError(f'{out} exists already: a bag is never written over')
     types = {}
     deadline = time.monotonic() + discovery_s
     while time.monotonic() < deadline and len(types) < len(topics):
