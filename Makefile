@@ -23,7 +23,7 @@ lint: $(STAMP)
 	$(PY) -m pytest test/test_flake8.py test/test_pep257.py
 
 bench: $(STAMP)
-	$(PY) bench/bench_sim_bridge.py
+	$(PY) bench/bench_sim_bridge.py --seconds 10 --busy
 
 clean:
 	rm -rf $(VENV) build install log demo_report .pytest_cache

@@ -5,8 +5,9 @@ Benchmark: the sim's real-time factor and the bridge's sustained datagram rate a
 Runs the default system (kuka_sim, skin_bridge, map_server, reflex_mixer, pose_explorer)
 on an isolated ROS domain and measures it in phases: ``idle`` (``--seconds`` of wall
 time, nothing moves); with ``--busy`` also ``exploring`` (one whole ~/explore of the
-current pose) and ``reacting`` (unit 11 touched for ``--seconds``: the mixer commands
-the arm at 1 kHz). Per phase it prints sim seconds per wall second, datagrams sent by
+current pose), ``reacting`` (unit 11 touched for ``--seconds``: the mixer commands the
+arm at 1 kHz) and ``recording`` (``python -m skin_reflex record``'s recorder, run in this
+process, takes every session topic into an mcap bag for ``--seconds``). Per phase it prints sim seconds per wall second, datagrams sent by
 the sim and received by the bridge per wall second, the loss: samples missing from the
 units' sequence numbers, as the bridge counts them, and each node's CPU (Linux /proc).
 
@@ -23,6 +24,7 @@ from rosgraph_msgs.msg import Clock
 from skin_reflex.bringup import Bringup
 from skin_reflex.nodes.kuka_sim import touch_yaml
 from skin_reflex.nodes.skin_bridge import BAD
+from skin_reflex.ros import bag_session
 from skin_reflex.ros.client import GraphClient
 from skin_reflex.ros.messages import stamp_to_s
 from skin_reflex.trials import TOUCH
@@ -54,7 +56,9 @@ class Phase:
         self.cpu0 = self.cpu()
 
     def cpu(self):
-        return {name: cpu_seconds(node.process.pid) for name, node in self.bringup.nodes.items()}
+        cpu = {name: cpu_seconds(node.process.pid) for name, node in self.bringup.nodes.items()}
+        cpu['this process'] = cpu_seconds(os.getpid())
+        return cpu
 
     def report(self):
         c1 = bridge_counters(self.client.wait_for_message('/diagnostics', 5.0))
@@ -93,7 +97,8 @@ def main():
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     domain = 150 + os.getpid() % 50
-    bringup = Bringup(domain, tempfile.mkdtemp(prefix='bench_'))
+    work = tempfile.mkdtemp(prefix='bench_')
+    bringup = Bringup(domain, work)
     bringup.start('kuka_sim')
     bringup.start('skin_bridge')
     others = [] if args.only_sim_bridge else ['map_server', 'reflex_mixer', 'pose_explorer']
@@ -120,6 +125,13 @@ def main():
             touch.publish(String(data=touch_yaml([11], 1.0, args.seconds * 10)))
             client.spin_for(args.seconds)
             phase.report()
+            phase = Phase(client, 'recording (every session topic into a bag, still '
+                          'reacting)', bringup)
+            counts = bag_session.record(client, os.path.join(work, 'bag'),
+                                        duration_s=args.seconds)
+            client.spin_for(1.5)   # not spun while recording: take its queued messages
+            phase.report()
+            print(f'recorded: {sum(counts.values())} messages, {counts}')
         bringup.check_alive()
     finally:
         client.close()
