@@ -7,9 +7,10 @@ on an isolated ROS domain and measures it in phases: ``idle`` (``--seconds`` of 
 time, nothing moves); with ``--busy`` also ``exploring`` (one whole ~/explore of the
 current pose), ``reacting`` (unit 11 touched for ``--seconds``: the mixer commands the
 arm at 1 kHz) and ``recording`` (``python -m skin_reflex record``'s recorder, run in this
-process, takes every session topic into an mcap bag for ``--seconds``). Per phase it prints sim seconds per wall second, datagrams sent by
-the sim and received by the bridge per wall second, the loss: samples missing from the
-units' sequence numbers, as the bridge counts them, and each node's CPU (Linux /proc).
+process, takes every session topic into an mcap bag for ``--seconds``). Per phase it
+prints sim seconds per wall second, datagrams sent by the sim and received by the bridge
+per wall second, the loss (samples missing from the units' sequence numbers, as the
+bridge counts them) and each process's CPU (Linux /proc).
 
     .venv/bin/python bench/bench_sim_bridge.py [--seconds 20] [--busy] [--only-sim-bridge]
 """
