@@ -19,6 +19,7 @@ from std_srvs.srv import SetBool, Trigger
 import yaml
 
 ROW = {u: u - 1 for u in range(1, 16)}    # the sim's units are 1..15 in order
+PROGRESS = '/pose_explorer/progress'
 
 
 @pytest.fixture(scope='module')
@@ -32,12 +33,15 @@ def system(graph, domain_id, tmp_path_factory):
     bringup.start('reflex_mixer')
     bringup.start('pose_explorer')
     trials = TouchTrials(client, list(range(1, 16)))
+    progress = []
+    client.subscribe(String, PROGRESS, on_message=lambda msg: progress.append(msg.data))
     client.subscribe(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
     client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RELIABLE)
     trials.wait_ready()
     answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=400.0)
     assert answer.success, answer.message
-    return SimpleNamespace(bringup=bringup, client=client, trials=trials, map_file=map_file)
+    return SimpleNamespace(bringup=bringup, client=client, trials=trials, map_file=map_file,
+                           port=port, progress=progress)
 
 
 def touch(client, trials, units, measured=11):
@@ -132,19 +136,20 @@ def test_a_restarted_map_server_reloads_the_map_and_selects_the_same_tile(system
     assert 'loaded 1 tiles' in bringup.nodes['map_server'].output()
 
 
-def test_ctrl_c_while_exploring_stops_cleanly_and_the_arm_stops(system):
-    bringup, client = system.bringup, system.client
-    progress = '/pose_explorer/progress'
-    client.subscribe(String, progress)
+def explore_until_second_joint(system):
+    """Start ~/explore; return its future once the second joint's pattern has begun."""
+    client = system.client
     explore = client.node.create_client(Trigger, '/pose_explorer/explore')
     client.wait(explore.service_is_ready, 30.0, 'the explorer')
-    explore.call_async(Trigger.Request())
-    client.wait(lambda: progress in client.latest and 'dof 2/7' in client.latest[progress].data,
-                120.0, 'the exploration of the second joint')
-    explorer = bringup.nodes['pose_explorer']
-    assert explorer.stop() == 0                          # SIGINT, as Ctrl-C
-    assert 'Traceback' not in explorer.output()
-    # nobody commands the arm any more: the sim's command timeout stops it
+    start = len(system.progress)
+    future = explore.call_async(Trigger.Request())
+    client.wait(lambda: any('dof 2/7' in p for p in system.progress[start:]), 120.0,
+                'the exploration of the second joint')
+    return future
+
+
+def assert_arm_stops(client):
+    """Assert that every joint is still half a second of sim time later."""
     reader = PolledReader('test_joint_states', context=client.context)
     joint_states = reader.subscribe(JointState, messages.JOINT_STATES, messages.LATEST)
     start = stamp_to_s(client.wait_for_message('/clock').clock)
@@ -153,6 +158,15 @@ def test_ctrl_c_while_exploring_stops_cleanly_and_the_arm_stops(system):
     client.wait(lambda: joint_states.wait(0.0), 10.0, 'a joint state')
     assert np.max(np.abs(joint_states.newest().velocity)) < 0.01
     reader.close()
+
+
+def test_ctrl_c_while_exploring_stops_cleanly_and_the_arm_stops(system):
+    bringup, client = system.bringup, system.client
+    explore_until_second_joint(system)
+    explorer = bringup.nodes['pose_explorer']
+    assert explorer.stop() == 0                          # SIGINT, as Ctrl-C
+    assert 'Traceback' not in explorer.output()
+    assert_arm_stops(client)       # nobody commands the arm: the sim's command timeout
     # the explorer left the mixer quiet (the safe side); a user switches it back on
     assert client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=True)).success
     bringup.start('pose_explorer')
@@ -167,3 +181,18 @@ def test_stale_skin_data_gives_zero_velocity(system):
     assert list(client.latest[messages.COMMANDS].data) == [0.0] * 7
     client.wait(lambda: 'zero velocity' in bringup.nodes['reflex_mixer'].output(), 10.0,
                 'the stale-data warning')
+
+
+def test_skin_frames_stopping_mid_pattern_abort_at_once_and_stop_the_arm(system):
+    bringup, client = system.bringup, system.client
+    if 'skin_bridge' not in bringup.nodes or not bringup.nodes['skin_bridge'].alive():
+        bringup.start('skin_bridge', listen_port=system.port)   # the test above stopped it
+    future = explore_until_second_joint(system)
+    bridge = bringup.nodes['skin_bridge']
+    bridge.process.kill()      # at once, well before the 1.5 s record of the joint ends
+    bridge.stop()
+    client.wait(future.done, 60.0, 'the answer of ~/explore')
+    answer = future.result()
+    assert not answer.success
+    assert 'skin frames stopped: none for' in answer.message     # the live check, not the end
+    assert_arm_stops(client)

@@ -14,8 +14,9 @@ stored, or why nothing was.
 While it explores, it alone commands the arm: it switches the reflex mixer off through
 the mixer's ``~/react`` service first and restores it afterwards.
 
-An exploration aborts (no tile stored, a zero command sent) when skin frames stop (fewer
-than 98 % of a record's frames arrive), a unit is touched (proximity above
+An exploration aborts (no tile stored, a zero command sent) when skin frames stop (none
+for ``skin_timeout_s`` of sim time while a pattern plays, or fewer than 98 % of a
+record's frames at ``skin_rate_hz`` in the end), a unit is touched (proximity above
 ``touch_threshold_ticks``) or a unit dies; a joint that does not come back to the pose
 within ``return_tolerance_rad`` is retried up to ``max_retries`` times, then the
 exploration aborts.
@@ -81,6 +82,12 @@ class PoseExplorer(Node):
                                       'close to its target', (1e-4, 0.1))
         self.touch_threshold = declare(self, 'touch_threshold_ticks', 350.0, 'a touched unit '
                                        'aborts the exploration', (0.0, 1023.0))
+        self.skin_rate_hz = declare(self, 'skin_rate_hz', 1000.0, 'skin frame rate (the '
+                                    "sim's 1 / time_step_s)", (10.0, 100000.0),
+                                    read_only=True)
+        self.skin_timeout_s = declare(self, 'skin_timeout_s', 0.25, 'no skin frame for this '
+                                      'long (sim time) while a pattern plays: stop the arm, '
+                                      'abort', (0.01, 10.0), read_only=True)
         self.key_poses_file = declare(self, 'key_poses_file', '', 'YAML list of {joint: '
                                       'position} poses for ~/explore_key_poses')
         self.mixer = declare(self, 'mixer_node', '/reflex_mixer', 'the reflex mixer to keep '
@@ -373,7 +380,7 @@ class PoseExplorer(Node):
                 raise ExplorationAborted(f'{joint} did not come back to the pose within '
                                          f'{self.return_tolerance:g} rad')
             accel = fill_gaps(np.stack(record['accel']), self.su_ids, joint)
-            result = lateral_weights(accel, 1.0 / 0.001, pattern.frequency_hz,
+            result = lateral_weights(accel, self.skin_rate_hz, pattern.frequency_hz,
                                      noise_floor_m_s2=self.noise_floor)
             lateral[:, d] = result.weights
             traces[joint] = record
@@ -393,12 +400,18 @@ class PoseExplorer(Node):
         t = t0
         total = self.pre_s + pattern.duration_s + self.post_s
         velocity = np.zeros(len(joints))
+        last_frame_t, frames = t0, self.streams['frames']
         while t - t0 < total:
             velocity[:] = 0.0
             velocity[d] = pattern.velocity(t - t0 - self.pre_s)
             self.command(velocity)
             self.recording['command'].append((t, float(velocity[d])))
             t, q = self.next_tick()
+            if self.streams['frames'] > frames:
+                last_frame_t, frames = t, self.streams['frames']
+            elif t - last_frame_t > self.skin_timeout_s:
+                raise ExplorationAborted(f'skin frames stopped: none for {t - last_frame_t:.2f} '
+                                         f's of sim time while {joints[d]} moved')
             touched = (self.max_prox is not None
                        and np.nanmax(self.max_prox, initial=0.0) > self.touch_threshold)
             if touched:
@@ -406,7 +419,7 @@ class PoseExplorer(Node):
                          if p > self.touch_threshold]
                 raise ExplorationAborted(f'units {units} were touched while exploring')
         self.stop_arm(joints)
-        expected = int(total / 0.001)
+        expected = int(round(total * self.skin_rate_hz))
         deadline = time.monotonic() + 10.0
         while len(self.recording['accel']) < expected and time.monotonic() < deadline:
             time.sleep(0.005)   # frames still on their way
