@@ -101,7 +101,6 @@ class SkinBridge(Node):
         self.accel = [(0, 0, 0)] * n          # raw counts
         self.prox = [0] * n
         self.temp = [0] * n
-        self.heard = [False] * n
         self.last_seq = [None] * n
         self.last_seen_s = [-math.inf] * n    # time.monotonic() of the last datagram
         self.last_stamp_us = [-math.inf] * n
@@ -173,7 +172,6 @@ class SkinBridge(Node):
         self.accel[i] = (ax, ay, az)
         self.prox[i] = prox
         self.temp[i] = temp
-        self.heard[i] = True
         self.pending[i] = True
         self.n_pending += 1
         # the live units are counted once a frame, not on every datagram
@@ -188,9 +186,9 @@ class SkinBridge(Node):
             self.set_units(sorted(self.discovered))
             self.get_logger().info(f'discovered {len(self.su_ids)} units: {self.su_ids}')
 
-    def alive(self, now):
+    def silent(self, now):
         """
-        Return which units are alive: heard recently and not frozen (a bool array).
+        Return a bool array: which units have gone quiet (a unit never heard has).
 
         Silence is judged on the samples' own timestamps (a unit whose last sample is
         older than the newest sample of any unit by the timeout), so that a bridge
@@ -199,15 +197,17 @@ class SkinBridge(Node):
         """
         silent = (self.stream_us - np.array(self.last_stamp_us)
                   > self.silence_timeout_s * 1e6)
-        silent |= now - np.array(self.last_seen_s) > max(self.silence_timeout_s, 0.5)
-        return ~(silent | self.frozen())
+        return silent | (now - np.array(self.last_seen_s) > max(self.silence_timeout_s, 0.5))
 
     def frozen(self):
+        """Return which units' raw values have not changed for freeze_samples samples."""
         return np.array(self.same_count) >= self.freeze_samples
 
     def publish_frame(self, now):
-        alive = self.alive(now)
-        invalid = (~alive & ~np.array(self.pending)) | self.frozen() | ~np.array(self.heard)
+        silent, frozen = self.silent(now), self.frozen()
+        alive = ~(silent | frozen)
+        # a dead unit's row is NaN, unless a silent one just sent this frame's sample
+        invalid = (silent & ~np.array(self.pending)) | frozen
         accel = np.array(self.accel, dtype=np.float32) * np.float32(packet.ACCEL_M_S2_PER_COUNT)
         prox = np.array(self.prox, dtype=np.float32)
         accel[invalid] = np.nan
@@ -237,15 +237,15 @@ class SkinBridge(Node):
             dropped = sum(counters[k] for k in BAD)
             units = []
             if self.su_ids is not None:
-                alive = self.alive(now)
+                silent, frozen = self.silent(now), self.frozen()
                 for i, unit in enumerate(self.su_ids):
-                    if self.same_count[i] >= self.freeze_samples:
+                    if frozen[i]:
                         level, text = DiagnosticStatus.ERROR, 'dead: values frozen'
-                    elif not alive[i]:
-                        silent = now - self.last_seen_s[i]
+                    elif silent[i]:
+                        quiet_s = now - self.last_seen_s[i]
                         level = DiagnosticStatus.ERROR
-                        text = ('dead: never heard' if not np.isfinite(silent)
-                                else f'dead: silent for {silent:.3f} s')
+                        text = ('dead: never heard' if not np.isfinite(quiet_s)
+                                else f'dead: silent for {quiet_s:.3f} s')
                     else:
                         level, text = DiagnosticStatus.OK, 'alive'
                     units.append(DiagnosticStatus(
