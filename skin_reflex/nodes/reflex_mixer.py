@@ -345,8 +345,7 @@ class ReflexMixer(Node):
         self.prox_rx_s = now
         self.rho['proximity'] = reaction.proximity_reaction(prox, self.threshold_ticks,
                                                             self.proximity_mode)
-        if self.reacting:
-            self.publish_command(self.compute(now), now)
+        self.publish_command(self.compute(now), now)
 
     # --- eqs. 7 and 8 ------------------------------------------------------------------------
 

@@ -27,10 +27,9 @@ class PolledSubscription:
     same subscription queues behind the first instead of sharing its wait set.
     """
 
-    def __init__(self, subscription, context, raw=False):
+    def __init__(self, subscription, context):
         self.subscription = subscription
         self.context = context
-        self.raw = raw
         self.wait_set = None
         self.wait_lock = threading.Lock()
 
@@ -38,7 +37,7 @@ class PolledSubscription:
         """Return the oldest message not taken yet (its CDR bytes if raw), or None."""
         handle = self.subscription.handle
         with handle:
-            taken = handle.take_message(self.subscription.msg_type, self.raw)
+            taken = handle.take_message(self.subscription.msg_type, self.subscription.raw)
         return None if taken is None else taken[0]
 
     def take_all(self):
@@ -78,7 +77,7 @@ class PolledReader:
     def subscribe(self, msg_type, topic, qos, raw=False):
         """Subscribe to a topic; return its PolledSubscription (raw: CDR bytes, a recorder's)."""
         return PolledSubscription(self.node.create_subscription(
-            msg_type, topic, _never_called, qos, raw=raw), self.node.context, raw)
+            msg_type, topic, _never_called, qos, raw=raw), self.node.context)
 
     def close(self):
         self.node.destroy_node()
