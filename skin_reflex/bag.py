@@ -102,6 +102,12 @@ class BagReader:
         return counts
 
 
+def refuse_existing(path):
+    """Raise BagError if something is at path already: a bag is never written over."""
+    if Path(path).exists():
+        raise BagError(f'{path} exists already: a bag is never written over')
+
+
 class BagWriter:
     """A new bag (the directory must not exist yet); messages go in as CDR bytes."""
 
@@ -109,8 +115,7 @@ class BagWriter:
         self.path = Path(path)
         if storage not in STORAGES:
             raise BagError(f'unknown storage {storage!r}, expected one of {sorted(STORAGES)}')
-        if self.path.exists():
-            raise BagError(f'{self.path} exists already: a bag is never written over')
+        refuse_existing(self.path)
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
         self.writer = Writer(self.path, version=9, storage_plugin=STORAGES[storage])
         try:

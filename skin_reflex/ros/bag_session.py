@@ -11,11 +11,10 @@ as rosbag2's. The player publishes the bytes again at the recorded pace.
 """
 
 import importlib
-from pathlib import Path
 import time
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from skin_reflex.bag import BagError, BagReader, BagWriter
+from skin_reflex.bag import BagError, BagReader, BagWriter, refuse_existing
 from skin_reflex.ros import messages
 from skin_reflex.ros.polling import PolledReader
 
@@ -60,8 +59,7 @@ def record(client, out, topics=SESSION_TOPICS, duration_s=10.0, storage='mcap',
     also when recording is interrupted (Ctrl-C).
     """
     say = progress or (lambda text: None)
-    if Path(out).exists():
-        raise BagError(f'{out} exists already: a bag is never written over')
+    refuse_existing(out)   # before discovery, not after it
     types = {}
     deadline = time.monotonic() + discovery_s
     while time.monotonic() < deadline and len(types) < len(topics):
