@@ -193,33 +193,35 @@ def demo(args):
     return 0 if all(summary['checks'].values()) else 1
 
 
-def record(args):
-    client = GraphClient('skin_reflex_recorder_cli')
+def on_graph(name, action):
+    """Run action(client) with a client of the ROS_DOMAIN_ID graph; a BagError: exit 2."""
+    client = GraphClient(name)
     try:
-        counts = bag_session.record(client, args.out, args.topics or bag_session.SESSION_TOPICS,
-                                    args.seconds, args.storage, progress=print)
+        return action(client)
     except BagError as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
     finally:
         client.close()
-    for topic, n in sorted(counts.items()):
-        print(f'  {topic}: {n} messages')
-    print(f'bag written: {args.out}')
-    return 0
+
+
+def record(args):
+    def action(client):
+        counts = bag_session.record(client, args.out, args.topics or bag_session.SESSION_TOPICS,
+                                    args.seconds, args.storage, progress=print)
+        for topic, n in sorted(counts.items()):
+            print(f'  {topic}: {n} messages')
+        print(f'bag written: {args.out}')
+        return 0
+    return on_graph('skin_reflex_recorder_cli', action)
 
 
 def replay(args):
-    client = GraphClient('skin_reflex_player_cli')
-    try:
+    def action(client):
         count = bag_session.replay(client, args.bag, args.topics, args.rate, progress=print)
-    except BagError as err:
-        print(f'error: {err}', file=sys.stderr)
-        return 2
-    finally:
-        client.close()
-    print(f'played {count} messages')
-    return 0
+        print(f'played {count} messages')
+        return 0
+    return on_graph('skin_reflex_player_cli', action)
 
 
 def bag_info(args):

@@ -68,16 +68,22 @@ class BagReader:
     def duration_s(self):
         return self.reader.duration * 1e-9
 
+    def check_topics(self, topics):
+        """Raise BagError naming the topics the bag does not have."""
+        known = self.topics()
+        unknown = sorted(set(topics) - set(known))
+        if unknown:
+            raise BagError(f'{self.path} has no topic {", ".join(unknown)} '
+                           f'(it has {sorted(known)})')
+
     def messages(self, topics=None):
         """
         Yield (topic, message type, timestamp ns, CDR bytes) in time order.
 
         Raises BagError at the end if a topic gave fewer messages than its metadata counts.
         """
+        self.check_topics(topics or ())
         known = self.topics()
-        unknown = sorted(set(topics or ()) - set(known))
-        if unknown:
-            raise BagError(f'{self.path} has no topics {unknown} (it has {sorted(known)})')
         connections = [c for c in self.reader.connections if not topics or c.topic in topics]
         read = dict.fromkeys({c.topic for c in connections}, 0)
         try:

@@ -111,10 +111,9 @@ def replay(client, path, topics=None, rate=1.0, progress=None):
     with BagReader(path) as bag:
         known = bag.topics()
         chosen = topics or sorted(known)
+        bag.check_topics(chosen)
         publishers = {}
         for topic in chosen:
-            if topic not in known:
-                raise BagError(f'{path} has no topic {topic} (it has {sorted(known)})')
             latched = bag.latched(topic)
             qos = QoSProfile(depth=1 if latched else 1000,
                              reliability=ReliabilityPolicy.RELIABLE,
