@@ -103,12 +103,9 @@ class MapServer(Node):
         self.clear_srv = self.create_service(Trigger, '~/clear', self.on_clear)
         self.timer = self.create_timer(period, self.select)
 
-    def now_s(self):
-        return self.get_clock().now().nanoseconds * 1e-9
-
     def read_joint_states(self):
         """Take the newest joint state; return False when there is none fresh enough."""
-        now = self.now_s()
+        now = messages.clock_s(self)
         msg = self.js_sub.newest()
         if msg is not None:
             try:

@@ -164,10 +164,6 @@ class PoseExplorer(Node):
             if self.context.ok():
                 raise
 
-    def now_s(self):
-        # the data node's clock: it keeps receiving /clock while a service runs
-        return self.data.get_clock().now().nanoseconds * 1e-9
-
     def close(self):
         self.close_streams()
         self.data_executor.shutdown(timeout_sec=1.0)
@@ -360,7 +356,8 @@ class PoseExplorer(Node):
         if not self.su_ids:
             raise ExplorationAborted('no /skin/units: is the skin bridge running?')
         pattern = self.pattern()
-        started = self.now_s()
+        # the data node's clock: it keeps receiving /clock while a service runs
+        started = messages.clock_s(self.data)
         _, q0 = self.next_tick()
         pose = {j: q0[j] for j in joints}
         self.explored_pose = pose
@@ -385,7 +382,7 @@ class PoseExplorer(Node):
             lateral[:, d] = result.weights
             traces[joint] = record
             self.move_to(joints, pose)
-        duration = self.now_s() - started
+        duration = messages.clock_s(self.data) - started
         tile = Tile(self.su_ids, joints, [pose[j] for j in joints], lateral, duration,
                     method=METHOD_PAPER)
         self.write_trace(label, tile, traces)

@@ -158,9 +158,6 @@ class ReflexMixer(Node):
         self.loop_thread.start()
         self.get_logger().info(f'modalities {self.modalities}, reacting: {self.reacting}')
 
-    def now_s(self):
-        return self.get_clock().now().nanoseconds * 1e-9
-
     # --- parameters ------------------------------------------------------------------------
 
     def validate_parameters(self, parameters):
@@ -284,7 +281,7 @@ class ReflexMixer(Node):
     def on_temperature(self, msg):
         temp = self.frame(msg, ('unit',))
         if temp is not None:
-            dt = self.elapsed_s('temp', 0.0, self.now_s())
+            dt = self.elapsed_s('temp', 0.0, messages.clock_s(self))
             self.rho['temperature'] = self.chill.update(temp, dt)
 
     @holding_lock
@@ -294,7 +291,7 @@ class ReflexMixer(Node):
         except ValueError as err:
             self.get_logger().warn(f'active tile ignored: {err}', throttle_duration_sec=2.0)
             return
-        self.tile_rx_s = self.now_s()
+        self.tile_rx_s = messages.clock_s(self)
 
     @holding_lock
     def on_tile_info(self, msg):
@@ -339,7 +336,7 @@ class ReflexMixer(Node):
             prox = values if values is not None else prox
         if prox is None:
             return
-        now = self.now_s()
+        now = messages.clock_s(self)
         if self.accel_sub is not None:
             self.read_accel(now)
         self.prox_rx_s = now
@@ -409,7 +406,7 @@ class ReflexMixer(Node):
     def publish_command(self, command, now=None, force=False):
         if command.size == 0:
             return
-        now = self.now_s() if now is None else now
+        now = messages.clock_s(self) if now is None else now
         idle = not np.any(command)
         if idle and not force and now - self.last_publish_s < self.keepalive_period_s:
             return
@@ -421,7 +418,7 @@ class ReflexMixer(Node):
     def on_watchdog(self):
         if not self.reacting:
             return
-        now = self.now_s()
+        now = messages.clock_s(self)
         if now - self.prox_rx_s > self.stale_timeout_s:
             if self.su_ids is not None and np.isfinite(self.prox_rx_s):
                 self.get_logger().warn(f'skin data is {now - self.prox_rx_s:.3f} s old: '

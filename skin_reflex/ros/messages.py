@@ -82,6 +82,11 @@ def positions_by_name(joint_state):
     return positions
 
 
+def clock_s(node):
+    """Return a node's clock (sim time under use_sim_time) in seconds."""
+    return node.get_clock().now().nanoseconds * 1e-9
+
+
 def stamp_to_s(stamp):
     """Return a builtin_interfaces Time in seconds."""
     return stamp.sec + stamp.nanosec * 1e-9
