@@ -4,6 +4,7 @@ The whole loop over DDS with the real nodes and the real pybullet sim.
 Explore a pose, then touch units and measure in the sim how they move along their normals.
 """
 
+import signal
 from types import SimpleNamespace
 
 import numpy as np
@@ -189,10 +190,15 @@ def test_skin_frames_stopping_mid_pattern_abort_at_once_and_stop_the_arm(system)
         bringup.start('skin_bridge', listen_port=system.port)   # the test above stopped it
     future = explore_until_second_joint(system)
     bridge = bringup.nodes['skin_bridge']
-    bridge.process.kill()      # at once, well before the 1.5 s record of the joint ends
-    bridge.stop()
-    client.wait(future.done, 60.0, 'the answer of ~/explore')
-    answer = future.result()
-    assert not answer.success
-    assert 'skin frames stopped: none for' in answer.message     # the live check, not the end
-    assert_arm_stops(client)
+    # frozen at once, well before the 1.5 s record of the joint ends (SIGSTOP, not SIGKILL:
+    # a killed process leaves its DDS shared memory behind)
+    bridge.process.send_signal(signal.SIGSTOP)
+    try:
+        client.wait(future.done, 60.0, 'the answer of ~/explore')
+        answer = future.result()
+        assert not answer.success
+        assert 'skin frames stopped: none for' in answer.message   # the live check, not the end
+        assert_arm_stops(client)
+    finally:
+        bridge.process.send_signal(signal.SIGCONT)
+        bridge.stop()
