@@ -23,7 +23,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.rviz')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ] + data_folder('urdf'),
     package_data={package_name: ['data/*.urdf', 'data/*.yaml']},
     install_requires=['setuptools'],

@@ -15,6 +15,9 @@ writes the map. A bad URDF or poses file: one clear error and exit code 2.
 running session on the graph of ``ROS_DOMAIN_ID``, as ``ros2 bag record``, ``play`` and
 ``info`` do (which the PyPI install lacks). A missing or damaged bag: one clear error and
 exit code 2.
+
+``params``: every node's parameters with their defaults, the text of
+``config/skin_reflex.yaml``.
 """
 
 import argparse
@@ -240,6 +243,12 @@ def bag_info(args):
     return 0
 
 
+def params(args):
+    from skin_reflex.parameter_file import parameter_file_text
+    sys.stdout.write(parameter_file_text())
+    return 0
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='python -m skin_reflex',
                                      description=__doc__.strip().split('\n')[0])
@@ -261,10 +270,12 @@ def main(argv=None):
     p.add_argument('--rate', type=float, default=1.0)
     i = commands.add_parser('bag-info', help="a bag's topics, and a check that all read back")
     i.add_argument('bag')
+    commands.add_parser('params', help="every node's parameters with their defaults, as "
+                        'config/skin_reflex.yaml holds them')
     args = parser.parse_args(argv)
     np.set_printoptions(precision=3, suppress=True)
     return {'demo': demo, 'explore': explore, 'record': record, 'replay': replay,
-            'bag-info': bag_info}[args.command](args)
+            'bag-info': bag_info, 'params': params}[args.command](args)
 
 
 if __name__ == '__main__':

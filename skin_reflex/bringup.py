@@ -1,9 +1,11 @@
 """
-Start the nodes as separate processes, the way a launch file would.
+Start the nodes as separate processes, the way ``ros2 launch`` starts them.
 
-ros2 launch is not on PyPI: each node runs as its own
-``python -m skin_reflex.nodes.<name>`` with a parameter file, its output in a log file,
-all in one isolated ROS domain.
+``launch/skin_reflex.launch.py`` and ``make demo`` start the same node list
+(``system_nodes``) with the same shipped parameter file (``config/skin_reflex.yaml``):
+here each node runs as ``python -m skin_reflex.nodes.<executable> --ros-args -r
+__node:=<name> --params-file <shipped> --params-file <this run's overrides>``, as
+launch_ros passes them, its output in a log file, all in one isolated ROS domain.
 """
 
 import os
@@ -12,9 +14,40 @@ import subprocess
 import sys
 import time
 
+from skin_reflex.paths import share_path
 import yaml
 
-NODES = ('kuka_sim', 'skin_bridge', 'map_server', 'pose_explorer', 'reflex_mixer')
+NODES = ('kuka_sim', 'skin_bridge', 'map_server', 'reflex_mixer', 'pose_explorer')
+
+
+def system_nodes(sim=True, explorer=True, mixer=True):
+    """Return the executables of the system, in start order: what the launch file starts."""
+    return [name for name in NODES
+            if (sim or name != 'kuka_sim') and (explorer or name != 'pose_explorer')
+            and (mixer or name != 'reflex_mixer')]
+
+
+def launch_plan(sim=True, explorer=True, use_sim_time=None, map_file='', params_file=''):
+    """
+    Return what the launch file starts: [(executable, [parameter file, overrides])].
+
+    ``sim``: kuka_sim stands in for the arm (else your arm's velocity interface is on
+    the graph); ``use_sim_time`` defaults to ``sim``; ``map_file`` overrides the map
+    server's; ``params_file`` replaces the shipped one.
+    """
+    use_sim_time = sim if use_sim_time is None else use_sim_time
+    plan = []
+    for executable in system_nodes(sim, explorer):
+        overrides = {} if executable == 'kuka_sim' else {'use_sim_time': bool(use_sim_time)}
+        if executable == 'map_server' and map_file:
+            overrides['map_file'] = map_file
+        plan.append((executable, [params_file or parameter_file(), overrides]))
+    return plan
+
+
+def parameter_file():
+    """Return the shipped parameter file: every node's parameters with their defaults."""
+    return share_path('config', 'skin_reflex.yaml')
 
 
 def ros_env(domain_id, base=None):
@@ -27,24 +60,35 @@ def ros_env(domain_id, base=None):
     return env
 
 
+def node_command(executable, ros_args=()):
+    """Return the command line that runs one node (the console script's module)."""
+    return [sys.executable, '-m', f'skin_reflex.nodes.{executable}', '--ros-args',
+            *ros_args]
+
+
 class NodeProcess:
     """One node running in its own process."""
 
-    def __init__(self, name, params, env, log_dir, use_sim_time=True):
-        self.name = name
+    def __init__(self, executable, params, env, log_dir, use_sim_time=None, name=None,
+                 namespace=None):
+        self.executable = executable
+        self.name = name or executable
         os.makedirs(log_dir, exist_ok=True)
         params = dict(params)
-        if use_sim_time and name != 'kuka_sim':
-            params.setdefault('use_sim_time', True)
-        self.params_file = os.path.join(log_dir, f'{name}.params.yaml')
+        if use_sim_time is not None:
+            params['use_sim_time'] = use_sim_time
+        self.params_file = os.path.join(log_dir, f'{self.name}.params.yaml')
         with open(self.params_file, 'w', encoding='utf-8') as stream:
-            yaml.safe_dump({name: {'ros__parameters': params}}, stream)
-        self.log_path = os.path.join(log_dir, f'{name}.log')
+            yaml.safe_dump({f'/**/{self.name}': {'ros__parameters': params}}, stream)
+        ros_args = ['-r', f'__node:={self.name}']
+        if namespace:
+            ros_args += ['-r', f'__ns:={namespace}']
+        ros_args += ['--params-file', parameter_file(), '--params-file', self.params_file]
+        self.log_path = os.path.join(log_dir, f'{self.name}.log')
         self.log = open(self.log_path, 'w', encoding='utf-8')
         self.process = subprocess.Popen(
-            [sys.executable, '-m', f'skin_reflex.nodes.{name}', '--ros-args',
-             '--params-file', self.params_file],
-            env=env, stdout=self.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+            node_command(executable, ros_args), env=env, stdout=self.log,
+            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
 
     def alive(self):
         return self.process.poll() is None
@@ -74,9 +118,10 @@ class Bringup:
         self.log_dir = log_dir
         self.nodes = {}
 
-    def start(self, name, **params):
-        self.nodes[name] = NodeProcess(name, params, self.env, self.log_dir)
-        return self.nodes[name]
+    def start(self, executable, use_sim_time=None, **params):
+        self.nodes[executable] = NodeProcess(executable, params, self.env, self.log_dir,
+                                             use_sim_time)
+        return self.nodes[executable]
 
     def check_alive(self):
         """Raise RuntimeError with a node's output when it has died."""
@@ -98,12 +143,11 @@ def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace
         sim['urdf'] = urdf
     if initial_positions:
         sim['initial_positions'] = [float(q) for q in initial_positions]
-    bringup.start('kuka_sim', **sim)
-    bringup.start('skin_bridge', listen_port=port)
-    bringup.start('map_server', map_file=map_file)
-    if mixer:
-        bringup.start('reflex_mixer')
-    bringup.start('pose_explorer', key_poses_file=key_poses_file, trace_dir=trace_dir)
+    params = {'kuka_sim': sim, 'skin_bridge': {'listen_port': port},
+              'map_server': {'map_file': map_file},
+              'pose_explorer': {'key_poses_file': key_poses_file, 'trace_dir': trace_dir}}
+    for executable in system_nodes(mixer=mixer):
+        bringup.start(executable, **params.get(executable, {}))
     return bringup
 
 

@@ -15,3 +15,13 @@ def share_path(folder, name):
     # a source checkout or an editable install: the folder beside the package
     return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                         folder, name)
+
+
+def ros_home():
+    """Return ROS_HOME, as ros2 logs use it: $ROS_HOME, else ~/.ros."""
+    return os.path.expanduser(os.environ.get('ROS_HOME') or os.path.join('~', '.ros'))
+
+
+def default_map_file():
+    """Return where the map server keeps its map unless told otherwise."""
+    return os.path.join(ros_home(), 'skin_reflex', 'map.yaml')

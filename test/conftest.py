@@ -2,11 +2,14 @@
 
 import itertools
 import os
+import tempfile
 
 import pytest
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_PYTHON_CHECK_FIELDS', '1')
+# the nodes' per-user files (the default map, ros2 logs) go to a folder of this run's
+os.environ['ROS_HOME'] = tempfile.mkdtemp(prefix='skin_reflex_test_ros_home_')
 
 _domains = itertools.count(10 + (os.getpid() % 60) * 3)
 

@@ -114,6 +114,9 @@ def test_bag_info_cli_checks_the_bag(tmp_path):
     assert info(copy).returncode == 0
 
 
+FQN = {t: '/' + t for t in (messages.JOINT_STATES, messages.SKIN_PROXIMITY, messages.SKIN_UNITS)}
+
+
 @pytest.fixture(scope='module')
 def recorded(graph, domain_id, tmp_path_factory):
     """Record 1 s of the real sim and skin bridge; then stop them, so replay is alone."""
@@ -122,6 +125,7 @@ def recorded(graph, domain_id, tmp_path_factory):
     bringup.start('kuka_sim', skin_port=port)
     bringup.start('skin_bridge', listen_port=port)
     path = tmp_path_factory.mktemp('bags') / 'session'
+    # relative names, as a user types them: the bag holds the graph's /joint_states
     topics = (messages.JOINT_STATES, messages.SKIN_PROXIMITY, messages.SKIN_UNITS)
     client.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED)
     client.wait_for_message(messages.SKIN_UNITS, 60.0)
@@ -133,28 +137,30 @@ def recorded(graph, domain_id, tmp_path_factory):
 
 def test_a_recorded_session_holds_every_topic_and_decodes(recorded):
     _, path, counts = recorded
-    assert counts[messages.SKIN_UNITS] == 1                       # latched: caught
-    assert counts[messages.JOINT_STATES] > 100 and counts[messages.SKIN_PROXIMITY] > 100
+    units, joints = FQN[messages.SKIN_UNITS], FQN[messages.JOINT_STATES]
+    prox = FQN[messages.SKIN_PROXIMITY]
+    assert counts[units] == 1                       # latched: caught
+    assert counts[joints] > 100 and counts[prox] > 100
     with BagReader(path) as bag:
         assert bag.check() == counts
-        assert bag.latched(messages.SKIN_UNITS) and not bag.latched(messages.JOINT_STATES)
-    frame = messages_of(path, messages.SKIN_PROXIMITY, Float32MultiArray)[0]
+        assert bag.latched(units) and not bag.latched(joints)
+    frame = messages_of(path, FQN[messages.SKIN_PROXIMITY], Float32MultiArray)[0]
     assert from_multiarray(frame, ('unit',)).shape == (15,)
-    units = messages_of(path, messages.SKIN_UNITS, UInt16MultiArray)[0]
+    units = messages_of(path, FQN[messages.SKIN_UNITS], UInt16MultiArray)[0]
     assert list(units.data) == list(range(1, 16))
 
 
 def test_replay_publishes_every_recorded_message_again(recorded):
     client, path, counts = recorded
-    reader = PolledReader('test_replay_listener', context=client.context)
+    reader = PolledReader(client.node, 'replay_listener')
     prox = reader.subscribe(Float32MultiArray, messages.SKIN_PROXIMITY, messages.RECORDING)
     units = reader.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED)
     played = bag_session.replay(client, path, [messages.SKIN_PROXIMITY, messages.SKIN_UNITS])
-    assert played == counts[messages.SKIN_PROXIMITY] + counts[messages.SKIN_UNITS]
+    assert played == counts[FQN[messages.SKIN_PROXIMITY]] + counts[FQN[messages.SKIN_UNITS]]
     got = []
     client.wait(lambda: got.extend(prox.take_all()) or len(got) >= counts[
-        messages.SKIN_PROXIMITY], 20.0, 'the replayed frames')
-    assert len(got) == counts[messages.SKIN_PROXIMITY]
+        FQN[messages.SKIN_PROXIMITY]], 20.0, 'the replayed frames')
+    assert len(got) == counts[FQN[messages.SKIN_PROXIMITY]]
     assert list(units.newest().data) == list(range(1, 16))
     reader.close()
 

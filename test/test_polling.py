@@ -15,7 +15,7 @@ TOPIC = '/polling_test'
 @pytest.fixture(scope='module')
 def pair(domain_id):
     client = GraphClient(env_domain_id=domain_id)
-    reader = PolledReader('polled_reader', context=client.context)
+    reader = PolledReader(client.node, 'polled_reader')
     publisher = client.node.create_publisher(Int32, TOPIC, messages.RECORDING)
     sub = reader.subscribe(Int32, TOPIC, messages.RECORDING)
     wait_until(lambda: publisher.get_subscription_count() == 1, 20.0, client.spin,

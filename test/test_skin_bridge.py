@@ -160,3 +160,25 @@ def test_a_unit_whose_values_freeze_is_reported_dead(bridge):
     assert np.isnan(prox[0]) and np.isfinite(prox[1])
     bridge.client.wait(lambda: bridge.diagnostics()[1]['skin_bridge: unit 3']
                        == 'dead: values frozen', 5.0, 'unit 3 reported frozen')
+
+
+def test_a_second_sender_is_counted_and_dropped_while_the_skin_sends(bridge):
+    """Another system's sim on the same port (or a stray device) cannot feed the frames."""
+    bridge.frame()
+    before, _ = bridge.diagnostics()
+    count = bridge.client.counts[messages.SKIN_PROXIMITY]
+    stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for _ in range(5):
+            stranger.sendto(bridge.sample(3, prox=1000), ('127.0.0.1', bridge.port))
+        bridge.client.wait(lambda: bridge.diagnostics()[0]['foreign_sender']
+                           - before['foreign_sender'] == 5, 5.0, 'five foreign datagrams')
+    finally:
+        stranger.close()
+    after, _ = bridge.diagnostics()
+    assert after['out_of_order'] == before['out_of_order']
+    assert bridge.client.counts[messages.SKIN_PROXIMITY] == count    # no frame from them
+    assert 'dropped: the skin sends from 127.0.0.1:' in bridge.bringup.nodes[
+        'skin_bridge'].output()
+    _, prox = bridge.frame()
+    assert prox.tolist() == [403.0, 407.0, 411.0]

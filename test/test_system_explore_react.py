@@ -134,7 +134,7 @@ def test_a_restarted_map_server_reloads_the_map_and_selects_the_same_tile(system
                                                    after=count).data)
     assert after['index'] == before['index'] and after['tiles'] == before['tiles']
     assert after['distance'] == pytest.approx(before['distance'], abs=0.01)
-    assert 'loaded 1 tiles' in bringup.nodes['map_server'].output()
+    assert 'loaded 1 tile from' in bringup.nodes['map_server'].output()
 
 
 def explore_until_second_joint(system):
@@ -151,7 +151,7 @@ def explore_until_second_joint(system):
 
 def assert_arm_stops(client):
     """Assert that every joint is still half a second of sim time later."""
-    reader = PolledReader('test_joint_states', context=client.context)
+    reader = PolledReader(client.node, 'joint_states')
     joint_states = reader.subscribe(JointState, messages.JOINT_STATES, messages.LATEST)
     start = stamp_to_s(client.wait_for_message('/clock').clock)
     client.wait(lambda: stamp_to_s(client.latest['/clock'].clock) > start + 0.5, 30.0,

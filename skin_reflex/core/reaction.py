@@ -110,6 +110,7 @@ def clamp_velocities(omega, limits_rad_s):
 
 
 PSI_ACTIONS = ('activate', 'inhibit', 'invert')
+PSI_ACTION_DONE = {'activate': 'activated', 'inhibit': 'inhibited', 'invert': 'inverted'}
 
 
 def psi_for(action, magnitude):

@@ -23,7 +23,8 @@ from sensor_msgs.msg import JointState
 from skin_reflex.core import packet
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, StartupError
-from skin_reflex.ros.params import declare, DOUBLE_ARRAY, STRING_ARRAY
+from skin_reflex.ros.params import (declare_table, DOUBLE_ARRAY, Param, skin_port,
+                                    STRING_ARRAY)
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.sim.robot import DEFAULT_POSE, default_urdf, SimError, SimulatedArm
 from skin_reflex.sim.skin import (load_touch_script, SimulatedSkin, TouchScriptError,
@@ -31,6 +32,40 @@ from skin_reflex.sim.skin import (load_touch_script, SimulatedSkin, TouchScriptE
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 import yaml
+
+
+PARAMETERS = (
+    Param('urdf', '', "robot description; skin units are links named su_<id> ('': the "
+          'installed urdf/kuka_lbr_skin.urdf)', read_only=True,
+          resolve=lambda node: default_urdf()),
+    Param('joints', [], 'command order of the velocity interface (empty: every movable '
+          'joint of the URDF)', read_only=True, list_type=STRING_ARRAY),
+    Param('initial_positions', [], 'start pose in joints order, rad (empty: the default '
+          'pose of the default robot, else zeros)', read_only=True, list_type=DOUBLE_ARRAY),
+    Param('time_step_s', 0.001, 'physics and skin sample period', (1e-4, 0.01),
+          read_only=True),
+    Param('real_time_factor', 1.0, 'sim seconds per wall second to aim for; 0 runs as fast '
+          'as it can', (0.0, 100.0)),
+    Param('gui', False, 'open the pybullet GUI', read_only=True),
+    # every node on sim time wakes up for each /clock message: 100 Hz, 10 ms of
+    # resolution, is plenty for timers and timeouts; data carry their own stamps
+    Param('clock_rate_hz', 100.0, '/clock publication rate (sim time)', (1.0, 10000.0),
+          read_only=True),
+    Param('joint_state_rate_hz', 1000.0, '/joint_states rate (sim time)', (1.0, 10000.0),
+          read_only=True),
+    Param('command_timeout_s', 0.1, 'no command for this long stops the arm', (0.001, 10.0)),
+    Param('velocity_lag_s', 0.02, 'first-order velocity tracking lag of the joints',
+          (0.0, 1.0), read_only=True),
+    Param('max_force_scale', 1.0, 'joint motor force as a fraction of the URDF effort (< 1: '
+          'compliant, coupled joints)', (0.01, 10.0), read_only=True),
+    Param('skin_address', '127.0.0.1', 'where the skin datagrams go', read_only=True),
+    Param('skin_port', 0, 'UDP port of the skin bridge (0: 47800 + ROS_DOMAIN_ID, so that '
+          'systems in two domains on one machine stay apart)', (0, 65535), read_only=True,
+          resolve=skin_port),
+    Param('accel_noise_m_s2', 0.05, 'accelerometer noise (rms)', (0.0, 5.0), read_only=True),
+    Param('touch_script', '', 'YAML touch script that ~/play_touch_script plays'),
+    Param('seed', 0, 'noise seed', (0, 2**31 - 1), read_only=True),
+)
 
 
 def time_msg(t_s):
@@ -45,45 +80,7 @@ class KukaSim(Node):
 
     def __init__(self):
         super().__init__('kuka_sim')
-        p = {
-            'urdf': declare(self, 'urdf', default_urdf(), 'robot description; skin units are '
-                            'links named su_<id>', read_only=True),
-            'joints': declare(self, 'joints', [], 'command order of the velocity interface '
-                              '(empty: every movable joint of the URDF)', read_only=True,
-                              param_type=STRING_ARRAY),
-            'initial_positions': declare(self, 'initial_positions', [], 'start pose in joints '
-                                         'order, rad (empty: the default pose of the default '
-                                         'robot, else zeros)', read_only=True,
-                                         param_type=DOUBLE_ARRAY),
-            'time_step_s': declare(self, 'time_step_s', 0.001, 'physics and skin sample '
-                                   'period', (1e-4, 0.01), read_only=True),
-            'real_time_factor': declare(self, 'real_time_factor', 1.0, 'sim seconds per wall '
-                                        'second to aim for; 0 runs as fast as it can',
-                                        (0.0, 100.0)),
-            'gui': declare(self, 'gui', False, 'open the pybullet GUI', read_only=True),
-            # every node on sim time wakes up for each /clock message: 100 Hz, 10 ms of
-            # resolution, is plenty for timers and timeouts; data carry their own stamps
-            'clock_rate_hz': declare(self, 'clock_rate_hz', 100.0, '/clock publication rate '
-                                     '(sim time)', (1.0, 10000.0), read_only=True),
-            'joint_state_rate_hz': declare(self, 'joint_state_rate_hz', 1000.0, '/joint_states '
-                                           'rate (sim time)', (1.0, 10000.0), read_only=True),
-            'command_timeout_s': declare(self, 'command_timeout_s', 0.1, 'no command for this '
-                                         'long stops the arm', (0.001, 10.0)),
-            'velocity_lag_s': declare(self, 'velocity_lag_s', 0.02, 'first-order velocity '
-                                      'tracking lag of the joints', (0.0, 1.0), read_only=True),
-            'max_force_scale': declare(self, 'max_force_scale', 1.0, 'joint motor force as a '
-                                       'fraction of the URDF effort (< 1: compliant, coupled '
-                                       'joints)', (0.01, 10.0), read_only=True),
-            'skin_address': declare(self, 'skin_address', '127.0.0.1', 'where the skin '
-                                    'datagrams go', read_only=True),
-            'skin_port': declare(self, 'skin_port', 47800, 'UDP port of the skin bridge',
-                                 (1, 65535), read_only=True),
-            'accel_noise_m_s2': declare(self, 'accel_noise_m_s2', 0.05, 'accelerometer noise '
-                                        '(rms)', (0.0, 5.0), read_only=True),
-            'touch_script': declare(self, 'touch_script', '', 'YAML touch script that '
-                                    '~/play_touch_script plays'),
-            'seed': declare(self, 'seed', 0, 'noise seed', (0, 2**31 - 1), read_only=True),
-        }
+        p = declare_table(self, PARAMETERS)
         self.p = p
         # parameters that may change while running, read by the loop without a service call
         self.live = {k: p[k] for k in ('command_timeout_s', 'real_time_factor')}
@@ -126,11 +123,11 @@ class KukaSim(Node):
         self.skin_target = (p['skin_address'], p['skin_port'])
         self.joint_state_pub = self.create_publisher(JointState, messages.JOINT_STATES,
                                                      messages.RELIABLE)
-        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self.clock_pub = self.create_publisher(Clock, messages.CLOCK, 10)
         self.poses_pub = self.create_publisher(messages.Float32MultiArray, '~/su_poses', 10)
         # the commands are taken by the physics loop before each step (no executor
         # wake-up per command); the last valid one holds, as in ros2_control
-        self.reader = PolledReader('kuka_sim_commands', context=self.context)
+        self.reader = PolledReader(self, 'commands')
         self.command_sub = self.reader.subscribe(Float64MultiArray, messages.COMMANDS,
                                                  messages.RELIABLE)
         self.touch_sub = self.create_subscription(String, '~/touch', self.on_touch, 10)
@@ -188,6 +185,11 @@ class KukaSim(Node):
 
     def on_script(self, request, response):
         path = self.get_parameter('touch_script').value
+        if not path:
+            response.success = False
+            response.message = ('no touch_script set: ros2 param set /kuka_sim touch_script '
+                                'FILE')
+            return response
         try:
             events = load_touch_script(path, self.skin.su_ids)
         except TouchScriptError as err:
@@ -286,7 +288,7 @@ class KukaSim(Node):
 
 def touch_yaml(units, distance_mm=1.0, duration_s=1.0, **extra):
     """Return the ~/touch message text for a touch of some units."""
-    return yaml.safe_dump({'at_s': 0.0, 'units': list(units), 'distance_mm': distance_mm,
+    return yaml.safe_dump({'units': list(units), 'distance_mm': distance_mm,
                            'duration_s': duration_s, **extra}, default_flow_style=True).strip()
 
 

@@ -1,8 +1,9 @@
 """
 map_server: holds the sensory-motor map and selects the active tile every 100 ms.
 
-Loads ``map_file`` at start (a damaged file is refused with its reason and the server
-starts empty, leaving the file untouched), stores tiles that arrive on
+Loads ``map_file`` at start (default ``$ROS_HOME/skin_reflex/map.yaml``; no file there
+is an empty map, a damaged or unreadable one is refused with its reason and the server
+starts empty, never saving over it), stores tiles that arrive on
 ``/sensory_motor_map/new_tile`` (std_msgs/String, YAML: the tile with its su_ids and
 dof_names) and answers each on ``/sensory_motor_map/tile_result`` (String, YAML:
 ``id``, ``stored``, ``message``), saving the map atomically after every new tile and on
@@ -19,13 +20,17 @@ with a polled subscription (``skin_reflex.ros.polling``), so the executor does n
 for every message.
 """
 
+import os
+
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from skin_reflex.core.smmap import MapError, SensoryMotorMap, Tile
+from skin_reflex.paths import default_map_file
 from skin_reflex.ros import messages
-from skin_reflex.ros.node_main import run
-from skin_reflex.ros.params import declare
+from skin_reflex.ros.node_main import run, use_sim_time_by_default
+from skin_reflex.ros.params import declare_table, Param
 from skin_reflex.ros.polling import PolledReader
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -61,31 +66,37 @@ def tile_from_yaml(text):
     return str(data.get('id', '')), tile
 
 
+PARAMETERS = (
+    Param('map_file', '', "map YAML to load at start and save to ('': "
+          '$ROS_HOME/skin_reflex/map.yaml, ROS_HOME defaulting to ~/.ros); set live, the '
+          'next save goes to the new file', resolve=lambda node: default_map_file()),
+    Param('select_period_s', 0.1, 'how often the nearest tile is selected', (0.001, 10.0),
+          read_only=True),
+    Param('joint_state_timeout_s', 0.5, 'no new /joint_states for this long: stop publishing '
+          'the active tile', (0.001, 60.0), read_only=True),
+)
+
+
+def plural(count, noun):
+    """Return '1 tile' or '3 tiles'."""
+    return f'{count} {noun}{"" if count == 1 else "s"}'
+
+
 class MapServer(Node):
     """The sensory-motor map as a ROS node."""
 
     def __init__(self):
         super().__init__('map_server')
-        self.map_file = declare(self, 'map_file', '', 'map YAML to load at start and save to '
-                                '(empty: keep the map in memory only)', read_only=True)
-        period = declare(self, 'select_period_s', 0.1, 'how often the nearest tile is '
-                         'selected', (0.001, 10.0), read_only=True)
-        self.joint_state_timeout_s = declare(
-            self, 'joint_state_timeout_s', 0.5, 'no new /joint_states for this long: stop '
-            'publishing the active tile', (0.001, 60.0), read_only=True)
+        use_sim_time_by_default(self)
+        p = declare_table(self, PARAMETERS)
+        self.joint_state_timeout_s = p['joint_state_timeout_s']
         self.smmap = SensoryMotorMap()
-        if self.map_file:
-            try:
-                self.smmap = SensoryMotorMap.load(self.map_file)
-                self.get_logger().info(f'loaded {len(self.smmap)} tiles from {self.map_file}')
-            except MapError as err:
-                if 'cannot read' in str(err):
-                    self.get_logger().info(f'no map yet at {self.map_file}: starting empty')
-                else:
-                    # keep the damaged file for a human to look at; never overwrite it
-                    self.get_logger().error(f'{err}; starting with an empty map and not '
-                                            'saving over the damaged file')
-                    self.map_file = ''
+        self.map_file = p['map_file']
+        # a file that exists but could not be loaded is never saved over
+        self.unreadable_file = None
+        self.load(self.map_file)
+        self.add_on_set_parameters_callback(self.validate_parameters)
+        self.add_post_set_parameters_callback(self.apply_parameters)
         self.positions = None
         self.positions_s = None
         self.stale = False
@@ -95,13 +106,40 @@ class MapServer(Node):
         self.info_pub = self.create_publisher(String, messages.ACTIVE_TILE_INFO,
                                               messages.LATCHED)
         self.result_pub = self.create_publisher(String, messages.TILE_RESULT, 10)
-        self.reader = PolledReader('map_server_joint_states', context=self.context)
+        self.reader = PolledReader(self, 'joint_states')
         self.js_sub = self.reader.subscribe(JointState, messages.JOINT_STATES, messages.LATEST)
         self.tile_sub = self.create_subscription(String, messages.NEW_TILE, self.on_new_tile,
                                                  messages.RELIABLE)
         self.save_srv = self.create_service(Trigger, '~/save', self.on_save)
         self.clear_srv = self.create_service(Trigger, '~/clear', self.on_clear)
-        self.timer = self.create_timer(period, self.select)
+        self.timer = self.create_timer(p['select_period_s'], self.select)
+
+    def load(self, path):
+        """Load the map file at start: none there is an empty map, an unreadable one an error."""
+        if not os.path.lexists(path):
+            self.get_logger().info(f'no map yet at {path}: starting empty')
+            return
+        try:
+            self.smmap = SensoryMotorMap.load(path)
+            self.get_logger().info(f'loaded {plural(len(self.smmap), "tile")} from {path}')
+        except MapError as err:
+            # keep the file for a human to look at; never overwrite it
+            self.unreadable_file = os.path.realpath(path)
+            self.get_logger().error(f'{err}; starting with an empty map, and not saving over '
+                                    f'{path} (set map_file to save elsewhere)')
+
+    def validate_parameters(self, parameters):
+        for p in parameters:
+            if p.name == 'map_file' and not p.value:
+                return SetParametersResult(successful=False, reason='map_file must name a file')
+        return SetParametersResult(successful=True)
+
+    def apply_parameters(self, parameters):
+        for p in parameters:
+            if p.name == 'map_file' and p.value != self.map_file:
+                self.map_file = p.value
+                self.get_logger().info(f'map_file is now {p.value}: the next save writes '
+                                       f'{plural(len(self.smmap), "tile")} there')
 
     def read_joint_states(self):
         """Take the newest joint state; return False when there is none fresh enough."""
@@ -142,32 +180,39 @@ class MapServer(Node):
             'tiles': len(self.smmap)}, default_flow_style=None)))
 
     def on_new_tile(self, msg):
-        request_id = ''
+        request_id, saved = '', False
         try:
             request_id, tile = tile_from_yaml(msg.data)
             index, replaced = self.smmap.add(tile)
-            self.save()
-            text = (f'{"replaced" if replaced else "stored"} tile {index} '
-                    f'({len(self.smmap)} in the map)')
             stored = True
-        except (MapError, OSError) as err:
+            text = (f'{"replaced" if replaced else "stored"} tile {index} '
+                    f'({plural(len(self.smmap), "tile")} in the map)')
+            self.save()
+            saved = True
+        except MapError as err:
             text, stored = f'tile refused: {err}', False
-        (self.get_logger().info if stored else self.get_logger().error)(text)
+        except OSError as err:
+            text += f', in memory only: cannot save: {err}'
+        # two call sites: rclpy's logger refuses one call site that changes its severity
+        if saved:
+            self.get_logger().info(text)
+        else:
+            self.get_logger().error(text)
         self.result_pub.publish(String(data=yaml.safe_dump(
             {'id': request_id, 'stored': stored, 'message': text})))
 
     def save(self):
-        if self.map_file:
-            self.smmap.save(self.map_file)
+        """Save the map to map_file atomically; raise OSError saying why it cannot be."""
+        if os.path.realpath(self.map_file) == self.unreadable_file:
+            raise OSError(f'{self.map_file} holds a map that could not be loaded; it is kept '
+                          'as it is (set map_file to save elsewhere)')
+        self.smmap.save(self.map_file)
 
     def on_save(self, request, response):
-        if not self.map_file:
-            response.success, response.message = False, 'no map_file to save to'
-            return response
         try:
             self.save()
             response.success = True
-            response.message = f'saved {len(self.smmap)} tiles to {self.map_file}'
+            response.message = f'saved {plural(len(self.smmap), "tile")} to {self.map_file}'
         except OSError as err:
             response.success, response.message = False, f'cannot save: {err}'
         return response

@@ -37,10 +37,11 @@ from skin_reflex.core.smmap import Tile
 from skin_reflex.core.weights import lateral_weights, METHOD_PAPER
 from skin_reflex.core.yaml_file import read_yaml_file
 from skin_reflex.nodes.map_server import tile_to_yaml
+from skin_reflex.paths import share_path
 from skin_reflex.ros import messages
-from skin_reflex.ros.node_main import run, StartupError
-from skin_reflex.ros.params import declare, STRING_ARRAY
-from skin_reflex.ros.polling import PolledReader
+from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
+from skin_reflex.ros.params import declare_table, Param, STRING_ARRAY
+from skin_reflex.ros.polling import helper_arguments, helper_name, PolledReader
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
 import yaml
@@ -50,50 +51,62 @@ class ExplorationAborted(RuntimeError):
     """An exploration that had to stop; the message says why."""
 
 
+PARAMETERS = (
+    Param('joints', [], 'joints to explore, in command order (empty: every joint of '
+          '/joint_states)', read_only=True, list_type=STRING_ARRAY),
+    Param('amplitude_rad_s', 0.4, 'pattern amplitude A', (0.01, 5.0)),
+    Param('frequency_hz', 2.0, 'pattern frequency f', (0.1, 50.0)),
+    Param('duration_s', 0.5, 'pattern length (whole periods)', (0.01, 10.0)),
+    Param('window', 'rectangular', f'window F(t), one of {", ".join(WINDOWS)}'),
+    Param('pre_s', 0.5, 'recording before the pattern', (0.0, 5.0)),
+    Param('post_s', 0.5, 'recording after the pattern', (0.0, 5.0)),
+    Param('max_velocity_rad_s', 1.0, 'the pattern must stay below this velocity',
+          (0.01, 10.0)),
+    Param('max_acceleration_rad_s2', 10.0, 'the pattern must stay below this acceleration',
+          (0.01, 100.0)),
+    Param('noise_floor_m_s2', 0.5, 'Ax + Ay + Az below this: the joint does not move the '
+          'unit, weight 0', (0.0, 100.0)),
+    Param('return_tolerance_rad', 0.02, 'a joint must come back this close to the pose',
+          (1e-4, 1.0)),
+    Param('max_retries', 1, 'retries of a joint that did not come back', (0, 10)),
+    Param('move_speed_rad_s', 0.4, 'speed of moves between poses', (0.01, 2.0)),
+    Param('move_tolerance_rad', 0.003, 'a move ends this close to its target', (1e-4, 0.1)),
+    Param('touch_threshold_ticks', 350.0, 'a touched unit aborts the exploration',
+          (0.0, 1023.0)),
+    Param('skin_rate_hz', 1000.0, "skin frame rate (the sim's 1 / time_step_s)",
+          (10.0, 100000.0), read_only=True),
+    Param('skin_timeout_s', 0.25, 'no skin frame for this long (sim time) while a pattern '
+          'plays: stop the arm, abort', (0.01, 10.0), read_only=True),
+    Param('key_poses_file', '', 'YAML list of {joint: position} poses for '
+          "~/explore_key_poses ('': the installed config/key_poses.yaml)",
+          resolve=lambda node: share_path('config', 'key_poses.yaml')),
+    Param('mixer_node', 'reflex_mixer', 'the reflex mixer to keep quiet while exploring '
+          "(relative: in this node's namespace)", read_only=True),
+    Param('trace_dir', '', "where to write each exploration's records (npz), for reports; "
+          "'': none"),
+)
+# parameter -> attribute, for the values read at start and those applied live
+ATTRIBUTES = {
+    'joints': 'joints', 'amplitude_rad_s': 'amplitude', 'frequency_hz': 'frequency',
+    'duration_s': 'duration', 'window': 'window', 'pre_s': 'pre_s', 'post_s': 'post_s',
+    'max_velocity_rad_s': 'max_velocity', 'max_acceleration_rad_s2': 'max_acceleration',
+    'noise_floor_m_s2': 'noise_floor', 'return_tolerance_rad': 'return_tolerance',
+    'max_retries': 'max_retries', 'move_speed_rad_s': 'move_speed',
+    'move_tolerance_rad': 'move_tolerance', 'touch_threshold_ticks': 'touch_threshold',
+    'skin_rate_hz': 'skin_rate_hz', 'skin_timeout_s': 'skin_timeout_s',
+    'key_poses_file': 'key_poses_file', 'mixer_node': 'mixer', 'trace_dir': 'trace_dir'}
+
+
 class PoseExplorer(Node):
     """Plays the exploration pattern joint by joint and extracts the tile."""
 
     def __init__(self):
         super().__init__('pose_explorer')
-        self.joints = list(declare(self, 'joints', [], 'joints to explore, in command order '
-                                   '(empty: every joint of /joint_states)', read_only=True,
-                                   param_type=STRING_ARRAY))
-        self.amplitude = declare(self, 'amplitude_rad_s', 0.4, 'pattern amplitude A',
-                                 (0.01, 5.0))
-        self.frequency = declare(self, 'frequency_hz', 2.0, 'pattern frequency f', (0.1, 50.0))
-        self.duration = declare(self, 'duration_s', 0.5, 'pattern length (whole periods)',
-                                (0.01, 10.0))
-        self.window = declare(self, 'window', 'rectangular', f'window F(t), one of {WINDOWS}')
-        self.pre_s = declare(self, 'pre_s', 0.5, 'recording before the pattern', (0.0, 5.0))
-        self.post_s = declare(self, 'post_s', 0.5, 'recording after the pattern', (0.0, 5.0))
-        self.max_velocity = declare(self, 'max_velocity_rad_s', 1.0, 'the pattern must stay '
-                                    'below this velocity', (0.01, 10.0))
-        self.max_acceleration = declare(self, 'max_acceleration_rad_s2', 10.0, 'the pattern '
-                                        'must stay below this acceleration', (0.01, 100.0))
-        self.noise_floor = declare(self, 'noise_floor_m_s2', 0.5, 'Ax + Ay + Az below this: '
-                                   'the joint does not move the unit, weight 0', (0.0, 100.0))
-        self.return_tolerance = declare(self, 'return_tolerance_rad', 0.02, 'a joint must come '
-                                        'back this close to the pose', (1e-4, 1.0))
-        self.max_retries = declare(self, 'max_retries', 1, 'retries of a joint that did not '
-                                   'come back', (0, 10))
-        self.move_speed = declare(self, 'move_speed_rad_s', 0.4, 'speed of moves between '
-                                  'poses', (0.01, 2.0))
-        self.move_tolerance = declare(self, 'move_tolerance_rad', 0.003, 'a move ends this '
-                                      'close to its target', (1e-4, 0.1))
-        self.touch_threshold = declare(self, 'touch_threshold_ticks', 350.0, 'a touched unit '
-                                       'aborts the exploration', (0.0, 1023.0))
-        self.skin_rate_hz = declare(self, 'skin_rate_hz', 1000.0, 'skin frame rate (the '
-                                    "sim's 1 / time_step_s)", (10.0, 100000.0),
-                                    read_only=True)
-        self.skin_timeout_s = declare(self, 'skin_timeout_s', 0.25, 'no skin frame for this '
-                                      'long (sim time) while a pattern plays: stop the arm, '
-                                      'abort', (0.01, 10.0), read_only=True)
-        self.key_poses_file = declare(self, 'key_poses_file', '', 'YAML list of {joint: '
-                                      'position} poses for ~/explore_key_poses')
-        self.mixer = declare(self, 'mixer_node', '/reflex_mixer', 'the reflex mixer to keep '
-                             'quiet while exploring')
-        self.trace_dir = declare(self, 'trace_dir', '', "where to write each exploration's "
-                                 'records (npz), for reports; empty: none')
+        use_sim_time_by_default(self)
+        p = declare_table(self, PARAMETERS)
+        for name, attribute in ATTRIBUTES.items():
+            setattr(self, attribute, p[name])
+        self.joints = list(self.joints)
         self.add_post_set_parameters_callback(self.on_parameters)
 
         # the answers (unit list, tile results, the mixer's) and /clock come through a
@@ -102,9 +115,11 @@ class PoseExplorer(Node):
         # streams are polled (skin_reflex.ros.polling) and only subscribed during a
         # session: an idle explorer costs nothing
         use_sim_time = self.get_parameter('use_sim_time').value
-        self.data = Node('pose_explorer_data', parameter_overrides=[
-            Parameter('use_sim_time', value=use_sim_time)])
-        self.data_executor = SingleThreadedExecutor()
+        self.data = Node(helper_name(self, 'data'), context=self.context,
+                         cli_args=helper_arguments(self, 'data'),
+                         start_parameter_services=False, enable_rosout=False,
+                         parameter_overrides=[Parameter('use_sim_time', value=use_sim_time)])
+        self.data_executor = SingleThreadedExecutor(context=self.context)
         self.data_executor.add_node(self.data)
         self.streams = None
         self.last_js = None
@@ -132,12 +147,9 @@ class PoseExplorer(Node):
             raise StartupError(str(err)) from None
 
     def on_parameters(self, parameters):
-        names = {'amplitude_rad_s': 'amplitude', 'frequency_hz': 'frequency',
-                 'duration_s': 'duration', 'key_poses_file': 'key_poses_file',
-                 'window': 'window', 'noise_floor_m_s2': 'noise_floor'}
         for p in parameters:
-            if p.name in names:
-                setattr(self, names[p.name], p.value)
+            if p.name in ATTRIBUTES and not self.describe_parameter(p.name).read_only:
+                setattr(self, ATTRIBUTES[p.name], p.value)
 
     def pattern(self):
         """Return the exploration pattern of the parameters, checked against the limits."""
@@ -173,7 +185,7 @@ class PoseExplorer(Node):
 
     def open_streams(self):
         """Subscribe to joint states and skin frames (polled) for one session."""
-        reader = PolledReader('pose_explorer_streams', context=self.context)
+        reader = PolledReader(self, 'streams')
         # every accelerometer frame is needed (a deep queue: none is lost between two
         # polls); every proximity frame too, for touch detection; of joint states the newest
         self.streams = {

@@ -40,8 +40,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from skin_reflex.core import reaction
 from skin_reflex.ros import messages
-from skin_reflex.ros.node_main import run, StartupError
-from skin_reflex.ros.params import declare, DOUBLE_ARRAY, STRING_ARRAY
+from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
+from skin_reflex.ros.params import declare_row, declare_table, DOUBLE_ARRAY, Param, STRING_ARRAY
 from skin_reflex.ros.polling import PolledReader
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
@@ -55,6 +55,36 @@ LIVE_PARAMETERS = {
     'proximity_mode': 'proximity_mode', 'stale_timeout_s': 'stale_timeout_s',
     'tile_timeout_s': 'tile_timeout_s', 'max_tile_distance_rad': 'max_tile_distance',
     'react': 'reacting'}
+
+
+MODALITIES_PARAMETER = Param(
+    'modalities', list(MODALITIES), f'modalities to react to, of {", ".join(MODALITIES)}',
+    read_only=True, list_type=STRING_ARRAY)
+PARAMETERS = (
+    Param('joints', [], "command order (empty: the active tile's joint order)",
+          read_only=True, list_type=STRING_ARRAY),
+    Param('max_velocity_rad_s', 0.5, 'clamp on every joint velocity command', (0.0, 10.0)),
+    MODALITIES_PARAMETER,
+) + tuple(
+    Param(f'psi.{m}', [reaction.DEFAULT_PSI], f'{m} gain per unit in /skin/units order '
+          '(+ activates, 0 inhibits, - inverts); one value: every unit',
+          list_type=DOUBLE_ARRAY) for m in MODALITIES) + (
+    Param('proximity_threshold_ticks', reaction.PROXIMITY_THRESHOLD_TICKS, 'proximity ticks '
+          'above which a unit is touched', (0.0, 1023.0)),
+    Param('proximity_mode', 'switch', "switch (the paper's) or proportional"),
+    Param('stale_timeout_s', 0.02, 'older skin data stops the arm', (0.001, 1.0)),
+    Param('tile_timeout_s', 0.5, 'a tile not refreshed for this long counts as none',
+          (0.01, 60.0)),
+    Param('max_tile_distance_rad', 0.6, 'farther from the nearest tile, no motion',
+          (0.0, 100.0)),
+    Param('keepalive_period_s', 0.05, 'zero commands are repeated this often', (0.001, 0.09),
+          read_only=True),
+    Param('react', True, 'react from the start (~/react switches it)'),
+    Param('chill_threshold_k', 1.0, 'a unit this much colder than its baseline feels a chill',
+          (0.01, 50.0), read_only=True),
+    Param('impact_threshold_m_s2', 40.0, 'a jump in acceleration this large between samples '
+          'is an impact', (0.1, 100.0), read_only=True),
+)
 
 
 def holding_lock(method):
@@ -71,50 +101,37 @@ class ReflexMixer(Node):
 
     def __init__(self):
         super().__init__('reflex_mixer')
-        self.joints = list(declare(self, 'joints', [], 'command order (empty: the active '
-                                   "tile's joint order)", read_only=True,
-                                   param_type=STRING_ARRAY))
-        self.max_velocity = declare(self, 'max_velocity_rad_s', 0.5, 'clamp on every joint '
-                                    'velocity command', (0.0, 10.0))
-        self.modalities = list(declare(self, 'modalities', list(MODALITIES), 'modalities '
-                                       f'to react to, of {MODALITIES}', read_only=True,
-                                       param_type=STRING_ARRAY))
+        use_sim_time_by_default(self)
+        self.su_ids = None
+        self.modalities = list(declare_row(self, MODALITIES_PARAMETER))
         unknown = [m for m in self.modalities if m not in MODALITIES]
         if unknown:
             raise StartupError(f'unknown modalities {unknown}; known: {list(MODALITIES)}')
+        p = declare_table(self, [row for row in PARAMETERS if row is not MODALITIES_PARAMETER
+                                 and (not row.name.startswith('psi.')
+                                      or row.name[4:] in self.modalities)])
+        # what a live change is refused for is refused at start too (but the number of
+        # psi values, which waits for /skin/units)
+        for name in ('proximity_mode',) + tuple(f'psi.{m}' for m in self.modalities):
+            result = self.validate_parameters([self.get_parameter(name)])
+            if not result.successful:
+                raise StartupError(result.reason)
+        for name, attribute in LIVE_PARAMETERS.items():
+            setattr(self, attribute, p[name])
+        self.joints = list(p['joints'])
+        self.keepalive_period_s = p['keepalive_period_s']
+        chill_k, impact = p['chill_threshold_k'], p['impact_threshold_m_s2']
         self.psi = {}
         self.psi_magnitude = {}
         for m in self.modalities:
-            value = declare(self, f'psi.{m}', [reaction.DEFAULT_PSI], f'{m} gain per unit '
-                            '(+ activates, 0 inhibits, - inverts); one value: every unit',
-                            param_type=DOUBLE_ARRAY)
-            self.psi[m] = np.array(value, dtype=float)
+            self.psi[m] = np.array(p[f'psi.{m}'], dtype=float)
             self.psi_magnitude[m] = np.where(np.abs(self.psi[m]) > 0, np.abs(self.psi[m]),
                                              reaction.DEFAULT_PSI)
-        self.threshold_ticks = declare(self, 'proximity_threshold_ticks',
-                                       reaction.PROXIMITY_THRESHOLD_TICKS, 'proximity ticks '
-                                       'above which a unit is touched', (0.0, 1023.0))
-        self.proximity_mode = declare(self, 'proximity_mode', 'switch', 'switch (the '
-                                      "paper's) or proportional")
-        self.stale_timeout_s = declare(self, 'stale_timeout_s', 0.02, 'older skin data '
-                                       'stops the arm', (0.001, 1.0))
-        self.tile_timeout_s = declare(self, 'tile_timeout_s', 0.5, 'a tile not refreshed '
-                                      'for this long counts as none', (0.01, 60.0))
-        self.max_tile_distance = declare(self, 'max_tile_distance_rad', 0.6, 'farther from '
-                                         'the nearest tile, no motion', (0.0, 100.0))
-        self.keepalive_period_s = declare(self, 'keepalive_period_s', 0.05, 'zero commands '
-                                          'are repeated this often', (0.001, 0.09))
-        self.reacting = declare(self, 'react', True, 'react from the start')
-        chill_k = declare(self, 'chill_threshold_k', 1.0, 'a unit this much colder than its '
-                          'baseline feels a chill', (0.01, 50.0), read_only=True)
-        impact = declare(self, 'impact_threshold_m_s2', 40.0, 'a jump in acceleration this '
-                         'large between samples is an impact', (0.1, 100.0), read_only=True)
         self.add_on_set_parameters_callback(self.validate_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)
         self.chill_k, self.impact_m_s2 = chill_k, impact
 
         self.lock = threading.RLock()
-        self.su_ids = None
         self.rho = {}
         self.rx_s = {}
         self.mapping = None
@@ -133,7 +150,7 @@ class ReflexMixer(Node):
                                  messages.LATCHED)
         # the 1 kHz skin frames, polled by the reaction loop; the accelerometer frames are
         # taken with each proximity frame
-        self.reader = PolledReader('reflex_mixer_skin', context=self.context)
+        self.reader = PolledReader(self, 'skin')
         self.prox_sub = self.reader.subscribe(messages.Float32MultiArray,
                                               messages.SKIN_PROXIMITY, messages.RELIABLE)
         self.accel_sub = (self.reader.subscribe(messages.Float32MultiArray,
@@ -176,7 +193,7 @@ class ReflexMixer(Node):
                 if wrong_size or not np.all(np.isfinite(values)):
                     return SetParametersResult(
                         successful=False, reason=f'{p.name} needs 1 or {n or "n_units"} '
-                        f'finite values, got {list(values)}')
+                        f'finite values, got {values.tolist()}')
                 if np.any(np.abs(values) > 10.0):
                     return SetParametersResult(successful=False,
                                                reason=f'{p.name} values must lie in -10..10')
@@ -209,7 +226,8 @@ class ReflexMixer(Node):
         values = reaction.psi_for(action, self.psi_magnitude[modality])
         result = self.set_parameters([Parameter(f'psi.{modality}', value=values.tolist())])[0]
         response.success = result.successful
-        response.message = (f'{modality} {action}d: psi = {np.round(values, 3).tolist()}'
+        response.message = (f'{modality} {reaction.PSI_ACTION_DONE[action]}: psi = '
+                            f'{np.round(values, 3).tolist()}'
                             if result.successful else result.reason)
         self.get_logger().info(response.message)
         return response
@@ -240,6 +258,12 @@ class ReflexMixer(Node):
         self.mapping = None
         self.psi_cache = None
         self.get_logger().info(f'{n} skin units: {su_ids}')
+        for m in self.modalities:
+            if self.psi[m].size not in (1, n):
+                self.get_logger().error(
+                    f'psi.{m} has {self.psi[m].size} values for {n} skin units: the {m} '
+                    f'reaction is off until it has 1 or {n} (ros2 param set '
+                    f'{self.get_fully_qualified_name()} psi.{m} "[0.4]")')
 
     def frame(self, msg, labels):
         """Return a skin frame as an array, or None (with a log line) if it does not fit."""

@@ -27,15 +27,38 @@ import rclpy
 from rclpy.node import Node
 from skin_reflex.core import packet
 from skin_reflex.ros import messages
-from skin_reflex.ros.node_main import run, StartupError
-from skin_reflex.ros.params import declare, INTEGER_ARRAY
+from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
+from skin_reflex.ros.params import declare_table, INTEGER_ARRAY, Param, skin_port
 from std_msgs.msg import UInt16MultiArray
 
 
 # datagrams dropped as bad, each kind counted
-BAD = ('short', 'long', 'checksum', 'magic', 'unknown_unit', 'out_of_order')
+BAD = ('short', 'long', 'checksum', 'magic', 'unknown_unit', 'out_of_order',
+       'foreign_sender')
+# the skin's sender is the one learned from its first good datagram; another sender is
+# adopted only once this one has been silent this long (kuka_sim restarted, say)
+SENDER_TIMEOUT_S = 0.5
 # missing: samples never received, from the gaps in each unit's sequence numbers
 COUNTERS = ('received', 'frames', 'missing') + BAD
+
+
+PARAMETERS = (
+    Param('listen_address', '127.0.0.1', 'UDP address to listen on', read_only=True),
+    Param('listen_port', 0, 'UDP port to listen on (0: 47800 + ROS_DOMAIN_ID, as kuka_sim '
+          'sends to by default)', (0, 65535), read_only=True, resolve=skin_port),
+    Param('su_ids', [], 'unit ids, in row order (empty: discover them)', read_only=True,
+          list_type=INTEGER_ARRAY),
+    Param('discovery_s', 0.2, 'how long to listen before the discovered unit list is fixed',
+          (0.001, 60.0), read_only=True),
+    Param('silence_timeout_s', 0.05, 'a unit silent for this long is dead', (0.001, 10.0)),
+    Param('freeze_samples', 500, 'a unit whose raw values do not change for this many '
+          'samples is dead', (2, 1_000_000)),
+    Param('temperature_decimation', 100, 'publish temperature every N frames', (1, 100000),
+          read_only=True),
+    Param('sender_address', '', "take datagrams from this IP address only ('': from the "
+          'first sender of a good datagram; another one is adopted when it has been silent '
+          f'for {SENDER_TIMEOUT_S:g} s)', read_only=True),
+)
 
 
 class SkinBridge(Node):
@@ -43,23 +66,18 @@ class SkinBridge(Node):
 
     def __init__(self):
         super().__init__('skin_bridge')
-        self.address = declare(self, 'listen_address', '127.0.0.1', 'UDP address to listen '
-                               'on', read_only=True)
-        self.port = declare(self, 'listen_port', 47800, 'UDP port to listen on', (1, 65535),
-                            read_only=True)
-        su_ids = declare(self, 'su_ids', [], 'unit ids, in row order (empty: discover them)',
-                         read_only=True, param_type=INTEGER_ARRAY)
-        self.discovery_s = declare(self, 'discovery_s', 0.2, 'how long to listen before the '
-                                   'discovered unit list is fixed', (0.001, 60.0),
-                                   read_only=True)
-        self.silence_timeout_s = declare(self, 'silence_timeout_s', 0.05, 'a unit silent for '
-                                         'this long is dead', (0.001, 10.0))
-        self.freeze_samples = declare(self, 'freeze_samples', 500, 'a unit whose raw values '
-                                      'do not change for this many samples is dead',
-                                      (2, 1_000_000))
-        self.temperature_decimation = declare(self, 'temperature_decimation', 100, 'publish '
-                                              'temperature every N frames', (1, 100000),
-                                              read_only=True)
+        use_sim_time_by_default(self)
+        p = declare_table(self, PARAMETERS)
+        self.address, self.port = p['listen_address'], p['listen_port']
+        su_ids = p['su_ids']
+        self.discovery_s = p['discovery_s']
+        self.silence_timeout_s = p['silence_timeout_s']
+        self.freeze_samples = p['freeze_samples']
+        self.temperature_decimation = p['temperature_decimation']
+        self.sender_address = p['sender_address']
+        self.sender = None            # (address, port) of the skin
+        self.sender_seen_s = -math.inf
+        self.add_post_set_parameters_callback(self.on_parameters_set)
         self.counters = dict.fromkeys(COUNTERS, 0)
         self.lock = threading.Lock()
         self.units_pub = self.create_publisher(UInt16MultiArray, messages.SKIN_UNITS,
@@ -71,7 +89,7 @@ class SkinBridge(Node):
                                               messages.SKIN_PROXIMITY, messages.RELIABLE)
         self.temp_pub = self.create_publisher(messages.Float32MultiArray,
                                               messages.SKIN_TEMPERATURE, messages.RELIABLE)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, messages.DIAGNOSTICS, 10)
         self.su_ids = None
         self.discovered = set()
         self.discovery_start_s = None
@@ -122,7 +140,7 @@ class SkinBridge(Node):
     def receive_loop(self):
         while self.running and rclpy.ok():
             try:
-                data = self.socket.recv(256)
+                data, sender = self.socket.recvfrom(256)
             except socket.timeout:
                 continue
             except OSError:
@@ -131,20 +149,26 @@ class SkinBridge(Node):
                 continue
             try:
                 with self.lock:
-                    self.on_datagram(data, time.monotonic())
+                    self.on_datagram(data, time.monotonic(), sender)
             except Exception:  # noqa: B902  the context may go away while shutting down
                 if self.running and rclpy.ok():
                     raise
                 return
 
-    def on_datagram(self, data, now):
+    def on_datagram(self, data, now, sender=None):
         """Decode one datagram (received at monotonic time now); publish complete frames."""
         self.counters['received'] += 1
+        if sender != self.sender and self.foreign(sender, now):
+            self.counters['foreign_sender'] += 1
+            return
         try:
             unit, sequence, stamp_us, ax, ay, az, prox, temp = packet.decode_fields(data)
         except packet.PacketError as err:
             self.counters[err.kind] += 1
             return
+        if sender != self.sender:
+            self.adopt_sender(sender)
+        self.sender_seen_s = now
         if self.su_ids is None:
             self.discover(unit, now)
             return
@@ -177,6 +201,36 @@ class SkinBridge(Node):
         # the live units are counted once a frame, not on every datagram
         if self.n_pending >= self.n_alive:
             self.publish_frame(now)
+
+    def foreign(self, sender, now):
+        """Return True when a datagram from sender (not the skin's) is to be dropped."""
+        if self.sender_address:
+            refused = sender is not None and sender[0] != self.sender_address
+        else:
+            refused = now - self.sender_seen_s < SENDER_TIMEOUT_S
+        if refused:
+            self.get_logger().warn(
+                f'datagrams from {sender[0]}:{sender[1]} dropped: the skin sends from '
+                f'{self.skin_sender_text()} ({self.counters["foreign_sender"] + 1} dropped '
+                'so far)', throttle_duration_sec=10.0)
+        return refused
+
+    def skin_sender_text(self):
+        if self.sender is None:
+            return self.sender_address or 'nowhere yet'
+        return f'{self.sender[0]}:{self.sender[1]}'
+
+    def adopt_sender(self, sender):
+        """Take sender as the skin's; a new one starts every unit's sequence afresh."""
+        if self.sender is not None:
+            self.get_logger().warn(f'the skin now sends from {sender[0]}:{sender[1]} (was '
+                                   f'{self.skin_sender_text()}, silent for '
+                                   f'{SENDER_TIMEOUT_S:g} s)')
+            if self.su_ids is not None:
+                self.last_seq = [None] * len(self.su_ids)
+        elif sender is not None:
+            self.get_logger().info(f'skin datagrams from {sender[0]}:{sender[1]}')
+        self.sender = sender
 
     def discover(self, unit_id, now):
         if self.discovery_start_s is None:
@@ -227,6 +281,12 @@ class SkinBridge(Node):
         self.pending = [False] * len(self.su_ids)
         self.n_pending = 0
         self.n_alive = max(int(alive.sum()), 1)
+
+    def on_parameters_set(self, parameters):
+        with self.lock:
+            for p in parameters:
+                if p.name in ('silence_timeout_s', 'freeze_samples'):
+                    setattr(self, p.name, p.value)
 
     # --- health ----------------------------------------------------------------------------
 

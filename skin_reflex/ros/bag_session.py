@@ -18,11 +18,12 @@ from skin_reflex.bag import BagError, BagReader, BagWriter, refuse_existing
 from skin_reflex.ros import messages
 from skin_reflex.ros.polling import PolledReader
 
-# what a skin_reflex session is: the arm, the skin, the commands, the map's choice
-SESSION_TOPICS = (
+# what a skin_reflex session is: the arm, the skin, the commands, the map's choice (the
+# graph's names: a bag holds fully qualified topics)
+SESSION_TOPICS = tuple('/' + topic.lstrip('/') for topic in (
     messages.JOINT_STATES, messages.SKIN_ACCEL, messages.SKIN_PROXIMITY,
     messages.SKIN_TEMPERATURE, messages.SKIN_UNITS, messages.COMMANDS,
-    messages.ACTIVE_TILE, messages.ACTIVE_TILE_INFO, '/clock', '/diagnostics')
+    messages.ACTIVE_TILE, messages.ACTIVE_TILE_INFO, messages.CLOCK, messages.DIAGNOSTICS))
 RECORDING_DEPTH = 5000   # 5 s of a 1 kHz topic between two polls would still fit
 
 
@@ -60,6 +61,7 @@ def record(client, out, topics=SESSION_TOPICS, duration_s=10.0, storage='mcap',
     """
     say = progress or (lambda text: None)
     refuse_existing(out)   # before discovery, not after it
+    topics = [client.node.resolve_topic_name(t) for t in topics]   # as the graph names them
     types = {}
     deadline = time.monotonic() + discovery_s
     while time.monotonic() < deadline and len(types) < len(topics):
@@ -73,7 +75,7 @@ def record(client, out, topics=SESSION_TOPICS, duration_s=10.0, storage='mcap',
     if missing:
         say(f'not recorded, no publisher: {missing}')
     writer = BagWriter(out, storage)
-    reader = PolledReader('skin_reflex_recorder', context=client.context)
+    reader = PolledReader(client.node, 'recorder')
     try:
         subs = {}
         for topic, msgtype in types.items():
@@ -110,7 +112,8 @@ def replay(client, path, topics=None, rate=1.0, progress=None):
     say = progress or (lambda text: None)
     with BagReader(path) as bag:
         known = bag.topics()
-        chosen = topics or sorted(known)
+        chosen = [client.node.resolve_topic_name(t) for t in topics] if topics \
+            else sorted(known)
         bag.check_topics(chosen)
         publishers = {}
         for topic in chosen:

@@ -10,18 +10,21 @@ import numpy as np
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension, UInt16MultiArray
 
-# topics
-COMMANDS = '/velocity_controller/commands'
-JOINT_STATES = '/joint_states'
-SKIN_ACCEL = '/skin/accel'
-SKIN_PROXIMITY = '/skin/proximity'
-SKIN_TEMPERATURE = '/skin/temperature'
-SKIN_UNITS = '/skin/units'
-ACTIVE_TILE = '/sensory_motor_map/active_tile'
-ACTIVE_TILE_INFO = '/sensory_motor_map/active_tile_info'
-NEW_TILE = '/sensory_motor_map/new_tile'
-TILE_RESULT = '/sensory_motor_map/tile_result'
-MARKERS = '/skin_reflex/markers'
+# topics, relative: a node started in a namespace (``__ns:=/robot1``) uses /robot1/...;
+# /clock and /diagnostics stay absolute, as rclpy's time source and the aggregators want
+COMMANDS = 'velocity_controller/commands'
+JOINT_STATES = 'joint_states'
+SKIN_ACCEL = 'skin/accel'
+SKIN_PROXIMITY = 'skin/proximity'
+SKIN_TEMPERATURE = 'skin/temperature'
+SKIN_UNITS = 'skin/units'
+ACTIVE_TILE = 'sensory_motor_map/active_tile'
+ACTIVE_TILE_INFO = 'sensory_motor_map/active_tile_info'
+NEW_TILE = 'sensory_motor_map/new_tile'
+TILE_RESULT = 'sensory_motor_map/tile_result'
+MARKERS = 'skin_reflex/markers'
+CLOCK = '/clock'
+DIAGNOSTICS = '/diagnostics'
 
 
 def _reliable(depth, durability=DurabilityPolicy.VOLATILE):

@@ -1,21 +1,46 @@
-"""The main() every executable shares: init, spin, clean shutdown."""
+"""The main() every executable shares: init, spin, a clean shutdown on any number of Ctrl-C."""
 
+import signal
 import sys
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
+from rclpy.parameter import Parameter
 
 
 class StartupError(RuntimeError):
     """A node cannot start with its parameters; the message says why."""
 
 
+class _FirstSignalOnly:
+    """
+    A SIGINT and SIGTERM handler: the first signal interrupts, the ones after it do nothing.
+
+    Under ``ros2 launch`` a Ctrl-C reaches a node twice at once (the terminal's SIGINT to
+    the process group, and launch's own); the second must not interrupt the clean-up.
+    It is installed before ``rclpy.init``, whose signal handler wakes the executor and
+    then calls this one.
+    """
+
+    def __init__(self):
+        self.signalled = False
+
+    def __call__(self, signum, frame):
+        if not self.signalled:
+            self.signalled = True
+            raise KeyboardInterrupt
+
+
 def run(node_class, args=None):
     """Create the node, spin it until shutdown, and clean up; return the exit code."""
-    rclpy.init(args=args)
+    handler = _FirstSignalOnly()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, handler)
     node = None
     code = 0
     try:
+        rclpy.init(args=args)
         node = node_class()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -23,7 +48,11 @@ def run(node_class, args=None):
     except StartupError as err:
         print(f'[{node_class.__name__}] cannot start: {err}', file=sys.stderr, flush=True)
         code = 2
+    except Exception:  # noqa: B902  a signal can shut the context down under the executor
+        if rclpy.ok() and not handler.signalled:
+            raise
     finally:
+        handler.signalled = True   # from here on, every signal is ignored
         if node is not None:
             close = getattr(node, 'close', None)
             if close is not None:
@@ -31,3 +60,26 @@ def run(node_class, args=None):
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def use_sim_time_by_default(node, clock_wait_s=5.0):
+    """
+    Put a node on sim time unless its parameters say otherwise; warn when no /clock comes.
+
+    The system runs on kuka_sim's /clock, so that a busy machine that runs the sim slower
+    than real time leaves every timeout its meaning; ``ros2 run`` alone must give that
+    too. On a real arm, ``use_sim_time:=false``.
+    """
+    # rclpy keeps the command line's and parameter files' values here (no public API)
+    if 'use_sim_time' in node._parameter_overrides:
+        return
+    node.set_parameters([Parameter('use_sim_time', value=True)])
+
+    def check_clock():
+        timer.cancel()
+        if node.get_clock().now().nanoseconds == 0:
+            node.get_logger().warn(
+                f'use_sim_time is true (the default) but no /clock came in {clock_wait_s:g} s '
+                'of wall time: is kuka_sim running? On a real arm set use_sim_time:=false')
+    timer = node.create_timer(clock_wait_s, check_clock,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))

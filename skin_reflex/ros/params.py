@@ -1,32 +1,123 @@
-"""Parameter declaration with descriptions and ranges, the same way in every node."""
+"""
+Each node's parameters as one table: declared from it, written into the parameter file from it.
+
+A node lists its parameters as ``Param`` rows (name, default, description, range,
+read-only); ``declare_table`` declares them all with a ``ParameterDescriptor`` each and
+returns their values. ``config/skin_reflex.yaml`` is written from the same tables
+(``python -m skin_reflex params``), and a test checks the shipped file against them, so
+the file, the nodes and the README cannot drift apart.
+
+Every parameter has a value after start-up, as ``ros2 param dump`` needs: rclpy's
+GetParameters answers nothing at all when one asked-for parameter is unset, which an
+empty typed list (``joints``, ``su_ids``) would be if declared by type alone. A default
+that depends on the machine (the installed URDF and key poses, the map under ROS_HOME,
+a UDP port from the domain id) is ``''`` or 0 in the table and the file, and is set to
+what it stands for at start, so that ``ros2 param get`` shows the value in use.
+"""
+
+from dataclasses import dataclass
+import typing
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.parameter import Parameter
-
-
-def declare(node, name, default, description, value_range=None, read_only=False,
-            param_type=None):
-    """Declare one parameter with a descriptor; return its current value."""
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
-    if value_range is not None:
-        low, high = value_range
-        if isinstance(default, int) and not isinstance(default, bool):
-            descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
-                                                     step=0)]
-        else:
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=float(low), to_value=float(high), step=0.0)]
-    if param_type is not None:
-        # an empty list has no type of its own: say which it is
-        node.declare_parameter(name, param_type, descriptor)
-        try:
-            return node.get_parameter(name).value
-        except ParameterUninitializedException:
-            return default
-    return node.declare_parameter(name, default, descriptor).value
-
+from skin_reflex.ros.node_main import StartupError
 
 STRING_ARRAY = Parameter.Type.STRING_ARRAY
 INTEGER_ARRAY = Parameter.Type.INTEGER_ARRAY
 DOUBLE_ARRAY = Parameter.Type.DOUBLE_ARRAY
+
+
+@dataclass(frozen=True)
+class Param:
+    """One row of a node's parameter table."""
+
+    name: str
+    default: object
+    description: str
+    value_range: tuple = None            # (low, high), inclusive
+    read_only: bool = False
+    list_type: Parameter.Type = None     # the element type of a list default
+    # resolve(node) gives what the default stands for (an install path, a port from the
+    # domain id): the value shown and used when the default is left as it is
+    resolve: typing.Callable = None
+
+    @property
+    def type(self):  # noqa: A003  the parameter's type, as rclpy names it
+        """Return the rclpy parameter type of this row."""
+        if self.list_type is not None:
+            return self.list_type
+        return Parameter.Type.from_parameter_value(self.default)
+
+    def descriptor(self, read_only=None):
+        """Return the ParameterDescriptor of this row."""
+        descriptor = ParameterDescriptor(
+            description=self.description, type=self.type.value,
+            read_only=self.read_only if read_only is None else read_only)
+        if self.value_range is not None:
+            low, high = self.value_range
+            if self.type == Parameter.Type.INTEGER:
+                descriptor.integer_range = [IntegerRange(from_value=int(low),
+                                                         to_value=int(high), step=0)]
+            else:
+                descriptor.floating_point_range = [FloatingPointRange(
+                    from_value=float(low), to_value=float(high), step=0.0)]
+        return descriptor
+
+
+def declare_table(node, table):
+    """Declare every row of a table on a node; return {name: value}."""
+    return {row.name: declare_row(node, row) for row in table}
+
+
+def declare_row(node, row):
+    """Declare one row; return its value, or raise StartupError saying why not."""
+    # a row that is set after declaring (a typed empty list, a resolved path) is declared
+    # writable first, and made read-only once it holds its value
+    settable = row.list_type is not None or row.resolve is not None
+    try:
+        if row.list_type is not None:
+            descriptor = row.descriptor(read_only=False)
+            descriptor.type = 0   # rclpy sets it from the type argument
+            node.declare_parameter(row.name, row.list_type, descriptor)
+        else:
+            node.declare_parameter(row.name, row.default, row.descriptor(
+                read_only=False if settable else None))
+        try:
+            value = node.get_parameter(row.name).value
+        except ParameterUninitializedException:
+            value = None
+        if value is None:
+            value = list(row.default)
+            node.set_parameters([Parameter(row.name, row.list_type, value)])
+        if row.resolve is not None and value == row.default:
+            value = row.resolve(node)
+            node.set_parameters([Parameter(row.name, row.type, value)])
+        if settable and row.read_only:
+            node.set_descriptor(row.name, row.descriptor())
+    except ParameterException as err:
+        raise StartupError(f'parameter {row.name}: {err} ({row.description})') \
+            from None
+    return value
+
+
+def yaml_value(row):
+    """Return the YAML text of a row's default, typed as rcl reads it (1.0 stays a double)."""
+    value = row.default
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        return "''" if not value else repr(value).replace('"', "'")
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(yaml_value(Param('', v, '')) for v in value) + ']'
+    return str(value)
+
+
+def skin_port(node):
+    """Return the skin's UDP port of a node's ROS domain: 47800 + ROS_DOMAIN_ID."""
+    return SKIN_PORT_BASE + node.context.get_domain_id()
+
+
+SKIN_PORT_BASE = 47800

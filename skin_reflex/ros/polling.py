@@ -67,12 +67,20 @@ class PolledSubscription:
 
 
 class PolledReader:
-    """A never-spun node of polled subscriptions; ``close`` it when done."""
+    """
+    A never-spun node of polled subscriptions beside ``owner``; ``close`` it when done.
 
-    def __init__(self, name, context=None):
-        # no parameter services: nobody would ever answer them
-        self.node = Node(name, context=context, start_parameter_services=False,
-                         enable_rosout=False)
+    It is named ``_<owner>_<role>``: hidden (a leading underscore), so that ``ros2 node
+    list`` and ``ros2 param list`` pass it by, and renamed by a remap of its own, so that
+    a process-wide ``__node:=`` (what ``ros2 launch`` passes for ``name=``) does not give
+    it the owner's name. Namespace and topic remaps apply to it as to the owner.
+    """
+
+    def __init__(self, owner, role):
+        self.node = Node(helper_name(owner, role), context=owner.context,
+                         cli_args=helper_arguments(owner, role),
+                         # nobody would ever answer these services
+                         start_parameter_services=False, enable_rosout=False)
 
     def subscribe(self, msg_type, topic, qos, raw=False):
         """Subscribe to a topic; return its PolledSubscription (raw: CDR bytes, a recorder's)."""
@@ -81,6 +89,16 @@ class PolledReader:
 
     def close(self):
         self.node.destroy_node()
+
+
+def helper_name(owner, role):
+    """Return the name of a helper node of ``owner``: ``_<owner's name>_<role>``."""
+    return f'_{owner.get_name()}_{role}'
+
+
+def helper_arguments(owner, role):
+    """Return the node-local arguments that keep a helper node's own name under remaps."""
+    return ['--ros-args', '-r', f'__node:={helper_name(owner, role)}']
 
 
 def _never_called(msg):

@@ -274,8 +274,8 @@ class TouchScriptError(ValueError):
 class TouchEvent:
     """One scripted touch: hands on units at a time, for a while (or a tap)."""
 
-    at_s: float
     units: tuple
+    at_s: float = 0.0       # after the script starts (for a ~/touch message: now)
     distance_mm: float = 1.0
     duration_s: float = 1.0
     follow: bool = True
@@ -300,12 +300,15 @@ def load_touch_script(path_or_text, known_units=None):
         try:
             if not isinstance(raw, dict):
                 raise TypeError('is not a mapping')
+            raw = dict(raw)
+            units = raw.pop('units', raw.pop('unit', None))
             unknown = set(raw) - set(TouchEvent.__dataclass_fields__)
             if unknown:
-                raise TypeError(f'has unknown keys {sorted(unknown)}')
-            units = raw.get('units', raw.get('unit'))
+                raise TypeError(f'has unknown keys {sorted(map(str, unknown))}')
+            if units is None or units == []:
+                raise ValueError('names no units (units: [11])')
             units = tuple(int(u) for u in (units if isinstance(units, list) else [units]))
-            event = TouchEvent(**{**raw, 'units': units})
+            event = TouchEvent(units, **raw)
             event.at_s, event.distance_mm = float(event.at_s), float(event.distance_mm)
             event.duration_s = float(event.duration_s)
             if event.at_s < 0 or event.duration_s <= 0 or not 0 <= event.distance_mm <= 30:

@@ -1,0 +1,165 @@
+# skin_reflex: every node's parameters, with their defaults and what each does.
+# Written by `python -m skin_reflex params` from the nodes' own tables (a test checks it).
+# ros2 launch skin_reflex skin_reflex.launch.py and `make demo` read this file; copy it,
+# change what you need and pass it: `ros2 launch skin_reflex skin_reflex.launch.py
+# params_file:=my.yaml`, or `ros2 run skin_reflex <node> --ros-args --params-file my.yaml`.
+# A key /**/<node> matches that node in any namespace. '' and 0 stand for a default that
+# depends on the machine; the node sets the value it uses (ros2 param get shows it).
+/**:
+  ros__parameters:
+    # every node but kuka_sim runs on kuka_sim's /clock (on a real arm: false)
+    use_sim_time: true
+
+/**/kuka_sim:
+  ros__parameters:
+    # the sim is the clock
+    use_sim_time: false
+    # robot description; skin units are links named su_<id> ('': the installed
+    #   urdf/kuka_lbr_skin.urdf) [read-only]
+    urdf: ''
+    # command order of the velocity interface (empty: every movable joint of the URDF) [read-only]
+    joints: []
+    # start pose in joints order, rad (empty: the default pose of the default robot, else zeros)
+    #   [read-only]
+    initial_positions: []
+    # physics and skin sample period [0.0001 to 0.01, read-only]
+    time_step_s: 0.001
+    # sim seconds per wall second to aim for; 0 runs as fast as it can [0 to 100, live]
+    real_time_factor: 1.0
+    # open the pybullet GUI [read-only]
+    gui: false
+    # /clock publication rate (sim time) [1 to 10000, read-only]
+    clock_rate_hz: 100.0
+    # /joint_states rate (sim time) [1 to 10000, read-only]
+    joint_state_rate_hz: 1000.0
+    # no command for this long stops the arm [0.001 to 10, live]
+    command_timeout_s: 0.1
+    # first-order velocity tracking lag of the joints [0 to 1, read-only]
+    velocity_lag_s: 0.02
+    # joint motor force as a fraction of the URDF effort (< 1: compliant, coupled joints) [0.01 to
+    #   10, read-only]
+    max_force_scale: 1.0
+    # where the skin datagrams go [read-only]
+    skin_address: '127.0.0.1'
+    # UDP port of the skin bridge (0: 47800 + ROS_DOMAIN_ID, so that systems in two domains on one
+    #   machine stay apart) [0 to 65535, read-only]
+    skin_port: 0
+    # accelerometer noise (rms) [0 to 5, read-only]
+    accel_noise_m_s2: 0.05
+    # YAML touch script that ~/play_touch_script plays [live]
+    touch_script: ''
+    # noise seed [0 to 2.14748e+09, read-only]
+    seed: 0
+
+/**/skin_bridge:
+  ros__parameters:
+    # UDP address to listen on [read-only]
+    listen_address: '127.0.0.1'
+    # UDP port to listen on (0: 47800 + ROS_DOMAIN_ID, as kuka_sim sends to by default) [0 to
+    #   65535, read-only]
+    listen_port: 0
+    # unit ids, in row order (empty: discover them) [read-only]
+    su_ids: []
+    # how long to listen before the discovered unit list is fixed [0.001 to 60, read-only]
+    discovery_s: 0.2
+    # a unit silent for this long is dead [0.001 to 10, live]
+    silence_timeout_s: 0.05
+    # a unit whose raw values do not change for this many samples is dead [2 to 1e+06, live]
+    freeze_samples: 500
+    # publish temperature every N frames [1 to 100000, read-only]
+    temperature_decimation: 100
+    # take datagrams from this IP address only ('': from the first sender of a good datagram;
+    #   another one is adopted when it has been silent for 0.5 s) [read-only]
+    sender_address: ''
+
+/**/map_server:
+  ros__parameters:
+    # map YAML to load at start and save to ('': $ROS_HOME/skin_reflex/map.yaml, ROS_HOME
+    #   defaulting to ~/.ros); set live, the next save goes to the new file [live]
+    map_file: ''
+    # how often the nearest tile is selected [0.001 to 10, read-only]
+    select_period_s: 0.1
+    # no new /joint_states for this long: stop publishing the active tile [0.001 to 60, read-only]
+    joint_state_timeout_s: 0.5
+
+/**/reflex_mixer:
+  ros__parameters:
+    # command order (empty: the active tile's joint order) [read-only]
+    joints: []
+    # clamp on every joint velocity command [0 to 10, live]
+    max_velocity_rad_s: 0.5
+    # modalities to react to, of proximity, temperature, vibration [read-only]
+    modalities: ['proximity', 'temperature', 'vibration']
+    # proximity gain per unit in /skin/units order (+ activates, 0 inhibits, - inverts); one value:
+    #   every unit [live]
+    psi.proximity: [0.4]
+    # temperature gain per unit in /skin/units order (+ activates, 0 inhibits, - inverts); one
+    #   value: every unit [live]
+    psi.temperature: [0.4]
+    # vibration gain per unit in /skin/units order (+ activates, 0 inhibits, - inverts); one value:
+    #   every unit [live]
+    psi.vibration: [0.4]
+    # proximity ticks above which a unit is touched [0 to 1023, live]
+    proximity_threshold_ticks: 350.0
+    # switch (the paper's) or proportional [live]
+    proximity_mode: 'switch'
+    # older skin data stops the arm [0.001 to 1, live]
+    stale_timeout_s: 0.02
+    # a tile not refreshed for this long counts as none [0.01 to 60, live]
+    tile_timeout_s: 0.5
+    # farther from the nearest tile, no motion [0 to 100, live]
+    max_tile_distance_rad: 0.6
+    # zero commands are repeated this often [0.001 to 0.09, read-only]
+    keepalive_period_s: 0.05
+    # react from the start (~/react switches it) [live]
+    react: true
+    # a unit this much colder than its baseline feels a chill [0.01 to 50, read-only]
+    chill_threshold_k: 1.0
+    # a jump in acceleration this large between samples is an impact [0.1 to 100, read-only]
+    impact_threshold_m_s2: 40.0
+
+/**/pose_explorer:
+  ros__parameters:
+    # joints to explore, in command order (empty: every joint of /joint_states) [read-only]
+    joints: []
+    # pattern amplitude A [0.01 to 5, live]
+    amplitude_rad_s: 0.4
+    # pattern frequency f [0.1 to 50, live]
+    frequency_hz: 2.0
+    # pattern length (whole periods) [0.01 to 10, live]
+    duration_s: 0.5
+    # window F(t), one of rectangular, hann [live]
+    window: 'rectangular'
+    # recording before the pattern [0 to 5, live]
+    pre_s: 0.5
+    # recording after the pattern [0 to 5, live]
+    post_s: 0.5
+    # the pattern must stay below this velocity [0.01 to 10, live]
+    max_velocity_rad_s: 1.0
+    # the pattern must stay below this acceleration [0.01 to 100, live]
+    max_acceleration_rad_s2: 10.0
+    # Ax + Ay + Az below this: the joint does not move the unit, weight 0 [0 to 100, live]
+    noise_floor_m_s2: 0.5
+    # a joint must come back this close to the pose [0.0001 to 1, live]
+    return_tolerance_rad: 0.02
+    # retries of a joint that did not come back [0 to 10, live]
+    max_retries: 1
+    # speed of moves between poses [0.01 to 2, live]
+    move_speed_rad_s: 0.4
+    # a move ends this close to its target [0.0001 to 0.1, live]
+    move_tolerance_rad: 0.003
+    # a touched unit aborts the exploration [0 to 1023, live]
+    touch_threshold_ticks: 350.0
+    # skin frame rate (the sim's 1 / time_step_s) [10 to 100000, read-only]
+    skin_rate_hz: 1000.0
+    # no skin frame for this long (sim time) while a pattern plays: stop the arm, abort [0.01 to
+    #   10, read-only]
+    skin_timeout_s: 0.25
+    # YAML list of {joint: position} poses for ~/explore_key_poses ('': the installed
+    #   config/key_poses.yaml) [live]
+    key_poses_file: ''
+    # the reflex mixer to keep quiet while exploring (relative: in this node's namespace)
+    #   [read-only]
+    mixer_node: 'reflex_mixer'
+    # where to write each exploration's records (npz), for reports; '': none [live]
+    trace_dir: ''

@@ -1,0 +1,70 @@
+"""
+The whole system: ``ros2 launch skin_reflex skin_reflex.launch.py``.
+
+Arguments: ``sim`` (true: kuka_sim stands in for the arm; false: your arm's velocity
+interface takes ``velocity_controller/commands`` and publishes ``joint_states``),
+``explorer`` (true: start the pose explorer), ``use_sim_time`` (default: as ``sim``),
+``map_file`` (default: the map server's, ``$ROS_HOME/skin_reflex/map.yaml``),
+``params_file`` (default: the installed ``config/skin_reflex.yaml``), ``namespace``,
+``rviz`` (true: robot_state_publisher with the URDF, and RViz with
+``config/skin_reflex.rviz``).
+
+The node list and each node's parameters come from ``skin_reflex.bringup.launch_plan``,
+which ``make demo`` and the tests start too.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+from skin_reflex.bringup import launch_plan
+
+ARGUMENTS = {
+    'sim': ('true', 'kuka_sim stands in for the arm and its skin'),
+    'explorer': ('true', 'start the pose explorer'),
+    'use_sim_time': ('', 'run on /clock (empty: as sim)'),
+    'map_file': ('', "the map server's map (empty: $ROS_HOME/skin_reflex/map.yaml)"),
+    'params_file': ('', 'parameter file (empty: the installed config/skin_reflex.yaml)'),
+    'namespace': ('', 'namespace of every node and topic'),
+    'rviz': ('false', 'robot_state_publisher and RViz with config/skin_reflex.rviz'),
+}
+
+
+def flag(text):
+    return text.strip().lower() in ('true', '1', 'yes', 'on')
+
+
+def nodes(context):
+    value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    sim = flag(value['sim'])
+    use_sim_time = flag(value['use_sim_time']) if value['use_sim_time'] else sim
+    namespace = value['namespace']
+    actions = [
+        Node(package='skin_reflex', executable=executable, name=executable,
+             namespace=namespace, parameters=parameters, output='screen', emulate_tty=True)
+        for executable, parameters in launch_plan(
+            sim=sim, explorer=flag(value['explorer']), use_sim_time=use_sim_time,
+            map_file=value['map_file'], params_file=value['params_file'])]
+    if flag(value['rviz']):
+        share = get_package_share_directory('skin_reflex')
+        with open(os.path.join(share, 'urdf', 'kuka_lbr_skin.urdf'), encoding='utf-8') as f:
+            description = f.read()
+        actions += [
+            Node(package='robot_state_publisher', executable='robot_state_publisher',
+                 namespace=namespace, parameters=[{'robot_description': description,
+                                                   'use_sim_time': use_sim_time}]),
+            Node(package='rviz2', executable='rviz2', namespace=namespace,
+                 arguments=['-d', os.path.join(share, 'config', 'skin_reflex.rviz')],
+                 parameters=[{'use_sim_time': use_sim_time}]),
+        ]
+    return actions
+
+
+def generate_launch_description():
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default, description=description)
+         for name, (default, description) in ARGUMENTS.items()]
+        + [OpaqueFunction(function=nodes)])
