@@ -118,10 +118,11 @@ class Bringup:
         self.log_dir = log_dir
         self.nodes = {}
 
-    def start(self, executable, use_sim_time=None, **params):
-        self.nodes[executable] = NodeProcess(executable, params, self.env, self.log_dir,
-                                             use_sim_time)
-        return self.nodes[executable]
+    def start(self, executable, use_sim_time=None, name=None, **params):
+        """Start a node (named ``name``, default its executable's); return its NodeProcess."""
+        node = NodeProcess(executable, params, self.env, self.log_dir, use_sim_time, name)
+        self.nodes[node.name] = node
+        return node
 
     def check_alive(self):
         """Raise RuntimeError with a node's output when it has died."""

@@ -14,6 +14,12 @@ os.environ['ROS_HOME'] = tempfile.mkdtemp(prefix='skin_reflex_test_ros_home_')
 _domains = itertools.count(10 + (os.getpid() % 60) * 3)
 
 
+def pytest_report_header(config):
+    import numpy
+    import scipy
+    return f'numpy {numpy.__version__}, scipy {scipy.__version__}'
+
+
 def next_domain_id():
     """Return a ROS domain id no other test module of this run uses."""
     return 10 + (next(_domains) - 10) % 190

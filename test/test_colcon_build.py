@@ -42,8 +42,12 @@ def test_colcon_build_installs_every_executable_where_ros2_run_looks(tmp_path, d
                                   stderr=subprocess.STDOUT, cwd=tmp_path) for n in NODES]
     client = GraphClient(env_domain_id=domain_id)
     try:
-        client.wait(lambda: set(NODES) <= set(client.node.get_node_names()), 60.0,
-                    'every node in the graph')
+        try:
+            client.wait(lambda: set(NODES) <= set(client.node.get_node_names()), 60.0,
+                        'every node in the graph')
+        except TimeoutError as err:
+            raise AssertionError(f'{err}: {client.node.get_node_names()}\n' + '\n'.join(
+                (tmp_path / f'{n}.log').read_text()[-2000:] for n in NODES)) from None
         assert all(p.poll() is None for p in processes)
     finally:
         client.close()

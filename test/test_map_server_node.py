@@ -24,7 +24,7 @@ def server(graph, tmp_path_factory):
     path = str(tmp_path_factory.mktemp('map') / 'map.yaml')
     smmap = SensoryMotorMap()
     for q in ([0.0, 0.0], [1.0, 1.0]):
-        smmap.add(Tile([1, 2], JOINTS, q, np.full((2, 2), q[0] + 0.5)))
+        smmap.add(Tile([1, 2], JOINTS, q, np.full((2, 2), 0.5 * q[0] + 0.25)))
     smmap.save(path)
     bringup.start('map_server', use_sim_time=False, map_file=path,
                   joint_state_timeout_s=0.3)

@@ -133,3 +133,25 @@ def test_bad_frames_are_logged_and_ignored_and_nan_means_no_touch(mixer):
     settle(client, fake, 0.4 * TILE[2], proximity=[math.nan, 0, 400])
     assert 'reaction failed' not in log()
     bringup.check_alive()
+
+
+def test_psi_of_the_wrong_length_at_start_is_reported_once_the_units_are_known(mixer):
+    bringup, client, fake = mixer
+    second = bringup.start('reflex_mixer', name='reflex_mixer_2', use_sim_time=False,
+                           joints=JOINTS, **{'psi.proximity': [1.0, 2.0]})
+    try:
+        client.wait(lambda: 'psi.proximity has 2 values for 3 skin units' in second.output(),
+                    30.0, 'the error line')
+        assert second.alive()
+    finally:
+        bringup.nodes.pop('reflex_mixer_2').stop()
+
+
+def test_psi_of_the_wrong_type_stops_the_start_with_one_line(mixer, tmp_path):
+    bringup, _, _ = mixer
+    process = bringup.start('reflex_mixer', name='reflex_mixer_3', use_sim_time=False,
+                            **{'psi.proximity': 0.4})
+    assert process.process.wait(30.0) == 2
+    output = process.output()
+    assert 'cannot start: parameter psi.proximity' in output and 'DOUBLE_ARRAY' in output
+    assert 'Traceback' not in output

@@ -164,21 +164,21 @@ def test_a_unit_whose_values_freeze_is_reported_dead(bridge):
 
 def test_a_second_sender_is_counted_and_dropped_while_the_skin_sends(bridge):
     """Another system's sim on the same port (or a stray device) cannot feed the frames."""
-    bridge.frame()
     before, _ = bridge.diagnostics()
-    count = bridge.client.counts[messages.SKIN_PROXIMITY]
     stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
+        bridge.frame()   # the skin has just sent: a stranger is not taken for it (the
+        bridge.frame()   # first frames after a pause may show it as NaN rows)
         for _ in range(5):
             stranger.sendto(bridge.sample(3, prox=1000), ('127.0.0.1', bridge.port))
+            _, prox = bridge.frame()    # the skin goes on sending: its values, not theirs
+            assert prox[0] == 403.0, prox
         bridge.client.wait(lambda: bridge.diagnostics()[0]['foreign_sender']
                            - before['foreign_sender'] == 5, 5.0, 'five foreign datagrams')
     finally:
         stranger.close()
     after, _ = bridge.diagnostics()
     assert after['out_of_order'] == before['out_of_order']
-    assert bridge.client.counts[messages.SKIN_PROXIMITY] == count    # no frame from them
     assert 'dropped: the skin sends from 127.0.0.1:' in bridge.bringup.nodes[
         'skin_bridge'].output()
-    _, prox = bridge.frame()
-    assert prox.tolist() == [403.0, 407.0, 411.0]
+    bridge.bringup.check_alive()

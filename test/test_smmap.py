@@ -11,7 +11,7 @@ DOFS = ('j1', 'j2', 'j3')
 
 def tile(pose, scale=1.0, su=SU, dofs=DOFS):
     lateral = scale * np.arange(len(su) * len(dofs), dtype=float).reshape(len(su), len(dofs))
-    return Tile(su, dofs, pose, lateral / 10.0, duration_s=12.0)
+    return Tile(su, dofs, pose, lateral / 40.0, duration_s=12.0)
 
 
 def test_nearest_tile_matches_joints_by_name_not_by_order():
@@ -42,7 +42,7 @@ def test_a_tile_of_the_same_pose_replaces_the_old_one():
     smmap = SensoryMotorMap()
     smmap.add(tile([0.0, 0.5, 0.0]))
     assert smmap.add(tile([0.0, 0.5, 0.0], scale=3.0)) == (0, True)
-    assert len(smmap) == 1 and smmap.tiles[0].lateral[1, 1] == pytest.approx(1.2)
+    assert len(smmap) == 1 and smmap.tiles[0].lateral[1, 1] == pytest.approx(0.3)
 
 
 def test_tiles_of_other_units_or_joints_are_refused():
@@ -75,7 +75,7 @@ def test_file_round_trip(tmp_path):
         assert (a.duration_s, a.created, a.method) == (b.duration_s, b.created, b.method)
     data = yaml.safe_load(path.read_text())
     assert data['format'] == 'skin_reflex/sensory_motor_map' and data['version'] == 1
-    assert data['tiles'][1]['lateral'][0] == [-0.0, -0.1, -0.2]
+    assert data['tiles'][1]['lateral'][0] == [-0.0, -0.025, -0.05]
     assert [p.name for p in path.parent.iterdir()] == ['map.yaml']   # no temporary left
 
 

@@ -32,6 +32,8 @@ import yaml
 
 FILE_FORMAT = 'skin_reflex/sensory_motor_map'
 FILE_VERSION = 1
+# eq. 6: |w| = Az / (Ax + Ay + Az) can be 1 at the most
+MAX_ABS_LATERAL_WEIGHT = 1.0
 
 
 class MapError(ValueError):
@@ -69,6 +71,9 @@ class Tile:
                            f'({n_units}, {n_dofs}) for {n_units} su_ids x {n_dofs} dof_names')
         if not (np.all(np.isfinite(self.pose)) and np.all(np.isfinite(self.lateral))):
             raise MapError('pose and lateral weights must be finite numbers')
+        if np.any(np.abs(self.lateral) > MAX_ABS_LATERAL_WEIGHT):
+            raise MapError(f'a lateral weight of {np.max(np.abs(self.lateral)):.3g} is beyond '
+                           f'the {MAX_ABS_LATERAL_WEIGHT:g} that eq. 6 allows')
         if not (math.isfinite(self.duration_s) and self.duration_s >= 0.0):
             raise MapError(f'duration_s must be a non-negative number, got {self.duration_s}')
 
@@ -213,6 +218,10 @@ class SensoryMotorMap:
         text = yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
         fd, tmp = tempfile.mkstemp(prefix='.' + os.path.basename(path) + '.', dir=directory)
         try:
+            # mkstemp makes it private (0600); a map is a file like any other (umask)
+            umask = os.umask(0)
+            os.umask(umask)
+            os.fchmod(fd, 0o666 & ~umask)
             with os.fdopen(fd, 'w', encoding='utf-8') as stream:
                 stream.write(text)
                 stream.flush()

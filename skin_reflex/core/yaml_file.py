@@ -1,15 +1,55 @@
-"""Reading the project's YAML files (maps, poses, touch scripts) with one kind of error."""
+"""
+Reading the YAML the package is given (maps, poses, touch scripts, messages), with limits.
+
+Every text the nodes parse may come from a faulty device or an attacker: it is refused,
+with a reason, when it is larger than ``max_bytes``, nests deeper than ``max_depth``
+(``'[' * 2000`` would end PyYAML's composer in a RecursionError) or uses aliases (a
+"billion laughs" of 450 bytes expands into millions of nodes). The check walks PyYAML's
+event stream, which costs time in proportion to the text, before anything is built.
+"""
 
 import yaml
 
+MAX_BYTES = 4 * 1024 * 1024     # a map of 100 tiles x 1260 units x 50 joints is ~ 3 MB
+MAX_DEPTH = 16                  # the deepest file here (a map) nests 4 deep
 
-def read_yaml_file(path, what, error=ValueError):
-    """Return the content of a YAML file, or raise ``error`` saying what it is and why not."""
+
+def load_yaml_text(text, what, error=ValueError, max_bytes=MAX_BYTES, max_depth=MAX_DEPTH):
+    """Return the content of a YAML text, or raise ``error`` saying what it is and why not."""
+    if isinstance(text, bytes):
+        try:
+            text = text.decode('utf-8')
+        except UnicodeDecodeError as err:
+            raise error(f'{what} is not UTF-8 text: {err}') from None
+    if len(text) > max_bytes:
+        raise error(f'{what} is {len(text)} characters long, more than the {max_bytes} '
+                    'allowed')
+    depth = 0
     try:
-        with open(path, encoding='utf-8') as stream:
-            return yaml.safe_load(stream)
+        for event in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+                depth += 1
+                if depth > max_depth:
+                    raise error(f'{what} nests deeper than {max_depth} levels')
+            elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+                depth -= 1
+            elif isinstance(event, yaml.AliasEvent):
+                raise error(f'{what} uses YAML aliases (*{event.anchor}), which are not '
+                            'accepted here')
+        return yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise error(f'{what} is not valid YAML (truncated or damaged?): {err}') from None
+
+
+def read_yaml_file(path, what, error=ValueError, max_bytes=MAX_BYTES):
+    """Return the content of a YAML file, or raise ``error`` saying what it is and why not."""
+    if not path:
+        raise error(f'no {what} given (an empty path)')
+    try:
+        with open(path, 'rb') as stream:
+            data = stream.read(max_bytes + 1)
     except OSError as err:
         raise error(f'cannot read {what} {path}: {err.strerror}') from None
-    except yaml.YAMLError as err:
-        raise error(f'{what} {path} is not valid YAML (truncated or damaged?): {err}') \
-            from None
+    if len(data) > max_bytes:
+        raise error(f'{what} {path} is larger than the {max_bytes} bytes allowed')
+    return load_yaml_text(data, f'{what} {path}', error, max_bytes)

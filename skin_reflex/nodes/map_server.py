@@ -27,6 +27,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from skin_reflex.core.smmap import MapError, SensoryMotorMap, Tile
+from skin_reflex.core.yaml_file import load_yaml_text
 from skin_reflex.paths import default_map_file
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, use_sim_time_by_default
@@ -48,10 +49,7 @@ def tile_to_yaml(tile, request_id=''):
 
 def tile_from_yaml(text):
     """Return (request id, Tile) of a new_tile message, or raise MapError saying why not."""
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise MapError(f'tile message is not valid YAML: {err}') from None
+    data = load_yaml_text(text, 'tile message', MapError)
     if not isinstance(data, dict):
         raise MapError('tile message is not a YAML mapping')
     missing = [k for k in ('su_ids', 'dof_names', 'pose', 'lateral') if k not in data]

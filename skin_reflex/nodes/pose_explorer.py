@@ -35,13 +35,14 @@ from sensor_msgs.msg import JointState
 from skin_reflex.core.pattern import ExplorationPattern, PatternError, WINDOWS
 from skin_reflex.core.smmap import Tile
 from skin_reflex.core.weights import lateral_weights, METHOD_PAPER
-from skin_reflex.core.yaml_file import read_yaml_file
+from skin_reflex.core.yaml_file import load_yaml_text, read_yaml_file
 from skin_reflex.nodes.map_server import tile_to_yaml
 from skin_reflex.paths import share_path
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.params import declare_table, Param, STRING_ARRAY
-from skin_reflex.ros.polling import helper_arguments, helper_name, PolledReader
+from skin_reflex.ros.polling import (helper_arguments, helper_name, HELPER_OPTIONS,
+                                     PolledReader)
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
 import yaml
@@ -115,10 +116,10 @@ class PoseExplorer(Node):
         # streams are polled (skin_reflex.ros.polling) and only subscribed during a
         # session: an idle explorer costs nothing
         use_sim_time = self.get_parameter('use_sim_time').value
+        options = dict(HELPER_OPTIONS, parameter_overrides=HELPER_OPTIONS[
+            'parameter_overrides'] + [Parameter('use_sim_time', value=use_sim_time)])
         self.data = Node(helper_name(self, 'data'), context=self.context,
-                         cli_args=helper_arguments(self, 'data'),
-                         start_parameter_services=False, enable_rosout=False,
-                         parameter_overrides=[Parameter('use_sim_time', value=use_sim_time)])
+                         cli_args=helper_arguments(self, 'data'), **options)
         self.data_executor = SingleThreadedExecutor(context=self.context)
         self.data_executor.add_node(self.data)
         self.streams = None
@@ -164,10 +165,11 @@ class PoseExplorer(Node):
 
     def on_tile_result(self, msg):
         try:
-            result = yaml.safe_load(msg.data)
+            result = load_yaml_text(msg.data, 'tile result')
             self.results[str(result['id'])] = result
-        except (yaml.YAMLError, KeyError, TypeError):
-            self.get_logger().warn(f'tile result not understood: {msg.data!r}')
+        except (ValueError, KeyError, TypeError) as err:
+            self.get_logger().warn(f'tile result not understood: {err}',
+                                   throttle_duration_sec=2.0)
 
     def spin_data(self):
         try:

@@ -39,6 +39,8 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from skin_reflex.core import reaction
+from skin_reflex.core.smmap import MAX_ABS_LATERAL_WEIGHT
+from skin_reflex.core.yaml_file import load_yaml_text
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.params import declare_row, declare_table, DOUBLE_ARRAY, Param, STRING_ARRAY
@@ -311,21 +313,34 @@ class ReflexMixer(Node):
     @holding_lock
     def on_tile(self, msg):
         try:
-            self.tile = messages.from_multiarray(msg, ('unit', 'dof')).astype(np.float64)
+            tile = messages.from_multiarray(msg, ('unit', 'dof')).astype(np.float64)
+            if not np.all(np.isfinite(tile)):
+                raise ValueError(f'{int(np.sum(~np.isfinite(tile)))} of its weights are NaN '
+                                 'or infinite')
+            if np.any(np.abs(tile) > MAX_ABS_LATERAL_WEIGHT):
+                raise ValueError(f'a weight of {np.max(np.abs(tile)):.3g} is beyond the '
+                                 f'{MAX_ABS_LATERAL_WEIGHT:g} that eq. 6 allows')
         except ValueError as err:
-            self.get_logger().warn(f'active tile ignored: {err}', throttle_duration_sec=2.0)
+            self.get_logger().error(f'active tile refused, no motion from it: {err}',
+                                    throttle_duration_sec=2.0)
+            self.tile = None
             return
+        self.tile = tile
         self.tile_rx_s = messages.clock_s(self)
 
     @holding_lock
     def on_tile_info(self, msg):
         try:
-            info = yaml.safe_load(msg.data)
+            info = load_yaml_text(msg.data, 'active tile info')
             info['su_ids'] = [int(u) for u in info['su_ids']]
             info['dof_names'] = [str(n) for n in info['dof_names']]
             info['distance'] = float(info['distance'])
-        except (yaml.YAMLError, KeyError, TypeError, ValueError) as err:
+            if not math.isfinite(info['distance']) or info['distance'] < 0.0:
+                # NaN > limit is False: a NaN distance would pass the distance check
+                raise ValueError(f'distance {info["distance"]} is not a distance')
+        except (KeyError, TypeError, ValueError) as err:
             self.get_logger().warn(f'active tile info ignored: {err}', throttle_duration_sec=2.0)
+            self.tile_info = None   # no tile info, no motion
             return
         if self.tile_info is None or (info['su_ids'], info['dof_names']) != (
                 self.tile_info['su_ids'], self.tile_info['dof_names']):

@@ -17,6 +17,7 @@ import threading
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 
 class PolledSubscription:
@@ -78,9 +79,7 @@ class PolledReader:
 
     def __init__(self, owner, role):
         self.node = Node(helper_name(owner, role), context=owner.context,
-                         cli_args=helper_arguments(owner, role),
-                         # nobody would ever answer these services
-                         start_parameter_services=False, enable_rosout=False)
+                         cli_args=helper_arguments(owner, role), **HELPER_OPTIONS)
 
     def subscribe(self, msg_type, topic, qos, raw=False):
         """Subscribe to a topic; return its PolledSubscription (raw: CDR bytes, a recorder's)."""
@@ -89,6 +88,12 @@ class PolledReader:
 
     def close(self):
         self.node.destroy_node()
+
+
+# a helper serves nothing (nobody would answer its services: fewer endpoints to discover)
+HELPER_OPTIONS = {
+    'start_parameter_services': False, 'enable_rosout': False,
+    'parameter_overrides': [Parameter('start_type_description_service', value=False)]}
 
 
 def helper_name(owner, role):

@@ -29,7 +29,7 @@ import math
 import numpy as np
 import pybullet
 from skin_reflex.core import packet
-from skin_reflex.core.yaml_file import read_yaml_file
+from skin_reflex.core.yaml_file import load_yaml_text, read_yaml_file
 from skin_reflex.sim.robot import HAND_COLLISION_GROUP
 import yaml
 
@@ -286,10 +286,7 @@ class TouchEvent:
 def load_touch_script(path_or_text, known_units=None):
     """Return the TouchEvents of a YAML touch script (a file path or the YAML text)."""
     if '\n' in str(path_or_text) or str(path_or_text).lstrip().startswith(('[', '{')):
-        try:
-            data = yaml.safe_load(path_or_text)
-        except yaml.YAMLError as err:
-            raise TouchScriptError(f'touch script is not valid YAML: {err}') from None
+        data = load_yaml_text(path_or_text, 'touch script', TouchScriptError)
     else:
         data = read_yaml_file(path_or_text, 'touch script', TouchScriptError)
     events_raw = data.get('touches') if isinstance(data, dict) else data
