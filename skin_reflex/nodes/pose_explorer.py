@@ -45,7 +45,6 @@ from skin_reflex.ros.polling import (helper_arguments, helper_name, HELPER_OPTIO
                                      PolledReader)
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
-import yaml
 
 
 class ExplorationAborted(RuntimeError):

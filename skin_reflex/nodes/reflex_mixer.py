@@ -48,7 +48,6 @@ from skin_reflex.ros.polling import PolledReader
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import Marker, MarkerArray
-import yaml
 
 MODALITIES = ('proximity', 'temperature', 'vibration')
 # parameters applied live: parameter name -> attribute

@@ -31,7 +31,6 @@ import pybullet
 from skin_reflex.core import packet
 from skin_reflex.core.yaml_file import load_yaml_text, read_yaml_file
 from skin_reflex.sim.robot import HAND_COLLISION_GROUP
-import yaml
 
 
 PROXIMITY_BASE_TICKS = 30.0
