@@ -83,6 +83,52 @@ def test_a_wrong_length_or_nan_command_is_rejected_and_the_arm_stays_safe(sim):
     bringup.check_alive()
 
 
+def test_a_huge_command_is_clamped_with_a_warning_and_no_joint_passes_its_limit(sim):
+    bringup, client, publisher = sim
+    limits = np.array([1.71, 1.71, 1.75, 2.27, 2.44, 3.14, 3.14])   # the URDF's
+    fastest = np.zeros(7)
+    end = sim_now(client) + 0.3
+    sign = 1.0
+    while sim_now(client) < end:
+        publisher.publish(Float64MultiArray(data=[sign * 1e9] * 7))
+        client.spin_for(0.005)
+        fastest = np.maximum(fastest, np.abs(client.latest[messages.JOINT_STATES].velocity))
+    command_for(client, publisher, [0.0] * 7, 0.3)   # and back to rest
+    assert np.all(fastest <= limits + 1e-6), fastest
+    assert 'beyond their velocity limits' in bringup.nodes['kuka_sim'].output()
+
+
+def test_two_sources_commanding_at_once_are_reported(sim):
+    bringup, client, publisher = sim
+    second = client.node.create_publisher(Float64MultiArray, messages.COMMANDS,
+                                          messages.RELIABLE)
+    client.wait(lambda: second.get_subscription_count() > 0, 10.0, 'the sim to match')
+    end = sim_now(client) + 0.3
+    while sim_now(client) < end:
+        publisher.publish(Float64MultiArray(data=[0.3] + [0.0] * 6))
+        second.publish(Float64MultiArray(data=[-0.3] + [0.0] * 6))
+        client.spin_for(0.005)
+    client.node.destroy_publisher(second)
+    command_for(client, publisher, [0.0] * 7, 0.2)
+    assert 'commands from two at once' in bringup.nodes['kuka_sim'].output()
+
+
+def test_a_deeply_nested_touch_is_refused_and_the_sim_goes_on(sim):
+    from std_msgs.msg import String
+    bringup, client, _ = sim
+    touch = client.node.create_publisher(String, '/kuka_sim/touch', 10)
+    client.wait(lambda: touch.get_subscription_count() > 0, 10.0, 'the sim to match')
+    touch.publish(String(data='[' * 2000 + ']' * 2000))
+    touch.publish(String(data='{units: [11], at_s: &a 1.0, duration_s: *a}'))
+    log = bringup.nodes['kuka_sim'].output
+    client.wait(lambda: 'nests deeper than' in log() and 'aliases' in log(), 10.0,
+                'the refusals')
+    before = sim_now(client)
+    client.spin_for(0.3)
+    assert sim_now(client) > before
+    bringup.check_alive()
+
+
 @pytest.mark.parametrize('t_s, expected', [
     (12.0 - 1e-10, (12, 0)), (11.9999999, (11, 999999900)), (0.0015, (0, 1500000))])
 def test_sim_time_stamps_never_lose_a_second_to_rounding(t_s, expected):

@@ -80,3 +80,84 @@ def test_stale_joint_states_stop_the_active_tile(server):
     client.wait(lambda: client.counts[messages.ACTIVE_TILE_INFO] > count, 10.0,
                 'the active tile again')
     client.wait(lambda: '/joint_states back' in log(), 10.0, 'the log line')
+
+
+BILLION_LAUGHS = ('a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]\n'
+                  + ''.join(f'{chr(98 + k)}: &{chr(98 + k)} [*{chr(97 + k)},*{chr(97 + k)},'
+                            f'*{chr(97 + k)},*{chr(97 + k)},*{chr(97 + k)},*{chr(97 + k)},'
+                            f'*{chr(97 + k)},*{chr(97 + k)},*{chr(97 + k)}]\n'
+                            for k in range(8)))
+
+
+def send_tile(client, publisher, text, request_id):
+    """Publish a new_tile text; return the map server's answer to it."""
+    publisher.publish(String(data=text))
+    client.wait(lambda: any(yaml.safe_load(m.data)['id'] == request_id
+                            for m in client.results), 10.0, f'the answer to {request_id}')
+    return next(yaml.safe_load(m.data) for m in client.results
+                if yaml.safe_load(m.data)['id'] == request_id)
+
+
+def tile_text(request_id, lateral, pose=(0.5, 0.5)):
+    return yaml.safe_dump({'id': request_id, 'su_ids': [1, 2], 'dof_names': JOINTS,
+                           'pose': list(pose), 'lateral': lateral})
+
+
+@pytest.fixture(scope='module')
+def tiles(server):
+    bringup, client, _ = server
+    client.results = []
+    client.subscribe(String, messages.TILE_RESULT, on_message=client.results.append)
+    publisher = client.node.create_publisher(String, messages.NEW_TILE, messages.RELIABLE)
+    client.wait(lambda: publisher.get_subscription_count() > 0
+                and client.node.count_publishers(messages.TILE_RESULT) > 0, 10.0,
+                'the map server')
+    client.spin_for(0.5)   # it has seen our subscription of its answers too
+    return bringup, client, publisher
+
+
+def test_refused_and_stored_tiles_in_turn_keep_the_server_up(tiles):
+    bringup, client, publisher = tiles
+    refused = send_tile(client, publisher, tile_text('bad', [[0.1, 0.2]]), 'bad')
+    assert not refused['stored'] and 'shape' in refused['message']
+    good = send_tile(client, publisher, tile_text('good', [[0.1, 0.2], [0.3, 0.4]]), 'good')
+    assert good['stored'], good
+    again = send_tile(client, publisher, tile_text('bad2', [[0.1]]), 'bad2')
+    assert not again['stored']
+    bringup.check_alive()
+
+
+def test_impossible_weights_and_hostile_yaml_are_refused_at_once(tiles):
+    bringup, client, publisher = tiles
+    huge = send_tile(client, publisher, tile_text('huge', [[1e300, 0.0], [0.0, 0.0]]), 'huge')
+    assert not huge['stored'] and 'eq. 6' in huge['message']
+    log = bringup.nodes['map_server'].output
+    for text, reason in (('[' * 2000 + ']' * 2000, 'nests deeper'),
+                         (BILLION_LAUGHS, 'aliases'), ('{su_ids: [1, 2', 'not valid YAML')):
+        publisher.publish(String(data=text))
+        client.wait(lambda r=reason: r in log(), 10.0, reason)
+    good = send_tile(client, publisher, tile_text('after', [[0.1, 0.2], [0.3, 0.4]],
+                                                  pose=(0.7, 0.7)), 'after')
+    assert good['stored']
+    bringup.check_alive()
+
+
+def test_a_map_file_that_cannot_be_read_is_kept_and_never_saved_over(graph, tmp_path):
+    from std_srvs.srv import Trigger
+    bringup, client = graph
+    damaged = tmp_path / 'damaged.yaml'
+    damaged.write_bytes(b'\xff\xfe not utf-8 \x80')
+    leftover = tmp_path / '.damaged.yaml.abcd1234'     # an interrupted save's
+    leftover.write_text('partial')
+    folder = tmp_path / 'a_folder.yaml'
+    folder.mkdir()
+    for path, reason in ((damaged, 'not UTF-8'), (folder, 'cannot read')):
+        name = f'map_server_{path.stem}'
+        node = bringup.start('map_server', name=name, use_sim_time=False, map_file=str(path))
+        client.wait(lambda n=node, r=reason: r in n.output(), 20.0, reason)
+        answer = client.call(Trigger, f'/{name}/save')
+        assert not answer.success and 'kept as it is' in answer.message, answer.message
+        assert node.alive()
+        bringup.nodes.pop(name).stop()
+    assert damaged.read_bytes() == b'\xff\xfe not utf-8 \x80' and folder.is_dir()
+    assert not leftover.exists()

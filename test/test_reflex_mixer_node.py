@@ -152,6 +152,41 @@ def test_psi_of_the_wrong_type_stops_the_start_with_one_line(mixer, tmp_path):
     process = bringup.start('reflex_mixer', name='reflex_mixer_3', use_sim_time=False,
                             **{'psi.proximity': 0.4})
     assert process.process.wait(30.0) == 2
+    bringup.nodes.pop('reflex_mixer_3').stop()
     output = process.output()
     assert 'cannot start: parameter psi.proximity' in output and 'DOUBLE_ARRAY' in output
     assert 'Traceback' not in output
+
+
+def test_nan_and_impossible_tiles_and_distances_give_no_motion_and_a_log_line(mixer):
+    bringup, client, fake = mixer
+    log = bringup.nodes['reflex_mixer'].output
+    settle(client, fake, 0.4 * TILE[0], proximity=[400, 0, 0])
+    for bad, reason in ((np.where(TILE > 0.6, np.nan, TILE), 'NaN or infinite'),
+                        (TILE * 3.0, 'beyond the 1 that eq. 6 allows')):
+        end = time.monotonic() + 20.0
+        while reason not in log() or np.any(command(client)):
+            assert time.monotonic() < end, (reason, command(client))
+            fake.tile_pub.publish(to_multiarray(bad, ('unit', 'dof')))
+            fake.prox_pub.publish(to_multiarray(np.array([400.0, 0.0, 0.0]), ('unit',)))
+            client.spin_for(0.01)
+    settle(client, fake, 0.4 * TILE[0], proximity=[400, 0, 0])     # a good tile again
+    nan_distance = yaml.safe_dump({'index': 0, 'distance': float('nan'), 'su_ids': UNITS,
+                                   'dof_names': JOINTS})
+    # the info is latched, depth 1: one kind of bad info at a time
+    for bad, reason in ((nan_distance, 'distance nan is not a distance'),
+                        ('[' * 2000 + ']' * 2000, 'nests deeper than')):
+        end = time.monotonic() + 20.0
+        while reason not in log() or np.any(command(client)):
+            assert time.monotonic() < end, (reason, command(client))
+            fake.info_pub.publish(String(data=bad))
+            fake.prox_pub.publish(to_multiarray(np.array([400.0, 0.0, 0.0]), ('unit',)))
+            client.spin_for(0.01)
+        settle(client, fake, 0.4 * TILE[0], proximity=[400, 0, 0])
+    bringup.check_alive()
+
+
+def test_a_negative_or_infinite_proximity_is_logged_and_gives_no_reaction(mixer):
+    bringup, client, fake = mixer
+    settle(client, fake, 0.4 * TILE[2], proximity=[-5.0, math.inf, 400])
+    assert 'is [-5.0, inf], not a proximity' in bringup.nodes['reflex_mixer'].output()

@@ -202,6 +202,30 @@ def test_velocity_lag_and_clamping():
         arm.close()
 
 
+def test_no_joint_passes_its_velocity_limit_even_when_the_others_drive_it():
+    # compliant motors (30 % force) and every joint at full speed back and forth: without
+    # the hold, joint 1 reached 1.29 times its limit
+    arm = SimulatedArm(default_urdf(), max_force_scale=0.3)
+    try:
+        arm.reset(DEFAULT_POSE)
+        worst = np.zeros(arm.n_joints)
+        for step in range(3000):
+            arm.command_velocity(np.full(arm.n_joints, 1e9) * (-1) ** (step // 300))
+            arm.step()
+            worst = np.maximum(worst, np.abs(arm.joint_states()[1]) / arm.velocity_limits)
+        assert np.all(worst <= 1.0 + 1e-9), worst
+    finally:
+        arm.close()
+
+
+def test_a_touch_message_without_at_s_starts_now_and_one_without_units_is_refused():
+    events = load_touch_script('[{units: [11], distance_mm: 1.0, duration_s: 2.0}]')
+    assert events[0].at_s == 0.0 and events[0].units == (11,)
+    assert load_touch_script('[{unit: 4}]')[0].units == (4,)
+    with pytest.raises(TouchScriptError, match='names no units'):
+        load_touch_script('[{duration_s: 2.0}]')
+
+
 def test_a_urdf_without_skin_units_is_refused(tmp_path):
     bare = tmp_path / 'bare.urdf'
     bare.write_text(open(default_urdf()).read().replace('su_', 'pad_'))

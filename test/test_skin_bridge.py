@@ -182,3 +182,64 @@ def test_a_second_sender_is_counted_and_dropped_while_the_skin_sends(bridge):
     assert 'dropped: the skin sends from 127.0.0.1:' in bridge.bringup.nodes[
         'skin_bridge'].output()
     bridge.bringup.check_alive()
+
+
+def raw_sample(unit, sequence, stamp_us, accel=(10, -20, 256), prox=400, temp=2512,
+               version=packet.VERSION):
+    """Return a datagram with any field, good CRC: what a faulty unit could send."""
+    body = packet._BODY.pack(packet.MAGIC, version, unit, sequence % 2**32, stamp_us, *accel,
+                             prox, temp)
+    return body + packet._CRC.pack(packet._crc(body))
+
+
+def test_a_timestamp_beyond_2_to_the_63_is_dropped_as_a_jump_and_crashes_nothing(bridge):
+    bridge.frame()
+    before, _ = bridge.diagnostics()
+    bridge.sequence[7] += 1
+    bridge.send(raw_sample(7, bridge.sequence[7], 2**64 - 1))
+    bridge.frame()
+    bridge.client.wait(lambda: bridge.diagnostics()[0]['jump'] - before['jump'] >= 1, 5.0,
+                       'the jump counted')
+    bridge.bringup.check_alive()
+    bridge.frame()
+    _, prox = bridge.frame()
+    assert np.all(np.isfinite(prox)), prox
+
+
+def test_a_lone_jump_in_time_or_sequence_is_dropped_and_blinds_nobody(bridge):
+    bridge.frame()
+    before, _ = bridge.diagnostics()
+    now_us = int(time.monotonic() * 1e6)
+    bridge.sequence[11] += 1
+    bridge.send(raw_sample(11, bridge.sequence[11], now_us + 3_600_000_000))   # an hour on
+    bridge.send(raw_sample(7, bridge.sequence[7] + 1_000_000, now_us))         # far ahead
+    for _ in range(5):
+        _, prox = bridge.frame()
+    assert prox.tolist() == [403.0, 407.0, 411.0]     # nobody judged silent
+    after, _ = bridge.diagnostics()
+    assert after['jump'] - before['jump'] == 2
+    assert after['missing'] - before['missing'] < 10     # not 999,999
+    assert after['out_of_order'] == before['out_of_order']
+
+
+def test_a_lasting_jump_is_followed_with_a_log_line(bridge):
+    bridge.frame()
+    bridge.sequence[3] = 5_000_000          # unit 3 restarted with other counters
+    for _ in range(6):
+        bridge.frame()
+    _, prox = bridge.frame()
+    assert prox[0] == 403.0
+    assert 'unit 3 jumped from sequence' in bridge.bringup.nodes['skin_bridge'].output()
+
+
+def test_values_outside_the_sensors_range_and_other_versions_are_counted(bridge):
+    bridge.frame()
+    before, _ = bridge.diagnostics()
+    stamp = int(time.monotonic() * 1e6)
+    bridge.send(raw_sample(7, bridge.sequence[7] + 1, stamp, accel=(2000, 0, 0)))
+    bridge.send(raw_sample(7, bridge.sequence[7] + 1, stamp, prox=65535))
+    bridge.send(raw_sample(7, bridge.sequence[7] + 1, stamp, version=2))
+    bridge.client.wait(lambda: bridge.diagnostics()[0]['out_of_range']
+                       - before['out_of_range'] == 2, 5.0, 'two out of range')
+    after, _ = bridge.diagnostics()
+    assert after['version'] - before['version'] == 1 and after['magic'] == before['magic']

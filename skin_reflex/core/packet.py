@@ -32,11 +32,15 @@ ACCEL_COUNT_MIN = -(1 << (ACCEL_BITS - 1))
 ACCEL_COUNT_MAX = (1 << (ACCEL_BITS - 1)) - 1
 ACCEL_M_S2_PER_COUNT = ACCEL_RANGE_G * STANDARD_GRAVITY / (1 << (ACCEL_BITS - 1))
 TEMPERATURE_C_PER_COUNT = 0.01
+# what the sensors can report: the proximity ADC's 10 bit, the unit's -40..125 C
+PROXIMITY_MAX_TICKS = 1023
+TEMPERATURE_MIN_COUNTS = -4000
+TEMPERATURE_MAX_COUNTS = 12500
 SEQUENCE_MODULUS = 1 << 32
 
 
 class PacketError(ValueError):
-    """A datagram that cannot be decoded; ``kind`` says why (short, magic, checksum)."""
+    """A datagram that cannot be decoded; ``kind`` says why (short, checksum, version...)."""
 
     def __init__(self, kind, message):
         super().__init__(message)
@@ -102,9 +106,19 @@ def decode_fields(data):
         raise PacketError('checksum', f'checksum 0x{crc:04x} does not match the '
                                       f'content (0x{_crc(body):04x})')
     fields = _BODY.unpack(body)
-    if fields[0] != MAGIC or fields[1] != VERSION:
-        raise PacketError('magic', f'not a skin datagram version {VERSION} '
-                                   f'(magic {fields[0]!r}, version {fields[1]})')
+    if fields[0] != MAGIC:
+        raise PacketError('magic', f'not a skin datagram (magic {fields[0]!r})')
+    if fields[1] != VERSION:
+        raise PacketError('version', f'skin datagram version {fields[1]}, this bridge reads '
+                                     f'version {VERSION}')
+    ax, ay, az, prox, temp = fields[5:]
+    if not (ACCEL_COUNT_MIN <= ax <= ACCEL_COUNT_MAX and ACCEL_COUNT_MIN <= ay
+            <= ACCEL_COUNT_MAX and ACCEL_COUNT_MIN <= az <= ACCEL_COUNT_MAX
+            and prox <= PROXIMITY_MAX_TICKS
+            and TEMPERATURE_MIN_COUNTS <= temp <= TEMPERATURE_MAX_COUNTS):
+        raise PacketError('out_of_range', f"values outside the sensors' range: accel "
+                                          f'{(ax, ay, az)} (10 bit), proximity {prox} (at most '
+                                          f'{PROXIMITY_MAX_TICKS}), temperature {temp / 100} C')
     return fields[2:]
 
 

@@ -232,6 +232,28 @@ class SensoryMotorMap:
                 os.unlink(tmp)
             raise
 
+    @staticmethod
+    def remove_temporary_files(path):
+        """Remove the temporary files an interrupted save left beside path; return them."""
+        directory = os.path.dirname(os.path.abspath(path))
+        prefix = '.' + os.path.basename(path) + '.'
+        removed = []
+        try:
+            names = os.listdir(directory)
+        except OSError:
+            return removed
+        for name in names:
+            full = os.path.join(directory, name)
+            # mkstemp's names: the prefix and 8 random characters
+            if name.startswith(prefix) and len(name) == len(prefix) + 8 \
+                    and os.path.isfile(full) and not os.path.islink(full):
+                try:
+                    os.unlink(full)
+                    removed.append(full)
+                except OSError:
+                    pass
+        return removed
+
     @classmethod
     def load(cls, path):
         """Return the map in a file, or raise MapError saying what is wrong with it."""

@@ -115,6 +115,8 @@ class KukaSim(Node):
         self.lock = threading.Lock()
         self.last_command = np.zeros(self.arm.n_joints)
         self.last_command_s = -np.inf
+        self.last_publication = None
+        self.last_reversal_s = -np.inf
         self.stopped_by_timeout = True
         self.player = None
         self.sequence = 0
@@ -159,11 +161,36 @@ class KukaSim(Node):
             self.get_logger().warn(f'command with NaN or infinity rejected: {data.tolist()}',
                                    throttle_duration_sec=1.0)
             return
+        limits = self.arm.velocity_limits[self.command_index]
+        if np.any(np.abs(data) > limits):
+            over = np.abs(data) > limits
+            names = np.asarray(self.joints)[over].tolist()
+            self.get_logger().warn(
+                f'command {np.round(data[over], 3).tolist()} for {names} beyond their '
+                f'velocity limits {limits[over].tolist()} rad/s: clamped',
+                throttle_duration_sec=1.0)
         command = np.zeros(self.arm.n_joints)
         command[self.command_index] = data
         with self.lock:
             self.last_command = command
             self.last_command_s = self.arm.time_s
+
+    def check_source(self, info):
+        """Warn when the commands come from more than one publisher at once."""
+        # each publisher counts its own messages up: numbers that go back twice within
+        # 0.1 s interleave two (the explorer and the mixer both commanding, say); once is
+        # a publisher that started again
+        number = info.get('publication_sequence_number')
+        if number is None:
+            return
+        if self.last_publication is not None and number <= self.last_publication:
+            if self.arm.time_s - self.last_reversal_s < 0.1:
+                self.get_logger().warn(
+                    f'{self.count_publishers(messages.COMMANDS)} publishers of '
+                    f'{self.command_sub.subscription.topic_name}: commands from two at once',
+                    throttle_duration_sec=1.0)
+            self.last_reversal_s = self.arm.time_s
+        self.last_publication = number
 
     def on_touch(self, msg):
         try:
@@ -250,8 +277,11 @@ class KukaSim(Node):
     def step_once(self):
         """Apply the command (or stop on timeout), step physics, send the skin's samples."""
         timeout = self.live['command_timeout_s']
-        for command in self.command_sub.take_all():
-            self.on_command(command)   # in order: each bad one is rejected and logged
+        taken = self.command_sub.take_with_info()
+        while taken is not None:
+            self.check_source(taken[1])
+            self.on_command(taken[0])   # in order: each bad one is rejected and logged
+            taken = self.command_sub.take_with_info()
         with self.lock:
             if self.arm.time_s - self.last_command_s > timeout:
                 if not self.stopped_by_timeout:
@@ -264,6 +294,11 @@ class KukaSim(Node):
             if self.player is not None:
                 self.player.step(self.arm.time_s)
             self.arm.step()
+            if self.arm.held.any():
+                self.get_logger().warn(
+                    f'joints {[self.arm.joint_names[k] for k in np.flatnonzero(self.arm.held)]}'
+                    ' driven past their velocity limits by the others: held at them',
+                    throttle_duration_sec=1.0)
             self.skin.update()
             frame = self.skin.sample()
         stamp_us = int(round(self.arm.time_s * 1e6))

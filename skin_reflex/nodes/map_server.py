@@ -47,21 +47,33 @@ def tile_to_yaml(tile, request_id=''):
     }, default_flow_style=None)
 
 
+class TileRefused(MapError):
+    """A new_tile message that cannot be stored; ``request_id`` is its id, if it had one."""
+
+    def __init__(self, message, request_id=''):
+        super().__init__(message)
+        self.request_id = request_id
+
+
 def tile_from_yaml(text):
-    """Return (request id, Tile) of a new_tile message, or raise MapError saying why not."""
-    data = load_yaml_text(text, 'tile message', MapError)
+    """Return (request id, Tile) of a new_tile message, or raise TileRefused saying why not."""
+    try:
+        data = load_yaml_text(text, 'tile message', MapError)
+    except MapError as err:
+        raise TileRefused(str(err)) from None
     if not isinstance(data, dict):
-        raise MapError('tile message is not a YAML mapping')
+        raise TileRefused('tile message is not a YAML mapping')
+    request_id = str(data.get('id', ''))   # the answer names it, refused or not
     missing = [k for k in ('su_ids', 'dof_names', 'pose', 'lateral') if k not in data]
     if missing:
-        raise MapError(f'tile message lacks {missing}')
+        raise TileRefused(f'tile message lacks {missing}', request_id)
     try:
         tile = Tile(data['su_ids'], data['dof_names'], np.array(data['pose'], dtype=float),
                     np.array(data['lateral'], dtype=float), float(data.get('duration_s', 0.0)),
                     str(data.get('created', '')), str(data.get('method', 'unknown')))
     except (TypeError, ValueError) as err:
-        raise MapError(f'tile message holds a bad value: {err}') from None
-    return str(data.get('id', '')), tile
+        raise TileRefused(f'tile message holds a bad value: {err}', request_id) from None
+    return request_id, tile
 
 
 PARAMETERS = (
@@ -114,6 +126,10 @@ class MapServer(Node):
 
     def load(self, path):
         """Load the map file at start: none there is an empty map, an unreadable one an error."""
+        removed = SensoryMotorMap.remove_temporary_files(path)
+        if removed:
+            self.get_logger().warn(f'removed {plural(len(removed), "temporary file")} an '
+                                   f'interrupted save left beside {path}')
         if not os.path.lexists(path):
             self.get_logger().info(f'no map yet at {path}: starting empty')
             return
@@ -189,6 +205,7 @@ class MapServer(Node):
             saved = True
         except MapError as err:
             text, stored = f'tile refused: {err}', False
+            request_id = getattr(err, 'request_id', request_id)
         except OSError as err:
             text += f', in memory only: cannot save: {err}'
         # two call sites: rclpy's logger refuses one call site that changes its severity

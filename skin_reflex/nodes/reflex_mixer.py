@@ -374,6 +374,8 @@ class ReflexMixer(Node):
             prox = values if values is not None else prox
         if prox is None:
             return
+        if not np.all(prox >= 0.0):     # NaN >= 0 is False: one comparison finds both
+            prox = self.unusable_proximity(prox)
         now = messages.clock_s(self)
         if self.accel_sub is not None:
             self.read_accel(now)
@@ -381,6 +383,22 @@ class ReflexMixer(Node):
         self.rho['proximity'] = reaction.proximity_reaction(prox, self.threshold_ticks,
                                                             self.proximity_mode)
         self.publish_command(self.compute(now), now)
+
+    def unusable_proximity(self, prox):
+        """Return a frame whose impossible rows (negative, infinite) are NaN: no reaction."""
+        impossible = (prox < 0.0) | np.isinf(prox)
+        if impossible.any():
+            self.get_logger().warn(
+                f'proximity of units {np.asarray(self.su_ids)[impossible].tolist()} is '
+                f'{prox[impossible].tolist()}, not a proximity: no reaction from them',
+                throttle_duration_sec=5.0)
+            prox = np.where(impossible, np.nan, prox)
+        dead = np.isnan(prox) & ~impossible
+        if dead.any():
+            self.get_logger().warn(
+                f'units {np.asarray(self.su_ids)[dead].tolist()} send no proximity (dead, '
+                'see /diagnostics): no reaction from them', throttle_duration_sec=10.0)
+        return prox
 
     # --- eqs. 7 and 8 ------------------------------------------------------------------------
 

@@ -10,9 +10,10 @@ the ``su_ids`` parameter or are discovered from the first ``discovery_s`` of tra
 A frame goes out when every live unit has sent a new sample, or when a unit sends a
 second sample before the others did. Rows of dead units (silent for
 ``silence_timeout_s`` or with values frozen for ``freeze_samples`` samples) are NaN.
-Short, long, corrupt, unknown-unit and out-of-order datagrams are counted and dropped,
-samples lost on the way are counted from the gaps in each unit's sequence numbers;
-counters and unit health go out on ``/diagnostics`` at 1 Hz.
+Short, long, corrupt, wrong-version, out-of-range, unknown-unit, out-of-order and foreign
+datagrams are counted and dropped; so is a unit's lone jump in sequence or time (a lasting
+one is followed, with a log line); samples lost on the way are counted from the gaps in
+each unit's sequence numbers; counters and unit health go out on ``/diagnostics`` at 1 Hz.
 """
 
 import array
@@ -33,8 +34,15 @@ from std_msgs.msg import UInt16MultiArray
 
 
 # datagrams dropped as bad, each kind counted
-BAD = ('short', 'long', 'checksum', 'magic', 'unknown_unit', 'out_of_order',
-       'foreign_sender')
+BAD = ('short', 'long', 'checksum', 'magic', 'version', 'out_of_range', 'unknown_unit',
+       'out_of_order', 'jump', 'foreign_sender')
+# a datagram this far from its unit's last one, in sequence (samples) or in time, beyond
+# what the time since then explains, is a jump: dropped, unless RESYNC_DATAGRAMS in a row
+# agree on it (then it is followed)
+MAX_SEQUENCE_GAP = 1000
+MAX_SAMPLE_RATE_HZ = 10_000
+MAX_STAMP_JUMP_US = 1_000_000
+RESYNC_DATAGRAMS = 3
 # the skin's sender is the one learned from its first good datagram; another sender is
 # adopted only once this one has been silent this long (kuka_sim restarted, say)
 SENDER_TIMEOUT_S = 0.5
@@ -122,7 +130,7 @@ class SkinBridge(Node):
         self.last_seq = [None] * n
         self.last_seen_s = [-math.inf] * n    # time.monotonic() of the last datagram
         self.last_stamp_us = [-math.inf] * n
-        self.stream_us = -math.inf
+        self.candidate = [None] * n           # (sequence, stamp, count) of a jump
         self.last_raw = [None] * n
         self.same_count = [0] * n
         self.pending = [False] * n
@@ -178,18 +186,25 @@ class SkinBridge(Node):
             return
         last = self.last_seq[i]
         if last is not None:
-            if not packet.sequence_is_newer(sequence, last):
-                self.counters['out_of_order'] += 1
+            ahead = (sequence - last) % packet.SEQUENCE_MODULUS
+            if ahead == 0 or packet.SEQUENCE_MODULUS - ahead <= MAX_SEQUENCE_GAP:
+                self.counters['out_of_order'] += 1     # a late or repeated datagram
                 return
-            self.counters['missing'] += (sequence - last) % packet.SEQUENCE_MODULUS - 1
+            # what the unit may have done since its last datagram, by the bridge's clock
+            elapsed_s = now - self.last_seen_s[i]
+            if ahead > MAX_SEQUENCE_GAP + elapsed_s * MAX_SAMPLE_RATE_HZ or abs(
+                    stamp_us - self.last_stamp_us[i] - elapsed_s * 1e6) > MAX_STAMP_JUMP_US:
+                if not self.resynchronise(i, unit, sequence, stamp_us):
+                    return
+            else:
+                self.candidate[i] = None
+                self.counters['missing'] += ahead - 1
         self.last_seq[i] = sequence
         raw = (ax, ay, az, prox)
         self.same_count[i] = self.same_count[i] + 1 if raw == self.last_raw[i] else 0
         self.last_raw[i] = raw
         self.last_seen_s[i] = now
         self.last_stamp_us[i] = stamp_us
-        if stamp_us > self.stream_us:
-            self.stream_us = stamp_us
         if self.pending[i]:
             # a second sample before the others sent theirs: they are late or dead
             self.publish_frame(now)
@@ -201,6 +216,29 @@ class SkinBridge(Node):
         # the live units are counted once a frame, not on every datagram
         if self.n_pending >= self.n_alive:
             self.publish_frame(now)
+
+    def resynchronise(self, i, unit, sequence, stamp_us):
+        """
+        Take a datagram that jumps in sequence or time: True once the jump has lasted.
+
+        A lone outlier (a corrupt counter, a clock glitch) is counted and dropped, and
+        the unit's next regular datagram goes on as before; ``RESYNC_DATAGRAMS`` in a
+        row that agree with each other (a unit restarted, its clock reset) are adopted.
+        """
+        candidate = self.candidate[i]
+        follows = candidate is not None and 0 < (sequence - candidate[0]) \
+            % packet.SEQUENCE_MODULUS <= MAX_SEQUENCE_GAP \
+            and abs(stamp_us - candidate[1]) <= MAX_STAMP_JUMP_US
+        count = candidate[2] + 1 if follows else 1
+        if count < RESYNC_DATAGRAMS:
+            self.candidate[i] = (sequence, stamp_us, count)
+            self.counters['jump'] += 1
+            return False
+        self.get_logger().warn(
+            f'unit {unit} jumped from sequence {self.last_seq[i]} at {self.last_stamp_us[i]} '
+            f'us to {sequence} at {stamp_us} us for {count} datagrams: following it')
+        self.candidate[i] = None
+        return True
 
     def foreign(self, sender, now):
         """Return True when a datagram from sender (not the skin's) is to be dropped."""
@@ -245,12 +283,15 @@ class SkinBridge(Node):
         Return a bool array: which units have gone quiet (a unit never heard has).
 
         Silence is judged on the samples' own timestamps (a unit whose last sample is
-        older than the newest sample of any unit by the timeout), so that a bridge
-        that falls behind its input under load does not take every unit for dead; the
-        monotonic clock only tells when the whole skin has gone quiet.
+        older than the skin's time by the timeout), so that a bridge that falls behind
+        its input under load does not take every unit for dead; the monotonic clock only
+        tells when the whole skin has gone quiet. The skin's time is the median of the
+        units' last stamps: one unit whose clock is off does not make the others silent.
         """
-        silent = (self.stream_us - np.array(self.last_stamp_us)
-                  > self.silence_timeout_s * 1e6)
+        stamps = np.array(self.last_stamp_us, dtype=np.float64)   # uint64 stamps: no overflow
+        heard = np.isfinite(stamps)
+        stream_us = np.median(stamps[heard]) if heard.any() else -math.inf
+        silent = ~heard | (stream_us - stamps > self.silence_timeout_s * 1e6)
         return silent | (now - np.array(self.last_seen_s) > max(self.silence_timeout_s, 0.5))
 
     def frozen(self):

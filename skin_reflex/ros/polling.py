@@ -36,10 +36,19 @@ class PolledSubscription:
 
     def take(self):
         """Return the oldest message not taken yet (its CDR bytes if raw), or None."""
+        taken = self.take_with_info()
+        return None if taken is None else taken[0]
+
+    def take_with_info(self):
+        """
+        Return (message, info) of the oldest message not taken yet, or None.
+
+        ``info`` is rmw's message info: ``source_timestamp``, ``received_timestamp``,
+        ``publication_sequence_number`` (per publisher, counting up).
+        """
         handle = self.subscription.handle
         with handle:
-            taken = handle.take_message(self.subscription.msg_type, self.subscription.raw)
-        return None if taken is None else taken[0]
+            return handle.take_message(self.subscription.msg_type, self.subscription.raw)
 
     def take_all(self):
         """Return every message not taken yet, oldest first."""

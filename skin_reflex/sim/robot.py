@@ -92,8 +92,10 @@ class SimulatedArm:
         n = len(self.joint_indices)
         self.command = np.zeros(n)
         self.target = np.zeros(n)
+        self.held = np.zeros(n, dtype=bool)     # joints held at their velocity limit
         self.time_s = 0.0
         self._apply_motors()
+        self._hold_velocity_limits()
 
     @property
     def n_joints(self):
@@ -106,6 +108,7 @@ class SimulatedArm:
         self.command[:] = 0.0
         self.target[:] = 0.0
         self._apply_motors()
+        self._hold_velocity_limits()
 
     def command_velocity(self, velocities):
         """Take a velocity command (rad/s, joint order), clamped to the limits; return it."""
@@ -127,13 +130,29 @@ class SimulatedArm:
         else:
             self.target = self.command.copy()
         # a joint at its position limit may only move back from it
-        q = np.array([s[0] for s in pybullet.getJointStates(
-            self.body, self.joint_indices, physicsClientId=self.client)])
+        q = self.positions
         self.target = np.where((q <= self.lower_limits) & (self.target < 0), 0.0, self.target)
         self.target = np.where((q >= self.upper_limits) & (self.target > 0), 0.0, self.target)
         self._apply_motors()
         pybullet.stepSimulation(physicsClientId=self.client)
         self.time_s += self.time_step_s
+        self._hold_velocity_limits()
+
+    def _hold_velocity_limits(self):
+        """Keep every joint within its URDF velocity limit, as the KUKA's controller does."""
+        states = pybullet.getJointStates(self.body, self.joint_indices,
+                                         physicsClientId=self.client)
+        self.positions = np.array([s[0] for s in states])
+        velocities = np.array([s[1] for s in states])
+        # the motors' force keeps a joint at its target, but the other joints' motion can
+        # drive a compliant one past its limit (2.8 times, seen): cap it there
+        over = np.abs(velocities) > self.velocity_limits
+        self.held = over
+        for k in np.flatnonzero(over):
+            pybullet.resetJointState(
+                self.body, self.joint_indices[k], self.positions[k],
+                float(np.sign(velocities[k]) * self.velocity_limits[k]),
+                physicsClientId=self.client)
 
     def _apply_motors(self):
         pybullet.setJointMotorControlArray(
