@@ -111,8 +111,10 @@
     max_tile_distance_rad: 0.6
     # zero commands are repeated this often [0.001 to 0.09, read-only]
     keepalive_period_s: 0.05
-    # react from the start (~/react switches it) [live]
+    # react at all (false: quiet until set true again; ~/react true sets it) [live]
     react: true
+    # how long a ~/react false lasts unless asked again (sim time) [0.05 to 3600, live]
+    quiet_lease_s: 1.0
     # a unit this much colder than its baseline feels a chill [0.01 to 50, read-only]
     chill_threshold_k: 1.0
     # a jump in acceleration this large between samples is an impact [0.1 to 100, read-only]

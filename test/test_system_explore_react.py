@@ -114,9 +114,11 @@ def test_react_switches_the_mixer_between_quiet_and_commanding(system):
     client.wait_for_message(messages.COMMANDS, 10.0)       # keepalive zeros while reacting
     off = client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=False))
     assert off.success and 'quiet' in off.message
-    client.spin_for(0.5)                                     # the last zero command arrives
+    client.spin_for(0.3)                                     # the last zero command arrives
     count = client.counts[messages.COMMANDS]
-    client.spin_for(1.0)
+    for _ in range(5):                                       # renewed, as the explorer does
+        client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=False))
+        client.spin_for(0.2)
     assert client.counts[messages.COMMANDS] == count         # quiet: nothing at all
     on = client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=True))
     assert on.success
@@ -168,8 +170,12 @@ def test_ctrl_c_while_exploring_stops_cleanly_and_the_arm_stops(system):
     assert explorer.stop() == 0                          # SIGINT, as Ctrl-C
     assert 'Traceback' not in explorer.output()
     assert_arm_stops(client)       # nobody commands the arm: the sim's command timeout
-    # the explorer left the mixer quiet (the safe side); a user switches it back on
-    assert client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=True)).success
+    # nobody renews the mixer's quiet lease: it reacts again by itself
+    client.wait(lambda: 'quiet lease lapsed' in bringup.nodes['reflex_mixer'].output(), 30.0,
+                'the mixer to react again')
+    count = client.counts[messages.COMMANDS]
+    client.wait(lambda: client.counts[messages.COMMANDS] > count, 10.0, 'its zero commands')
+    assert not any(client.latest[messages.COMMANDS].data)
     bringup.start('pose_explorer')
 
 

@@ -12,7 +12,9 @@ Progress goes to ``~/progress`` (std_msgs/String) and the log; the answer says w
 stored, or why nothing was.
 
 While it explores, it alone commands the arm: it switches the reflex mixer off through
-the mixer's ``~/react`` service first and restores it afterwards.
+the mixer's ``~/react`` service first, renews that quiet lease every 0.2 s of sim time,
+and restores the mixer afterwards; should the explorer die, the lease lapses and the
+mixer reacts again by itself.
 
 An exploration aborts (no tile stored, a zero command sent) when skin frames stop (none
 for ``skin_timeout_s`` of sim time while a pattern plays, or fewer than 98 % of a
@@ -22,6 +24,7 @@ within ``return_tolerance_rad`` is retried up to ``max_retries`` times, then the
 exploration aborts.
 """
 
+import math
 import os
 import threading
 import time
@@ -85,6 +88,9 @@ PARAMETERS = (
     Param('trace_dir', '', "where to write each exploration's records (npz), for reports; "
           "'': none"),
 )
+# how often the mixer's quiet lease is renewed while exploring (sim time; the lease is
+# the mixer's quiet_lease_s, 1 s by default)
+MIXER_RENEWAL_S = 0.2
 # parameter -> attribute, for the values read at start and those applied live
 ATTRIBUTES = {
     'joints': 'joints', 'amplitude_rad_s': 'amplitude', 'frequency_hz': 'frequency',
@@ -139,6 +145,8 @@ class PoseExplorer(Node):
         self.key_srv = self.create_service(Trigger, '~/explore_key_poses', self.on_key_poses)
         self.return_srv = self.create_service(Trigger, '~/return_to_pose', self.on_return)
         self.explored_pose = None
+        self.mixer_quiet = False
+        self.quiet_renewed_s = -math.inf
         self.data_thread = threading.Thread(target=self.spin_data, daemon=True)
         self.data_thread.start()
         try:
@@ -230,6 +238,7 @@ class PoseExplorer(Node):
         """
         deadline = time.monotonic() + timeout_s
         while True:
+            self.keep_mixer_quiet()
             self.collect_frames()
             msg = self.streams['js'].newest()
             if msg is not None:
@@ -248,6 +257,7 @@ class PoseExplorer(Node):
         """Wait (wall time) until the unit list is known and skin frames arrive."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
+            self.keep_mixer_quiet()
             self.collect_frames()
             if self.su_ids and self.streams['frames']:
                 return
@@ -274,7 +284,17 @@ class PoseExplorer(Node):
         done = threading.Event()
         future = self.react_client.call_async(SetBool.Request(data=react))
         future.add_done_callback(lambda _: done.set())
-        return done.wait(5.0) and future.result() is not None
+        answered = done.wait(5.0) and future.result() is not None
+        self.mixer_quiet = answered and not react
+        self.quiet_renewed_s = messages.clock_s(self.data)
+        return answered
+
+    def keep_mixer_quiet(self):
+        """Renew the mixer's quiet lease (its quiet_lease_s, 1 s by default) while exploring."""
+        now = messages.clock_s(self.data)
+        if self.mixer_quiet and now - self.quiet_renewed_s >= MIXER_RENEWAL_S:
+            self.react_client.call_async(SetBool.Request(data=False))   # no need to wait
+            self.quiet_renewed_s = now
 
     def session(self, body):
         """Run body(joints) with the skin subscribed and the mixer quiet; return its text."""
@@ -432,6 +452,7 @@ class PoseExplorer(Node):
         expected = int(round(total * self.skin_rate_hz))
         deadline = time.monotonic() + 10.0
         while len(self.recording['accel']) < expected and time.monotonic() < deadline:
+            self.keep_mixer_quiet()
             time.sleep(0.005)   # frames still on their way
             self.collect_frames()
         record, self.recording = self.recording, None
@@ -447,6 +468,7 @@ class PoseExplorer(Node):
         self.tile_pub.publish(String(data=tile_to_yaml(tile, request_id)))
         deadline = time.monotonic() + 5.0
         while time.monotonic() < deadline:
+            self.keep_mixer_quiet()
             if request_id in self.results:
                 result = self.results.pop(request_id)
                 self.progress(result['message'])

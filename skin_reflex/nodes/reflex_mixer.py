@@ -19,8 +19,11 @@ default 0.4), set live with ``ros2 param set``; ``~/<modality>/activate``, ``inh
 
 ``~/react`` (std_srvs/SetBool) switches reacting on and off. Off, the mixer publishes
 nothing at all (one zero command as it turns off) and drops the skin frames unread, so
-that the pose explorer is the only node commanding the arm while it explores. On, with
-nothing touched it sends zero commands at ``keepalive_period_s`` only.
+that the pose explorer is the only node commanding the arm while it explores. Off is a
+lease: it lasts ``quiet_lease_s`` unless asked again (the explorer renews it while it
+explores), so that the reflexes come back by themselves, with a log line, when whoever
+asked for quiet is gone. For quiet that lasts, set the ``react`` parameter false. On,
+with nothing touched it sends zero commands at ``keepalive_period_s`` only.
 
 Safety: skin frames older than ``stale_timeout_s``, no tile (or one not refreshed for
 ``tile_timeout_s``), or a tile farther than ``max_tile_distance_rad`` from the pose give
@@ -55,7 +58,7 @@ LIVE_PARAMETERS = {
     'max_velocity_rad_s': 'max_velocity', 'proximity_threshold_ticks': 'threshold_ticks',
     'proximity_mode': 'proximity_mode', 'stale_timeout_s': 'stale_timeout_s',
     'tile_timeout_s': 'tile_timeout_s', 'max_tile_distance_rad': 'max_tile_distance',
-    'react': 'reacting'}
+    'react': 'react_param', 'quiet_lease_s': 'quiet_lease_s'}
 
 
 MODALITIES_PARAMETER = Param(
@@ -80,7 +83,10 @@ PARAMETERS = (
           (0.0, 100.0)),
     Param('keepalive_period_s', 0.05, 'zero commands are repeated this often', (0.001, 0.09),
           read_only=True),
-    Param('react', True, 'react from the start (~/react switches it)'),
+    Param('react', True, 'react at all (false: quiet until set true again; ~/react true sets '
+          'it)'),
+    Param('quiet_lease_s', 1.0, 'how long a ~/react false lasts unless asked again (sim '
+          'time)', (0.05, 3600.0)),
     Param('chill_threshold_k', 1.0, 'a unit this much colder than its baseline feels a chill',
           (0.01, 50.0), read_only=True),
     Param('impact_threshold_m_s2', 40.0, 'a jump in acceleration this large between samples '
@@ -133,6 +139,7 @@ class ReflexMixer(Node):
         self.chill_k, self.impact_m_s2 = chill_k, impact
 
         self.lock = threading.RLock()
+        self.quiet_until_s = None     # the end of a ~/react false lease (sim time)
         self.rho = {}
         self.rx_s = {}
         self.mapping = None
@@ -215,12 +222,21 @@ class ReflexMixer(Node):
                     self.psi_magnitude[m] = np.where(strength > 0, strength,
                                                      np.max(strength))
             elif p.name in LIVE_PARAMETERS:
-                if p.name == 'react' and p.value and not self.reacting and self.su_ids:
-                    # the frames seen before going quiet are no baseline for a jump or age
-                    self.impact = reaction.ImpactDetector(len(self.su_ids), self.impact_m_s2)
-                    self.rx_s.pop('accel', None)
-                    self.prox_rx_s = -math.inf
+                if p.name == 'react' and p.value and not self.reacting:
+                    self.fresh_baselines()
                 setattr(self, LIVE_PARAMETERS[p.name], p.value)
+
+    @property
+    def reacting(self):
+        """Return True when the mixer commands the arm: react is on and no quiet lease runs."""
+        return self.react_param and self.quiet_until_s is None
+
+    def fresh_baselines(self):
+        """Forget what came before a quiet spell: no baseline for a jump or an age."""
+        if self.su_ids:
+            self.impact = reaction.ImpactDetector(len(self.su_ids), self.impact_m_s2)
+        self.rx_s.pop('accel', None)
+        self.prox_rx_s = -math.inf
 
     @holding_lock
     def on_psi_action(self, modality, action, response):
@@ -235,11 +251,24 @@ class ReflexMixer(Node):
 
     @holding_lock
     def on_react(self, request, response):
-        if not request.data and self.reacting:
-            self.publish_command(np.zeros(self.command_size()), force=True)
-        self.set_parameters([Parameter('react', value=bool(request.data))])
+        now = messages.clock_s(self)
+        if request.data:
+            if self.quiet_until_s is not None:
+                self.fresh_baselines()
+            self.quiet_until_s = None
+            self.set_parameters([Parameter('react', value=True)])
+            response.message = 'reacting'
+        else:
+            renewed = self.quiet_until_s is not None
+            if self.reacting:
+                self.publish_command(np.zeros(self.command_size()), force=True)
+            self.quiet_until_s = now + self.quiet_lease_s
+            response.message = (f'quiet: not commanding the arm for {self.quiet_lease_s:g} s '
+                                'unless asked again')
+            if renewed:
+                response.success = True
+                return response        # a renewal: no log line every quarter second
         response.success = True
-        response.message = 'reacting' if request.data else 'quiet: not commanding the arm'
         self.get_logger().info(response.message)
         return response
 
@@ -472,9 +501,15 @@ class ReflexMixer(Node):
 
     @holding_lock
     def on_watchdog(self):
+        now = messages.clock_s(self)
+        if self.quiet_until_s is not None and now > self.quiet_until_s:
+            self.get_logger().warn(f'quiet lease lapsed: nobody asked for quiet in the last '
+                                   f'{self.quiet_lease_s:g} s (the explorer gone?): reacting '
+                                   'again')
+            self.quiet_until_s = None
+            self.fresh_baselines()
         if not self.reacting:
             return
-        now = messages.clock_s(self)
         if now - self.prox_rx_s > self.stale_timeout_s:
             if self.su_ids is not None and np.isfinite(self.prox_rx_s):
                 self.get_logger().warn(f'skin data is {now - self.prox_rx_s:.3f} s old: '
