@@ -161,3 +161,37 @@ def test_a_map_file_that_cannot_be_read_is_kept_and_never_saved_over(graph, tmp_
         bringup.nodes.pop(name).stop()
     assert damaged.read_bytes() == b'\xff\xfe not utf-8 \x80' and folder.is_dir()
     assert not leftover.exists()
+
+
+def test_sigkill_while_saving_leaves_a_map_that_loads_and_no_temporary_file(graph, tmp_path):
+    """Twenty SIGKILLs of a map server that saves a tile every few milliseconds."""
+    import glob
+    import random
+    bringup, client = graph
+    path = tmp_path / 'map.yaml'
+    publisher = client.node.create_publisher(String, messages.NEW_TILE, messages.RELIABLE)
+    # UDP only: a killed process leaves no shared-memory segments of Fast DDS behind
+    bringup.env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
+    rng = random.Random(7)
+    saved = 0
+    try:
+        for kill in range(20):
+            node = bringup.start('map_server', name='map_server_killed', use_sim_time=False,
+                                 map_file=str(path))
+            client.wait(lambda: publisher.get_subscription_count() > 0, 30.0, 'the server')
+            if kill:
+                # what the last kill left: a map that loads, and no temporary file once
+                # the server runs again
+                client.wait(lambda n=node: 'tile' in n.output(), 10.0, 'the map loaded')
+                assert not glob.glob(str(tmp_path / '.map.yaml.*')), kill
+            end = time.monotonic() + rng.uniform(0.05, 0.3)
+            while time.monotonic() < end:
+                saved += 1
+                publisher.publish(String(data=tile_text(f'k{saved}', [[0.1, 0.2], [0.3, 0.4]],
+                                                        pose=(0.01 * saved, 0.0))))
+                client.spin_for(0.002)
+            node.process.kill()
+            bringup.nodes.pop('map_server_killed').stop()     # reaps it, closes its log
+            assert len(SensoryMotorMap.load(path)) > 0, kill
+    finally:
+        bringup.env.pop('FASTDDS_BUILTIN_TRANSPORTS')

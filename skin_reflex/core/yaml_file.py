@@ -5,9 +5,12 @@ Every text the nodes parse may come from a faulty device or an attacker: it is r
 with a reason, when it is larger than ``max_bytes``, nests deeper than ``max_depth``
 (``'[' * 2000`` would end PyYAML's composer in a RecursionError) or uses aliases (a
 "billion laughs" of 450 bytes expands into millions of nodes). The check walks PyYAML's
-event stream, which costs time in proportion to the text, before anything is built.
+event stream, before anything is built, after a scan of the brackets.
 """
 
+import re
+
+import numpy as np
 import yaml
 
 MAX_BYTES = 4 * 1024 * 1024     # a map of 100 tiles x 1260 units x 50 joints is ~ 3 MB
@@ -24,6 +27,8 @@ def load_yaml_text(text, what, error=ValueError, max_bytes=MAX_BYTES, max_depth=
     if len(text) > max_bytes:
         raise error(f'{what} is {len(text)} characters long, more than the {max_bytes} '
                     'allowed')
+    if flow_depth(text) > max_depth:
+        raise error(f'{what} nests deeper than {max_depth} levels')
     depth = 0
     try:
         for event in yaml.parse(text, Loader=yaml.SafeLoader):
@@ -39,6 +44,22 @@ def load_yaml_text(text, what, error=ValueError, max_bytes=MAX_BYTES, max_depth=
         return yaml.safe_load(text)
     except yaml.YAMLError as err:
         raise error(f'{what} is not valid YAML (truncated or damaged?): {err}') from None
+
+
+def flow_depth(text):
+    """Return how deep the brackets and braces of a text nest, quoted strings left out."""
+    # PyYAML's scanner takes a fifth of a second for '[' * 1000 before its first event
+    # comes: the deep flow nests are found here first, in time linear in the text
+    if text.count('[') + text.count('{') <= MAX_DEPTH:
+        return 0
+    codes = np.frombuffer(_QUOTED.sub('', text).encode('utf-8'), dtype=np.uint8)
+    steps = np.zeros(codes.shape, dtype=np.int64)
+    steps[(codes == ord('[')) | (codes == ord('{'))] = 1
+    steps[(codes == ord(']')) | (codes == ord('}'))] = -1
+    return int(np.cumsum(steps).max(initial=0))
+
+
+_QUOTED = re.compile(r"'[^']*'|\"(?:[^\"\\]|\\.)*\"")
 
 
 def read_yaml_file(path, what, error=ValueError, max_bytes=MAX_BYTES):

@@ -47,7 +47,8 @@ RESYNC_DATAGRAMS = 3
 # adopted only once this one has been silent this long (kuka_sim restarted, say)
 SENDER_TIMEOUT_S = 0.5
 # missing: samples never received, from the gaps in each unit's sequence numbers
-COUNTERS = ('received', 'frames', 'missing') + BAD
+# received = accepted + discovery + every kind of BAD: each datagram is counted once
+COUNTERS = ('received', 'accepted', 'discovery', 'frames', 'missing') + BAD
 
 
 PARAMETERS = (
@@ -178,6 +179,7 @@ class SkinBridge(Node):
             self.adopt_sender(sender)
         self.sender_seen_s = now
         if self.su_ids is None:
+            self.counters['discovery'] += 1
             self.discover(unit, now)
             return
         i = self.row.get(unit)
@@ -200,6 +202,7 @@ class SkinBridge(Node):
                 self.candidate[i] = None
                 self.counters['missing'] += ahead - 1
         self.last_seq[i] = sequence
+        self.counters['accepted'] += 1
         raw = (ax, ay, az, prox)
         self.same_count[i] = self.same_count[i] + 1 if raw == self.last_raw[i] else 0
         self.last_raw[i] = raw
