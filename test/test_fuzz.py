@@ -234,4 +234,3 @@ def test_fuzzed_commands_and_touches_leave_the_arm_within_its_limits(graph, doma
     client.spin_for(0.5)
     assert client.counts[messages.JOINT_STATES] > before    # the sim goes on
     bringup.nodes.pop('kuka_sim').stop()
-
