@@ -18,6 +18,7 @@ each unit's sequence numbers; counters and unit health go out on ``/diagnostics`
 
 import array
 import math
+import os
 import socket
 import threading
 import time
@@ -46,6 +47,9 @@ RESYNC_DATAGRAMS = 3
 # the skin's sender is the one learned from its first good datagram; another sender is
 # adopted only once this one has been silent this long (kuka_sim restarted, say)
 SENDER_TIMEOUT_S = 0.5
+# the other senders' datagrams are read at this pace at the most; the rest, dropped by
+# the kernel, are counted from /proc/net/udp
+OTHERS_PER_SECOND = 10_000
 # missing: samples never received, from the gaps in each unit's sequence numbers
 # received = accepted + discovery + every kind of BAD: each datagram is counted once
 COUNTERS = ('received', 'accepted', 'discovery', 'frames', 'missing') + BAD
@@ -86,6 +90,7 @@ class SkinBridge(Node):
         self.sender_address = p['sender_address']
         self.sender = None            # (address, port) of the skin
         self.sender_seen_s = -math.inf
+        self.foreign_logged_s = -math.inf
         self.add_post_set_parameters_callback(self.on_parameters_set)
         self.counters = dict.fromkeys(COUNTERS, 0)
         self.lock = threading.Lock()
@@ -107,16 +112,21 @@ class SkinBridge(Node):
                 raise StartupError(f'su_ids must be distinct ids 0..65535, got {su_ids}')
             self.set_units(list(su_ids))
         try:
-            self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
-            self.socket.bind((self.address, self.port))
-            self.socket.settimeout(0.1)
+            self.socket = self.open_socket()
         except OSError as err:
             raise StartupError(f'cannot listen on {self.address}:{self.port}: {err}') from None
+        # once the skin's sender is known, its datagrams come on a socket connected to it,
+        # and the kernel keeps everyone else's in the first one: a flood from another
+        # sender fills that socket's queue, not the skin's (see others_loop)
+        self.skin_socket = None
+        self.old_sockets = []
+        self.listen_drops = 0
         self.diag_timer = self.create_timer(1.0, self.publish_diagnostics)
         self.running = True
         self.thread = threading.Thread(target=self.receive_loop, daemon=True)
         self.thread.start()
+        self.others_thread = threading.Thread(target=self.others_loop, daemon=True)
+        self.others_thread.start()
         self.get_logger().info(f'listening on {self.address}:{self.port}, units '
                                f'{self.su_ids if self.su_ids else "to be discovered"}')
 
@@ -146,30 +156,75 @@ class SkinBridge(Node):
 
     # --- receiving -----------------------------------------------------------------------
 
+    def open_socket(self, peer=None):
+        """Return a UDP socket on the listening address, connected to peer if given."""
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # the connected socket shares the port with the first: both allow it, and the
+        # kernel still refuses the port to another process
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
+        sock.bind((self.address, self.port))
+        if peer is not None:
+            sock.connect(peer)
+        sock.settimeout(0.1)
+        return sock
+
     def receive_loop(self):
+        """Take the skin's datagrams: from the listening socket until its sender is known."""
         while self.running and rclpy.ok():
+            sock = self.skin_socket or self.socket
             try:
-                data, sender = self.socket.recvfrom(256)
+                data, sender = sock.recvfrom(256)
             except socket.timeout:
                 continue
             except OSError:
-                if self.running:
+                if self.running and sock is self.skin_socket:
                     self.get_logger().error('skin socket failed', throttle_duration_sec=5.0)
+                continue
+            now = time.monotonic()
+            # another sender's datagrams are dropped before the lock: a flood of them
+            # must not starve the diagnostics (or anything else that takes the lock)
+            if sender != self.sender and self.foreign(sender, now):
+                self.counters['received'] += 1
+                self.counters['foreign_sender'] += 1
                 continue
             try:
                 with self.lock:
-                    self.on_datagram(data, time.monotonic(), sender)
+                    self.on_datagram(data, now, sender)
             except Exception:  # noqa: B902  the context may go away while shutting down
                 if self.running and rclpy.ok():
                     raise
                 return
 
+    def others_loop(self):
+        """
+        Count the datagrams of other senders, and adopt a new skin once the old is silent.
+
+        They are read at a bounded pace (OTHERS_PER_SECOND at the most): what the kernel
+        drops from their queue meanwhile is counted too (``/proc/net/udp``), so a flood
+        costs the bridge little CPU and the skin's socket loses nothing to it.
+        """
+        while self.running and rclpy.ok():
+            if self.skin_socket is None:
+                time.sleep(0.05)
+                continue
+            for _ in range(OTHERS_PER_SECOND // 100):
+                try:
+                    data, sender = self.socket.recvfrom(256)
+                except (socket.timeout, OSError):
+                    break
+                now = time.monotonic()
+                if sender != self.sender and self.foreign(sender, now):
+                    self.counters['received'] += 1
+                    self.counters['foreign_sender'] += 1
+                    continue
+                with self.lock:      # the skin's own, queued before it was connected, or
+                    self.on_datagram(data, now, sender)   # a new skin after a silence
+            time.sleep(0.01)
+
     def on_datagram(self, data, now, sender=None):
         """Decode one datagram (received at monotonic time now); publish complete frames."""
         self.counters['received'] += 1
-        if sender != self.sender and self.foreign(sender, now):
-            self.counters['foreign_sender'] += 1
-            return
         try:
             unit, sequence, stamp_us, ax, ay, az, prox, temp = packet.decode_fields(data)
         except packet.PacketError as err:
@@ -249,11 +304,13 @@ class SkinBridge(Node):
             refused = sender is not None and sender[0] != self.sender_address
         else:
             refused = now - self.sender_seen_s < SENDER_TIMEOUT_S
-        if refused:
+        if refused and now - self.foreign_logged_s >= 10.0:
+            # the logger's own throttle costs microseconds a call: too much for a flood
+            self.foreign_logged_s = now
             self.get_logger().warn(
                 f'datagrams from {sender[0]}:{sender[1]} dropped: the skin sends from '
                 f'{self.skin_sender_text()} ({self.counters["foreign_sender"] + 1} dropped '
-                'so far)', throttle_duration_sec=10.0)
+                'so far)')
         return refused
 
     def skin_sender_text(self):
@@ -262,7 +319,15 @@ class SkinBridge(Node):
         return f'{self.sender[0]}:{self.sender[1]}'
 
     def adopt_sender(self, sender):
-        """Take sender as the skin's; a new one starts every unit's sequence afresh."""
+        """Take sender as the skin's, on a socket of its own; a new one starts afresh."""
+        if sender is not None and not self.sender_address:
+            try:
+                connected = self.open_socket(sender)
+                if self.skin_socket is not None:
+                    self.old_sockets.append(self.skin_socket)   # closed at the end
+                self.skin_socket = connected
+            except OSError as err:
+                self.get_logger().error(f'cannot connect to the skin at {sender}: {err}')
         if self.sender is not None:
             self.get_logger().warn(f'the skin now sends from {sender[0]}:{sender[1]} (was '
                                    f'{self.skin_sender_text()}, silent for '
@@ -334,8 +399,21 @@ class SkinBridge(Node):
 
     # --- health ----------------------------------------------------------------------------
 
+    def count_kernel_drops(self):
+        """Count what the kernel dropped from the other senders' queue (Linux only)."""
+        try:
+            drops = udp_drops(self.socket)
+        except (OSError, ValueError, IndexError):
+            return
+        if self.skin_socket is not None and drops > self.listen_drops:
+            new = drops - self.listen_drops
+            self.counters['received'] += new
+            self.counters['foreign_sender'] += new
+        self.listen_drops = drops
+
     def publish_diagnostics(self):
         with self.lock:
+            self.count_kernel_drops()
             now = time.monotonic()
             counters = dict(self.counters)
             dropped = sum(counters[k] for k in BAD)
@@ -367,7 +445,21 @@ class SkinBridge(Node):
     def close(self):
         self.running = False
         self.thread.join(timeout=1.0)
-        self.socket.close()
+        self.others_thread.join(timeout=1.0)
+        for sock in [self.socket, self.skin_socket] + self.old_sockets:
+            if sock is not None:
+                sock.close()
+
+
+def udp_drops(sock):
+    """Return how many datagrams the kernel dropped from a socket's full queue."""
+    inode = str(os.fstat(sock.fileno()).st_ino)
+    with open('/proc/net/udp', encoding='ascii') as table:
+        for line in table:
+            fields = line.split()
+            if len(fields) > 12 and fields[9] == inode:
+                return int(fields[-1])
+    raise ValueError('socket not in /proc/net/udp')
 
 
 def main(args=None):
