@@ -185,10 +185,14 @@ def test_sigkill_while_saving_leaves_a_map_that_loads_and_no_temporary_file(grap
                 client.wait(lambda n=node: 'tile' in n.output(), 10.0, 'the map loaded')
                 assert not glob.glob(str(tmp_path / '.map.yaml.*')), kill
             end = time.monotonic() + rng.uniform(0.05, 0.3)
-            while time.monotonic() < end:
+            deadline = time.monotonic() + 20.0
+            # saving all along, and at least one tile stored by this server before the kill
+            while time.monotonic() < end or not any(
+                    done in node.output() for done in ('stored tile', 'replaced tile')):
+                assert time.monotonic() < deadline, node.output()
                 saved += 1
                 publisher.publish(String(data=tile_text(f'k{saved}', [[0.1, 0.2], [0.3, 0.4]],
-                                                        pose=(0.01 * saved, 0.0))))
+                                                        pose=(0.01 * (saved % 20), 0.0))))
                 client.spin_for(0.002)
             node.process.kill()
             bringup.nodes.pop('map_server_killed').stop()     # reaps it, closes its log
