@@ -104,7 +104,9 @@ def main():
     bringup.start('skin_bridge')
     others = [] if args.only_sim_bridge else ['map_server', 'reflex_mixer', 'pose_explorer']
     for name in others:
-        bringup.start(name)
+        # the map in the bench's own folder, not the user's $ROS_HOME one
+        bringup.start(name, **({'map_file': os.path.join(work, 'map.yaml')}
+                               if name == 'map_server' else {}))
     client = GraphClient(env_domain_id=domain)
     client.subscribe(Clock, '/clock')
     client.subscribe(DiagnosticArray, '/diagnostics')

@@ -4,8 +4,8 @@ Reading the YAML the package is given (maps, poses, touch scripts, messages), wi
 Every text the nodes parse may come from a faulty device or an attacker: it is refused,
 with a reason, when it is larger than ``max_bytes``, nests deeper than ``max_depth``
 (``'[' * 2000`` would end PyYAML's composer in a RecursionError) or uses aliases (a
-"billion laughs" of 450 bytes expands into millions of nodes). The check walks PyYAML's
-event stream, before anything is built, after a scan of the brackets.
+"billion laughs" of 450 bytes expands into millions of nodes). The loader checks both as
+it composes, in one pass, after a scan of the brackets.
 """
 
 import re
@@ -29,21 +29,40 @@ def load_yaml_text(text, what, error=ValueError, max_bytes=MAX_BYTES, max_depth=
                     'allowed')
     if flow_depth(text) > max_depth:
         raise error(f'{what} nests deeper than {max_depth} levels')
-    depth = 0
+    loader = _LimitedLoader(text, max_depth)
     try:
-        for event in yaml.parse(text, Loader=yaml.SafeLoader):
-            if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
-                depth += 1
-                if depth > max_depth:
-                    raise error(f'{what} nests deeper than {max_depth} levels')
-            elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
-                depth -= 1
-            elif isinstance(event, yaml.AliasEvent):
-                raise error(f'{what} uses YAML aliases (*{event.anchor}), which are not '
-                            'accepted here')
-        return yaml.safe_load(text)
+        return loader.get_single_data()
+    except _Refused as err:
+        raise error(f'{what} {err}') from None
     except yaml.YAMLError as err:
         raise error(f'{what} is not valid YAML (truncated or damaged?): {err}') from None
+    finally:
+        loader.dispose()
+
+
+class _Refused(yaml.YAMLError):
+    """A YAML text that is valid but not accepted: too deep, or with aliases."""
+
+
+class _LimitedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing aliases and nests deeper than max_depth as it goes."""
+
+    def __init__(self, text, max_depth):
+        super().__init__(text)
+        self.max_depth = max_depth
+        self.depth = 0
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            raise _Refused(f'uses YAML aliases (*{self.peek_event().anchor}), which are not '
+                           'accepted here')
+        self.depth += 1
+        try:
+            if self.depth > self.max_depth:
+                raise _Refused(f'nests deeper than {self.max_depth} levels')
+            return super().compose_node(parent, index)
+        finally:
+            self.depth -= 1
 
 
 def flow_depth(text):

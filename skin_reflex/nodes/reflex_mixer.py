@@ -146,6 +146,7 @@ class ReflexMixer(Node):
         self.psi_cache = None
         self.tile = None
         self.tile_info = None
+        self.tile_info_text = None
         self.tile_rx_s = -math.inf
         self.prox_rx_s = -math.inf
         self.last_publish_s = -math.inf
@@ -358,6 +359,8 @@ class ReflexMixer(Node):
 
     @holding_lock
     def on_tile_info(self, msg):
+        if self.tile_info is not None and msg.data == self.tile_info_text:
+            return   # the same info again (every 100 ms): parsing YAML costs milliseconds
         try:
             info = load_yaml_text(msg.data, 'active tile info')
             info['su_ids'] = [int(u) for u in info['su_ids']]
@@ -374,6 +377,7 @@ class ReflexMixer(Node):
                 self.tile_info['su_ids'], self.tile_info['dof_names']):
             self.mapping = None
         self.tile_info = info
+        self.tile_info_text = msg.data
 
     def reaction_loop(self):
         """Wait for proximity frames and react to the newest; until the node closes."""

@@ -143,16 +143,18 @@ class SimulatedArm:
         states = pybullet.getJointStates(self.body, self.joint_indices,
                                          physicsClientId=self.client)
         self.positions = np.array([s[0] for s in states])
-        velocities = np.array([s[1] for s in states])
+        self.velocities = np.array([s[1] for s in states])
+        self.efforts = np.array([s[3] for s in states])
         # the motors' force keeps a joint at its target, but the other joints' motion can
         # drive a compliant one past its limit (2.8 times, seen): cap it there
-        over = np.abs(velocities) > self.velocity_limits
+        over = np.abs(self.velocities) > self.velocity_limits
         self.held = over
-        for k in np.flatnonzero(over):
-            pybullet.resetJointState(
-                self.body, self.joint_indices[k], self.positions[k],
-                float(np.sign(velocities[k]) * self.velocity_limits[k]),
-                physicsClientId=self.client)
+        if over.any():
+            for k in np.flatnonzero(over):
+                self.velocities[k] = np.sign(self.velocities[k]) * self.velocity_limits[k]
+                pybullet.resetJointState(self.body, self.joint_indices[k], self.positions[k],
+                                         float(self.velocities[k]),
+                                         physicsClientId=self.client)
 
     def _apply_motors(self):
         pybullet.setJointMotorControlArray(
@@ -161,11 +163,8 @@ class SimulatedArm:
             physicsClientId=self.client)
 
     def joint_states(self):
-        """Return (positions, velocities, efforts) of the movable joints."""
-        states = pybullet.getJointStates(self.body, self.joint_indices,
-                                         physicsClientId=self.client)
-        return (np.array([s[0] for s in states]), np.array([s[1] for s in states]),
-                np.array([s[3] for s in states]))
+        """Return (positions, velocities, efforts) of the movable joints, after the last step."""
+        return self.positions, self.velocities, self.efforts
 
     def close(self):
         """Disconnect from pybullet."""
