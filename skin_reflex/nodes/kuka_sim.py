@@ -284,7 +284,8 @@ class KukaSim(Node):
             taken = self.command_sub.take_with_info()
         with self.lock:
             if self.arm.time_s - self.last_command_s > timeout:
-                if not self.stopped_by_timeout:
+                if not self.stopped_by_timeout and np.any(self.last_command):
+                    # said when it stops a moving arm, not when a still one stays still
                     self.get_logger().warn(f'no command for {timeout:g} s: stopping the arm')
                 self.stopped_by_timeout = True
                 self.arm.stop()

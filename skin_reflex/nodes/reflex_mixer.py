@@ -53,6 +53,7 @@ from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 MODALITIES = ('proximity', 'temperature', 'vibration')
+SKIN_GONE_S = 0.5    # no skin frame for this long: said even while the arm stands still
 # parameters applied live: parameter name -> attribute
 LIVE_PARAMETERS = {
     'max_velocity_rad_s': 'max_velocity', 'proximity_threshold_ticks': 'threshold_ticks',
@@ -514,10 +515,14 @@ class ReflexMixer(Node):
             self.fresh_baselines()
         if not self.reacting:
             return
-        if now - self.prox_rx_s > self.stale_timeout_s:
-            if self.su_ids is not None and np.isfinite(self.prox_rx_s):
-                self.get_logger().warn(f'skin data is {now - self.prox_rx_s:.3f} s old: '
-                                       'zero velocity', throttle_duration_sec=2.0)
+        age = now - self.prox_rx_s
+        if age > self.stale_timeout_s:
+            # a late frame while the arm stands still changes nothing: said only when the
+            # arm was moving, or when the skin has been gone for SKIN_GONE_S
+            moving = self.last_command is not None and np.any(self.last_command)
+            if self.su_ids is not None and np.isfinite(age) and (moving or age > SKIN_GONE_S):
+                self.get_logger().warn(f'skin data is {age:.3f} s old: zero velocity',
+                                       throttle_duration_sec=2.0)
             self.publish_command(np.zeros(self.command_size()), force=True)
 
     # --- RViz --------------------------------------------------------------------------------
