@@ -181,16 +181,8 @@ class SkinBridge(Node):
                 if self.running and sock is self.skin_socket:
                     self.get_logger().error('skin socket failed', throttle_duration_sec=5.0)
                 continue
-            now = time.monotonic()
-            # another sender's datagrams are dropped before the lock: a flood of them
-            # must not starve the diagnostics (or anything else that takes the lock)
-            if sender != self.sender and self.foreign(sender, now):
-                self.counters['received'] += 1
-                self.counters['foreign_sender'] += 1
-                continue
             try:
-                with self.lock:
-                    self.on_datagram(data, now, sender)
+                self.take(data, sender)
             except Exception:  # noqa: B902  the context may go away while shutting down
                 if self.running and rclpy.ok():
                     raise
@@ -213,14 +205,20 @@ class SkinBridge(Node):
                     data, sender = self.socket.recvfrom(256)
                 except (socket.timeout, OSError):
                     break
-                now = time.monotonic()
-                if sender != self.sender and self.foreign(sender, now):
-                    self.counters['received'] += 1
-                    self.counters['foreign_sender'] += 1
-                    continue
-                with self.lock:      # the skin's own, queued before it was connected, or
-                    self.on_datagram(data, now, sender)   # a new skin after a silence
+                # another sender's, or the skin's own queued before it was connected, or
+                # a new skin after a silence
+                self.take(data, sender)
             time.sleep(0.01)
+
+    def take(self, data, sender):
+        """Count and drop another sender's datagram; decode the skin's."""
+        now = time.monotonic()
+        with self.lock:
+            if sender != self.sender and self.foreign(sender, now):
+                self.counters['received'] += 1
+                self.counters['foreign_sender'] += 1
+                return
+            self.on_datagram(data, now, sender)
 
     def on_datagram(self, data, now, sender=None):
         """Decode one datagram (received at monotonic time now); publish complete frames."""
