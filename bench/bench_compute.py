@@ -1,0 +1,86 @@
+#!/usr/bin/env python3
+"""
+Benchmark: the per-message work of the 1 kHz path, in this process, no DDS in between.
+
+- skin_bridge: datagrams decoded per second of one core (``on_datagram`` fed with 15
+  units' datagrams, frames published as the node does);
+- reflex_mixer: the time of eqs. 7 and 8 with the tile mapping and clamping for one
+  frame (``compute``), p50 and p99, at 15 x 7, 100 x 7 and 1260 x 50 units x joints.
+
+    .venv/bin/python bench/bench_compute.py [--datagrams 150000] [--frames 5000]
+"""
+
+import argparse
+import time
+
+import numpy as np
+import rclpy
+from rclpy.parameter import Parameter
+from skin_reflex.core import packet
+
+SIZES = ((15, 7), (100, 7), (1260, 50))
+
+
+def bench_bridge(count):
+    from skin_reflex.nodes.skin_bridge import SkinBridge
+    units = list(range(1, 16))
+    rclpy.init(args=['--ros-args', '-p', f'su_ids:={units}', '-p', 'listen_port:=47554',
+                     '-p', 'use_sim_time:=false', '--log-level', 'warn'])
+    node = SkinBridge()
+    node.running = False    # its receive thread stops: this process feeds it
+    datagrams = [packet.encode_fields(u, seq, seq * 1000, 10 + seq % 5, -20, 256, 400, 2512)
+                 for seq in range(1, count // len(units) + 1) for u in units]
+    sender = ('127.0.0.1', 5555)
+    start = time.perf_counter()
+    for k, data in enumerate(datagrams):
+        with node.lock:
+            node.on_datagram(data, start + k * 1e-3 / len(units), sender)
+    seconds = time.perf_counter() - start
+    print(f'skin_bridge: {len(datagrams) / seconds:.0f} datagrams/s on one core '
+          f'({1e6 * seconds / len(datagrams):.1f} us each, frames published included)')
+    node.close()
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def bench_mixer(frames):
+    from skin_reflex.nodes.reflex_mixer import ReflexMixer
+    for n_units, n_joints in SIZES:
+        joints = [f'j{k}' for k in range(n_joints)]
+        rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false', '--log-level', 'warn'])
+        node = ReflexMixer()
+        node.set_parameters([Parameter('max_tile_distance_rad', value=100.0)])
+        rng = np.random.default_rng(0)
+        with node.lock:
+            node.su_ids = list(range(n_units))
+            node.rho = {m: np.zeros(n_units) for m in node.modalities}
+            node.psi_cache = None
+            node.tile = rng.uniform(-1, 1, (n_units, n_joints))
+            node.tile_info = {'su_ids': list(range(n_units)), 'dof_names': joints,
+                              'distance': 0.0}
+            node.tile_rx_s = 1e18     # never stale here
+            times = []
+            for _ in range(frames):
+                node.rho['proximity'] = (rng.random(n_units) > 0.9).astype(float)
+                t = time.perf_counter()
+                node.compute(0.0)
+                times.append(time.perf_counter() - t)
+        us = np.array(times) * 1e6
+        print(f'reflex_mixer compute, {n_units} x {n_joints}: p50 {np.percentile(us, 50):.1f} '
+              f'us, p99 {np.percentile(us, 99):.1f} us')
+        node.close()
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    parser.add_argument('--datagrams', type=int, default=150000)
+    parser.add_argument('--frames', type=int, default=5000)
+    args = parser.parse_args()
+    bench_bridge(args.datagrams)
+    bench_mixer(args.frames)
+
+
+if __name__ == '__main__':
+    main()
