@@ -190,3 +190,22 @@ def test_a_negative_or_infinite_proximity_is_logged_and_gives_no_reaction(mixer)
     bringup, client, fake = mixer
     settle(client, fake, 0.4 * TILE[2], proximity=[-5.0, math.inf, 400])
     assert 'is [-5.0, inf], not a proximity' in bringup.nodes['reflex_mixer'].output()
+
+
+def test_late_frames_are_said_only_when_the_arm_was_moving(mixer):
+    bringup, client, fake = mixer
+    # a mixer with the default 20 ms stale timeout, fed at 100 Hz with pauses of 0.15 s
+    quick = bringup.start('reflex_mixer', name='reflex_mixer_4', use_sim_time=False,
+                          joints=JOINTS, tile_timeout_s=2.0)
+    try:
+        client.wait(lambda: '3 skin units' in quick.output(), 30.0, 'the second mixer')
+        for _ in range(3):                   # nothing touched: the arm stands still
+            fake.play(0.2, proximity=[0, 0, 0])
+            client.spin_for(0.15)
+        assert 'old: zero velocity' not in quick.output()
+        for _ in range(3):                   # touched: the arm was moving
+            fake.play(0.2, proximity=[400, 0, 0])
+            client.spin_for(0.15)
+        client.wait(lambda: 'old: zero velocity' in quick.output(), 10.0, 'the warning')
+    finally:
+        bringup.nodes.pop('reflex_mixer_4').stop()
