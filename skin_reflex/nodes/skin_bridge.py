@@ -205,9 +205,14 @@ class SkinBridge(Node):
                     data, sender = self.socket.recvfrom(256)
                 except (socket.timeout, OSError):
                     break
-                # another sender's, or the skin's own queued before it was connected, or
-                # a new skin after a silence
-                self.take(data, sender)
+                try:
+                    # another sender's, or the skin's own queued before it was connected,
+                    # or a new skin after a silence
+                    self.take(data, sender)
+                except Exception:  # noqa: B902  the context may go away while shutting down
+                    if self.running and rclpy.ok():
+                        raise
+                    return
             time.sleep(0.01)
 
     def take(self, data, sender):
