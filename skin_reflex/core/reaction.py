@@ -103,10 +103,10 @@ def map_to_joint_velocities(lateral, unit_reaction):
 
 
 def clamp_velocities(omega, limits_rad_s):
-    """Return omega clamped to +-limits per joint; NaN becomes 0 (no motion)."""
-    omega = np.nan_to_num(np.asarray(omega, dtype=np.float64), nan=0.0)
+    """Return omega clamped to +-limits (per joint, or one for all); NaN becomes 0."""
+    omega = np.asarray(omega, dtype=np.float64)
     limits = np.abs(np.asarray(limits_rad_s, dtype=np.float64))
-    return np.clip(omega, -limits, limits)
+    return np.clip(np.where(omega == omega, omega, 0.0), -limits, limits)   # NaN != NaN
 
 
 PSI_ACTIONS = ('activate', 'inhibit', 'invert')

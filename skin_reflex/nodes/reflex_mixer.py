@@ -143,7 +143,7 @@ class ReflexMixer(Node):
         self.quiet_until_s = None     # the end of a ~/react false lease (sim time)
         self.rho = {}
         self.rx_s = {}
-        self.mapping = None
+        self.mapping = self.mapped = None
         self.psi_cache = None
         self.tile = None
         self.tile_info = None
@@ -287,7 +287,7 @@ class ReflexMixer(Node):
         self.impact = reaction.ImpactDetector(n, self.impact_m_s2)
         self.rho = {m: np.zeros(n) for m in self.modalities}
         self.rx_s = {}
-        self.mapping = None
+        self.mapping = self.mapped = None
         self.psi_cache = None
         self.get_logger().info(f'{n} skin units: {su_ids}')
         for m in self.modalities:
@@ -353,9 +353,10 @@ class ReflexMixer(Node):
         except ValueError as err:
             self.get_logger().error(f'active tile refused, no motion from it: {err}',
                                     throttle_duration_sec=2.0)
-            self.tile = None
+            self.tile = self.mapped = None
             return
         self.tile = tile
+        self.mapped = None
         self.tile_rx_s = messages.clock_s(self)
 
     @holding_lock
@@ -376,7 +377,7 @@ class ReflexMixer(Node):
             return
         if self.tile_info is None or (info['su_ids'], info['dof_names']) != (
                 self.tile_info['su_ids'], self.tile_info['dof_names']):
-            self.mapping = None
+            self.mapping = self.mapped = None
         self.tile_info = info
         self.tile_info_text = msg.data
 
@@ -467,11 +468,25 @@ class ReflexMixer(Node):
             if np.any(self.unit_reaction != 0):
                 self.get_logger().warn(problem, throttle_duration_sec=2.0)
             return np.zeros(self.command_size())
-        rows, columns = self.tile_mapping()
-        tile_reaction = np.where(rows >= 0, self.unit_reaction[rows], 0.0)
-        omega_tile = reaction.map_to_joint_velocities(self.tile, tile_reaction)  # eq. 8
-        omega = np.where(columns >= 0, omega_tile[columns], 0.0)
-        return reaction.clamp_velocities(omega, np.full(len(omega), self.max_velocity))
+        omega = reaction.map_to_joint_velocities(self.mapped_tile(), self.unit_reaction)  # eq. 8
+        return reaction.clamp_velocities(omega, self.max_velocity)
+
+    def mapped_tile(self):
+        """
+        Return the tile with its rows in /skin/units order and its columns in command order.
+
+        Units the tile does not know and joints it does not have get zero weights; made
+        again when a tile or the labels come (10 Hz), not on every frame.
+        """
+        if self.mapped is None:
+            rows, columns = self.tile_mapping()
+            tile_rows, tile_columns = np.flatnonzero(rows >= 0), np.flatnonzero(columns >= 0)
+            mapped = np.zeros((len(self.su_ids), len(columns)))
+            # add.at: a unit named twice in hostile labels sums, as eq. 8 would
+            np.add.at(mapped, (rows[tile_rows][:, None], tile_columns[None, :]),
+                      self.tile[np.ix_(tile_rows, columns[tile_columns])])
+            self.mapped = mapped
+        return self.mapped
 
     def tile_mapping(self):
         """
