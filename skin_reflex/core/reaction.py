@@ -89,7 +89,8 @@ def superpose_unit_reactions(psi, rho):
     rho = np.asarray(rho, dtype=np.float64)
     if psi.shape != rho.shape:
         raise ValueError(f'psi {psi.shape} and rho {rho.shape} must have the same shape')
-    return np.sum(psi * np.where(np.isnan(rho), 0.0, rho), axis=1)
+    # einsum and a self-comparison for NaN: a few microseconds for a frame of units
+    return np.einsum('im,im->i', psi, np.where(rho == rho, rho, 0.0))
 
 
 def map_to_joint_velocities(lateral, unit_reaction):
@@ -106,7 +107,8 @@ def clamp_velocities(omega, limits_rad_s):
     """Return omega clamped to +-limits (per joint, or one for all); NaN becomes 0."""
     omega = np.asarray(omega, dtype=np.float64)
     limits = np.abs(np.asarray(limits_rad_s, dtype=np.float64))
-    return np.clip(np.where(omega == omega, omega, 0.0), -limits, limits)   # NaN != NaN
+    # NaN != NaN; minimum and maximum cost a fraction of np.clip on a few joints
+    return np.minimum(np.maximum(np.where(omega == omega, omega, 0.0), -limits), limits)
 
 
 PSI_ACTIONS = ('activate', 'inhibit', 'invert')

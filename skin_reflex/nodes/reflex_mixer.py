@@ -285,7 +285,10 @@ class ReflexMixer(Node):
         n = len(su_ids)
         self.chill = reaction.ChillDetector(n, self.chill_k)
         self.impact = reaction.ImpactDetector(n, self.impact_m_s2)
-        self.rho = {m: np.zeros(n) for m in self.modalities}
+        # rho per unit and modality (eq. 7's rho_im); self.rho[m] are its columns, written
+        # in place, so that eq. 7 needs no stacking on every frame
+        self.rho_matrix = np.zeros((n, len(self.modalities)))
+        self.rho = {m: self.rho_matrix[:, k] for k, m in enumerate(self.modalities)}
         self.rx_s = {}
         self.mapping = self.mapped = None
         self.psi_cache = None
@@ -331,14 +334,14 @@ class ReflexMixer(Node):
         for msg in frames:
             accel = self.frame(msg, ('unit', 'axis'))
             if accel is not None:
-                self.rho['vibration'] = self.impact.update(accel, dt)
+                self.rho['vibration'][:] = self.impact.update(accel, dt)
 
     @holding_lock
     def on_temperature(self, msg):
         temp = self.frame(msg, ('unit',))
         if temp is not None:
             dt = self.elapsed_s('temp', 0.0, messages.clock_s(self))
-            self.rho['temperature'] = self.chill.update(temp, dt)
+            self.rho['temperature'][:] = self.chill.update(temp, dt)
 
     @holding_lock
     def on_tile(self, msg):
@@ -415,8 +418,8 @@ class ReflexMixer(Node):
         if self.accel_sub is not None:
             self.read_accel(now)
         self.prox_rx_s = now
-        self.rho['proximity'] = reaction.proximity_reaction(prox, self.threshold_ticks,
-                                                            self.proximity_mode)
+        self.rho['proximity'][:] = reaction.proximity_reaction(
+            prox, self.threshold_ticks, self.proximity_mode)
         self.publish_command(self.compute(now), now)
 
     def unusable_proximity(self, prox):
@@ -462,8 +465,8 @@ class ReflexMixer(Node):
     def compute(self, now):
         """Return the joint velocity command of the current reactions (command order)."""
         problem = self.tile_problem(now)
-        rho = np.stack([self.rho[m] for m in self.modalities], axis=1)
-        self.unit_reaction = reaction.superpose_unit_reactions(self.psi_matrix(), rho)  # eq. 7
+        self.unit_reaction = reaction.superpose_unit_reactions(self.psi_matrix(),
+                                                               self.rho_matrix)  # eq. 7
         if problem is not None:
             if np.any(self.unit_reaction != 0):
                 self.get_logger().warn(problem, throttle_duration_sec=2.0)
