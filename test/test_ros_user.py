@@ -94,7 +94,9 @@ class Ros2Cli:
         if verb == ['service', 'call']:
             srv = interface(argv[4])
             request = fill(srv.Request(), yaml.safe_load(argv[5]) if len(argv) > 5 else None)
-            return self.client.call(srv, argv[3], request)
+            # ros2 service call waits as long as it takes (an exploration on a busy
+            # machine runs the sim slower than real time)
+            return self.client.call(srv, argv[3], request, timeout_s=600.0)
         if verb == ['topic', 'pub']:
             assert '--once' in argv, line
             name, msg_type, values = [a for a in argv[3:] if a != '--once']
