@@ -17,6 +17,7 @@ import numpy as np
 import rclpy
 from rclpy.parameter import Parameter
 from skin_reflex.core import packet
+from std_msgs.msg import UInt16MultiArray
 
 SIZES = ((15, 7), (100, 7), (1260, 50))
 
@@ -51,17 +52,15 @@ def bench_mixer(frames):
         node = ReflexMixer()
         node.set_parameters([Parameter('max_tile_distance_rad', value=100.0)])
         rng = np.random.default_rng(0)
+        node.on_units(UInt16MultiArray(data=list(range(n_units))))   # as /skin/units comes
         with node.lock:
-            node.su_ids = list(range(n_units))
-            node.rho = {m: np.zeros(n_units) for m in node.modalities}
-            node.psi_cache = None
             node.tile = rng.uniform(-1, 1, (n_units, n_joints))
             node.tile_info = {'su_ids': list(range(n_units)), 'dof_names': joints,
                               'distance': 0.0}
             node.tile_rx_s = 1e18     # never stale here
             times = []
             for _ in range(frames):
-                node.rho['proximity'] = (rng.random(n_units) > 0.9).astype(float)
+                node.rho['proximity'][:] = rng.random(n_units) > 0.9
                 t = time.perf_counter()
                 node.compute(0.0)
                 times.append(time.perf_counter() - t)
