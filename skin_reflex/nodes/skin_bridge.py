@@ -181,11 +181,7 @@ class SkinBridge(Node):
                 if self.running and sock is self.skin_socket:
                     self.get_logger().error('skin socket failed', throttle_duration_sec=5.0)
                 continue
-            try:
-                self.take(data, sender)
-            except Exception:  # noqa: B902  the context may go away while shutting down
-                if self.running and rclpy.ok():
-                    raise
+            if not self.take(data, sender):
                 return
 
     def others_loop(self):
@@ -205,25 +201,27 @@ class SkinBridge(Node):
                     data, sender = self.socket.recvfrom(256)
                 except (socket.timeout, OSError):
                     break
-                try:
-                    # another sender's, or the skin's own queued before it was connected,
-                    # or a new skin after a silence
-                    self.take(data, sender)
-                except Exception:  # noqa: B902  the context may go away while shutting down
-                    if self.running and rclpy.ok():
-                        raise
+                # another sender's, or the skin's own queued before it was connected, or a
+                # new skin after a silence
+                if not self.take(data, sender):
                     return
             time.sleep(0.01)
 
     def take(self, data, sender):
-        """Count and drop another sender's datagram; decode the skin's."""
+        """Count and drop another sender's datagram, decode the skin's; False: shutting down."""
         now = time.monotonic()
-        with self.lock:
-            if sender != self.sender and self.foreign(sender, now):
-                self.counters['received'] += 1
-                self.counters['foreign_sender'] += 1
-                return
-            self.on_datagram(data, now, sender)
+        try:
+            with self.lock:
+                if sender != self.sender and self.foreign(sender, now):
+                    self.counters['received'] += 1
+                    self.counters['foreign_sender'] += 1
+                else:
+                    self.on_datagram(data, now, sender)
+        except Exception:  # noqa: B902  the context may go away while shutting down
+            if self.running and rclpy.ok():
+                raise
+            return False
+        return True
 
     def on_datagram(self, data, now, sender=None):
         """Decode one datagram (received at monotonic time now); publish complete frames."""
