@@ -8,8 +8,11 @@ The test is the skin bridge and the map server, so it knows the command that eqs
 import math
 import time
 
+from builtin_interfaces.msg import Time
 import numpy as np
 import pytest
+from rosgraph_msgs.msg import Clock
+from skin_reflex.bringup import NodeProcess
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import to_multiarray
 from std_msgs.msg import Float32MultiArray, Float64MultiArray, String, UInt16MultiArray
@@ -209,3 +212,59 @@ def test_late_frames_are_said_only_when_the_arm_was_moving(mixer):
         client.wait(lambda: 'old: zero velocity' in quick.output(), 10.0, 'the warning')
     finally:
         bringup.nodes.pop('reflex_mixer_4').stop()
+
+
+def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
+    """
+    Frames keep coming while the clock runs ahead of them by more than the stale timeout.
+
+    A sim stepping in bursts, a late bridge on a busy machine.
+
+    The mixer's old watchdog, an executor timer, judged the frames stale before the
+    reaction loop had taken the one waiting for it, and its zero commands fell between
+    the reactions: the reflex stuttered (issue #9). Staleness is now judged by the loop
+    that takes the frames, so only frames that stop coming stop the arm.
+    """
+    bringup, client = graph
+    ns = '/clocked'
+    bringup.nodes['clocked_mixer'] = NodeProcess(
+        'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity'],
+                         'stale_timeout_s': 0.2, 'tile_timeout_s': 60.0},
+        bringup.env, bringup.log_dir, use_sim_time=True, name='clocked_mixer', namespace=ns)
+    node = client.node
+    publishers = {topic: node.create_publisher(msg_type, f'{ns}/{topic}', qos) for
+                  topic, msg_type, qos in (
+                      (messages.SKIN_UNITS, UInt16MultiArray, messages.LATCHED),
+                      (messages.ACTIVE_TILE, Float32MultiArray, messages.LATCHED),
+                      (messages.ACTIVE_TILE_INFO, String, messages.LATCHED),
+                      (messages.SKIN_PROXIMITY, Float32MultiArray, messages.RELIABLE))}
+    clock_pub = node.create_publisher(Clock, messages.CLOCK, 10)
+    commands = []
+    client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
+                     on_message=lambda msg: commands.append(np.array(msg.data)))
+    t_ns = 100_000_000_000
+    clock_pub.publish(Clock(clock=Time(sec=100)))
+    publishers[messages.SKIN_UNITS].publish(
+        to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
+    client.wait(lambda: publishers[messages.SKIN_PROXIMITY].get_subscription_count() > 0
+                and '3 skin units' in bringup.nodes['clocked_mixer'].output(), 30.0,
+                'the clocked mixer')
+    touched = to_multiarray(np.array([400.0, 0.0, 0.0]), ('unit',))
+    for _ in range(40):
+        # the clock jumps 0.25 s of sim time ahead, and the frames follow 5 ms later
+        t_ns += 250_000_000
+        clock_pub.publish(Clock(clock=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)))
+        publishers[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
+        publishers[messages.ACTIVE_TILE_INFO].publish(String(data=yaml.safe_dump(
+            {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
+        client.spin_for(0.005)
+        for _ in range(8):
+            publishers[messages.SKIN_PROXIMITY].publish(touched)
+            client.spin_for(0.001)
+    client.spin_for(0.5)
+    moving = [k for k, c in enumerate(commands) if np.any(c)]
+    assert len(moving) > 40, f'only {len(moving)} reaction commands'
+    between = commands[moving[0]:moving[-1] + 1]
+    zeros = sum(1 for c in between if not np.any(c))
+    assert zeros == 0, f'{zeros} zero commands among {len(between)} while frames arrived'
+    np.testing.assert_allclose(commands[moving[-1]], 0.4 * TILE[0], atol=1e-6)

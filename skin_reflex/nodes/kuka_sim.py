@@ -18,10 +18,12 @@ from builtin_interfaces.msg import Time
 import numpy as np
 import rclpy
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from skin_reflex.core import packet
 from skin_reflex.ros import messages
+from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.node_main import run, StartupError
 from skin_reflex.ros.params import (declare_table, DOUBLE_ARRAY, Param, skin_port,
                                     STRING_ARRAY)
@@ -131,7 +133,12 @@ class KukaSim(Node):
         # wake-up per command); the last valid one holds, as in ros2_control
         self.reader = PolledReader(self, 'commands')
         self.command_sub = self.reader.subscribe(Float64MultiArray, messages.COMMANDS,
-                                                 messages.RELIABLE)
+                                                 messages.RELIABLE, raw=True)
+        # 1 kHz both ways: the CDR bytes of the usual layouts are read and written directly
+        self.command_layout = FixedLayout(Float64MultiArray(), {'data': ('<f8', len(joints))})
+        self.state_layout = FixedLayout(JointState(name=list(joints)), {
+            field: ('<f8', len(joints)) for field in ('position', 'velocity', 'effort')},
+            stamped=True)
         self.touch_sub = self.create_subscription(String, '~/touch', self.on_touch, 10)
         self.release_srv = self.create_service(Trigger, '~/release_touch', self.on_release)
         self.script_srv = self.create_service(Trigger, '~/play_touch_script', self.on_script)
@@ -150,8 +157,21 @@ class KukaSim(Node):
 
     # --- inputs --------------------------------------------------------------------------
 
-    def on_command(self, msg):
-        data = np.asarray(msg.data, dtype=np.float64)
+    def on_command(self, raw):
+        """Take a command's CDR bytes: the usual layout directly, any other deserialized."""
+        fields = self.command_layout.decode(raw)
+        if fields is not None:
+            self.on_command_values(fields['data'])
+            return
+        try:
+            msg = deserialize_message(raw, Float64MultiArray)
+        except Exception as err:  # noqa: B902  rclpy raises plain exceptions for bad CDR
+            self.get_logger().warn(f'command of {len(raw)} bytes rejected: {err}',
+                                   throttle_duration_sec=1.0)
+            return
+        self.on_command_values(np.asarray(msg.data, dtype=np.float64))
+
+    def on_command_values(self, data):
         if data.shape != (len(self.joints),):
             self.get_logger().warn(
                 f'command of {data.size} values rejected: expected {len(self.joints)} for '
@@ -236,7 +256,6 @@ class KukaSim(Node):
         self.js_every = max(1, round(1.0 / (self.p['joint_state_rate_hz'] * dt)))
         self.clock_every = max(1, round(1.0 / (self.p['clock_rate_hz'] * dt)))
         self.poses_every = max(1, round(0.01 / dt))
-        self.state_msg = JointState(name=list(self.joints))
         wall_start, sim_start = time.monotonic(), self.arm.time_s
         step = 0
         while self.running and rclpy.ok():
@@ -264,12 +283,10 @@ class KukaSim(Node):
             self.clock_pub.publish(Clock(clock=time_msg(now)))
         if step % self.js_every == 0:
             q, v, e = self.arm.joint_states()
-            state = self.state_msg
-            state.header.stamp = time_msg(now)
-            state.position = q[self.command_index].tolist()
-            state.velocity = v[self.command_index].tolist()
-            state.effort = e[self.command_index].tolist()
-            self.joint_state_pub.publish(state)
+            index = self.command_index
+            self.joint_state_pub.publish(self.state_layout.encode(
+                stamp_ns=round(now * 1e9), position=q[index], velocity=v[index],
+                effort=e[index]))
         if step % self.poses_every == 0:
             values = np.hstack([self.skin.positions, self.skin.normals()])
             self.poses_pub.publish(messages.to_multiarray(values, ('unit', 'value')))

@@ -41,10 +41,13 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from skin_reflex.core import reaction
 from skin_reflex.core.smmap import MAX_ABS_LATERAL_WEIGHT
 from skin_reflex.core.yaml_file import load_yaml_text
 from skin_reflex.ros import messages
+from skin_reflex.ros.cdr import FixedLayout
+from skin_reflex.ros.counted_log import CountedWarning
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.params import declare_row, declare_table, DOUBLE_ARRAY, Param, STRING_ARRAY
 from skin_reflex.ros.polling import PolledReader
@@ -54,6 +57,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 MODALITIES = ('proximity', 'temperature', 'vibration')
 SKIN_GONE_S = 0.5    # no skin frame for this long: said even while the arm stands still
+LOOP_HUNG_S = 0.5    # the reaction loop silent this long (sim time): the executor stops the arm
 # parameters applied live: parameter name -> attribute
 LIVE_PARAMETERS = {
     'max_velocity_rad_s': 'max_velocity', 'proximity_threshold_ticks': 'threshold_ticks',
@@ -161,11 +165,19 @@ class ReflexMixer(Node):
         # the 1 kHz skin frames, polled by the reaction loop; the accelerometer frames are
         # taken with each proximity frame
         self.reader = PolledReader(self, 'skin')
+        # (CDR bytes, read in place when their layout is the bridge's: skin_reflex.ros.cdr)
         self.prox_sub = self.reader.subscribe(messages.Float32MultiArray,
-                                              messages.SKIN_PROXIMITY, messages.RELIABLE)
+                                              messages.SKIN_PROXIMITY, messages.RELIABLE,
+                                              raw=True)
         self.accel_sub = (self.reader.subscribe(messages.Float32MultiArray,
-                                                messages.SKIN_ACCEL, messages.RELIABLE)
+                                                messages.SKIN_ACCEL, messages.RELIABLE,
+                                                raw=True)
                           if 'vibration' in self.modalities else None)
+        self.frame_layouts = {}
+        self.command_layouts = {}
+        self.stale_warning = CountedWarning(self.get_logger())
+        self.tile_warning = CountedWarning(self.get_logger())
+        self.loop_alive_s = -math.inf   # sim time the reaction loop last went round
         if 'temperature' in self.modalities:
             self.create_subscription(messages.Float32MultiArray, messages.SKIN_TEMPERATURE,
                                      self.on_temperature, messages.RELIABLE)
@@ -292,6 +304,11 @@ class ReflexMixer(Node):
         self.rx_s = {}
         self.mapping = self.mapped = None
         self.psi_cache = None
+        self.frame_layouts = {
+            ('unit',): (FixedLayout(messages.to_multiarray(np.zeros(n), ('unit',)),
+                                    {'data': ('<f4', n)}), (n,)),
+            ('unit', 'axis'): (FixedLayout(messages.to_multiarray(
+                np.zeros((n, 3)), ('unit', 'axis')), {'data': ('<f4', 3 * n)}), (n, 3))}
         self.get_logger().info(f'{n} skin units: {su_ids}')
         for m in self.modalities:
             if self.psi[m].size not in (1, n):
@@ -301,9 +318,24 @@ class ReflexMixer(Node):
                     f'{self.get_fully_qualified_name()} psi.{m} "[0.4]")')
 
     def frame(self, msg, labels):
-        """Return a skin frame as an array, or None (with a log line) if it does not fit."""
+        """
+        Return a skin frame as an array, or None (with a log line) if it does not fit.
+
+        ``msg`` is a message, or its CDR bytes (read in place in the bridge's layout).
+        """
         if self.su_ids is None:
             return None
+        if isinstance(msg, bytes):
+            layout, shape = self.frame_layouts[labels]
+            fields = layout.decode(msg)
+            if fields is not None:
+                return fields['data'].reshape(shape)    # the bridge's layout: read in place
+            try:
+                msg = deserialize_message(msg, messages.Float32MultiArray)
+            except Exception as err:  # noqa: B902  rclpy raises plain exceptions for bad CDR
+                self.get_logger().warn(f'skin frame of {len(msg)} bytes ignored: {err}',
+                                       throttle_duration_sec=2.0)
+                return None
         try:
             values = messages.from_multiarray(msg, labels)
         except ValueError as err:
@@ -385,13 +417,23 @@ class ReflexMixer(Node):
         self.tile_info_text = msg.data
 
     def reaction_loop(self):
-        """Wait for proximity frames and react to the newest; until the node closes."""
+        """
+        Wait for proximity frames and react to the newest; until the node closes.
+
+        Whether the skin data are stale is judged here too, when no frame has come for
+        ``stale_timeout_s``: a thread that was only late (a busy machine) finds its
+        frames waiting and reacts to the newest, so no zero command falls between two
+        reactions while frames arrive.
+        """
         while self.running and self.context.ok():
             try:
-                if self.prox_sub.wait(0.1):
+                if self.prox_sub.wait(min(self.stale_timeout_s, 0.1)):
                     frames = self.prox_sub.take_all()
                     with self.lock:
                         self.on_proximity_frames(frames)
+                else:
+                    with self.lock:
+                        self.on_no_frame()
             except Exception:  # noqa: B902  one bad frame must not end the reflexes
                 if not (self.running and self.context.ok()):
                     return   # the context went away while shutting down
@@ -401,6 +443,7 @@ class ReflexMixer(Node):
 
     def on_proximity_frames(self, frames):
         """React to the newest good frame of those that came (each bad one is logged)."""
+        now = self.loop_alive_s = messages.clock_s(self)
         if not self.reacting:
             # quiet (the explorer has the arm): the frames are dropped unread
             if self.accel_sub is not None:
@@ -414,7 +457,6 @@ class ReflexMixer(Node):
             return
         if not np.all(prox >= 0.0):     # NaN >= 0 is False: one comparison finds both
             prox = self.unusable_proximity(prox)
-        now = messages.clock_s(self)
         if self.accel_sub is not None:
             self.read_accel(now)
         self.prox_rx_s = now
@@ -469,7 +511,7 @@ class ReflexMixer(Node):
                                                                self.rho_matrix)  # eq. 7
         if problem is not None:
             if np.any(self.unit_reaction != 0):
-                self.get_logger().warn(problem, throttle_duration_sec=2.0)
+                self.tile_warning(problem)
             return np.zeros(self.command_size())
         omega = reaction.map_to_joint_velocities(self.mapped_tile(), self.unit_reaction)  # eq. 8
         return reaction.clamp_velocities(omega, self.max_velocity)
@@ -518,7 +560,11 @@ class ReflexMixer(Node):
         idle = not np.any(command)
         if idle and not force and now - self.last_publish_s < self.keepalive_period_s:
             return
-        self.command_pub.publish(Float64MultiArray(data=command.astype(float).tolist()))
+        layout = self.command_layouts.get(command.size)
+        if layout is None:
+            layout = self.command_layouts[command.size] = FixedLayout(
+                Float64MultiArray(), {'data': ('<f8', command.size)})
+        self.command_pub.publish(layout.encode(data=command))
         self.last_publish_s = now
         self.last_command = command
 
@@ -533,15 +579,29 @@ class ReflexMixer(Node):
             self.fresh_baselines()
         if not self.reacting:
             return
-        age = now - self.prox_rx_s
-        if age > self.stale_timeout_s:
-            # a late frame while the arm stands still changes nothing: said only when the
-            # arm was moving, or when the skin has been gone for SKIN_GONE_S
-            moving = self.last_command is not None and np.any(self.last_command)
-            if self.su_ids is not None and np.isfinite(age) and (moving or age > SKIN_GONE_S):
-                self.get_logger().warn(f'skin data is {age:.3f} s old: zero velocity',
-                                       throttle_duration_sec=2.0)
+        moving = self.last_command is not None and np.any(self.last_command)
+        if moving and now - self.loop_alive_s > LOOP_HUNG_S:
+            # the last resort: the reaction loop itself has stopped going round
+            self.get_logger().error(f'the reaction loop has not run for '
+                                    f'{now - self.loop_alive_s:.2f} s: zero velocity')
             self.publish_command(np.zeros(self.command_size()), force=True)
+
+    def on_no_frame(self):
+        """No proximity frame for a while (reaction loop): stop the arm once they are stale."""
+        now = messages.clock_s(self)
+        self.loop_alive_s = now
+        if not self.reacting:
+            return
+        age = now - self.prox_rx_s
+        if age <= self.stale_timeout_s:
+            return
+        # a late frame while the arm stands still changes nothing: said only when the arm
+        # was moving, or when the skin has been gone for SKIN_GONE_S
+        moving = self.last_command is not None and np.any(self.last_command)
+        if self.su_ids is not None and np.isfinite(age) and (moving or age > SKIN_GONE_S):
+            self.stale_warning('skin data {} s old: zero velocity', age)
+        # at once when the arm moved, else at the keep-alive pace
+        self.publish_command(np.zeros(self.command_size()), now, force=moving)
 
     # --- RViz --------------------------------------------------------------------------------
 

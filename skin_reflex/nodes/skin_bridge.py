@@ -16,9 +16,9 @@ one is followed, with a log line); samples lost on the way are counted from the 
 each unit's sequence numbers; counters and unit health go out on ``/diagnostics`` at 1 Hz.
 """
 
-import array
 import math
 import os
+import select
 import socket
 import threading
 import time
@@ -29,6 +29,7 @@ import rclpy
 from rclpy.node import Node
 from skin_reflex.core import packet
 from skin_reflex.ros import messages
+from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.params import declare_table, INTEGER_ARRAY, Param, skin_port
 from std_msgs.msg import UInt16MultiArray
@@ -50,6 +51,8 @@ SENDER_TIMEOUT_S = 0.5
 # the other senders' datagrams are read at this pace at the most; the rest, dropped by
 # the kernel, are counted from /proc/net/udp
 OTHERS_PER_SECOND = 10_000
+# the skin's datagrams read in one go before they are decoded (under the lock, once)
+MAX_BATCH = 256
 # missing: samples never received, from the gaps in each unit's sequence numbers
 # received = accepted + discovery + every kind of BAD: each datagram is counted once
 COUNTERS = ('received', 'accepted', 'discovery', 'frames', 'missing') + BAD
@@ -150,9 +153,11 @@ class SkinBridge(Node):
         self.frame_count = 0
         self.units_pub.publish(messages.to_multiarray(np.array(self.su_ids), ('unit',),
                                                       UInt16MultiArray))
-        self.accel_msg = messages.to_multiarray(np.zeros((n, 3)), ('unit', 'axis'))
-        self.prox_msg = messages.to_multiarray(np.zeros(n), ('unit',))
-        self.temp_msg = messages.to_multiarray(np.zeros(n), ('unit',))
+        # the frames are published as CDR bytes: their layout is fixed by the unit list
+        self.accel_layout = FixedLayout(messages.to_multiarray(
+            np.zeros((n, 3)), ('unit', 'axis')), {'data': ('<f4', 3 * n)})
+        self.unit_layout = FixedLayout(messages.to_multiarray(np.zeros(n), ('unit',)),
+                                       {'data': ('<f4', n)})
 
     # --- receiving -----------------------------------------------------------------------
 
@@ -166,22 +171,32 @@ class SkinBridge(Node):
         sock.bind((self.address, self.port))
         if peer is not None:
             sock.connect(peer)
-        sock.settimeout(0.1)
+        # non-blocking: one system call a datagram (a socket with a timeout polls first)
+        sock.setblocking(False)
         return sock
 
     def receive_loop(self):
         """Take the skin's datagrams: from the listening socket until its sender is known."""
+        poller, polled = None, None
         while self.running and rclpy.ok():
             sock = self.skin_socket or self.socket
-            try:
-                data, sender = sock.recvfrom(256)
-            except socket.timeout:
+            if sock is not polled:
+                poller, polled = select.poll(), sock
+                poller.register(sock, select.POLLIN)
+            if not poller.poll(100):
                 continue
-            except OSError:
-                if self.running and sock is self.skin_socket:
-                    self.get_logger().error('skin socket failed', throttle_duration_sec=5.0)
-                continue
-            if not self.take(data, sender):
+            # what came since the last wake-up, at once (a frame is a burst of datagrams)
+            batch = []
+            while len(batch) < MAX_BATCH:
+                try:
+                    batch.append(sock.recvfrom(256))
+                except BlockingIOError:
+                    break
+                except OSError:
+                    if self.running and sock is self.skin_socket:
+                        self.get_logger().error('skin socket failed', throttle_duration_sec=5.0)
+                    break
+            if not self.take(batch):
                 return
 
     def others_loop(self):
@@ -196,27 +211,33 @@ class SkinBridge(Node):
             if self.skin_socket is None:
                 time.sleep(0.05)
                 continue
+            batch = []
             for _ in range(OTHERS_PER_SECOND // 100):
                 try:
-                    data, sender = self.socket.recvfrom(256)
-                except (socket.timeout, OSError):
+                    batch.append(self.socket.recvfrom(256))
+                except OSError:    # none left (BlockingIOError), or closed
                     break
-                # another sender's, or the skin's own queued before it was connected, or a
-                # new skin after a silence
-                if not self.take(data, sender):
-                    return
+            # another sender's, or the skin's own queued before it was connected, or a new
+            # skin after a silence
+            if not self.take(batch):
+                return
             time.sleep(0.01)
 
-    def take(self, data, sender):
-        """Count and drop another sender's datagram, decode the skin's; False: shutting down."""
+    def take(self, batch):
+        """
+        Decode the skin's datagrams of a batch, count and drop other senders'.
+
+        ``batch`` is a list of (datagram, sender); returns False when shutting down.
+        """
         now = time.monotonic()
         try:
             with self.lock:
-                if sender != self.sender and self.foreign(sender, now):
-                    self.counters['received'] += 1
-                    self.counters['foreign_sender'] += 1
-                else:
-                    self.on_datagram(data, now, sender)
+                for data, sender in batch:
+                    if sender != self.sender and self.foreign(sender, now):
+                        self.counters['received'] += 1
+                        self.counters['foreign_sender'] += 1
+                    else:
+                        self.on_datagram(data, now, sender)
         except Exception:  # noqa: B902  the context may go away while shutting down
             if self.running and rclpy.ok():
                 raise
@@ -380,17 +401,14 @@ class SkinBridge(Node):
         prox = np.array(self.prox, dtype=np.float32)
         accel[invalid] = np.nan
         prox[invalid] = np.nan
-        self.accel_msg.data = array.array('f', accel.tobytes())
-        self.prox_msg.data = array.array('f', prox.tobytes())
-        self.accel_pub.publish(self.accel_msg)
-        self.prox_pub.publish(self.prox_msg)
+        self.accel_pub.publish(self.accel_layout.encode(data=accel.reshape(-1)))
+        self.prox_pub.publish(self.unit_layout.encode(data=prox))
         self.frame_count += 1
         if self.frame_count % self.temperature_decimation == 0:
             temp = np.array(self.temp, dtype=np.float32) * np.float32(
                 packet.TEMPERATURE_C_PER_COUNT)
             temp[invalid] = np.nan
-            self.temp_msg.data = array.array('f', temp.tobytes())
-            self.temp_pub.publish(self.temp_msg)
+            self.temp_pub.publish(self.unit_layout.encode(data=temp))
         self.counters['frames'] += 1
         self.pending = [False] * len(self.su_ids)
         self.n_pending = 0

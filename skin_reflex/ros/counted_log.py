@@ -1,0 +1,47 @@
+"""A warning that repeats on every frame, said at most once a period with its count."""
+
+import time
+
+
+class CountedWarning:
+    """
+    A recurring warning, said at most once per ``period_s`` (wall time).
+
+    Each line says how often it happened since the last one, and the range of a number
+    that goes with it.
+
+    rclpy's ``throttle_duration_sec`` drops the repeats unseen: 180 warnings in ten
+    minutes read as a few, and the worst of them is lost. Here the line says
+    ``skin data 0.021-0.140 s old: zero velocity (37 times in 1.0 s)``.
+    """
+
+    def __init__(self, logger, period_s=1.0, clock=time.monotonic):
+        self.logger, self.period_s, self.clock = logger, period_s, clock
+        self.said_s = None
+        self.count = 0
+        self.low = self.high = None
+
+    def __call__(self, template, value=None):
+        """
+        Count one occurrence; say it if the period has passed.
+
+        ``template`` has ``{}`` where the value (or the range of the values counted
+        since the last line) goes.
+        """
+        self.count += 1
+        if value is not None:
+            self.low = value if self.low is None else min(self.low, value)
+            self.high = value if self.high is None else max(self.high, value)
+        now = self.clock()
+        if self.said_s is not None and now - self.said_s < self.period_s:
+            return False
+        text = template.format(_range(self.low, self.high)) if value is not None else template
+        if self.said_s is not None and self.count > 1:
+            text += f' ({self.count} times in {now - self.said_s:.1f} s)'
+        self.logger.warn(text)
+        self.said_s, self.count, self.low, self.high = now, 0, None, None
+        return True
+
+
+def _range(low, high):
+    return f'{low:.3f}' if f'{low:.3f}' == f'{high:.3f}' else f'{low:.3f}-{high:.3f}'

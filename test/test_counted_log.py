@@ -1,0 +1,38 @@
+"""CountedWarning: a warning of every frame said once a period, with its count and range."""
+
+from skin_reflex.ros.counted_log import CountedWarning
+
+
+class Lines:
+    """A logger that keeps its lines (CountedWarning needs only warn)."""
+
+    def __init__(self):
+        self.lines = []
+
+    def warn(self, text):
+        self.lines.append(text)
+
+
+def test_repeats_within_the_period_are_counted_into_the_next_line():
+    logger, now = Lines(), [0.0]
+    warning = CountedWarning(logger, period_s=1.0, clock=lambda: now[0])
+    for k in range(180):              # 180 frames in 1.8 s, ages 0.020 to 0.199 s
+        now[0] = k * 0.01
+        warning('skin data {} s old: zero velocity', 0.02 + k * 0.001)
+    assert logger.lines == [
+        'skin data 0.020 s old: zero velocity',
+        'skin data 0.021-0.120 s old: zero velocity (100 times in 1.0 s)']
+    now[0] = 5.0
+    warning('skin data {} s old: zero velocity', 0.3)
+    assert logger.lines[-1] == 'skin data 0.121-0.300 s old: zero velocity (80 times in 4.0 s)'
+
+
+def test_a_warning_without_a_value_is_said_as_it_is():
+    logger, now = Lines(), [0.0]
+    warning = CountedWarning(logger, clock=lambda: now[0])
+    warning('no tile: no motion {}')
+    now[0] = 0.5
+    warning('no tile: no motion {}')
+    now[0] = 1.0
+    warning('no tile: no motion {}')
+    assert logger.lines == ['no tile: no motion {}', 'no tile: no motion {} (2 times in 1.0 s)']
