@@ -1,6 +1,6 @@
 """CountedWarning: a warning of every frame said once a period, with its count and range."""
 
-from skin_reflex.ros.counted_log import CountedWarning
+from skin_reflex.ros.counted_log import CountedWarning, CountedWarnings
 
 
 class Lines:
@@ -36,3 +36,13 @@ def test_a_warning_without_a_value_is_said_as_it_is():
     now[0] = 1.0
     warning('no tile: no motion {}')
     assert logger.lines == ['no tile: no motion {}', 'no tile: no motion {} (2 times in 1.0 s)']
+
+
+def test_each_kind_of_warning_has_its_own_period():
+    logger, now = Lines(), [0.0]
+    warnings = CountedWarnings(logger, clock=lambda: now[0])
+    for _ in range(3):
+        warnings('skin frame ignored: 2 units, 3 units known')
+        warnings('skin frame ignored: shape (3, 2), 3 axes per unit expected')
+    assert logger.lines == ['skin frame ignored: 2 units, 3 units known',
+                            'skin frame ignored: shape (3, 2), 3 axes per unit expected']

@@ -131,8 +131,9 @@ def test_bad_frames_are_logged_and_ignored_and_nan_means_no_touch(mixer):
     fake.accel_pub.publish(to_multiarray(np.zeros((3, 2)), ('unit', 'axis')))
     fake.prox_pub.publish(to_multiarray(np.zeros(3), ('unit',)))   # takes the accel frame
     log = bringup.nodes['reflex_mixer'].output
-    client.wait(lambda: 'skin frame of 2 units ignored' in log()
-                and 'skin frame of shape (3, 2) ignored' in log(), 10.0, 'the log lines')
+    client.wait(lambda: 'skin frame ignored: 2 units, 3 units known' in log()
+                and 'skin frame ignored: shape (3, 2), 3 axes per unit expected' in log(),
+                10.0, 'the log lines')
     settle(client, fake, 0.4 * TILE[2], proximity=[math.nan, 0, 400])
     assert 'reaction failed' not in log()
     bringup.check_alive()

@@ -18,7 +18,6 @@ from builtin_interfaces.msg import Time
 import numpy as np
 import rclpy
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from skin_reflex.core import packet
@@ -164,10 +163,9 @@ class KukaSim(Node):
             self.on_command_values(fields['data'])
             return
         try:
-            msg = deserialize_message(raw, Float64MultiArray)
-        except Exception as err:  # noqa: B902  rclpy raises plain exceptions for bad CDR
-            self.get_logger().warn(f'command of {len(raw)} bytes rejected: {err}',
-                                   throttle_duration_sec=1.0)
+            msg = messages.deserialize(raw, Float64MultiArray)
+        except ValueError as err:
+            self.get_logger().warn(f'command rejected: {err}', throttle_duration_sec=1.0)
             return
         self.on_command_values(np.asarray(msg.data, dtype=np.float64))
 

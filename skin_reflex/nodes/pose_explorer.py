@@ -199,12 +199,13 @@ class PoseExplorer(Node):
         # polls); every proximity frame too, for touch detection; of joint states the newest
         self.streams = {
             'reader': reader,
-            'js': reader.subscribe(JointState, messages.JOINT_STATES, messages.LATEST),
+            'js': reader.subscribe(JointState, messages.JOINT_STATES, messages.LATEST,
+                                   raw=True),
             'accel': reader.subscribe(messages.Float32MultiArray, messages.SKIN_ACCEL,
-                                      messages.RECORDING),
+                                      messages.RECORDING, raw=True),
             'prox': reader.subscribe(messages.Float32MultiArray, messages.SKIN_PROXIMITY,
-                                     messages.RECORDING),
-            'frames': 0}
+                                     messages.RECORDING, raw=True),
+            'frames': 0, 'frame_reader': None, 'state_reader': messages.JointStateReader()}
 
     def close_streams(self):
         if self.streams is not None:
@@ -216,16 +217,19 @@ class PoseExplorer(Node):
         accel_msgs = self.streams['accel'].take_all()
         prox_msgs = self.streams['prox'].take_all()
         self.streams['frames'] += len(accel_msgs)
-        if self.recording is None:
+        if self.recording is None or not self.su_ids:
             return
+        frames = self.streams['frame_reader']
+        if frames is None or frames.n != len(self.su_ids):
+            frames = self.streams['frame_reader'] = messages.SkinFrameReader(len(self.su_ids))
         for msg in accel_msgs:
             try:
-                self.recording['accel'].append(messages.from_multiarray(msg, ('unit', 'axis')))
+                self.recording['accel'].append(frames.read(msg, ('unit', 'axis')))
             except ValueError as err:
                 self.get_logger().warn(f'skin frame ignored: {err}', throttle_duration_sec=2.0)
         for msg in prox_msgs:
             try:
-                prox = messages.from_multiarray(msg, ('unit',))
+                prox = frames.read(msg, ('unit',))
             except ValueError:
                 continue
             self.max_prox = prox if self.max_prox is None else np.fmax(self.max_prox, prox)
@@ -240,18 +244,23 @@ class PoseExplorer(Node):
         while True:
             self.keep_mixer_quiet()
             self.collect_frames()
-            msg = self.streams['js'].newest()
-            if msg is not None:
-                break
+            raw = self.streams['js'].newest()
+            if raw is not None:
+                try:
+                    state = self.streams['state_reader'].read(raw)
+                    break
+                except ValueError as err:
+                    self.get_logger().warn(f'joint state ignored: {err}',
+                                           throttle_duration_sec=2.0)
             left = deadline - time.monotonic()
             if left <= 0.0:
                 raise ExplorationAborted('no /joint_states: is the arm running?')
             self.streams['js'].wait(min(left, 0.1))
-        t = messages.stamp_to_s(msg.header.stamp)
-        self.last_js = msg
+        self.last_js = state
         if self.recording is not None:
-            self.recording['js'].append((t, list(msg.name), list(msg.position)))
-        return t, messages.positions_by_name(msg)
+            self.recording['js'].append((state.stamp_s, list(state.name),
+                                         state.position.tolist()))
+        return state.stamp_s, messages.positions_by_name(state)
 
     def wait_for_skin(self, timeout_s):
         """Wait (wall time) until the unit list is known and skin frames arrive."""

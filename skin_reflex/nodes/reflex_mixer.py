@@ -41,13 +41,12 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import deserialize_message
 from skin_reflex.core import reaction
 from skin_reflex.core.smmap import MAX_ABS_LATERAL_WEIGHT
 from skin_reflex.core.yaml_file import load_yaml_text
 from skin_reflex.ros import messages
 from skin_reflex.ros.cdr import FixedLayout
-from skin_reflex.ros.counted_log import CountedWarning
+from skin_reflex.ros.counted_log import CountedWarning, CountedWarnings
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.params import declare_row, declare_table, DOUBLE_ARRAY, Param, STRING_ARRAY
 from skin_reflex.ros.polling import PolledReader
@@ -173,9 +172,9 @@ class ReflexMixer(Node):
                                                 messages.SKIN_ACCEL, messages.RELIABLE,
                                                 raw=True)
                           if 'vibration' in self.modalities else None)
-        self.frame_layouts = {}
         self.command_layouts = {}
         self.stale_warning = CountedWarning(self.get_logger())
+        self.frame_warnings = CountedWarnings(self.get_logger())
         self.tile_warning = CountedWarning(self.get_logger())
         self.loop_alive_s = -math.inf   # sim time the reaction loop last went round
         if 'temperature' in self.modalities:
@@ -304,11 +303,7 @@ class ReflexMixer(Node):
         self.rx_s = {}
         self.mapping = self.mapped = None
         self.psi_cache = None
-        self.frame_layouts = {
-            ('unit',): (FixedLayout(messages.to_multiarray(np.zeros(n), ('unit',)),
-                                    {'data': ('<f4', n)}), (n,)),
-            ('unit', 'axis'): (FixedLayout(messages.to_multiarray(
-                np.zeros((n, 3)), ('unit', 'axis')), {'data': ('<f4', 3 * n)}), (n, 3))}
+        self.frames = messages.SkinFrameReader(n)
         self.get_logger().info(f'{n} skin units: {su_ids}')
         for m in self.modalities:
             if self.psi[m].size not in (1, n):
@@ -325,31 +320,11 @@ class ReflexMixer(Node):
         """
         if self.su_ids is None:
             return None
-        if isinstance(msg, bytes):
-            layout, shape = self.frame_layouts[labels]
-            fields = layout.decode(msg)
-            if fields is not None:
-                return fields['data'].reshape(shape)    # the bridge's layout: read in place
-            try:
-                msg = deserialize_message(msg, messages.Float32MultiArray)
-            except Exception as err:  # noqa: B902  rclpy raises plain exceptions for bad CDR
-                self.get_logger().warn(f'skin frame of {len(msg)} bytes ignored: {err}',
-                                       throttle_duration_sec=2.0)
-                return None
         try:
-            values = messages.from_multiarray(msg, labels)
+            return self.frames.read(msg, labels)
         except ValueError as err:
-            self.get_logger().warn(f'skin frame ignored: {err}', throttle_duration_sec=2.0)
+            self.frame_warnings(f'skin frame ignored: {err}')
             return None
-        if values.shape[0] != len(self.su_ids):
-            self.get_logger().warn(f'skin frame of {values.shape[0]} units ignored: '
-                                   f'{len(self.su_ids)} units known', throttle_duration_sec=2.0)
-            return None
-        if values.shape[1:] not in ((), (3,)):
-            self.get_logger().warn(f'skin frame of shape {values.shape} ignored: 3 axes per '
-                                   'unit expected', throttle_duration_sec=2.0)
-            return None
-        return values
 
     def elapsed_s(self, stream, first_s, now):
         """Return the time since the last frame of a stream (first_s for its first frame)."""

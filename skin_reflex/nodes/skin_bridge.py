@@ -29,7 +29,6 @@ import rclpy
 from rclpy.node import Node
 from skin_reflex.core import packet
 from skin_reflex.ros import messages
-from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.params import declare_table, INTEGER_ARRAY, Param, skin_port
 from std_msgs.msg import UInt16MultiArray
@@ -154,10 +153,8 @@ class SkinBridge(Node):
         self.units_pub.publish(messages.to_multiarray(np.array(self.su_ids), ('unit',),
                                                       UInt16MultiArray))
         # the frames are published as CDR bytes: their layout is fixed by the unit list
-        self.accel_layout = FixedLayout(messages.to_multiarray(
-            np.zeros((n, 3)), ('unit', 'axis')), {'data': ('<f4', 3 * n)})
-        self.unit_layout = FixedLayout(messages.to_multiarray(np.zeros(n), ('unit',)),
-                                       {'data': ('<f4', n)})
+        self.accel_layout = messages.skin_frame_layout(n, ('unit', 'axis'))
+        self.unit_layout = messages.skin_frame_layout(n, ('unit',))
 
     # --- receiving -----------------------------------------------------------------------
 

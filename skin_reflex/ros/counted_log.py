@@ -45,3 +45,21 @@ class CountedWarning:
 
 def _range(low, high):
     return f'{low:.3f}' if f'{low:.3f}' == f'{high:.3f}' else f'{low:.3f}-{high:.3f}'
+
+
+class CountedWarnings:
+    """One CountedWarning per distinct text: each kind of bad input said once a period."""
+
+    MAX_KINDS = 100     # hostile input could make every text new: forget them past this
+
+    def __init__(self, logger, period_s=1.0, clock=time.monotonic):
+        self.logger, self.period_s, self.clock = logger, period_s, clock
+        self.kinds = {}
+
+    def __call__(self, text):
+        warning = self.kinds.get(text)
+        if warning is None:
+            if len(self.kinds) >= self.MAX_KINDS:
+                self.kinds.clear()
+            warning = self.kinds[text] = CountedWarning(self.logger, self.period_s, self.clock)
+        return warning(text)

@@ -1,13 +1,22 @@
 """
 numpy <-> std_msgs MultiArray, JointState by name, and the QoS profiles the nodes share.
 
+The 1 kHz streams are read from their CDR bytes (``SkinFrameReader``,
+``JointStateReader``): in place when the layout is the usual one (``skin_reflex.ros.cdr``),
+else deserialized and checked as any message.
+
 Every topic of the system and its type is named here once.
 """
 
 import array
+import collections
+import time
 
 import numpy as np
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from skin_reflex.ros.cdr import FixedLayout
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension, UInt16MultiArray
 
 # topics, relative: a node started in a namespace (``__ns:=/robot1``) uses /robot1/...;
@@ -72,6 +81,81 @@ def from_multiarray(msg, labels):
     if data.size != expected:
         raise ValueError(f'{data.size} values for dims {dict(zip(labels, shape))}')
     return data.reshape(shape)
+
+
+def skin_frame_layout(n_units, labels):
+    """Return the FixedLayout of the bridge's skin frames of n units (dims ``labels``)."""
+    shape = (n_units, 3)[:len(labels)]
+    return FixedLayout(to_multiarray(np.zeros(shape), labels),
+                       {'data': ('<f4', int(np.prod(shape)))})
+
+
+class SkinFrameReader:
+    """Skin frames of n units from CDR bytes (or messages) as arrays; ValueError if unfit."""
+
+    def __init__(self, n_units):
+        self.n = n_units
+        self.layouts = {labels: skin_frame_layout(n_units, labels)
+                        for labels in (('unit',), ('unit', 'axis'))}
+
+    def read(self, msg, labels):
+        """Return the frame's array (units, or units x 3); raise ValueError saying why not."""
+        if isinstance(msg, bytes):
+            fields = self.layouts[labels].decode(msg)
+            if fields is not None:
+                return fields['data'].reshape((self.n, 3)[:len(labels)])   # read in place
+            msg = deserialize(msg, Float32MultiArray)
+        values = from_multiarray(msg, labels)
+        if values.shape[0] != self.n:
+            raise ValueError(f'{values.shape[0]} units, {self.n} units known')
+        if values.shape[1:] not in ((), (3,)):
+            raise ValueError(f'shape {values.shape}, 3 axes per unit expected')
+        return values
+
+
+# a joint state as the nodes use it: stamp (s), names, positions (an array)
+State = collections.namedtuple('State', 'stamp_s name position')
+
+
+class JointStateReader:
+    """
+    Joint states from CDR bytes, in place while their layout stays the same.
+
+    The layout (names, frame id, array lengths) is the one of the last message that had
+    to be deserialized, learned at most once a second.
+    """
+
+    def __init__(self):
+        self.layout = None
+        self.names = None
+        self.learned_s = -np.inf
+
+    def read(self, raw):
+        """Return the State of a JointState's CDR bytes; ValueError if they are not one."""
+        if self.layout is not None:
+            fields = self.layout.decode(raw)
+            if fields is not None:
+                return State(self.layout.decode_stamp_ns(raw) * 1e-9, self.names,
+                             fields['position'])
+        msg = deserialize(raw, JointState)
+        if len(msg.name) == len(msg.position) and time.monotonic() - self.learned_s >= 1.0:
+            self.learned_s = time.monotonic()
+            template = JointState(name=list(msg.name))
+            template.header.frame_id = msg.header.frame_id
+            self.layout = FixedLayout(template, {
+                field: ('<f8', len(getattr(msg, field)))
+                for field in ('position', 'velocity', 'effort')}, stamped=True)
+            self.names = list(msg.name)
+        return State(stamp_to_s(msg.header.stamp), list(msg.name),
+                     np.asarray(msg.position, dtype=float))
+
+
+def deserialize(raw, msg_type):
+    """Return the message of CDR bytes; ValueError if they are not one of msg_type."""
+    try:
+        return deserialize_message(raw, msg_type)
+    except Exception as err:  # noqa: B902  rclpy raises plain exceptions for bad CDR
+        raise ValueError(f'{len(raw)} bytes that are no {msg_type.__name__}: {err}') from None
 
 
 def positions_by_name(joint_state):
