@@ -41,6 +41,7 @@ setup(
             'pose_explorer = skin_reflex.nodes.pose_explorer:main',
             'map_server = skin_reflex.nodes.map_server:main',
             'reflex_mixer = skin_reflex.nodes.reflex_mixer:main',
+            'reflex_path = skin_reflex.nodes.reflex_path:main',
         ],
     },
 )

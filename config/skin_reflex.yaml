@@ -34,6 +34,13 @@
     joint_state_rate_hz: 1000.0
     # no command for this long stops the arm [0.001 to 10, live]
     command_timeout_s: 0.1
+    # step only once the node commanding the arm has answered the last joint state (as simulated
+    #   ros2_control hardware steps with its controllers): what happens in sim time cannot depend
+    #   on how busy the machine is [read-only]
+    lockstep: false
+    # in lockstep, wall time to wait for an answer; none in this long: the commander is gone and
+    #   the sim runs free until the next command [0.001 to 60, read-only]
+    lockstep_timeout_s: 0.5
     # first-order velocity tracking lag of the joints [0 to 1, read-only]
     velocity_lag_s: 0.02
     # joint motor force as a fraction of the URDF effort (< 1: compliant, coupled joints) [0.01 to

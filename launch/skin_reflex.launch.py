@@ -7,7 +7,8 @@ interface takes ``velocity_controller/commands`` and publishes ``joint_states``)
 ``map_file`` (default: the map server's, ``$ROS_HOME/skin_reflex/map.yaml``),
 ``params_file`` (default: the installed ``config/skin_reflex.yaml``), ``namespace``,
 ``rviz`` (true: robot_state_publisher with the URDF, and RViz with
-``config/skin_reflex.rviz``).
+``config/skin_reflex.rviz``), ``reflex_path`` (true: the skin bridge and the reflex mixer
+in one process, ``reflex_path``).
 
 The node list and each node's parameters come from ``skin_reflex.bringup.launch_plan``,
 which ``make demo`` and the tests start too.
@@ -20,7 +21,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from skin_reflex.bringup import launch_plan
+from skin_reflex.bringup import COMBINED, launch_plan
 
 ARGUMENTS = {
     'sim': ('true', 'kuka_sim stands in for the arm and its skin'),
@@ -30,6 +31,8 @@ ARGUMENTS = {
     'params_file': ('', 'parameter file (empty: the installed config/skin_reflex.yaml)'),
     'namespace': ('', 'namespace of every node and topic'),
     'rviz': ('false', 'robot_state_publisher and RViz with config/skin_reflex.rviz'),
+    'reflex_path': ('false', 'the skin bridge and the reflex mixer in one process (no DDS '
+                    'hop between a skin frame and its command)'),
 }
 
 
@@ -43,11 +46,14 @@ def nodes(context):
     use_sim_time = flag(value['use_sim_time']) if value['use_sim_time'] else sim
     namespace = value['namespace']
     actions = [
-        Node(package='skin_reflex', executable=executable, name=executable,
+        # an executable of several nodes keeps their own names (no name=: no __node remap)
+        Node(package='skin_reflex', executable=executable,
+             name=None if executable in COMBINED else executable,
              namespace=namespace, parameters=parameters, output='screen', emulate_tty=True)
         for executable, parameters in launch_plan(
             sim=sim, explorer=flag(value['explorer']), use_sim_time=use_sim_time,
-            map_file=value['map_file'], params_file=value['params_file'])]
+            map_file=value['map_file'], params_file=value['params_file'],
+            reflex_path=flag(value['reflex_path']))]
     if flag(value['rviz']):
         share = get_package_share_directory('skin_reflex')
         with open(os.path.join(share, 'urdf', 'kuka_lbr_skin.urdf'), encoding='utf-8') as f:

@@ -8,7 +8,9 @@ the report (map, tile pictures, exploration traces, touch table, summary.json).
 ``explore --urdf FILE --poses FILE --map-out FILE``: the sim, the skin bridge, the map
 server and the explorer, headless, on any URDF whose skin units are ``su_<id>`` links;
 explores each pose of the poses file (a YAML list of ``{joint name: position}``) and
-writes the map. A bad URDF or poses file: one clear error and exit code 2.
+writes the map. The sim runs in lockstep with the explorer (``--no-lockstep``: at its own
+pace), so that a busy machine slows the exploration down but cannot change it. A bad
+URDF or poses file: one clear error and exit code 2.
 
 ``record --out DIR [--topics T ...] [--seconds S] [--storage mcap|sqlite3]``,
 ``replay BAG [--topics T ...] [--rate R]`` and ``bag-info BAG``: rosbag2 bags of a
@@ -102,7 +104,7 @@ def explore(args):
     try:
         with running_system(work, map_file=partial, urdf=os.path.abspath(args.urdf),
                             key_poses_file=os.path.abspath(args.poses),
-                            mixer=False) as (bringup, client):
+                            mixer=False, lockstep=args.lockstep) as (bringup, client):
             answer = explore_poses(client, timeout_s=120.0 + 120.0 * len(poses))
             bringup.check_alive()
     except (RuntimeError, TimeoutError) as err:
@@ -259,6 +261,9 @@ def main(argv=None):
     e.add_argument('--urdf', required=True)
     e.add_argument('--poses', required=True)
     e.add_argument('--map-out', required=True)
+    e.add_argument('--no-lockstep', dest='lockstep', action='store_false',
+                   help='let the sim run at its own pace (default: it steps only once the '
+                   'explorer has answered each joint state, whatever the load)')
     r = commands.add_parser('record', help='record topics of the running graph into a bag')
     r.add_argument('--out', required=True, help='bag directory to create')
     r.add_argument('--topics', nargs='+', help='default: the session topics')

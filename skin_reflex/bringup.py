@@ -8,6 +8,7 @@ __node:=<name> --params-file <shipped> --params-file <this run's overrides>``, a
 launch_ros passes them, its output in a log file, all in one isolated ROS domain.
 """
 
+import copy
 import os
 import signal
 import subprocess
@@ -18,26 +19,43 @@ from skin_reflex.paths import share_path
 import yaml
 
 NODES = ('kuka_sim', 'skin_bridge', 'map_server', 'reflex_mixer', 'pose_explorer')
+# executables that hold several of the nodes in one process
+COMBINED = {'reflex_path': ('skin_bridge', 'reflex_mixer')}
 
 
-def system_nodes(sim=True, explorer=True, mixer=True):
-    """Return the executables of the system, in start order: what the launch file starts."""
-    return [name for name in NODES
-            if (sim or name != 'kuka_sim') and (explorer or name != 'pose_explorer')
-            and (mixer or name != 'reflex_mixer')]
+def system_nodes(sim=True, explorer=True, mixer=True, reflex_path=False):
+    """
+    Return the executables of the system, in start order: what the launch file starts.
+
+    ``reflex_path``: the skin bridge and the mixer in one process (``reflex_path``).
+    """
+    names = [name for name in NODES
+             if (sim or name != 'kuka_sim') and (explorer or name != 'pose_explorer')
+             and (mixer or name != 'reflex_mixer')]
+    if reflex_path and mixer:
+        names = [name for name in names if name != 'reflex_mixer']
+        names[names.index('skin_bridge')] = 'reflex_path'
+    return names
 
 
-def launch_plan(sim=True, explorer=True, use_sim_time=None, map_file='', params_file=''):
+def node_names(executable):
+    """Return the names of the nodes an executable holds."""
+    return COMBINED.get(executable, (executable,))
+
+
+def launch_plan(sim=True, explorer=True, use_sim_time=None, map_file='', params_file='',
+                reflex_path=False):
     """
     Return what the launch file starts: [(executable, [parameter file, overrides])].
 
     ``sim``: kuka_sim stands in for the arm (else your arm's velocity interface is on
     the graph); ``use_sim_time`` defaults to ``sim``; ``map_file`` overrides the map
-    server's; ``params_file`` replaces the shipped one.
+    server's; ``params_file`` replaces the shipped one; ``reflex_path`` runs the skin
+    bridge and the mixer in one process.
     """
     use_sim_time = sim if use_sim_time is None else use_sim_time
     plan = []
-    for executable in system_nodes(sim, explorer):
+    for executable in system_nodes(sim, explorer, reflex_path=reflex_path):
         overrides = {} if executable == 'kuka_sim' else {'use_sim_time': bool(use_sim_time)}
         if executable == 'map_server' and map_file:
             overrides['map_file'] = map_file
@@ -78,9 +96,15 @@ class NodeProcess:
         if use_sim_time is not None:
             params['use_sim_time'] = use_sim_time
         self.params_file = os.path.join(log_dir, f'{self.name}.params.yaml')
+        # an executable of several nodes: the same overrides for each (a node takes the
+        # ones it declares), and no __node remap, which would give them all one name
+        combined = executable in COMBINED
         with open(self.params_file, 'w', encoding='utf-8') as stream:
-            yaml.safe_dump({f'/**/{self.name}': {'ros__parameters': params}}, stream)
-        ros_args = ['-r', f'__node:={self.name}']
+            # a copy each: one object twice would be a YAML alias, which rcl cannot read
+            names = node_names(executable) if combined else (self.name,)
+            yaml.safe_dump({f'/**/{name}': {'ros__parameters': copy.deepcopy(params)}
+                            for name in names}, stream)
+        ros_args = [] if combined else ['-r', f'__node:={self.name}']
         if namespace:
             ros_args += ['-r', f'__ns:={namespace}']
         ros_args += ['--params-file', parameter_file(), '--params-file', self.params_file]
@@ -137,9 +161,9 @@ class Bringup:
 
 
 def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace_dir='',
-                 mixer=True, initial_positions=None):
+                 mixer=True, initial_positions=None, lockstep=False, reflex_path=False):
     """Start the whole system (or all but the mixer) in a Bringup; return the Bringup."""
-    sim = {'skin_port': port}
+    sim = {'skin_port': port, 'lockstep': lockstep}
     if urdf:
         sim['urdf'] = urdf
     if initial_positions:
@@ -147,7 +171,8 @@ def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace
     params = {'kuka_sim': sim, 'skin_bridge': {'listen_port': port},
               'map_server': {'map_file': map_file},
               'pose_explorer': {'key_poses_file': key_poses_file, 'trace_dir': trace_dir}}
-    for executable in system_nodes(mixer=mixer):
+    params['reflex_path'] = params['skin_bridge']
+    for executable in system_nodes(mixer=mixer, reflex_path=reflex_path):
         bringup.start(executable, **params.get(executable, {}))
     return bringup
 

@@ -5,7 +5,7 @@ import shutil
 import subprocess
 import sys
 
-from skin_reflex.bringup import NODES, ros_env
+from skin_reflex.bringup import COMBINED, NODES, ros_env
 from skin_reflex.ros.client import GraphClient
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -21,7 +21,7 @@ def test_colcon_build_installs_every_executable_where_ros2_run_looks(tmp_path, d
     assert build.returncode == 0, build.stdout + build.stderr
     prefix = tmp_path / 'install' / 'skin_reflex'
     lib = prefix / 'lib' / 'skin_reflex'
-    assert sorted(os.listdir(lib)) == sorted(NODES)
+    assert sorted(os.listdir(lib)) == sorted(NODES + tuple(COMBINED))
     share = prefix / 'share'
     assert (share / 'ament_index' / 'resource_index' / 'packages' / 'skin_reflex').exists()
     assert (share / 'skin_reflex' / 'package.xml').exists()

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from skin_reflex.bringup import NodeProcess
 from skin_reflex.nodes.kuka_sim import time_msg
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import stamp_to_s
@@ -134,3 +135,47 @@ def test_a_deeply_nested_touch_is_refused_and_the_sim_goes_on(sim):
 def test_sim_time_stamps_never_lose_a_second_to_rounding(t_s, expected):
     stamp = time_msg(t_s)
     assert (stamp.sec, stamp.nanosec) == expected
+
+
+def test_in_lockstep_the_sim_steps_once_per_answer_and_waits_for_it(graph, domain_id):
+    """
+    lockstep: after each joint state the sim waits for the commander's answer.
+
+    A busy machine that delays the explorer then delays the sim too, instead of letting
+    the command time out mid-pattern (issue #9). Without a commander it runs free.
+    """
+    bringup, client = graph
+    ns = '/lockstep'
+    bringup.nodes['lockstep_sim'] = NodeProcess(
+        'kuka_sim', {'skin_port': 40500 + domain_id, 'lockstep': True,
+                     'lockstep_timeout_s': 5.0, 'command_timeout_s': 0.1},
+        bringup.env, bringup.log_dir, name='lockstep_sim', namespace=ns)
+    states = []
+    client.subscribe(JointState, f'{ns}/{messages.JOINT_STATES}', messages.RECORDING,
+                     on_message=states.append)
+    publisher = client.node.create_publisher(Float64MultiArray, f'{ns}/{messages.COMMANDS}',
+                                             messages.RELIABLE)
+    client.wait(lambda: states and publisher.get_subscription_count() > 0, 30.0,
+                'the lockstep sim')
+    # free-running until it is commanded; then it waits, and each answer gives one step
+    publisher.publish(Float64MultiArray(data=[0.1] + [0.0] * 6))
+    client.spin_for(1.0)     # the free-running states reach this (busy) client meanwhile
+    new_states = []
+    for _ in range(20):
+        count = len(states)
+        publisher.publish(Float64MultiArray(data=[0.1] + [0.0] * 6))
+        client.wait(lambda: len(states) > count, 10.0, 'the next joint state')
+        client.spin_for(0.002)
+        new_states.append(len(states) - count)
+    assert new_states == [1] * 20
+    steps = np.round(np.diff([stamp_to_s(s.header.stamp) for s in states[-20:]]) * 1000)
+    assert steps.tolist() == [1] * 19
+    # no answer: the sim waits (here up to lockstep_timeout_s, 5 s of wall time)
+    waited_at = stamp_to_s(states[-1].header.stamp)
+    client.spin_for(1.0)
+    assert stamp_to_s(states[-1].header.stamp) - waited_at <= 0.0015
+    # still none after lockstep_timeout_s: the commander is gone, the sim runs free
+    client.wait(lambda: stamp_to_s(states[-1].header.stamp) - waited_at > 0.5, 30.0,
+                'the sim to run free')
+    assert 'lockstep: no command for 5 s of wall time' in \
+        bringup.nodes['lockstep_sim'].output()

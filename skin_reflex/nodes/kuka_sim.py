@@ -55,6 +55,13 @@ PARAMETERS = (
     Param('joint_state_rate_hz', 1000.0, '/joint_states rate (sim time)', (1.0, 10000.0),
           read_only=True),
     Param('command_timeout_s', 0.1, 'no command for this long stops the arm', (0.001, 10.0)),
+    Param('lockstep', False, 'step only once the node commanding the arm has answered the '
+          'last joint state (as simulated ros2_control hardware steps with its controllers):'
+          ' what happens in sim time cannot depend on how busy the machine is',
+          read_only=True),
+    Param('lockstep_timeout_s', 0.5, 'in lockstep, wall time to wait for an answer; none in '
+          'this long: the commander is gone and the sim runs free until the next command',
+          (0.001, 60.0), read_only=True),
     Param('velocity_lag_s', 0.02, 'first-order velocity tracking lag of the joints',
           (0.0, 1.0), read_only=True),
     Param('max_force_scale', 1.0, 'joint motor force as a fraction of the URDF effort (< 1: '
@@ -121,6 +128,7 @@ class KukaSim(Node):
         self.stopped_by_timeout = True
         self.player = None
         self.sequence = 0
+        self.commander_waited = False     # lockstep: wait for a command before each step
 
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.skin_target = (p['skin_address'], p['skin_port'])
@@ -259,6 +267,9 @@ class KukaSim(Node):
         while self.running and rclpy.ok():
             step += 1
             try:
+                # the commander answers joint states: wait after each one published
+                if self.commander_waited and (step - 1) % self.js_every == 0:
+                    self.wait_for_answer()
                 self.step_once()
                 self.publish_step(step)
             except Exception:  # noqa: B902  the context may go away while shutting down
@@ -289,14 +300,44 @@ class KukaSim(Node):
             values = np.hstack([self.skin.positions, self.skin.normals()])
             self.poses_pub.publish(messages.to_multiarray(values, ('unit', 'value')))
 
+    def wait_for_answer(self):
+        """
+        Lockstep: wait (wall time) for the commander's answer to the last joint state.
+
+        Whoever commanded the arm answers each joint state with a command (the explorer,
+        the mixer on each skin frame); should none come within ``lockstep_timeout_s``,
+        the commander is taken to be gone and the sim runs free until the next command.
+        """
+        deadline = time.monotonic() + self.p['lockstep_timeout_s']
+        while self.running:
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                self.commander_waited = False
+                self.get_logger().info(
+                    f'lockstep: no command for {self.p["lockstep_timeout_s"]:g} s of wall '
+                    'time: running free until the next one')
+                return
+            # a wait set may wake without a message: only a command taken is an answer
+            if self.command_sub.wait(min(left, 0.1)) and self.take_commands():
+                return
+
+    def take_commands(self):
+        """Take every command that came, in order; return how many."""
+        count = 0
+        taken = self.command_sub.take_with_info()
+        while taken is not None:
+            count += 1
+            self.check_source(taken[1])
+            self.on_command(taken[0])   # in order: each bad one is rejected and logged
+            # in lockstep, a commander is waited for from now on
+            self.commander_waited = self.p['lockstep']
+            taken = self.command_sub.take_with_info()
+        return count
+
     def step_once(self):
         """Apply the command (or stop on timeout), step physics, send the skin's samples."""
         timeout = self.live['command_timeout_s']
-        taken = self.command_sub.take_with_info()
-        while taken is not None:
-            self.check_source(taken[1])
-            self.on_command(taken[0])   # in order: each bad one is rejected and logged
-            taken = self.command_sub.take_with_info()
+        self.take_commands()
         with self.lock:
             if self.arm.time_s - self.last_command_s > timeout:
                 if not self.stopped_by_timeout and np.any(self.last_command):

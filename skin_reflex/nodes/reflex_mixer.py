@@ -110,8 +110,15 @@ def holding_lock(method):
 class ReflexMixer(Node):
     """The paper's reaction controller of every unit, superposed and mapped."""
 
-    def __init__(self):
+    def __init__(self, in_process_skin=False):
+        """
+        Create the mixer, its subscriptions and its reaction loop.
+
+        ``in_process_skin``: the skin bridge of the same process hands each frame to
+        ``on_skin_frame`` (``reflex_path``); no skin frame subscription.
+        """
         super().__init__('reflex_mixer')
+        self.in_process_skin = in_process_skin
         use_sim_time_by_default(self)
         self.su_ids = None
         self.modalities = list(declare_row(self, MODALITIES_PARAMETER))
@@ -164,14 +171,17 @@ class ReflexMixer(Node):
         # the 1 kHz skin frames, polled by the reaction loop; the accelerometer frames are
         # taken with each proximity frame
         self.reader = PolledReader(self, 'skin')
-        # (CDR bytes, read in place when their layout is the bridge's: skin_reflex.ros.cdr)
-        self.prox_sub = self.reader.subscribe(messages.Float32MultiArray,
-                                              messages.SKIN_PROXIMITY, messages.RELIABLE,
-                                              raw=True)
-        self.accel_sub = (self.reader.subscribe(messages.Float32MultiArray,
-                                                messages.SKIN_ACCEL, messages.RELIABLE,
-                                                raw=True)
-                          if 'vibration' in self.modalities else None)
+        self.frame_arrived = threading.Event()    # in-process frames: set by on_skin_frame
+        self.prox_sub = self.accel_sub = None
+        if not in_process_skin:
+            # (CDR bytes, read in place in the bridge's layout: skin_reflex.ros.cdr)
+            self.prox_sub = self.reader.subscribe(messages.Float32MultiArray,
+                                                  messages.SKIN_PROXIMITY, messages.RELIABLE,
+                                                  raw=True)
+            if 'vibration' in self.modalities:
+                self.accel_sub = self.reader.subscribe(messages.Float32MultiArray,
+                                                       messages.SKIN_ACCEL, messages.RELIABLE,
+                                                       raw=True)
         self.command_layouts = {}
         self.stale_warning = CountedWarning(self.get_logger())
         self.frame_warnings = CountedWarnings(self.get_logger())
@@ -334,14 +344,16 @@ class ReflexMixer(Node):
 
     def read_accel(self, now):
         """Take the accelerometer frames that arrived and update the impact reaction."""
-        frames = self.accel_sub.take_all()
+        frames = [self.frame(msg, ('unit', 'axis')) for msg in self.accel_sub.take_all()]
+        self.update_impact([accel for accel in frames if accel is not None], now)
+
+    def update_impact(self, frames, now):
+        """Update the impact reaction with the accelerometer frames since the last ones."""
         if not frames:
             return
         dt = self.elapsed_s('accel', 0.001 * len(frames), now) / len(frames)
-        for msg in frames:
-            accel = self.frame(msg, ('unit', 'axis'))
-            if accel is not None:
-                self.rho['vibration'][:] = self.impact.update(accel, dt)
+        for accel in frames:
+            self.rho['vibration'][:] = self.impact.update(accel, dt)
 
     @holding_lock
     def on_temperature(self, msg):
@@ -402,7 +414,15 @@ class ReflexMixer(Node):
         """
         while self.running and self.context.ok():
             try:
-                if self.prox_sub.wait(min(self.stale_timeout_s, 0.1)):
+                timeout_s = min(self.stale_timeout_s, 0.1)
+                if self.in_process_skin:
+                    # the bridge's thread reacts (on_skin_frame); here only the staleness
+                    arrived = self.frame_arrived.wait(timeout_s)
+                    self.frame_arrived.clear()
+                    if not arrived:
+                        with self.lock:
+                            self.on_no_frame()
+                elif self.prox_sub.wait(timeout_s):
                     frames = self.prox_sub.take_all()
                     with self.lock:
                         self.on_proximity_frames(frames)
@@ -430,10 +450,40 @@ class ReflexMixer(Node):
             prox = values if values is not None else prox
         if prox is None:
             return
-        if not np.all(prox >= 0.0):     # NaN >= 0 is False: one comparison finds both
-            prox = self.unusable_proximity(prox)
         if self.accel_sub is not None:
             self.read_accel(now)
+        self.react(prox, now)
+
+    def on_skin_frame(self, accel, prox):
+        """
+        React to a frame the skin bridge of this process hands over (``reflex_path``).
+
+        Called in the bridge's receive thread as soon as the frame is complete: a
+        datagram becomes a command without a DDS hop. ``accel`` is units x 3 (m/s^2),
+        ``prox`` the ticks, in /skin/units order, NaN for a dead unit.
+        """
+        try:
+            with self.lock:
+                now = self.loop_alive_s = messages.clock_s(self)
+                self.frame_arrived.set()
+                if not self.reacting or self.su_ids is None:
+                    return
+                if len(prox) != len(self.su_ids):
+                    self.frame_warnings(f'skin frame ignored: {len(prox)} units, '
+                                        f'{len(self.su_ids)} units known')
+                    return
+                if 'vibration' in self.rho:
+                    self.update_impact([accel], now)
+                self.react(prox, now)
+        except Exception:  # noqa: B902  the bridge must go on whatever the mixer does
+            if self.running and self.context.ok():
+                self.get_logger().error(f'reaction failed:\n{traceback.format_exc()}',
+                                        throttle_duration_sec=2.0)
+
+    def react(self, prox, now):
+        """Eq. 7's proximity term of a frame, then eqs. 7-8 into a command, published."""
+        if not np.all(prox >= 0.0):     # NaN >= 0 is False: one comparison finds both
+            prox = self.unusable_proximity(prox)
         self.prox_rx_s = now
         self.rho['proximity'][:] = reaction.proximity_reaction(
             prox, self.threshold_ticks, self.proximity_mode)

@@ -107,6 +107,9 @@ class SkinBridge(Node):
                                               messages.SKIN_TEMPERATURE, messages.RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, messages.DIAGNOSTICS, 10)
         self.su_ids = None
+        # called with (accel, prox) of every frame, in the receive thread: the reflex
+        # mixer when both run in one process (reflex_path)
+        self.frame_listeners = []
         self.discovered = set()
         self.discovery_start_s = None
         if su_ids:
@@ -400,6 +403,8 @@ class SkinBridge(Node):
         prox[invalid] = np.nan
         self.accel_pub.publish(self.accel_layout.encode(data=accel.reshape(-1)))
         self.prox_pub.publish(self.unit_layout.encode(data=prox))
+        for listener in self.frame_listeners:
+            listener(accel, prox)     # a node of this process (reflex_path): no DDS hop
         self.frame_count += 1
         if self.frame_count % self.temperature_decimation == 0:
             temp = np.array(self.temp, dtype=np.float32) * np.float32(

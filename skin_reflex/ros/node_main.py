@@ -5,7 +5,7 @@ import sys
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
 
@@ -32,28 +32,42 @@ class _FirstSignalOnly:
             raise KeyboardInterrupt
 
 
-def run(node_class, args=None):
-    """Create the node, spin it until shutdown, and clean up; return the exit code."""
+def run(node_class, args=None, connect=None):
+    """
+    Create the node, spin it until shutdown, and clean up; return the exit code.
+
+    ``node_class`` may be a tuple of node factories: the nodes share the process and
+    one executor (as a component container holds several), and ``connect(nodes)`` is
+    called once they all exist.
+    """
+    factories = node_class if isinstance(node_class, tuple) else (node_class,)
     handler = _FirstSignalOnly()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, handler)
-    node = None
+    nodes = []
     code = 0
     try:
         rclpy.init(args=args)
-        node = node_class()
-        rclpy.spin(node)
+        for factory in factories:
+            nodes.append(factory())
+        if connect is not None:
+            connect(nodes)
+        executor = SingleThreadedExecutor()
+        for node in nodes:
+            executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as err:
-        print(f'[{node_class.__name__}] cannot start: {err}', file=sys.stderr, flush=True)
+        name = getattr(factories[len(nodes)], '__name__', 'node')
+        print(f'[{name}] cannot start: {err}', file=sys.stderr, flush=True)
         code = 2
     except Exception:  # noqa: B902  a signal can shut the context down under the executor
         if rclpy.ok() and not handler.signalled:
             raise
     finally:
         handler.signalled = True   # from here on, every signal is ignored
-        if node is not None:
+        for node in reversed(nodes):
             close = getattr(node, 'close', None)
             if close is not None:
                 close()

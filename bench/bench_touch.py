@@ -1,0 +1,171 @@
+#!/usr/bin/env python3
+"""
+Benchmark: a touch on the whole running system, frame by frame, with other load beside it.
+
+Starts the default system (the five executables, or with ``--reflex-path`` the bridge
+and the mixer in one process), explores the current pose (one tile), then touches unit
+11 for ``--touch-s`` of sim time, ``--trials`` times. A listener process takes every
+proximity frame and every command as they arrive; per trial it prints the touched
+frames (unit 11 above the threshold), how many of them got a nonzero command before
+the next frame came, the zero commands that fell between the first and the last
+nonzero one (a stutter), the time from a touched frame's arrival to the next command's
+arrival (p50, p99, max) and the mixer's stale-data warnings. ``--second-system`` runs a
+complete second system in another domain beside it; ``--busy`` adds a busy loop.
+
+    .venv/bin/python bench/bench_touch.py [--trials 3] [--second-system] [--busy]
+"""
+
+import argparse
+import multiprocessing
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+from skin_reflex.bringup import Bringup, start_system
+from skin_reflex.core.reaction import PROXIMITY_THRESHOLD_TICKS
+from skin_reflex.nodes.kuka_sim import touch_yaml
+from skin_reflex.ros import messages
+from skin_reflex.ros.cdr import FixedLayout
+from skin_reflex.ros.client import GraphClient
+from skin_reflex.ros.params import SKIN_PORT_BASE
+from skin_reflex.ros.polling import PolledReader
+from std_msgs.msg import Float32MultiArray, Float64MultiArray, String, UInt16MultiArray
+from std_srvs.srv import Trigger
+
+UNIT = 11
+
+
+def listen(domain, ready, stop, out):
+    """Record (arrival, touched?) of every proximity frame and (arrival, nonzero?) of commands."""
+    client = GraphClient('touch_listener', env_domain_id=domain)
+    client.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED)
+    units = [int(u) for u in client.wait_for_message(messages.SKIN_UNITS, 30.0).data]
+    frames = messages.SkinFrameReader(len(units))
+    column = units.index(UNIT)
+    reader = PolledReader(client.node, 'streams')
+    prox = reader.subscribe(Float32MultiArray, messages.SKIN_PROXIMITY, messages.RECORDING,
+                            raw=True)
+    commands = reader.subscribe(Float64MultiArray, messages.COMMANDS, messages.RECORDING,
+                                raw=True)
+    command_layout = FixedLayout(Float64MultiArray(), {'data': ('<f8', 7)})
+    events = []
+    ready.set()
+    while not stop.is_set():
+        if prox.wait(0.05):
+            now = time.monotonic()
+            for raw in prox.take_all():
+                events.append((now, 'frame', bool(frames.read(raw, ('unit',))[column]
+                                                  > PROXIMITY_THRESHOLD_TICKS)))
+        now = time.monotonic()
+        for raw in commands.take_all():
+            fields = command_layout.decode(raw)
+            events.append((now, 'command', bool(np.any(fields['data']))
+                           if fields is not None else None))
+    reader.close()
+    client.close()
+    out.put(events)
+
+
+def analyse(events):
+    """Return the figures of one trial's events (arrival time, kind, flag)."""
+    touched = [k for k, (_, kind, flag) in enumerate(events) if kind == 'frame' and flag]
+    if not touched:
+        return None
+    commanded, latencies = 0, []
+    for k in touched:
+        # the first command after this frame, before the next frame
+        for t, kind, flag in events[k + 1:]:
+            if kind == 'frame':
+                break
+            if kind == 'command' and flag:
+                commanded += 1
+                latencies.append(t - events[k][0])
+                break
+    moving = [k for k, (_, kind, flag) in enumerate(events) if kind == 'command' and flag]
+    zeros = sum(1 for _, kind, flag in events[moving[0]:moving[-1] + 1]
+                if kind == 'command' and flag is False) if moving else 0
+    # the time from each touched frame to the next nonzero command, whenever it came
+    delays = []
+    for k in touched:
+        later = [t for t, kind, flag in events[k + 1:] if kind == 'command' and flag]
+        if later:
+            delays.append(later[0] - events[k][0])
+    delays = np.array(delays) * 1e3
+    return {'touched': len(touched), 'commanded': commanded, 'zeros_between': zeros,
+            'p50_ms': np.percentile(delays, 50) if delays.size else np.nan,
+            'p99_ms': np.percentile(delays, 99) if delays.size else np.nan,
+            'max_ms': delays.max() if delays.size else np.nan}
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    parser.add_argument('--trials', type=int, default=3)
+    parser.add_argument('--touch-s', type=float, default=0.5)
+    parser.add_argument('--second-system', action='store_true')
+    parser.add_argument('--busy', action='store_true', help='a busy loop beside the system')
+    parser.add_argument('--reflex-path', action='store_true',
+                        help='the skin bridge and the mixer in one process')
+    args = parser.parse_args()
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    domain = 100 + os.getpid() % 40
+    work = tempfile.mkdtemp(prefix='bench_touch_')
+    bringup = start_system(Bringup(domain, os.path.join(work, 'a')), SKIN_PORT_BASE + domain,
+                           map_file=os.path.join(work, 'a.yaml'),
+                           reflex_path=args.reflex_path)
+    others = []
+    if args.second_system:
+        others.append(start_system(Bringup(domain + 50, os.path.join(work, 'b')),
+                                   SKIN_PORT_BASE + domain + 50,
+                                   map_file=os.path.join(work, 'b.yaml')))
+    busy = (subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            if args.busy else None)
+    client = GraphClient(env_domain_id=domain)
+    mixer_log = bringup.nodes['reflex_path' if args.reflex_path else 'reflex_mixer']
+    try:
+        answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=600.0)
+        print(f'explore: {answer.message}', flush=True)
+        touch_pub = client.node.create_publisher(String, '/kuka_sim/touch', 10)
+        client.wait(lambda: touch_pub.get_subscription_count() > 0, 30.0, 'kuka_sim')
+        for trial in range(1, args.trials + 1):
+            ready, stop, out = (multiprocessing.Event(), multiprocessing.Event(),
+                                multiprocessing.Queue())
+            listener = multiprocessing.Process(target=listen, args=(domain, ready, stop, out))
+            listener.start()
+            ready.wait(60.0)
+            client.spin_for(1.0)
+            warnings0 = mixer_log.output().count('old: zero velocity')
+            touch_pub.publish(String(data=touch_yaml([UNIT], distance_mm=1.0,
+                                                     duration_s=args.touch_s)))
+            client.spin_for(3.0 * args.touch_s + 2.0)
+            stop.set()
+            events = out.get(timeout=60.0)
+            listener.join()
+            figures = analyse(events)
+            warnings = mixer_log.output().count('old: zero velocity') - warnings0
+            if figures is None:
+                print(f'trial {trial}: no touched frame arrived', flush=True)
+                continue
+            print(f'trial {trial}: {figures["touched"]} touched frames, '
+                  f'{figures["commanded"]} commanded before the next frame '
+                  f'({100 * figures["commanded"] / figures["touched"]:.1f} %), '
+                  f'{figures["zeros_between"]} zero commands between the nonzero ones, '
+                  f'frame to next command p50 {figures["p50_ms"]:.2f} ms, p99 '
+                  f'{figures["p99_ms"]:.2f} ms, max {figures["max_ms"]:.2f} ms; '
+                  f'{warnings} stale-data warnings', flush=True)
+            client.call(Trigger, '/kuka_sim/release_touch')
+            client.spin_for(2.0)
+        bringup.check_alive()
+    finally:
+        if busy is not None:
+            busy.kill()
+        client.close()
+        for other in others:
+            other.stop()
+        bringup.stop()
+
+
+if __name__ == '__main__':
+    main()

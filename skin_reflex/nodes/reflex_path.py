@@ -1,0 +1,33 @@
+"""
+reflex_path: the skin bridge and the reflex mixer as two nodes of one process.
+
+As a component container holds several nodes, this executable runs ``skin_bridge`` and
+``reflex_mixer`` (their names, parameters and topics unchanged) with one executor, and
+the bridge hands each complete skin frame straight to the mixer in its receive thread:
+a datagram becomes a velocity command without the two DDS hops and two Python
+processes between them. The frames are still published on ``/skin/*`` for the explorer,
+the recorder and everyone else. ``ros2 run skin_reflex reflex_path`` (or ``ros2 launch
+skin_reflex skin_reflex.launch.py reflex_path:=true``) instead of the two executables;
+do not rename it with ``__node:=``, which would give both nodes one name.
+"""
+
+from skin_reflex.nodes.reflex_mixer import ReflexMixer
+from skin_reflex.nodes.skin_bridge import SkinBridge
+from skin_reflex.ros.node_main import run
+
+
+def in_process_mixer():
+    return ReflexMixer(in_process_skin=True)
+
+
+def connect(nodes):
+    bridge, mixer = nodes
+    bridge.frame_listeners.append(mixer.on_skin_frame)
+
+
+def main(args=None):
+    return run((SkinBridge, in_process_mixer), args, connect)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
