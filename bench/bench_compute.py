@@ -37,8 +37,19 @@ def bench_bridge(count):
         with node.lock:
             node.on_datagram(data, start + k * 1e-3 / len(units), sender)
     seconds = time.perf_counter() - start
-    print(f'skin_bridge: {len(datagrams) / seconds:.0f} datagrams/s on one core '
-          f'({1e6 * seconds / len(datagrams):.1f} us each, frames published included)')
+    print(f'skin_bridge: {len(datagrams) / seconds:.0f} datagrams/s on one core, one at a '
+          f'time ({1e6 * seconds / len(datagrams):.1f} us each, frames published included)')
+    # as the receive loop hands them over: what one wake-up found, here a frame's worth
+    node.set_units(units)
+    batches = [[(data, sender) for data in datagrams[k:k + len(units)]]
+               for k in range(0, len(datagrams), len(units))]
+    start = time.perf_counter()
+    for batch in batches:
+        node.take(batch)
+    seconds = time.perf_counter() - start
+    print(f'skin_bridge: {len(datagrams) / seconds:.0f} datagrams/s on one core, in batches '
+          f'of {len(units)} as the receive loop takes them '
+          f'({1e6 * seconds / len(datagrams):.1f} us each)')
     node.close()
     node.destroy_node()
     rclpy.shutdown()

@@ -276,8 +276,10 @@ class SkinBridge(Node):
                 if not self.resynchronise(i, unit, sequence, stamp_us):
                     return
             else:
-                self.candidate[i] = None
-                self.counters['missing'] += ahead - 1
+                if self.candidate[i] is not None:
+                    self.candidate[i] = None
+                if ahead > 1:
+                    self.counters['missing'] += ahead - 1
         self.last_seq[i] = sequence
         self.counters['accepted'] += 1
         raw = (ax, ay, az, prox)
@@ -394,27 +396,30 @@ class SkinBridge(Node):
 
     def publish_frame(self, now):
         silent, frozen = self.silent(now), self.frozen()
-        alive = ~(silent | frozen)
-        # a dead unit's row is NaN, unless a silent one just sent this frame's sample
-        invalid = (silent & ~np.array(self.pending)) | frozen
+        dead = silent | frozen
         accel = np.array(self.accel, dtype=np.float32) * np.float32(packet.ACCEL_M_S2_PER_COUNT)
         prox = np.array(self.prox, dtype=np.float32)
-        accel[invalid] = np.nan
-        prox[invalid] = np.nan
-        self.accel_pub.publish(self.accel_layout.encode(data=accel.reshape(-1)))
-        self.prox_pub.publish(self.unit_layout.encode(data=prox))
-        for listener in self.frame_listeners:
-            listener(accel, prox)     # a node of this process (reflex_path): no DDS hop
+        temp = None
         self.frame_count += 1
         if self.frame_count % self.temperature_decimation == 0:
             temp = np.array(self.temp, dtype=np.float32) * np.float32(
                 packet.TEMPERATURE_C_PER_COUNT)
-            temp[invalid] = np.nan
+        n_dead = int(np.count_nonzero(dead))
+        if n_dead:
+            # a dead unit's row is NaN, unless a silent one just sent this frame's sample
+            invalid = (silent & ~np.array(self.pending)) | frozen
+            for values in (accel, prox) if temp is None else (accel, prox, temp):
+                values[invalid] = np.nan
+        self.accel_pub.publish(self.accel_layout.encode(data=accel.reshape(-1)))
+        self.prox_pub.publish(self.unit_layout.encode(data=prox))
+        for listener in self.frame_listeners:
+            listener(accel, prox)     # a node of this process (reflex_path): no DDS hop
+        if temp is not None:
             self.temp_pub.publish(self.unit_layout.encode(data=temp))
         self.counters['frames'] += 1
         self.pending = [False] * len(self.su_ids)
         self.n_pending = 0
-        self.n_alive = max(int(alive.sum()), 1)
+        self.n_alive = max(len(self.su_ids) - n_dead, 1)
 
     def on_parameters_set(self, parameters):
         with self.lock:
