@@ -9,8 +9,9 @@ process subscribes the mixer's commands. The mixer reacts proportionally here, a
 touched frame has ticks of its own, so the size of a command tells which frame it
 answers; the latency is the time from a frame's publication to its command's arrival at
 a listener that waits on it (both on this machine's monotonic clock). Prints p50, p99
-and max, the share of touched frames commanded within 1 ms, and the share commanded at
-all (the mixer reacts to the newest of the frames that wait for it).
+and max of the frames that got a command of their own, the share of touched frames
+commanded within 1 ms, and the share commanded at all (the mixer reacts to the newest
+of the frames that wait for it: an older one waiting beside it gets no command).
 
     .venv/bin/python bench/bench_latency.py [--frames 20000] [--units 15] [--joints 7]
 """
@@ -139,9 +140,10 @@ def main():
           f'commands received')
     if lat.size:
         print(f'touch to command: p50 {np.percentile(lat, 50):.2f} ms, p99 '
-              f'{np.percentile(lat, 99):.2f} ms, max {lat.max():.2f} ms; within 1 ms: '
-              f'{100 * np.mean(lat <= 1.0):.1f} % of the touched frames; commanded: '
-              f'{100 * len(lat) / touched_count:.1f} %')
+              f'{np.percentile(lat, 99):.2f} ms, max {lat.max():.2f} ms; commanded within '
+              f'1 ms: {100 * np.sum(lat <= 1.0) / touched_count:.1f} % of the touched '
+              f'frames ({100 * np.mean(lat <= 1.0):.1f} % of those commanded); commanded '
+              f'at all: {100 * len(lat) / touched_count:.1f} %')
 
 
 if __name__ == '__main__':

@@ -16,6 +16,7 @@ from skin_reflex.bringup import NodeProcess
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import to_multiarray
 from std_msgs.msg import Float32MultiArray, Float64MultiArray, String, UInt16MultiArray
+from visualization_msgs.msg import MarkerArray
 import yaml
 
 UNITS = [1, 2, 3]
@@ -269,3 +270,23 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
     zeros = sum(1 for c in between if not np.any(c))
     assert zeros == 0, f'{zeros} zero commands among {len(between)} while frames arrived'
     np.testing.assert_allclose(commands[moving[-1]], 0.4 * TILE[0], atol=1e-6)
+
+
+def test_markers_are_sent_for_every_unit_then_only_for_those_that_change(mixer):
+    _, client, fake = mixer
+    seen = []
+    client.subscribe(MarkerArray, messages.MARKERS, 10,
+                     on_message=lambda msg: seen.append(msg))
+    settle(client, fake, [0.0, 0.0], proximity=[0, 0, 0])
+    client.wait(lambda: any(len(m.markers) == 3 for m in seen), 10.0, 'all markers')
+    seen.clear()
+    settle(client, fake, 0.4 * TILE[0], proximity=[400, 0, 0])
+    fake.play(0.5, proximity=[400, 0, 0])
+    # the touched unit alone changed: its marker alone, red, longer
+    changed = [m for m in seen if m.markers and len(m.markers) < 3]
+    assert changed, [len(m.markers) for m in seen]
+    marker = changed[0].markers[0]
+    assert [mk.id for mk in changed[0].markers] == [1]
+    assert marker.header.frame_id == 'su_1' and marker.color.r == 1.0
+    assert marker.scale.x > 0.03
+    settle(client, fake, [0.0, 0.0], proximity=[0, 0, 0])

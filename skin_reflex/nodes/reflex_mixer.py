@@ -56,6 +56,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 MODALITIES = ('proximity', 'temperature', 'vibration')
 SKIN_GONE_S = 0.5    # no skin frame for this long: said even while the arm stands still
+MARKER_REFRESH_S = 2.0   # every marker is sent again this often (a late RViz sees all)
 LOOP_HUNG_S = 0.5    # the reaction loop silent this long (sim time): the executor stops the arm
 # parameters applied live: parameter name -> attribute
 LIVE_PARAMETERS = {
@@ -96,6 +97,18 @@ PARAMETERS = (
     Param('impact_threshold_m_s2', 40.0, 'a jump in acceleration this large between samples '
           'is an impact', (0.1, 100.0), read_only=True),
 )
+
+
+def unit_marker(unit):
+    """Return the RViz arrow of a unit: along its normal, in its own frame su_<id>."""
+    marker = Marker(ns='skin_units', id=int(unit), type=Marker.ARROW, action=Marker.ADD)
+    marker.header.frame_id = f'su_{unit}'
+    # an arrow points along its pose's x: turn x onto the unit's z (its normal)
+    marker.pose.orientation = Quaternion(x=0.0, y=-math.sqrt(0.5), z=0.0, w=math.sqrt(0.5))
+    marker.pose.position = Point()
+    marker.scale.y = marker.scale.z = 0.006
+    marker.color.a, marker.color.g = 1.0, 0.2
+    return marker
 
 
 def holding_lock(method):
@@ -187,6 +200,7 @@ class ReflexMixer(Node):
         self.frame_warnings = CountedWarnings(self.get_logger())
         self.tile_warning = CountedWarning(self.get_logger())
         self.loop_alive_s = -math.inf   # sim time the reaction loop last went round
+        self.marker_cache = None
         if 'temperature' in self.modalities:
             self.create_subscription(messages.Float32MultiArray, messages.SKIN_TEMPERATURE,
                                      self.on_temperature, messages.RELIABLE)
@@ -630,31 +644,48 @@ class ReflexMixer(Node):
 
     # --- RViz --------------------------------------------------------------------------------
 
-    @holding_lock
     def publish_markers(self):
-        if self.su_ids is None:
+        """
+        Publish the markers of the units whose reaction changed (all, every few seconds).
+
+        RViz keeps a marker until it is replaced, so an unchanged unit is not sent again:
+        a full skin of 1260 markers took 150 ms to build and publish, five times a
+        second, and held the lock the reaction loop needs. The reactions are copied
+        under the lock; the markers are built outside it.
+        """
+        with self.lock:
+            if self.su_ids is None:
+                return
+            su_ids = list(self.su_ids)
+            rho_i = (np.abs(self.unit_reaction) if self.unit_reaction is not None
+                     else np.zeros(len(su_ids)))
+            touched = self.rho.get('proximity', np.zeros(len(su_ids))) > 0
+        length = np.round(0.03 + 0.1 * np.minimum(rho_i, 1.0), 3)
+        now = self.get_clock().now()
+        cache = self.marker_cache
+        full = (cache is None or cache['su_ids'] != su_ids
+                or (now - cache['full_at']).nanoseconds * 1e-9 >= MARKER_REFRESH_S)
+        if cache is None or cache['su_ids'] != su_ids:
+            cache = self.marker_cache = {'su_ids': su_ids, 'markers': [
+                unit_marker(unit) for unit in su_ids]}
+        if full:
+            cache['full_at'] = now
+            changed = np.arange(len(su_ids))
+        else:
+            changed = np.flatnonzero((length != cache['length'])
+                                     | (touched != cache['touched']))
+        cache['length'], cache['touched'] = length, touched
+        if changed.size == 0:
             return
-        rho_i = (self.unit_reaction if self.unit_reaction is not None
-                 else np.zeros(len(self.su_ids)))
-        touched = self.rho.get('proximity', np.zeros(len(self.su_ids))) > 0
-        markers = MarkerArray()
-        # an arrow points along its pose's x: turn x onto the unit's z (its normal)
-        along_z = Quaternion(x=0.0, y=-math.sqrt(0.5), z=0.0, w=math.sqrt(0.5))
-        for k, unit in enumerate(self.su_ids):
-            marker = Marker(ns='skin_units', id=int(unit), type=Marker.ARROW,
-                            action=Marker.ADD)
-            marker.header.frame_id = f'su_{unit}'
-            marker.header.stamp = self.get_clock().now().to_msg()
-            marker.pose.orientation = along_z
-            marker.pose.position = Point()
-            marker.scale.x = 0.03 + 0.1 * float(min(abs(rho_i[k]), 1.0))
-            marker.scale.y = marker.scale.z = 0.006
-            marker.color.a = 1.0
-            marker.color.r = 1.0 if touched[k] else 0.1
-            marker.color.g = 0.2
-            marker.color.b = 0.1 if touched[k] else 0.9
-            markers.markers.append(marker)
-        self.marker_pub.publish(markers)
+        stamp = now.to_msg()
+        markers = []
+        for k in changed.tolist():
+            marker = cache['markers'][k]
+            marker.header.stamp = stamp
+            marker.scale.x = float(length[k])
+            marker.color.r, marker.color.b = (1.0, 0.1) if touched[k] else (0.1, 0.9)
+            markers.append(marker)
+        self.marker_pub.publish(MarkerArray(markers=markers))
 
     def close(self):
         self.running = False
