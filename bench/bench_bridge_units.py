@@ -40,13 +40,13 @@ def play_skin(port, units, seconds, sent, sent_s):
         while time.monotonic() - start < seconds:
             step += 1
             stamp_us = step * 1000
+            noise = step % 7 - 3     # a live sensor's noise: a constant one is frozen, dead
             for unit in units:
-                sock.sendto(encode(unit, step, stamp_us, 0, 0, 256, 30, 2500), target)
+                sock.sendto(encode(unit, step, stamp_us, noise, 0, 256, 30, 2500), target)
             ahead = start + step * 1e-3 - time.monotonic()
             if ahead > 0:
                 time.sleep(ahead)
-            elif ahead < -0.05:
-                break     # the sender itself cannot keep 1 kHz: say so, below
+            # behind: no sleep; the rate printed says how far short of 1 kHz it fell
     sent.value = step * len(units)
     sent_s.value = time.monotonic() - start
 

@@ -13,6 +13,7 @@ per wall second, the loss (samples missing from the units' sequence numbers, as 
 bridge counts them) and each process's CPU (Linux /proc).
 
     .venv/bin/python bench/bench_sim_bridge.py [--seconds 20] [--busy] [--only-sim-bridge]
+        [--reflex-path]
 """
 
 import argparse
@@ -95,14 +96,17 @@ def main():
     parser.add_argument('--busy', action='store_true', help='also measure while exploring '
                         'and while reacting to a touch')
     parser.add_argument('--only-sim-bridge', action='store_true')
+    parser.add_argument('--reflex-path', action='store_true',
+                        help='the skin bridge and the mixer in one process (reflex_path)')
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     domain = 150 + os.getpid() % 50
     work = tempfile.mkdtemp(prefix='bench_')
     bringup = Bringup(domain, work)
     bringup.start('kuka_sim')
-    bringup.start('skin_bridge')
-    others = [] if args.only_sim_bridge else ['map_server', 'reflex_mixer', 'pose_explorer']
+    bringup.start('reflex_path' if args.reflex_path else 'skin_bridge')
+    others = [] if args.only_sim_bridge else [
+        'map_server'] + ([] if args.reflex_path else ['reflex_mixer']) + ['pose_explorer']
     for name in others:
         # the map in the bench's own folder, not the user's $ROS_HOME one
         bringup.start(name, **({'map_file': os.path.join(work, 'map.yaml')}
@@ -110,7 +114,7 @@ def main():
     client = GraphClient(env_domain_id=domain)
     client.subscribe(Clock, '/clock')
     client.subscribe(DiagnosticArray, '/diagnostics')
-    print(f'nodes running: kuka_sim, skin_bridge{"".join(", " + n for n in others)}')
+    print(f'executables running: {", ".join(bringup.nodes)}')
     try:
         client.wait(lambda: '/diagnostics' in client.latest and bridge_counters(
             client.latest['/diagnostics']) is not None, 60.0, 'the bridge')

@@ -21,6 +21,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 
 import numpy as np
@@ -52,18 +53,30 @@ def listen(domain, ready, stop, out):
                                 raw=True)
     command_layout = FixedLayout(Float64MultiArray(), {'data': ('<f8', 7)})
     events = []
+
+    def read(sub, kind, flag):
+        # each stream in a thread of its own that waits on it: the time it wakes is the
+        # message's arrival (the middleware's own stamps use another clock)
+        while not stop.is_set():
+            if sub.wait(0.05):
+                now = time.monotonic()
+                events.extend((now, kind, flag(raw)) for raw in sub.take_all())
+
+    def touched(raw):
+        return bool(frames.read(raw, ('unit',))[column] > PROXIMITY_THRESHOLD_TICKS)
+
+    def moving(raw):
+        fields = command_layout.decode(raw)
+        return bool(np.any(fields['data'])) if fields is not None else None
+
+    threads = [threading.Thread(target=read, args=args) for args in (
+        (prox, 'frame', touched), (commands, 'command', moving))]
+    for thread in threads:
+        thread.start()
     ready.set()
-    while not stop.is_set():
-        if prox.wait(0.05):
-            now = time.monotonic()
-            for raw in prox.take_all():
-                events.append((now, 'frame', bool(frames.read(raw, ('unit',))[column]
-                                                  > PROXIMITY_THRESHOLD_TICKS)))
-        now = time.monotonic()
-        for raw in commands.take_all():
-            fields = command_layout.decode(raw)
-            events.append((now, 'command', bool(np.any(fields['data']))
-                           if fields is not None else None))
+    for thread in threads:
+        thread.join()
+    events.sort(key=lambda event: event[0])
     reader.close()
     client.close()
     out.put(events)
