@@ -290,3 +290,21 @@ def test_markers_are_sent_for_every_unit_then_only_for_those_that_change(mixer):
     assert marker.header.frame_id == 'su_1' and marker.color.r == 1.0
     assert marker.scale.x > 0.03
     settle(client, fake, [0.0, 0.0], proximity=[0, 0, 0])
+
+
+def test_a_new_unit_list_leaves_the_markers_and_the_node_going(mixer):
+    # the reactions of the old unit list must not meet the new one (the fuzz test found
+    # the marker timer failing on that, and the node with it)
+    bringup, client, fake = mixer
+    settle(client, fake, 0.4 * TILE[0], proximity=[400, 0, 0])
+    seen = []
+    client.subscribe(MarkerArray, messages.MARKERS, 10, on_message=seen.append)
+    fake.units_pub.publish(to_multiarray(np.array(UNITS[:2]), ('unit',), UInt16MultiArray))
+    client.wait(lambda: '2 skin units' in bringup.nodes['reflex_mixer'].output(), 10.0,
+                'the new unit list')
+    client.spin_for(1.0)      # five marker periods, no frame
+    bringup.check_alive()
+    assert any(len(m.markers) == 2 for m in seen)
+    fake.units_pub.publish(to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
+    settle(client, fake, [0.0, 0.0], proximity=[0, 0, 0])
+    bringup.check_alive()

@@ -327,6 +327,7 @@ class ReflexMixer(Node):
         self.rx_s = {}
         self.mapping = self.mapped = None
         self.psi_cache = None
+        self.unit_reaction = None
         self.frames = messages.SkinFrameReader(n)
         self.get_logger().info(f'{n} skin units: {su_ids}')
         for m in self.modalities:
@@ -657,9 +658,13 @@ class ReflexMixer(Node):
             if self.su_ids is None:
                 return
             su_ids = list(self.su_ids)
+            n = len(su_ids)
+            # a unit list that just changed has no reactions yet
             rho_i = (np.abs(self.unit_reaction) if self.unit_reaction is not None
-                     else np.zeros(len(su_ids)))
-            touched = self.rho.get('proximity', np.zeros(len(su_ids))) > 0
+                     and self.unit_reaction.shape == (n,) else np.zeros(n))
+            touched = self.rho.get('proximity', np.zeros(n)) > 0
+            if touched.shape != (n,):
+                touched = np.zeros(n, dtype=bool)
         length = np.round(0.03 + 0.1 * np.minimum(rho_i, 1.0), 3)
         now = self.get_clock().now()
         cache = self.marker_cache
