@@ -20,6 +20,9 @@ exit code 2.
 
 ``params``: every node's parameters with their defaults, the text of
 ``config/skin_reflex.yaml``.
+
+``map compare --urdf FILE --map FILE [--json]``: every tile of a map against the
+kinematics of the URDF (``skin_reflex.map_compare``).
 """
 
 import argparse
@@ -245,6 +248,19 @@ def bag_info(args):
     return 0
 
 
+def map_command(args):
+    from skin_reflex.core.smmap import MapError
+    from skin_reflex.map_compare import as_json, compare_map, CompareError, table
+    from skin_reflex.sim.robot import SimError
+    try:
+        results = compare_map(args.urdf, args.map)
+    except (MapError, SimError, CompareError, OSError) as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+    print(as_json(results) if args.json else table(results))
+    return 0
+
+
 def params(args):
     from skin_reflex.parameter_file import parameter_file_text
     sys.stdout.write(parameter_file_text())
@@ -277,10 +293,16 @@ def main(argv=None):
     i.add_argument('bag')
     commands.add_parser('params', help="every node's parameters with their defaults, as "
                         'config/skin_reflex.yaml holds them')
+    m = commands.add_parser('map', help='work on a map file').add_subparsers(
+        dest='map_command', required=True)
+    c = m.add_parser('compare', help="a map against the kinematics of the robot's URDF")
+    c.add_argument('--urdf', required=True)
+    c.add_argument('--map', required=True)
+    c.add_argument('--json', action='store_true', help='{"tiles": [...]}, one per tile')
     args = parser.parse_args(argv)
     np.set_printoptions(precision=3, suppress=True)
     return {'demo': demo, 'explore': explore, 'record': record, 'replay': replay,
-            'bag-info': bag_info, 'params': params}[args.command](args)
+            'bag-info': bag_info, 'params': params, 'map': map_command}[args.command](args)
 
 
 if __name__ == '__main__':

@@ -111,6 +111,26 @@ def clamp_velocities(omega, limits_rad_s):
     return np.minimum(np.maximum(np.where(omega == omega, omega, 0.0), -limits), limits)
 
 
+# normal_dls: a unit's speed along its -z for rho_i = 1, and the damping of the least
+# squares (m/rad): near a singularity the joints slow down instead of racing
+NORMAL_SPEED_M_S = 0.1
+DLS_DAMPING_M_PER_RAD = 0.05
+
+
+def normal_velocities(jacobian, unit_reaction, speed_m_s=NORMAL_SPEED_M_S,
+                      damping_m_per_rad=DLS_DAMPING_M_PER_RAD):
+    """
+    Return the joint velocities that move one unit straight along its normal.
+
+    Damped least squares on the unit's Jacobian C (3 x n_dof, its own frame): omega =
+    C^T (C C^T + d^2 I)^-1 v with v = (0, 0, -rho_i speed): away from what the unit
+    senses for rho_i > 0, towards it for rho_i < 0 (inverted).
+    """
+    c = np.asarray(jacobian, dtype=np.float64)
+    v = np.array([0.0, 0.0, -float(unit_reaction) * speed_m_s])
+    return c.T @ np.linalg.solve(c @ c.T + damping_m_per_rad ** 2 * np.eye(3), v)
+
+
 PSI_ACTIONS = ('activate', 'inhibit', 'invert')
 PSI_ACTION_DONE = {'activate': 'activated', 'inhibit': 'inhibited', 'invert': 'inverted'}
 
