@@ -1,0 +1,103 @@
+"""
+A unit's Jacobian from an exploration record by least squares (beyond the paper, issue #10).
+
+What a unit's accelerometer reads while the joints move is, in its own frame,
+
+    a(t) = C q''(t) + sum_jk K_jk q'_j q'_k + G (q - q0) + a0 + noise
+
+C q'' the tangential part (C: the unit's translational Jacobian, 3 x n_dof, m/rad), the
+products of joint velocities the centripetal and Coriolis parts, G (q - q0) gravity as
+it turns with the small displacement of the pattern, and a0 gravity at the pose. With
+every joint's measured motion as a regressor (angular acceleration, the velocity
+products, the displacement, a constant), least squares gives C free of the other terms,
+and the small coupled motion of joints that were not excited stands apart from the one
+that was. A coefficient that does not stand out of its own standard error (``t_min``
+times it) is zero: a joint that does not move a unit gets no weight. The lateral weight
+follows from C as ``core.compare.ideal_lateral`` defines it.
+
+The joint motion is differentiated, and the accelerations smoothed, by one
+Savitzky-Golay filter (the same on both sides of the equation, so that the linear
+relation holds through it).
+
+Under the paper's rectangular window a joint's displacement and its acceleration are
+proportional while the sine plays (q - q0 = A / w - q'' / w^2): gravity's turning is
+told apart from C only at the window's edges. The Hann window breaks the proportion
+(synthetic records, test_regression.py: column errors 2.0 % median and 3.0 % at most
+with it, 3.7 % and 4.6 % with the rectangular window).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import savgol_filter
+from skin_reflex.core.compare import ideal_lateral
+
+SMOOTHING_S = 0.051      # the filter's window: a tenth of the pattern's 2 Hz period
+T_MIN = 4.0              # a coefficient below t_min standard errors is zero
+STILL_RAD = 1e-4         # a joint that moved less than this in a record did not move
+
+
+@dataclass
+class RegressionResult:
+    """Per unit: the Jacobian (3 x n_dof), its standard errors, the lateral weights."""
+
+    jacobian: np.ndarray     # (units, 3, dofs) m/rad, unit frames
+    stderr: np.ndarray       # (units, 3, dofs)
+    lateral: np.ndarray      # (units, dofs)
+
+
+def regress_jacobians(t_s, positions, accel, t_min=T_MIN, smoothing_s=SMOOTHING_S):
+    """
+    Return the RegressionResult of a record.
+
+    ``t_s`` (T,), ``positions`` (T, dofs) rad and ``accel`` (T, units, 3) m/s^2 in the
+    units' frames, sampled together at a steady rate (1 kHz).
+    """
+    t_s = np.asarray(t_s, dtype=np.float64)
+    q = np.asarray(positions, dtype=np.float64)
+    a = np.asarray(accel, dtype=np.float64)
+    n_samples, n_dofs = q.shape
+    if a.shape[0] != n_samples or a.ndim != 3 or a.shape[2] != 3:
+        raise ValueError(f'accel of shape {a.shape} for {n_samples} samples of '
+                         f'{n_dofs} joints: (samples, units, 3) expected')
+    dt = float(np.median(np.diff(t_s)))
+    window = max(5, int(round(smoothing_s / dt)) | 1)
+    if window >= n_samples:
+        raise ValueError(f'{n_samples} samples: too short a record for a {window}-sample '
+                         'filter')
+
+    def smooth(x, deriv=0):
+        return savgol_filter(x, window, 3, deriv=deriv, delta=dt, axis=0)
+
+    qd, qdd = smooth(q, 1), smooth(q, 2)
+    # a joint that did not move has no column: its weight is zero, with no error to it
+    moved = np.flatnonzero(np.ptp(q, axis=0) > STILL_RAD)
+    pairs = [(j, k) for n, j in enumerate(moved) for k in moved[n:]]
+    regressors = np.column_stack(
+        [qdd[:, moved]] + [qd[:, j] * qd[:, k] for j, k in pairs]
+        + [q[:, moved] - q[0, moved], np.ones(n_samples)])
+    y = smooth(a.reshape(n_samples, -1))
+    # the first and last half window are the filter's guesses: left out
+    keep = slice(window // 2, n_samples - window // 2)
+    x, y = regressors[keep], y[keep]
+    # columns scaled to unit norm: a joint that barely moved does not spoil the others
+    scale = np.linalg.norm(x, axis=0)
+    scale[scale == 0.0] = 1.0
+    beta, _, rank, _ = np.linalg.lstsq(x / scale, y, rcond=None)
+    residual = y - (x / scale) @ beta
+    dof = max(x.shape[0] - rank, 1)
+    sigma2 = np.sum(residual ** 2, axis=0) / dof
+    # samples of a smoothed signal are not independent: the errors count the window's
+    # worth of samples as one
+    sigma2 *= window
+    covariance = np.linalg.pinv((x / scale).T @ (x / scale))
+    stderr = np.sqrt(np.outer(np.diag(covariance), sigma2)) / scale[:, None]
+    beta = beta / scale[:, None]
+    n_units = a.shape[1]
+    c = np.zeros((n_dofs, n_units * 3))
+    se = np.full((n_dofs, n_units * 3), np.inf)
+    c[moved], se[moved] = beta[:len(moved)], stderr[:len(moved)]
+    c = np.where(np.abs(c) >= t_min * se, c, 0.0)
+    jacobian = c.T.reshape(n_units, 3, n_dofs)
+    return RegressionResult(jacobian, se.T.reshape(n_units, 3, n_dofs),
+                            np.array([ideal_lateral(j) for j in jacobian]))

@@ -1,0 +1,88 @@
+"""The regression recovers a known Jacobian from synthetic records (core/regression.py)."""
+
+import numpy as np
+import pytest
+from skin_reflex.core.compare import ideal_lateral
+from skin_reflex.core.regression import regress_jacobians
+
+DT = 0.001
+
+
+def record(c, excited, coupled=None, noise=0.05, seed=1, window='hann'):
+    """
+    Return a 1.5 s record: rest, 0.5 s of the paper's pattern on one joint, rest.
+
+    The units' accelerations (units x 3) are the tangential C q'' of the true Jacobians
+    ``c`` (units x 3 x dofs), a centripetal term in q'^2, gravity turning with the
+    displacement, gravity at the pose and noise; ``coupled`` = (joint, gain, lag_s): a
+    second joint that follows the first a little, as a compliant arm's do.
+    """
+    rng = np.random.default_rng(seed)
+    n_units, _, n_dofs = c.shape
+    t = np.arange(0.0, 1.5, DT)
+    omega = np.zeros((len(t), n_dofs))
+    during = (t >= 0.5) & (t < 1.0)
+    t_pattern = t[during] - 0.5
+    envelope = np.sin(np.pi * t_pattern / 0.5) ** 2 if window == 'hann' else 1.0
+    omega[during, excited] = 0.4 * np.sin(2 * np.pi * 2.0 * t_pattern) * envelope
+    if coupled is not None:
+        joint, gain, lag = coupled
+        omega[:, joint] = gain * np.interp(t - lag, t, omega[:, excited], left=0.0)
+    q = np.cumsum(omega, axis=0) * DT + np.linspace(0.2, -0.4, n_dofs)
+    qd = np.gradient(q, DT, axis=0)
+    qdd = np.gradient(qd, DT, axis=0)
+    centripetal = rng.normal(0, 0.3, (n_units, 3))
+    turning = rng.normal(0, 5.0, (n_units, 3, n_dofs))
+    g0 = rng.normal(0, 5.0, (n_units, 3))
+    accel = (np.einsum('uad,td->tua', c, qdd)
+             + np.einsum('ua,t->tua', centripetal, qd[:, excited] ** 2)
+             + np.einsum('uad,td->tua', turning, q - q[0]) + g0
+             + rng.normal(0, noise, (len(t), n_units, 3)))
+    return t, q, accel
+
+
+def jacobians(seed=0, n_units=4, n_dofs=5):
+    c = np.random.default_rng(seed).normal(0, 0.3, (n_units, 3, n_dofs))
+    c[1, :, 2] = 0.0      # joint 2 cannot move unit 1
+    return c
+
+
+def test_the_excited_joints_column_is_recovered_within_5_percent():
+    c = jacobians()
+    t, q, accel = record(c, excited=2)
+    result = regress_jacobians(t, q, accel)
+    for unit in (0, 2, 3):
+        true = c[unit, :, 2]
+        assert np.linalg.norm(result.jacobian[unit, :, 2] - true) <= 0.05 * np.linalg.norm(true)
+    # a joint that moves a unit not at all, and joints that did not move: no weight
+    assert np.all(result.jacobian[1, :, 2] == 0.0)
+    assert result.lateral[1, 2] == 0.0
+    for joint in (0, 1, 3, 4):
+        assert np.all(result.jacobian[:, :, joint] == 0.0)
+    np.testing.assert_allclose(result.lateral[[0, 2, 3], 2],
+                               [ideal_lateral(c[u])[2] for u in (0, 2, 3)], atol=0.03)
+
+
+def test_a_coupled_second_joint_is_told_apart_from_the_excited_one():
+    c = jacobians(seed=3)
+    # joint 4 follows joint 2 at a tenth of its speed, 20 ms late
+    t, q, accel = record(c, excited=2, coupled=(4, 0.1, 0.02), seed=4)
+    result = regress_jacobians(t, q, accel)
+    for unit in (0, 2, 3):
+        true = c[unit, :, 2]
+        assert np.linalg.norm(result.jacobian[unit, :, 2] - true) <= 0.05 * np.linalg.norm(true)
+
+
+def test_noise_alone_gives_no_weight():
+    c = np.zeros((3, 3, 4))
+    t, q, accel = record(c, excited=1, noise=0.2, seed=7)
+    result = regress_jacobians(t, q, accel)
+    assert np.all(result.jacobian == 0.0) and np.all(result.lateral == 0.0)
+
+
+def test_a_record_of_the_wrong_shape_is_refused():
+    t, q, accel = record(jacobians(), excited=0)
+    with pytest.raises(ValueError):
+        regress_jacobians(t, q, accel[:, :, :2])
+    with pytest.raises(ValueError):
+        regress_jacobians(t[:20], q[:20], accel[:20])
