@@ -139,6 +139,9 @@
     duration_s: 0.5
     # window F(t), one of rectangular, hann [live]
     window: 'rectangular'
+    # paper_eq6 (the paper's eq. 6) or regression (least squares on the measured joint motion: each
+    #   unit's Jacobian too, stored in the tile; best with window hann) [live]
+    weight_method: 'paper_eq6'
     # recording before the pattern [0 to 5, live]
     pre_s: 0.5
     # recording after the pattern [0 to 5, live]

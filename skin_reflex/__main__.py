@@ -34,20 +34,10 @@ import tempfile
 import time
 
 import numpy as np
-from skin_reflex import report
-from skin_reflex.bag import BagError, BagReader
-from skin_reflex.bringup import Bringup, start_system
-from skin_reflex.core.smmap import MapError, SensoryMotorMap
-from skin_reflex.core.yaml_file import read_yaml_file
-from skin_reflex.nodes.pose_explorer import load_poses
-from skin_reflex.paths import share_path
-from skin_reflex.ros import bag_session
-from skin_reflex.ros.client import GraphClient
-from skin_reflex.sim.robot import SimError, SimulatedArm
-from skin_reflex.trials import TouchTrials
-from std_msgs.msg import String
-from std_srvs.srv import Trigger
 import yaml
+
+# each command imports what it needs when it runs: a bag command or map compare starts
+# without rclpy's nodes, the simulator or matplotlib (which .venv-noble does not have)
 
 PROGRESS = '/pose_explorer/progress'
 
@@ -61,6 +51,9 @@ def isolated_domain():
 @contextlib.contextmanager
 def running_system(out_dir, **system):
     """Run the system in an isolated domain for a with-block; yield (bringup, client)."""
+    from skin_reflex.bringup import Bringup, start_system
+    from skin_reflex.ros.client import GraphClient
+    from std_msgs.msg import String
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     domain, port = isolated_domain()
     bringup = start_system(Bringup(domain, os.path.join(out_dir, 'logs')), port, **system)
@@ -76,6 +69,7 @@ def running_system(out_dir, **system):
 
 def explore_poses(client, timeout_s):
     """Call ~/explore_key_poses; return its answer."""
+    from std_srvs.srv import Trigger
     client.wait(lambda: client.node.count_publishers(PROGRESS) > 0, 60.0, 'the explorer')
     return client.call(Trigger, '/pose_explorer/explore_key_poses', timeout_s=timeout_s)
 
@@ -83,6 +77,8 @@ def explore_poses(client, timeout_s):
 # --- explore ---------------------------------------------------------------------------------
 
 def explore(args):
+    from skin_reflex.nodes.pose_explorer import load_poses
+    from skin_reflex.sim.robot import SimError, SimulatedArm
     try:
         arm = SimulatedArm(args.urdf)
         joints = list(arm.joint_names)
@@ -107,7 +103,8 @@ def explore(args):
     try:
         with running_system(work, map_file=partial, urdf=os.path.abspath(args.urdf),
                             key_poses_file=os.path.abspath(args.poses),
-                            mixer=False, lockstep=args.lockstep) as (bringup, client):
+                            mixer=False, lockstep=args.lockstep,
+                            weight_method=args.weight_method) as (bringup, client):
             answer = explore_poses(client, timeout_s=120.0 + 120.0 * len(poses))
             bringup.check_alive()
     except (RuntimeError, TimeoutError) as err:
@@ -127,6 +124,8 @@ def explore(args):
 
 def play_demo(bringup, client, scenarios):
     """Explore the key poses, play the touch scenarios; return what each did."""
+    from skin_reflex.trials import TouchTrials
+    from std_srvs.srv import Trigger
     results = []
     trials = TouchTrials(client, list(range(1, 16)))
     trials.wait_ready()
@@ -156,6 +155,10 @@ def play_demo(bringup, client, scenarios):
 
 
 def demo(args):
+    from skin_reflex import report
+    from skin_reflex.core.smmap import MapError, SensoryMotorMap
+    from skin_reflex.core.yaml_file import read_yaml_file
+    from skin_reflex.paths import share_path
     started = time.monotonic()
     out = os.path.abspath(args.out)
     shutil.rmtree(out, ignore_errors=True)
@@ -203,6 +206,8 @@ def demo(args):
 
 def on_graph(name, action):
     """Run action(client) with a client of the ROS_DOMAIN_ID graph; a BagError: exit 2."""
+    from skin_reflex.bag import BagError
+    from skin_reflex.ros.client import GraphClient
     client = GraphClient(name)
     try:
         return action(client)
@@ -214,6 +219,8 @@ def on_graph(name, action):
 
 
 def record(args):
+    from skin_reflex.ros import bag_session
+
     def action(client):
         counts = bag_session.record(client, args.out, args.topics or bag_session.SESSION_TOPICS,
                                     args.seconds, args.storage, progress=print)
@@ -225,6 +232,8 @@ def record(args):
 
 
 def replay(args):
+    from skin_reflex.ros import bag_session
+
     def action(client):
         count = bag_session.replay(client, args.bag, args.topics, args.rate, progress=print)
         print(f'played {count} messages')
@@ -233,6 +242,7 @@ def replay(args):
 
 
 def bag_info(args):
+    from skin_reflex.bag import BagError, BagReader
     try:
         with BagReader(args.bag) as bag:
             topics = bag.topics()
@@ -277,6 +287,9 @@ def main(argv=None):
     e.add_argument('--urdf', required=True)
     e.add_argument('--poses', required=True)
     e.add_argument('--map-out', required=True)
+    e.add_argument('--weight-method', choices=['paper_eq6', 'regression'],
+                   default='paper_eq6', help="paper_eq6 (the paper's eq. 6) or regression "
+                   "(least squares on the joint motion; the tiles hold each unit's Jacobian)")
     e.add_argument('--no-lockstep', dest='lockstep', action='store_false',
                    help='let the sim run at its own pace (default: it steps only once the '
                    'explorer has answered each joint state, whatever the load)')

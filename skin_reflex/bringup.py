@@ -161,7 +161,8 @@ class Bringup:
 
 
 def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace_dir='',
-                 mixer=True, initial_positions=None, lockstep=False, reflex_path=False):
+                 mixer=True, initial_positions=None, lockstep=False, reflex_path=False,
+                 weight_method=None):
     """Start the whole system (or all but the mixer) in a Bringup; return the Bringup."""
     sim = {'skin_port': port, 'lockstep': lockstep}
     if urdf:
@@ -171,6 +172,8 @@ def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace
     params = {'kuka_sim': sim, 'skin_bridge': {'listen_port': port},
               'map_server': {'map_file': map_file},
               'pose_explorer': {'key_poses_file': key_poses_file, 'trace_dir': trace_dir}}
+    if weight_method:
+        params['pose_explorer']['weight_method'] = weight_method
     params['reflex_path'] = params['skin_bridge']
     for executable in system_nodes(mixer=mixer, reflex_path=reflex_path):
         bringup.start(executable, **params.get(executable, {}))

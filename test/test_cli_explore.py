@@ -86,3 +86,28 @@ def test_a_bad_urdf_or_poses_file_is_one_clear_error_and_exit_code_2(
     errors = [line for line in result.stderr.splitlines() if line.startswith('error:')]
     assert len(errors) == 1 and message in errors[0], result.stderr
     assert not os.path.exists(tmp_path / 'map.yaml')
+
+
+def test_regression_explores_the_default_robot_to_its_urdfs_jacobians(tmp_path):
+    """
+    weight_method regression, in the sim over DDS: the tile holds each unit's Jacobian.
+
+    Measured against the URDF's kinematics (map compare): within 5 % (issue #10's
+    target; 1.8 % when measured), and eq. 6's signs right wherever |w*| >= 0.1.
+    """
+    from skin_reflex.map_compare import compare_map
+    from skin_reflex.sim.robot import default_urdf
+    poses = tmp_path / 'pose.yaml'
+    poses.write_text('- {lbr_iiwa_joint_1: 0.0, lbr_iiwa_joint_2: 0.6, lbr_iiwa_joint_3: 0.0, '
+                     'lbr_iiwa_joint_4: -1.2, lbr_iiwa_joint_5: 0.0, lbr_iiwa_joint_6: 0.8, '
+                     'lbr_iiwa_joint_7: 0.0}\n')
+    out = tmp_path / 'map.yaml'
+    result = run_explore('--urdf', default_urdf(), '--poses', str(poses), '--map-out', str(out),
+                         '--weight-method', 'regression')
+    assert result.returncode == 0, result.stdout + result.stderr
+    tile = SensoryMotorMap.load(out).tiles[0]
+    assert tile.method == 'regression' and tile.jacobian.shape == (15, 3, 7)
+    figures = compare_map(default_urdf(), str(out))[0]
+    assert figures['jacobian_error'] <= 0.05, figures['jacobian_error']
+    assert figures['sign_agreement'] >= 0.99, figures['sign_agreement']
+    assert figures['mean_abs_err'] <= 0.02, figures['mean_abs_err']

@@ -65,8 +65,8 @@ def test_the_excited_joints_column_is_recovered_within_5_percent():
 
 def test_a_coupled_second_joint_is_told_apart_from_the_excited_one():
     c = jacobians(seed=3)
-    # joint 4 follows joint 2 at a tenth of its speed, 20 ms late
-    t, q, accel = record(c, excited=2, coupled=(4, 0.1, 0.02), seed=4)
+    # joint 4 follows joint 2 at a fifth of its speed, 20 ms late
+    t, q, accel = record(c, excited=2, coupled=(4, 0.2, 0.02), seed=4)
     result = regress_jacobians(t, q, accel)
     for unit in (0, 2, 3):
         true = c[unit, :, 2]

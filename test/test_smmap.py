@@ -74,8 +74,9 @@ def test_file_round_trip(tmp_path):
         assert np.array_equal(a.pose, b.pose) and np.array_equal(a.lateral, b.lateral)
         assert (a.duration_s, a.created, a.method) == (b.duration_s, b.created, b.method)
     data = yaml.safe_load(path.read_text())
-    assert data['format'] == 'skin_reflex/sensory_motor_map' and data['version'] == 1
+    assert data['format'] == 'skin_reflex/sensory_motor_map' and data['version'] == 2
     assert data['tiles'][1]['lateral'][0] == [-0.0, -0.025, -0.05]
+    assert 'jacobian' not in data['tiles'][0]          # none to write
     assert [p.name for p in path.parent.iterdir()] == ['map.yaml']   # no temporary left
 
 
@@ -151,3 +152,49 @@ def test_missing_and_non_yaml_files_are_refused(tmp_path):
     bad.write_text('tiles: [unclosed\n')
     with pytest.raises(MapError, match='not valid YAML'):
         SensoryMotorMap.load(bad)
+
+
+def jacobian(scale=1.0):
+    return scale * np.arange(len(SU) * 3 * len(DOFS), dtype=float).reshape(
+        len(SU), 3, len(DOFS)) / 100.0
+
+
+def test_a_tiles_jacobian_travels_with_it_in_order_and_in_the_file(tmp_path):
+    smmap = SensoryMotorMap()
+    with_jacobian = Tile(SU, DOFS, [0.0, 0.1, 0.2], np.zeros((3, 3)), jacobian=jacobian(),
+                         method='regression')
+    smmap.add(tile([1.0, 0.0, 0.0]))                    # one without
+    smmap.add(with_jacobian.reordered((4, 10, 11), ('j3', 'j1', 'j2')))
+    np.testing.assert_array_equal(smmap.tiles[1].jacobian, jacobian())
+    path = tmp_path / 'map.yaml'
+    smmap.save(path)
+    loaded = SensoryMotorMap.load(path)
+    assert loaded.tiles[0].jacobian is None
+    np.testing.assert_array_equal(loaded.tiles[1].jacobian, jacobian())
+    assert loaded.tiles[1].method == 'regression'
+
+
+def test_a_version_1_map_still_loads_without_jacobians(tmp_path):
+    smmap = SensoryMotorMap()
+    smmap.add(tile([0.0, 0.1, 0.2]))
+    data = smmap.to_dict()
+    data['version'] = 1
+    path = tmp_path / 'v1.yaml'
+    path.write_text(yaml.safe_dump(data))
+    loaded = SensoryMotorMap.load(path)
+    assert len(loaded) == 1 and loaded.tiles[0].jacobian is None
+    np.testing.assert_array_equal(loaded.tiles[0].lateral, smmap.tiles[0].lateral)
+    data['tiles'][0]['jacobian'] = jacobian().tolist()
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(MapError, match='a version 1 file cannot'):
+        SensoryMotorMap.load(path)
+
+
+@pytest.mark.parametrize('bad, message', [
+    (np.zeros((3, 2, 3)), r'jacobian has shape \(3, 2, 3\), expected \(3, 3, 3\)'),
+    (jacobian() * 1e4, 'within 10 m/rad'),
+    (np.full((3, 3, 3), np.nan), 'finite'),
+])
+def test_an_impossible_jacobian_is_refused(bad, message):
+    with pytest.raises(MapError, match=message):
+        Tile(SU, DOFS, [0, 0, 0], np.zeros((3, 3)), jacobian=bad)

@@ -32,9 +32,11 @@ import numpy as np
 from scipy.signal import savgol_filter
 from skin_reflex.core.compare import ideal_lateral
 
+METHOD_REGRESSION = 'regression'     # a tile's method, beside weights.METHOD_PAPER
 SMOOTHING_S = 0.051      # the filter's window: a tenth of the pattern's 2 Hz period
 T_MIN = 4.0              # a coefficient below t_min standard errors is zero
 STILL_RAD = 1e-4         # a joint that moved less than this in a record did not move
+COUPLED_FRACTION = 0.1   # nor did one that moved less than this share of the most moved
 
 
 @dataclass
@@ -70,8 +72,12 @@ def regress_jacobians(t_s, positions, accel, t_min=T_MIN, smoothing_s=SMOOTHING_
         return savgol_filter(x, window, 3, deriv=deriv, delta=dt, axis=0)
 
     qd, qdd = smooth(q, 1), smooth(q, 2)
-    # a joint that did not move has no column: its weight is zero, with no error to it
-    moved = np.flatnonzero(np.ptp(q, axis=0) > STILL_RAD)
+    # a joint that did not move has no column: its weight is zero, with no error to it;
+    # nor has one that moved only a little, dragged along by the excited one: its motion
+    # follows the excited joint's acceleration, and a column for it would only share out
+    # what that joint did (its own effect is at most COUPLED_FRACTION of the excited one's)
+    travel = np.ptp(q, axis=0)
+    moved = np.flatnonzero(travel > max(STILL_RAD, COUPLED_FRACTION * travel.max()))
     pairs = [(j, k) for n, j in enumerate(moved) for k in moved[n:]]
     regressors = np.column_stack(
         [qdd[:, moved]] + [qd[:, j] * qd[:, k] for j, k in pairs]

@@ -5,10 +5,13 @@ A tile is the pose a set of weights was explored in plus the lateral weight tabl
 one row per sensor unit and one column per DoF. The map selects the tile whose pose
 is nearest to the current joint pose (Euclidean distance, joints matched by name).
 
+A tile may also hold each unit's Jacobian in its own frame (``jacobian``, units x 3 x
+DoFs, m/rad), which the ``regression`` weight method estimates.
+
 The file (see the README) is YAML::
 
     format: skin_reflex/sensory_motor_map
-    version: 1
+    version: 2                          # version 1 files (no jacobian) load too
     su_ids: [1, 2, ...]                 # row order of every ``lateral`` table
     dof_names: [joint_a, joint_b, ...]  # column order, and order of every ``pose``
     tiles:
@@ -17,6 +20,7 @@ The file (see the README) is YAML::
         duration_s: 11.8
         created: '2026-12-12T14:00:00+00:00'
         method: paper_eq6
+        jacobian: [[[c_1xa, ...], [c_1ya, ...], [c_1za, ...]], ...]   # if the tile has one
     tile_count: 1                       # written last: a truncated file lacks it
 """
 
@@ -31,9 +35,12 @@ from skin_reflex.core.yaml_file import read_yaml_file
 import yaml
 
 FILE_FORMAT = 'skin_reflex/sensory_motor_map'
-FILE_VERSION = 1
+FILE_VERSION = 2
+READABLE_VERSIONS = (1, 2)       # version 1: no jacobian
 # eq. 6: |w| = Az / (Ax + Ay + Az) can be 1 at the most
 MAX_ABS_LATERAL_WEIGHT = 1.0
+# no joint of an arm moves a point of it 10 m per radian
+MAX_ABS_JACOBIAN_M_PER_RAD = 10.0
 
 
 class MapError(ValueError):
@@ -55,6 +62,7 @@ class Tile:
     duration_s: float = 0.0
     created: str = field(default_factory=_now_iso)
     method: str = 'paper_eq6'
+    jacobian: np.ndarray = None   # (units, 3, dofs) m/rad in the units' frames, or None
 
     def __post_init__(self):
         self.su_ids = tuple(int(i) for i in self.su_ids)
@@ -76,6 +84,16 @@ class Tile:
                            f'the {MAX_ABS_LATERAL_WEIGHT:g} that eq. 6 allows')
         if not (math.isfinite(self.duration_s) and self.duration_s >= 0.0):
             raise MapError(f'duration_s must be a non-negative number, got {self.duration_s}')
+        if self.jacobian is not None:
+            self.jacobian = np.asarray(self.jacobian, dtype=np.float64)
+            if self.jacobian.shape != (n_units, 3, n_dofs):
+                raise MapError(f'jacobian has shape {self.jacobian.shape}, expected '
+                               f'({n_units}, 3, {n_dofs}) for {n_units} su_ids x 3 axes x '
+                               f'{n_dofs} dof_names')
+            if not np.all(np.isfinite(self.jacobian)) or np.any(
+                    np.abs(self.jacobian) > MAX_ABS_JACOBIAN_M_PER_RAD):
+                raise MapError(f'jacobian entries must be finite and within '
+                               f'{MAX_ABS_JACOBIAN_M_PER_RAD:g} m/rad')
 
     def pose_by_name(self):
         """Return the pose as {joint name: position}."""
@@ -92,8 +110,20 @@ class Tile:
                            f'{sorted(dof_names)}')
         rows = [self.su_ids.index(i) for i in su_ids]
         cols = [self.dof_names.index(n) for n in dof_names]
+        jacobian = (None if self.jacobian is None
+                    else self.jacobian[rows][:, :, cols])
         return Tile(su_ids, dof_names, self.pose[cols], self.lateral[np.ix_(rows, cols)],
-                    self.duration_s, self.created, self.method)
+                    self.duration_s, self.created, self.method, jacobian)
+
+
+def tile_dict(tile):
+    """Return a tile's entry of the map file (its Jacobian only if it has one)."""
+    entry = {'pose': tile.pose.tolist(), 'lateral': tile.lateral.tolist(),
+             'duration_s': float(tile.duration_s), 'created': tile.created,
+             'method': tile.method}
+    if tile.jacobian is not None:
+        entry['jacobian'] = tile.jacobian.tolist()
+    return entry
 
 
 def _check_labels(su_ids, dof_names):
@@ -158,13 +188,7 @@ class SensoryMotorMap:
             'version': FILE_VERSION,
             'su_ids': list(self.su_ids),
             'dof_names': list(self.dof_names),
-            'tiles': [{
-                'pose': t.pose.tolist(),
-                'lateral': t.lateral.tolist(),
-                'duration_s': float(t.duration_s),
-                'created': t.created,
-                'method': t.method,
-            } for t in self.tiles],
+            'tiles': [tile_dict(t) for t in self.tiles],
             'tile_count': len(self.tiles),
         }
 
@@ -175,9 +199,9 @@ class SensoryMotorMap:
             raise MapError('the map file does not hold a YAML mapping')
         if data.get('format') != FILE_FORMAT:
             raise MapError(f'format is {data.get("format")!r}, expected {FILE_FORMAT!r}')
-        if data.get('version') != FILE_VERSION:
+        if data.get('version') not in READABLE_VERSIONS:
             raise MapError(f'unsupported version {data.get("version")!r} '
-                           f'(this build reads version {FILE_VERSION})')
+                           f'(this build reads versions {list(READABLE_VERSIONS)})')
         for key in ('su_ids', 'dof_names', 'tiles'):
             if not isinstance(data.get(key), list):
                 raise MapError(f'{key!r} is missing or is not a list')
@@ -196,15 +220,20 @@ class SensoryMotorMap:
                 for key in ('pose', 'lateral', 'duration_s'):
                     if key not in raw:
                         raise MapError(f'lacks {key!r}')
+                if 'jacobian' in raw and data['version'] < 2:
+                    raise MapError('holds a jacobian, which a version 1 file cannot')
                 try:
                     pose = np.array(raw['pose'], dtype=np.float64)
                     lateral = np.array(raw['lateral'], dtype=np.float64)
                     duration_s = float(raw['duration_s'])
+                    jacobian = (np.array(raw['jacobian'], dtype=np.float64)
+                                if raw.get('jacobian') is not None else None)
                 except (TypeError, ValueError) as err:
                     raise MapError(f'holds a value that is not a number or a ragged table '
                                    f'({err})') from None
                 tile = Tile(smmap.su_ids, smmap.dof_names, pose, lateral, duration_s,
-                            str(raw.get('created', '')), str(raw.get('method', 'unknown')))
+                            str(raw.get('created', '')), str(raw.get('method', 'unknown')),
+                            jacobian)
             except MapError as err:
                 raise MapError(f'tile {index} {err}') from None
             smmap.tiles.append(tile)

@@ -26,7 +26,7 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from skin_reflex.core.smmap import MapError, SensoryMotorMap, Tile
+from skin_reflex.core.smmap import MapError, SensoryMotorMap, Tile, tile_dict
 from skin_reflex.core.yaml_file import load_yaml_text
 from skin_reflex.paths import default_map_file
 from skin_reflex.ros import messages
@@ -40,11 +40,9 @@ import yaml
 
 def tile_to_yaml(tile, request_id=''):
     """Return the new_tile message text of a tile."""
-    return yaml.safe_dump({
-        'id': request_id, 'su_ids': list(tile.su_ids), 'dof_names': list(tile.dof_names),
-        'pose': tile.pose.tolist(), 'lateral': tile.lateral.tolist(),
-        'duration_s': float(tile.duration_s), 'created': tile.created, 'method': tile.method,
-    }, default_flow_style=None)
+    return yaml.safe_dump({'id': request_id, 'su_ids': list(tile.su_ids),
+                           'dof_names': list(tile.dof_names), **tile_dict(tile)},
+                          default_flow_style=None)
 
 
 class TileRefused(MapError):
@@ -68,9 +66,11 @@ def tile_from_yaml(text):
     if missing:
         raise TileRefused(f'tile message lacks {missing}', request_id)
     try:
+        jacobian = data.get('jacobian')
         tile = Tile(data['su_ids'], data['dof_names'], np.array(data['pose'], dtype=float),
                     np.array(data['lateral'], dtype=float), float(data.get('duration_s', 0.0)),
-                    str(data.get('created', '')), str(data.get('method', 'unknown')))
+                    str(data.get('created', '')), str(data.get('method', 'unknown')),
+                    None if jacobian is None else np.array(jacobian, dtype=float))
     except (TypeError, ValueError) as err:
         raise TileRefused(f'tile message holds a bad value: {err}', request_id) from None
     return request_id, tile

@@ -36,6 +36,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from skin_reflex.core.pattern import ExplorationPattern, PatternError, WINDOWS
+from skin_reflex.core.regression import METHOD_REGRESSION, regress_jacobians
 from skin_reflex.core.smmap import Tile
 from skin_reflex.core.weights import lateral_weights, METHOD_PAPER
 from skin_reflex.core.yaml_file import load_yaml_text, read_yaml_file
@@ -61,6 +62,9 @@ PARAMETERS = (
     Param('frequency_hz', 2.0, 'pattern frequency f', (0.1, 50.0)),
     Param('duration_s', 0.5, 'pattern length (whole periods)', (0.01, 10.0)),
     Param('window', 'rectangular', f'window F(t), one of {", ".join(WINDOWS)}'),
+    Param('weight_method', METHOD_PAPER, f"{METHOD_PAPER} (the paper's eq. 6) or "
+          f"{METHOD_REGRESSION} (least squares on the measured joint motion: each unit's "
+          'Jacobian too, stored in the tile; best with window hann)'),
     Param('pre_s', 0.5, 'recording before the pattern', (0.0, 5.0)),
     Param('post_s', 0.5, 'recording after the pattern', (0.0, 5.0)),
     Param('max_velocity_rad_s', 1.0, 'the pattern must stay below this velocity',
@@ -92,9 +96,11 @@ PARAMETERS = (
 # the mixer's quiet_lease_s, 1 s by default)
 MIXER_RENEWAL_S = 0.2
 # parameter -> attribute, for the values read at start and those applied live
+WEIGHT_METHODS = (METHOD_PAPER, METHOD_REGRESSION)
 ATTRIBUTES = {
     'joints': 'joints', 'amplitude_rad_s': 'amplitude', 'frequency_hz': 'frequency',
     'duration_s': 'duration', 'window': 'window', 'pre_s': 'pre_s', 'post_s': 'post_s',
+    'weight_method': 'weight_method',
     'max_velocity_rad_s': 'max_velocity', 'max_acceleration_rad_s2': 'max_acceleration',
     'noise_floor_m_s2': 'noise_floor', 'return_tolerance_rad': 'return_tolerance',
     'max_retries': 'max_retries', 'move_speed_rad_s': 'move_speed',
@@ -153,6 +159,9 @@ class PoseExplorer(Node):
             self.pattern()
         except PatternError as err:
             raise StartupError(str(err)) from None
+        if self.weight_method not in WEIGHT_METHODS:
+            raise StartupError(f'weight_method {self.weight_method!r} is not one of '
+                               f'{list(WEIGHT_METHODS)}')
 
     def on_parameters(self, parameters):
         for p in parameters:
@@ -398,12 +407,17 @@ class PoseExplorer(Node):
         if not self.su_ids:
             raise ExplorationAborted('no /skin/units: is the skin bridge running?')
         pattern = self.pattern()
+        method = self.weight_method
+        if method not in WEIGHT_METHODS:
+            raise ExplorationAborted(f'weight_method {method!r} is not one of '
+                                     f'{list(WEIGHT_METHODS)}')
         # the data node's clock: it keeps receiving /clock while a service runs
         started = messages.clock_s(self.data)
         _, q0 = self.next_tick()
         pose = {j: q0[j] for j in joints}
         self.explored_pose = pose
         lateral = np.zeros((len(self.su_ids), len(joints)))
+        jacobian = np.zeros((len(self.su_ids), 3, len(joints)))
         traces = {}
         for d, joint in enumerate(joints):
             for attempt in range(self.max_retries + 1):
@@ -419,14 +433,22 @@ class PoseExplorer(Node):
                 raise ExplorationAborted(f'{joint} did not come back to the pose within '
                                          f'{self.return_tolerance:g} rad')
             accel = fill_gaps(np.stack(record['accel']), self.su_ids, joint)
-            result = lateral_weights(accel, self.skin_rate_hz, pattern.frequency_hz,
-                                     noise_floor_m_s2=self.noise_floor)
-            lateral[:, d] = result.weights
+            if method == METHOD_REGRESSION:
+                result = regress_jacobians(*record_motion(record, joints, accel,
+                                                          self.skin_rate_hz))
+                # the column of the joint that was excited (the others moved little)
+                jacobian[:, :, d] = result.jacobian[:, :, d]
+                lateral[:, d] = result.lateral[:, d]
+            else:
+                lateral[:, d] = lateral_weights(accel, self.skin_rate_hz,
+                                                pattern.frequency_hz,
+                                                noise_floor_m_s2=self.noise_floor).weights
             traces[joint] = record
             self.move_to(joints, pose)
         duration = messages.clock_s(self.data) - started
         tile = Tile(self.su_ids, joints, [pose[j] for j in joints], lateral, duration,
-                    method=METHOD_PAPER)
+                    method=method,
+                    jacobian=jacobian if method == METHOD_REGRESSION else None)
         self.write_trace(label, tile, traces)
         return self.send_tile(tile)
 
@@ -501,6 +523,23 @@ class PoseExplorer(Node):
             arrays[f'q_{d}'] = np.array([[t] + [pos[names.index(j)] for j in tile.dof_names]
                                          for t, _, pos in record['js']])
         np.savez_compressed(os.path.join(self.trace_dir, f'exploration_{stamp}.npz'), **arrays)
+
+
+def record_motion(record, joints, accel, rate_hz):
+    """
+    Return (times, joint positions, accel) of a record on the skin frames' time base.
+
+    The frames carry no stamps: they are taken to follow each other at ``rate_hz`` from
+    the record's first joint state on. The joint states (stamped; under load some are
+    skipped, the explorer taking the newest) are interpolated onto those times.
+    """
+    t_js = np.array([t for t, _, _ in record['js']])
+    names = record['js'][0][1]
+    columns = [names.index(j) for j in joints]
+    q_js = np.array([[positions[c] for c in columns] for _, _, positions in record['js']])
+    t = t_js[0] + np.arange(len(accel)) / rate_hz
+    q = np.column_stack([np.interp(t, t_js, q_js[:, k]) for k in range(len(joints))])
+    return t, q, accel
 
 
 def fill_gaps(accel, su_ids, joint, max_gap_fraction=0.02):
