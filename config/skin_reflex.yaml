@@ -110,6 +110,10 @@
     proximity_threshold_ticks: 350.0
     # switch (the paper's) or proportional [live]
     proximity_mode: 'switch'
+    # lateral_eq8 (the paper's eq. 8 on the lateral weights) or normal_dls (each touched unit moved
+    #   straight along its normal, by damped least squares on the tile's Jacobians; eq. 8 for a
+    #   tile without them) [live]
+    reaction: 'lateral_eq8'
     # older skin data stops the arm [0.001 to 1, live]
     stale_timeout_s: 0.02
     # a tile not refreshed for this long counts as none [0.01 to 60, live]

@@ -57,9 +57,12 @@ def test_activate_inhibit_invert_keep_the_strength():
         psi_for('boost', magnitude)
 
 
-def test_clamping_to_per_joint_limits_and_nan_to_zero():
+def test_clamping_scales_the_whole_command_into_the_limits_and_nan_to_zero():
     omega = [2.0, -3.0, 0.1, np.nan]
-    assert clamp_velocities(omega, [1.0, 1.5, 1.0, 1.0]).tolist() == [1.0, -1.5, 0.1, 0.0]
+    # joint 1 is the farthest over (3 / 1.5): everything is halved, the direction kept
+    assert clamp_velocities(omega, [1.0, 1.5, 1.0, 1.0]).tolist() == [1.0, -1.5, 0.05, 0.0]
+    assert clamp_velocities([0.2, -0.3], 0.5).tolist() == [0.2, -0.3]
+    assert clamp_velocities([0.0, 0.0], 0.0).tolist() == [0.0, 0.0]
 
 
 def test_chill_detector_reacts_to_a_drop_below_baseline():

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
 from skin_reflex.bringup import NodeProcess
+from skin_reflex.core import compare, reaction
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import to_multiarray
 from std_msgs.msg import Float32MultiArray, Float64MultiArray, String, UInt16MultiArray
@@ -41,12 +42,19 @@ class FakeSkinAndMap:
                                               messages.RELIABLE)
         self.accel_pub = node.create_publisher(Float32MultiArray, messages.SKIN_ACCEL,
                                                messages.RELIABLE)
+        self.jacobian_pub = node.create_publisher(Float32MultiArray,
+                                                  messages.ACTIVE_TILE_JACOBIAN,
+                                                  messages.LATCHED)
+        self.jacobian = None
         self.units_pub.publish(to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
 
     def publish_tile(self):
         self.tile_pub.publish(to_multiarray(TILE, ('unit', 'dof')))
+        if self.jacobian is not None:
+            self.jacobian_pub.publish(to_multiarray(self.jacobian, ('unit', 'axis', 'dof')))
         self.info_pub.publish(String(data=yaml.safe_dump(
-            {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
+            {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS,
+             'jacobian': self.jacobian is not None})))
 
     def play(self, duration_s, proximity, accel=None):
         """Send frames: proximity ticks per unit, accel (units x 3) or gravity."""
@@ -104,10 +112,10 @@ def test_a_touched_unit_gives_psi_times_its_tile_row(mixer):
 
 def test_commands_are_clamped_to_the_velocity_limit(mixer):
     _, client, fake = mixer
-    # TILE[1] + 0.4 * TILE[2] = [-1.0, 0.79]
+    # TILE[1] + 0.4 * TILE[2] = [-1.0, 0.79], scaled into 0.5 rad/s: its direction kept
     result = client.set_parameters('reflex_mixer', **{'psi.proximity': [0.4, 1.0, 0.4]})
     assert result[0].successful
-    settle(client, fake, [-0.5, 0.5], proximity=[0, 400, 400])
+    settle(client, fake, [-0.5, 0.395], proximity=[0, 400, 400])
     client.set_parameters('reflex_mixer', **{'psi.proximity': [0.4]})
     settle(client, fake, [0.0, 0.0], proximity=[0, 0, 0])
 
@@ -308,3 +316,24 @@ def test_a_new_unit_list_leaves_the_markers_and_the_node_going(mixer):
     fake.units_pub.publish(to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
     settle(client, fake, [0.0, 0.0], proximity=[0, 0, 0])
     bringup.check_alive()
+
+
+def test_normal_dls_moves_the_touched_unit_along_its_normal_and_needs_jacobians(mixer):
+    bringup, client, fake = mixer
+    assert client.set_parameters('reflex_mixer', reaction='normal_dls')[0].successful
+    # a tile without Jacobians: eq. 8, said once
+    settle(client, fake, 0.4 * TILE[0], proximity=[400, 0, 0])
+    assert 'normal_dls: the active tile has no Jacobians' in bringup.nodes[
+        'reflex_mixer'].output()
+    # units x axes x joints, m/rad, exactly representable in float32
+    fake.jacobian = np.array([[[0.25, -0.125], [0.0, 0.5], [-0.5, 0.25]]] * 3)
+    omega = reaction.normal_velocities(fake.jacobian[0], 0.4)
+    expected = reaction.clamp_velocities(omega, 0.5)
+    settle(client, fake, expected, proximity=[400, 0, 0])
+    # the unit moves as close to straight away as two joints allow: more than eq. 8's
+    c = fake.jacobian[0]
+    assert compare.normal_fraction(c, expected) > compare.normal_fraction(c, 0.4 * TILE[0])
+    assert not client.set_parameters('reflex_mixer', reaction='sideways')[0].successful
+    client.set_parameters('reflex_mixer', reaction='lateral_eq8')
+    fake.jacobian = None
+    settle(client, fake, [0.0, 0.0], proximity=[0, 0, 0])

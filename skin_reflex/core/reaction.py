@@ -104,11 +104,18 @@ def map_to_joint_velocities(lateral, unit_reaction):
 
 
 def clamp_velocities(omega, limits_rad_s):
-    """Return omega clamped to +-limits (per joint, or one for all); NaN becomes 0."""
+    """
+    Return omega within +-limits (per joint, or one for all); NaN becomes 0.
+
+    The whole vector is scaled down until every joint is within its limit, so the
+    command keeps its direction: clipping each joint alone would turn the motion of the
+    touched unit sideways.
+    """
     omega = np.asarray(omega, dtype=np.float64)
+    omega = np.where(omega == omega, omega, 0.0)     # NaN != NaN
     limits = np.abs(np.asarray(limits_rad_s, dtype=np.float64))
-    # NaN != NaN; minimum and maximum cost a fraction of np.clip on a few joints
-    return np.minimum(np.maximum(np.where(omega == omega, omega, 0.0), -limits), limits)
+    over = np.max(np.abs(omega) / np.maximum(limits, 1e-300), initial=0.0)
+    return omega / over if over > 1.0 else omega
 
 
 # normal_dls: a unit's speed along its -z for rho_i = 1, and the damping of the least

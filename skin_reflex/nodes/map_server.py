@@ -11,7 +11,10 @@ dof_names) and answers each on ``/sensory_motor_map/tile_result`` (String, YAML:
 ``/joint_states`` (joints by name) and publishes, transient local:
 ``/sensory_motor_map/active_tile`` (Float32MultiArray, dims ``unit`` x ``dof``) and
 ``/sensory_motor_map/active_tile_info`` (String, YAML: index, distance, pose by joint name,
-su_ids and dof_names: the row and column labels of the table). When no new joint state
+su_ids and dof_names: the row and column labels of the table, the tile's method and
+whether it has Jacobians), and for a tile that has them
+``/sensory_motor_map/active_tile_jacobian`` (dims ``unit`` x ``axis`` x ``dof``, m/rad,
+each unit's frame). When no new joint state
 has come for ``joint_state_timeout_s`` it stops publishing, so that the mixer's tile goes
 stale and the arm stops.
 
@@ -113,6 +116,9 @@ class MapServer(Node):
         self.active = None
         self.tile_pub = self.create_publisher(messages.Float32MultiArray, messages.ACTIVE_TILE,
                                               messages.LATCHED)
+        # the tile's Jacobians, units x axes x dofs, when it has them (normal_dls)
+        self.jacobian_pub = self.create_publisher(
+            messages.Float32MultiArray, messages.ACTIVE_TILE_JACOBIAN, messages.LATCHED)
         self.info_pub = self.create_publisher(String, messages.ACTIVE_TILE_INFO,
                                               messages.LATCHED)
         self.result_pub = self.create_publisher(String, messages.TILE_RESULT, 10)
@@ -188,10 +194,14 @@ class MapServer(Node):
             self.get_logger().info(f'active tile {index} at distance {distance:.3f} rad')
             self.active = index
         self.tile_pub.publish(messages.to_multiarray(tile.lateral, ('unit', 'dof')))
+        if tile.jacobian is not None:
+            self.jacobian_pub.publish(messages.to_multiarray(tile.jacobian,
+                                                             ('unit', 'axis', 'dof')))
         self.info_pub.publish(String(data=yaml.safe_dump({
             'index': index, 'distance': distance, 'pose': tile.pose_by_name(),
             'su_ids': list(self.smmap.su_ids), 'dof_names': list(self.smmap.dof_names),
-            'tiles': len(self.smmap)}, default_flow_style=None)))
+            'tiles': len(self.smmap), 'method': tile.method,
+            'jacobian': tile.jacobian is not None}, default_flow_style=None)))
 
     def on_new_tile(self, msg):
         request_id, saved = '', False

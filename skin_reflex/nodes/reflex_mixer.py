@@ -42,7 +42,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from skin_reflex.core import reaction
-from skin_reflex.core.smmap import MAX_ABS_LATERAL_WEIGHT
+from skin_reflex.core.smmap import MAX_ABS_JACOBIAN_M_PER_RAD, MAX_ABS_LATERAL_WEIGHT
 from skin_reflex.core.yaml_file import load_yaml_text
 from skin_reflex.ros import messages
 from skin_reflex.ros.cdr import FixedLayout
@@ -58,12 +58,14 @@ MODALITIES = ('proximity', 'temperature', 'vibration')
 SKIN_GONE_S = 0.5    # no skin frame for this long: said even while the arm stands still
 MARKER_REFRESH_S = 2.0   # every marker is sent again this often (a late RViz sees all)
 LOOP_HUNG_S = 0.5    # the reaction loop silent this long (sim time): the executor stops the arm
+JACOBIAN_WITH_TILE_S = 0.05   # a tile's Jacobians come within this of the tile itself
 # parameters applied live: parameter name -> attribute
 LIVE_PARAMETERS = {
     'max_velocity_rad_s': 'max_velocity', 'proximity_threshold_ticks': 'threshold_ticks',
     'proximity_mode': 'proximity_mode', 'stale_timeout_s': 'stale_timeout_s',
     'tile_timeout_s': 'tile_timeout_s', 'max_tile_distance_rad': 'max_tile_distance',
-    'react': 'react_param', 'quiet_lease_s': 'quiet_lease_s'}
+    'react': 'react_param', 'quiet_lease_s': 'quiet_lease_s', 'reaction': 'reaction'}
+REACTIONS = ('lateral_eq8', 'normal_dls')
 
 
 MODALITIES_PARAMETER = Param(
@@ -81,6 +83,9 @@ PARAMETERS = (
     Param('proximity_threshold_ticks', reaction.PROXIMITY_THRESHOLD_TICKS, 'proximity ticks '
           'above which a unit is touched', (0.0, 1023.0)),
     Param('proximity_mode', 'switch', "switch (the paper's) or proportional"),
+    Param('reaction', 'lateral_eq8', "lateral_eq8 (the paper's eq. 8 on the lateral weights) "
+          'or normal_dls (each touched unit moved straight along its normal, by damped least '
+          "squares on the tile's Jacobians; eq. 8 for a tile without them)"),
     Param('stale_timeout_s', 0.02, 'older skin data stops the arm', (0.001, 1.0)),
     Param('tile_timeout_s', 0.5, 'a tile not refreshed for this long counts as none',
           (0.01, 60.0)),
@@ -143,7 +148,8 @@ class ReflexMixer(Node):
                                       or row.name[4:] in self.modalities)])
         # what a live change is refused for is refused at start too (but the number of
         # psi values, which waits for /skin/units)
-        for name in ('proximity_mode',) + tuple(f'psi.{m}' for m in self.modalities):
+        for name in ('proximity_mode', 'reaction') + tuple(
+                f'psi.{m}' for m in self.modalities):
             result = self.validate_parameters([self.get_parameter(name)])
             if not result.successful:
                 raise StartupError(result.reason)
@@ -169,6 +175,9 @@ class ReflexMixer(Node):
         self.mapping = self.mapped = None
         self.psi_cache = None
         self.tile = None
+        self.jacobian = self.mapped_jacobian = None
+        self.jacobian_rx_s = -math.inf
+        self.fallback_said = False
         self.tile_info = None
         self.tile_info_text = None
         self.tile_rx_s = -math.inf
@@ -208,6 +217,8 @@ class ReflexMixer(Node):
                                  self.on_tile, messages.LATCHED)
         self.create_subscription(String, messages.ACTIVE_TILE_INFO, self.on_tile_info,
                                  messages.LATCHED)
+        self.create_subscription(messages.Float32MultiArray, messages.ACTIVE_TILE_JACOBIAN,
+                                 self.on_jacobian, messages.LATCHED)
         self.react_srv = self.create_service(SetBool, '~/react', self.on_react)
         self.psi_srvs = [self.create_service(Trigger, f'~/{m}/{action}',
                                              lambda req, resp, m=m, a=action:
@@ -242,6 +253,9 @@ class ReflexMixer(Node):
                 if np.any(np.abs(values) > 10.0):
                     return SetParametersResult(successful=False,
                                                reason=f'{p.name} values must lie in -10..10')
+            if p.name == 'reaction' and p.value not in REACTIONS:
+                return SetParametersResult(successful=False, reason='reaction must be one of '
+                                           f'{list(REACTIONS)}')
             if p.name == 'proximity_mode' and p.value not in reaction.PROXIMITY_MODES:
                 return SetParametersResult(successful=False, reason='proximity_mode must be '
                                            f'one of {reaction.PROXIMITY_MODES}')
@@ -397,6 +411,22 @@ class ReflexMixer(Node):
         self.tile_rx_s = messages.clock_s(self)
 
     @holding_lock
+    def on_jacobian(self, msg):
+        try:
+            jacobian = messages.from_multiarray(msg, ('unit', 'axis', 'dof')).astype(np.float64)
+            if not np.all(np.isfinite(jacobian)) or np.any(
+                    np.abs(jacobian) > MAX_ABS_JACOBIAN_M_PER_RAD):
+                raise ValueError('entries must be finite and within '
+                                 f'{MAX_ABS_JACOBIAN_M_PER_RAD:g} m/rad')
+        except ValueError as err:
+            self.get_logger().error(f'active tile jacobian refused: {err}',
+                                    throttle_duration_sec=2.0)
+            self.jacobian = self.mapped_jacobian = None
+            return
+        self.jacobian, self.mapped_jacobian = jacobian, None
+        self.jacobian_rx_s = messages.clock_s(self)
+
+    @holding_lock
     def on_tile_info(self, msg):
         if self.tile_info is not None and msg.data == self.tile_info_text:
             return   # the same info again (every 100 ms): parsing YAML costs milliseconds
@@ -414,7 +444,9 @@ class ReflexMixer(Node):
             return
         if self.tile_info is None or (info['su_ids'], info['dof_names']) != (
                 self.tile_info['su_ids'], self.tile_info['dof_names']):
-            self.mapping = self.mapped = None
+            self.mapping = self.mapped = self.mapped_jacobian = None
+        if self.tile_info is None or info.get('index') != self.tile_info.get('index'):
+            self.fallback_said = False
         self.tile_info = info
         self.tile_info_text = msg.data
 
@@ -553,8 +585,41 @@ class ReflexMixer(Node):
             if np.any(self.unit_reaction != 0):
                 self.tile_warning(problem)
             return np.zeros(self.command_size())
+        if self.reaction == 'normal_dls':
+            jacobian = self.tile_jacobian()
+            if jacobian is not None:
+                omega = np.zeros(jacobian.shape[2])
+                for i in np.flatnonzero(self.unit_reaction):
+                    omega += reaction.normal_velocities(jacobian[i], self.unit_reaction[i])
+                return reaction.clamp_velocities(omega, self.max_velocity)
+            if not self.fallback_said:
+                self.fallback_said = True
+                self.get_logger().warn('normal_dls: the active tile has no Jacobians (explore '
+                                       'with weight_method regression): eq. 8 instead')
         omega = reaction.map_to_joint_velocities(self.mapped_tile(), self.unit_reaction)  # eq. 8
         return reaction.clamp_velocities(omega, self.max_velocity)
+
+    def tile_jacobian(self):
+        """
+        Return the active tile's Jacobians (units x 3 x joints), or None if it has none.
+
+        Units in /skin/units order, joints in command order; None too for Jacobians that
+        are not this tile's.
+        """
+        info, jacobian = self.tile_info, self.jacobian
+        if (jacobian is None or not info.get('jacobian')
+                or jacobian.shape != (len(info['su_ids']), 3, len(info['dof_names']))
+                # published with its tile, back to back: one from another tile is older
+                or abs(self.jacobian_rx_s - self.tile_rx_s) > JACOBIAN_WITH_TILE_S):
+            return None
+        if self.mapped_jacobian is None:
+            rows, columns = self.tile_mapping()
+            tile_rows, tile_columns = np.flatnonzero(rows >= 0), np.flatnonzero(columns >= 0)
+            mapped = np.zeros((len(self.su_ids), 3, len(columns)))
+            for r in tile_rows:
+                mapped[rows[r], :, tile_columns] += jacobian[r][:, columns[tile_columns]].T
+            self.mapped_jacobian = mapped
+        return self.mapped_jacobian
 
     def mapped_tile(self):
         """
