@@ -59,5 +59,12 @@ class TouchTrials:
                 break
             self.client.spin_for(0.2)
             previous, now = now, self.poses()
+        # the whole motion too: how much of it was straight away (-normal_fraction)
+        self.moved = {u: (now[r, :3] - start[r, :3], start[r, 3:]) for u, r in zip(units, rows)}
         return {u: float(np.dot(now[r, :3] - start[r, :3], start[r, 3:]))
                 for u, r in zip(units, rows)}
+
+    def normal_fraction(self, unit):
+        """Return how much of the unit's motion in the last touch was straight away."""
+        displacement, normal = self.moved[unit]
+        return float(-np.dot(displacement, normal) / np.linalg.norm(displacement))
