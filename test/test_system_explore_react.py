@@ -180,10 +180,7 @@ def test_ctrl_c_while_exploring_stops_cleanly_and_the_arm_stops(system):
 
 
 def test_a_regression_tile_and_normal_dls_move_the_touched_unit_straight_away(system):
-    """
-    Issue #10: the explorer's regression stores the units' Jacobians, the mixer's
-    normal_dls moves a touched unit away along its normal.
-    """
+    """Issue #10: a regression tile holds Jacobians; normal_dls moves a unit away on them."""
     client, trials = system.client, system.trials
     assert client.set_parameters('pose_explorer', weight_method='regression')[0].successful
     try:
