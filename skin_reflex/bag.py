@@ -13,6 +13,7 @@ topic and both counts, never a silently short replay.
 """
 
 from pathlib import Path
+import re
 
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.metadata import (Qos, QosDurability, QosHistory, QosLiveliness,
@@ -24,6 +25,16 @@ STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 
 class BagError(RuntimeError):
     """A bag that cannot be opened, read or written; the message says why."""
+
+
+def one_line(err):
+    """Return an error's message on one line (a YAML error's position kept, its excerpt not)."""
+    text = str(err)
+    first = text.strip().splitlines()[0] if text.strip() else type(err).__name__
+    where = re.search(r'line (\d+), column (\d+)', text)
+    if where and where.group(0) not in first:
+        first += f' (metadata.yaml {where.group(0)})'
+    return first
 
 
 class BagReader:
@@ -39,7 +50,13 @@ class BagReader:
             self.reader = Reader(self.path)
             self.reader.open()
         except (ReaderError, OSError, ValueError, KeyError) as err:
-            raise BagError(f'cannot open the bag {self.path}: {err}') from None
+            raise BagError(f'cannot open the bag {self.path}: {one_line(err)}') from None
+        for c in self.reader.connections:
+            if not isinstance(c.msgcount, int) or isinstance(c.msgcount, bool) \
+                    or c.msgcount < 0:
+                self.reader.close()
+                raise BagError(f'{self.path}/metadata.yaml: the message_count of {c.topic} '
+                               f'is {c.msgcount!r}, not a count')
 
     def __enter__(self):
         return self

@@ -8,8 +8,10 @@ skin bridge is recorded over DDS and replayed.
 
 from pathlib import Path
 import shutil
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -114,6 +116,28 @@ def test_bag_info_cli_checks_the_bag(tmp_path):
     assert info(copy).returncode == 0
 
 
+@pytest.mark.parametrize('old, new, said', [
+    ('  - message_count: 10\n    topic_metadata:\n      name: /topic',
+     '  - message_count: abc\n    topic_metadata:\n      name: /topic',
+     "the message_count of /topic is 'abc', not a count"),
+    ('storage_identifier: mcap', 'storage_identifier: mcap : : [',
+     'mapping values are not allowed here (metadata.yaml line'),
+])
+def test_damaged_metadata_is_one_error_line_in_bag_info_and_replay(tmp_path, old, new, said):
+    # issue #12: a TypeError traceback from topics(), a YAML error over 8 lines
+    bag = tmp_path / 'bag'
+    shutil.copytree(BAGS / 'rosbag2_talker_mcap', bag)
+    metadata = (bag / 'metadata.yaml').read_text()
+    assert old in metadata
+    (bag / 'metadata.yaml').write_text(metadata.replace(old, new, 1))
+    for command in ('bag-info', 'replay'):
+        result = subprocess.run([sys.executable, '-m', 'skin_reflex', command, str(bag)],
+                                capture_output=True, text=True, timeout=60)
+        lines = result.stderr.strip().splitlines()
+        assert result.returncode == 2 and len(lines) == 1, result.stderr
+        assert lines[0].startswith('error:') and said in lines[0], lines[0]
+
+
 FQN = {t: '/' + t for t in (messages.JOINT_STATES, messages.SKIN_PROXIMITY, messages.SKIN_UNITS)}
 
 
@@ -173,3 +197,40 @@ def test_a_missing_bag_or_topic_or_an_existing_output_is_a_clear_error(recorded,
         bag_session.replay(client, tmp_path / 'none')
     with pytest.raises(BagError, match='has no topic /nothing'):
         bag_session.replay(client, path, ['/nothing'])
+
+
+def cli(command, args, domain_id):
+    """Start ``python -m skin_reflex`` on the test's graph, as a terminal would run it."""
+    from skin_reflex.bringup import ros_env
+    return subprocess.Popen([sys.executable, '-m', 'skin_reflex', command, *args],
+                            env=ros_env(domain_id), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            # a terminal's child: SIGINT at its default, not ignored
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+
+def test_ctrl_c_on_record_and_replay_stops_cleanly_and_the_bag_reads(
+        graph, domain_id, tmp_path):
+    # issue #12: a KeyboardInterrupt traceback and exit 130 before
+    _, client = graph
+    publisher = client.node.create_publisher(UInt16MultiArray, '/bag_ctrl_c', 10)
+    out = tmp_path / 'interrupted'
+    recorder = cli('record', ['--out', str(out), '--topics', '/bag_ctrl_c', '--seconds',
+                              '600'], domain_id)
+    client.wait(lambda: publisher.get_subscription_count() > 0, 60.0, 'the recorder')
+    for k in range(50):
+        publisher.publish(UInt16MultiArray(data=[k]))
+        client.spin_for(0.02)
+    recorder.send_signal(signal.SIGINT)
+    stdout, stderr = recorder.communicate(timeout=60)
+    assert recorder.returncode == 0 and 'Traceback' not in stderr, stderr
+    assert 'stopped by Ctrl-C' in stdout and f'bag written: {out}' in stdout
+    with BagReader(out) as bag:
+        bag.check()
+        assert bag.topics()['/bag_ctrl_c'][1] > 0
+    player = cli('replay', [str(BAGS / 'jackal_imu_mcap')], domain_id)
+    time.sleep(3.0)
+    player.send_signal(signal.SIGINT)
+    stdout, stderr = player.communicate(timeout=60)
+    assert player.returncode == 0 and 'Traceback' not in stderr, stderr
+    assert 'stopped by Ctrl-C after' in stdout and 'played' in stdout

@@ -84,15 +84,20 @@ def record(client, out, topics=SESSION_TOPICS, duration_s=10.0, storage='mcap',
                              qos.durability == DurabilityPolicy.TRANSIENT_LOCAL)
             subs[topic] = reader.subscribe(message_class(msgtype), topic, qos, raw=True)
         say(f'recording {sorted(subs)} for {duration_s:g} s into {out}')
-        end = time.monotonic() + duration_s
-        while True:
-            finished = time.monotonic() >= end
-            for topic, sub in subs.items():
-                for data in sub.take_all():
-                    writer.write(topic, time.time_ns(), data)
-            if finished:
-                break
-            time.sleep(0.005)
+        start = time.monotonic()
+        end = start + duration_s
+        try:
+            while True:
+                finished = time.monotonic() >= end
+                for topic, sub in subs.items():
+                    for data in sub.take_all():
+                        writer.write(topic, time.time_ns(), data)
+                if finished:
+                    break
+                time.sleep(0.005)
+        except KeyboardInterrupt:
+            # Ctrl-C ends the recording early: what was taken is written and closed
+            say(f'stopped by Ctrl-C after {time.monotonic() - start:.1f} s')
     finally:
         reader.close()
         writer.close()
@@ -129,13 +134,16 @@ def replay(client, path, topics=None, rate=1.0, progress=None):
         client.spin_for(0.5)   # discovery: let the subscribers match
         count = 0
         start_wall = start_bag = None
-        for topic, _, stamp_ns, data in bag.messages(chosen):
-            if start_bag is None:
-                start_wall, start_bag = time.monotonic(), stamp_ns
-            ahead = start_wall + (stamp_ns - start_bag) * 1e-9 / rate - time.monotonic()
-            if ahead > 0.0:
-                time.sleep(ahead)
-            publishers[topic].publish(bytes(data))
-            count += 1
-        client.spin_for(0.2)   # the last messages leave
+        try:
+            for topic, _, stamp_ns, data in bag.messages(chosen):
+                if start_bag is None:
+                    start_wall, start_bag = time.monotonic(), stamp_ns
+                ahead = start_wall + (stamp_ns - start_bag) * 1e-9 / rate - time.monotonic()
+                if ahead > 0.0:
+                    time.sleep(ahead)
+                publishers[topic].publish(bytes(data))
+                count += 1
+            client.spin_for(0.2)   # the last messages leave
+        except KeyboardInterrupt:
+            say(f'stopped by Ctrl-C after {count} messages')
     return count
