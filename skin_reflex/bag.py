@@ -77,10 +77,16 @@ class BagReader:
         return topics
 
     def latched(self, topic):
-        """Return True when the topic was recorded from transient-local publishers."""
-        return any(q.durability == QosDurability.TRANSIENT_LOCAL
-                   for c in self.reader.connections if c.topic == topic
-                   for q in c.ext.offered_qos_profiles)
+        """
+        Return True when every publisher the topic was recorded from was transient local.
+
+        The recorder's rule (``bag_session.recording_qos``) and the README's: a topic one
+        volatile publisher had is played volatile.
+        """
+        profiles = [q for c in self.reader.connections if c.topic == topic
+                    for q in c.ext.offered_qos_profiles]
+        return bool(profiles) and all(q.durability == QosDurability.TRANSIENT_LOCAL
+                                      for q in profiles)
 
     def duration_s(self):
         return self.reader.duration * 1e-9

@@ -234,3 +234,29 @@ def test_ctrl_c_on_record_and_replay_stops_cleanly_and_the_bag_reads(
     stdout, stderr = player.communicate(timeout=60)
     assert player.returncode == 0 and 'Traceback' not in stderr, stderr
     assert 'stopped by Ctrl-C after' in stdout and 'played' in stdout
+
+
+def test_a_topic_is_latched_only_when_all_its_recorded_publishers_were(tmp_path):
+    # issue #12: the player took any transient-local publisher, the recorder all of them
+    from rosbags.rosbag2 import Writer
+    from rosbags.rosbag2.metadata import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                          QosReliability, QosTime)
+    from rosbags.typesys import get_typestore, Stores
+    never = QosTime(0x7FFFFFFF, 0xFFFFFFFF)
+
+    def qos(durability):
+        return Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, durability, never, never,
+                   QosLiveliness.AUTOMATIC, never, False)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    writer = Writer(tmp_path / 'bag', version=9)
+    writer.open()
+    for topic, durabilities in (
+            ('/mixed', [QosDurability.TRANSIENT_LOCAL, QosDurability.VOLATILE]),
+            ('/all_latched', [QosDurability.TRANSIENT_LOCAL] * 2)):
+        writer.add_connection(topic, 'std_msgs/msg/String', typestore=store,
+                              offered_qos_profiles=[qos(d) for d in durabilities])
+    writer.close()
+    with BagReader(tmp_path / 'bag') as bag:
+        assert not bag.latched('/mixed')
+        assert bag.latched('/all_latched')
+        assert not bag.latched('/not_there')
