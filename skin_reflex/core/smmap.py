@@ -90,10 +90,7 @@ class Tile:
                 raise MapError(f'jacobian has shape {self.jacobian.shape}, expected '
                                f'({n_units}, 3, {n_dofs}) for {n_units} su_ids x 3 axes x '
                                f'{n_dofs} dof_names')
-            if not np.all(np.isfinite(self.jacobian)) or np.any(
-                    np.abs(self.jacobian) > MAX_ABS_JACOBIAN_M_PER_RAD):
-                raise MapError(f'jacobian entries must be finite and within '
-                               f'{MAX_ABS_JACOBIAN_M_PER_RAD:g} m/rad')
+            check_jacobian_values(self.jacobian)
 
     def pose_by_name(self):
         """Return the pose as {joint name: position}."""
@@ -114,6 +111,14 @@ class Tile:
                     else self.jacobian[rows][:, :, cols])
         return Tile(su_ids, dof_names, self.pose[cols], self.lateral[np.ix_(rows, cols)],
                     self.duration_s, self.created, self.method, jacobian)
+
+
+def check_jacobian_values(jacobian):
+    """Raise MapError unless every entry of a tile's Jacobians is finite and possible."""
+    if not np.all(np.isfinite(jacobian)) or np.any(
+            np.abs(jacobian) > MAX_ABS_JACOBIAN_M_PER_RAD):
+        raise MapError(f'jacobian entries must be finite and within '
+                       f'{MAX_ABS_JACOBIAN_M_PER_RAD:g} m/rad')
 
 
 def tile_dict(tile):

@@ -42,7 +42,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from skin_reflex.core import reaction
-from skin_reflex.core.smmap import MAX_ABS_JACOBIAN_M_PER_RAD, MAX_ABS_LATERAL_WEIGHT
+from skin_reflex.core.smmap import check_jacobian_values, MAX_ABS_LATERAL_WEIGHT
 from skin_reflex.core.yaml_file import load_yaml_text
 from skin_reflex.ros import messages
 from skin_reflex.ros.cdr import FixedLayout
@@ -414,11 +414,8 @@ class ReflexMixer(Node):
     def on_jacobian(self, msg):
         try:
             jacobian = messages.from_multiarray(msg, ('unit', 'axis', 'dof')).astype(np.float64)
-            if not np.all(np.isfinite(jacobian)) or np.any(
-                    np.abs(jacobian) > MAX_ABS_JACOBIAN_M_PER_RAD):
-                raise ValueError('entries must be finite and within '
-                                 f'{MAX_ABS_JACOBIAN_M_PER_RAD:g} m/rad')
-        except ValueError as err:
+            check_jacobian_values(jacobian)
+        except ValueError as err:     # MapError is one
             self.get_logger().error(f'active tile jacobian refused: {err}',
                                     throttle_duration_sec=2.0)
             self.jacobian = self.mapped_jacobian = None
@@ -613,12 +610,7 @@ class ReflexMixer(Node):
                 or abs(self.jacobian_rx_s - self.tile_rx_s) > JACOBIAN_WITH_TILE_S):
             return None
         if self.mapped_jacobian is None:
-            rows, columns = self.tile_mapping()
-            tile_rows, tile_columns = np.flatnonzero(rows >= 0), np.flatnonzero(columns >= 0)
-            mapped = np.zeros((len(self.su_ids), 3, len(columns)))
-            for r in tile_rows:
-                mapped[rows[r], :, tile_columns] += jacobian[r][:, columns[tile_columns]].T
-            self.mapped_jacobian = mapped
+            self.mapped_jacobian = self.in_command_order(jacobian)
         return self.mapped_jacobian
 
     def mapped_tile(self):
@@ -629,14 +621,24 @@ class ReflexMixer(Node):
         again when a tile or the labels come (10 Hz), not on every frame.
         """
         if self.mapped is None:
-            rows, columns = self.tile_mapping()
-            tile_rows, tile_columns = np.flatnonzero(rows >= 0), np.flatnonzero(columns >= 0)
-            mapped = np.zeros((len(self.su_ids), len(columns)))
-            # add.at: a unit named twice in hostile labels sums, as eq. 8 would
-            np.add.at(mapped, (rows[tile_rows][:, None], tile_columns[None, :]),
-                      self.tile[np.ix_(tile_rows, columns[tile_columns])])
-            self.mapped = mapped
+            self.mapped = self.in_command_order(self.tile)
         return self.mapped
+
+    def in_command_order(self, table):
+        """
+        Return a tile's table (tile units x ... x tile joints) in our order.
+
+        Rows in /skin/units order, the last axis in command order; units the tile does
+        not know and joints it lacks are zeros.
+        """
+        rows, columns = self.tile_mapping()
+        tile_rows, tile_columns = np.flatnonzero(rows >= 0), np.flatnonzero(columns >= 0)
+        by_column = np.zeros(table.shape[:-1] + (len(columns),))
+        by_column[..., tile_columns] = table[..., columns[tile_columns]]
+        mapped = np.zeros((len(self.su_ids),) + by_column.shape[1:])
+        # add.at: a unit named twice in hostile labels sums, as eq. 8 would
+        np.add.at(mapped, rows[tile_rows], by_column[tile_rows])
+        return mapped
 
     def tile_mapping(self):
         """
