@@ -186,18 +186,22 @@ class SkinBridge(Node):
             if not poller.poll(100):
                 continue
             # what came since the last wake-up, at once (a frame is a burst of datagrams)
-            batch = []
-            while len(batch) < MAX_BATCH:
-                try:
-                    batch.append(sock.recvfrom(256))
-                except BlockingIOError:
-                    break
-                except OSError:
-                    if self.running and sock is self.skin_socket:
-                        self.get_logger().error('skin socket failed', throttle_duration_sec=5.0)
-                    break
-            if not self.take(batch):
+            if not self.take(self.read_batch(sock, MAX_BATCH)):
                 return
+
+    def read_batch(self, sock, limit):
+        """Return up to limit (datagram, sender) pairs waiting in a socket, without waiting."""
+        batch = []
+        while len(batch) < limit:
+            try:
+                batch.append(sock.recvfrom(256))
+            except BlockingIOError:     # none left
+                break
+            except OSError:
+                if self.running and sock is self.skin_socket:
+                    self.get_logger().error('skin socket failed', throttle_duration_sec=5.0)
+                break
+        return batch
 
     def others_loop(self):
         """
@@ -211,15 +215,9 @@ class SkinBridge(Node):
             if self.skin_socket is None:
                 time.sleep(0.05)
                 continue
-            batch = []
-            for _ in range(OTHERS_PER_SECOND // 100):
-                try:
-                    batch.append(self.socket.recvfrom(256))
-                except OSError:    # none left (BlockingIOError), or closed
-                    break
             # another sender's, or the skin's own queued before it was connected, or a new
             # skin after a silence
-            if not self.take(batch):
+            if not self.take(self.read_batch(self.socket, OTHERS_PER_SECOND // 100)):
                 return
             time.sleep(0.01)
 
