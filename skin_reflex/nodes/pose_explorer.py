@@ -159,9 +159,10 @@ class PoseExplorer(Node):
             self.pattern()
         except PatternError as err:
             raise StartupError(str(err)) from None
-        if self.weight_method not in WEIGHT_METHODS:
-            raise StartupError(f'weight_method {self.weight_method!r} is not one of '
-                               f'{list(WEIGHT_METHODS)}')
+        try:
+            check_weight_method(self.weight_method)
+        except ValueError as err:
+            raise StartupError(str(err)) from None
 
     def on_parameters(self, parameters):
         for p in parameters:
@@ -408,9 +409,10 @@ class PoseExplorer(Node):
             raise ExplorationAborted('no /skin/units: is the skin bridge running?')
         pattern = self.pattern()
         method = self.weight_method
-        if method not in WEIGHT_METHODS:
-            raise ExplorationAborted(f'weight_method {method!r} is not one of '
-                                     f'{list(WEIGHT_METHODS)}')
+        try:
+            check_weight_method(method)     # live: set since the start
+        except ValueError as err:
+            raise ExplorationAborted(str(err)) from None
         # the data node's clock: it keeps receiving /clock while a service runs
         started = messages.clock_s(self.data)
         _, q0 = self.next_tick()
@@ -523,6 +525,12 @@ class PoseExplorer(Node):
             arrays[f'q_{d}'] = np.array([[t] + [pos[names.index(j)] for j in tile.dof_names]
                                          for t, _, pos in record['js']])
         np.savez_compressed(os.path.join(self.trace_dir, f'exploration_{stamp}.npz'), **arrays)
+
+
+def check_weight_method(method):
+    """Raise ValueError unless method is one the explorer knows."""
+    if method not in WEIGHT_METHODS:
+        raise ValueError(f'weight_method {method!r} is not one of {list(WEIGHT_METHODS)}')
 
 
 def record_motion(record, joints, accel, rate_hz):
