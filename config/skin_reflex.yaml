@@ -158,7 +158,8 @@
     noise_floor_m_s2: 0.5
     # a joint must come back this close to the pose [0.0001 to 1, live]
     return_tolerance_rad: 0.02
-    # retries of a joint that did not come back [0 to 10, live]
+    # retries of a joint that did not come back or whose pattern the skin interrupted [0 to 10,
+    #   live]
     max_retries: 1
     # speed of moves between poses [0.01 to 2, live]
     move_speed_rad_s: 0.4
@@ -168,8 +169,8 @@
     touch_threshold_ticks: 350.0
     # skin frame rate (the sim's 1 / time_step_s) [10 to 100000, read-only]
     skin_rate_hz: 1000.0
-    # no skin frame for this long (sim time) while a pattern plays: stop the arm, abort [0.01 to
-    #   10, read-only]
+    # no skin frame for this long (sim time) while a pattern plays: stop the arm; play it again if
+    #   the frames come back, else abort [0.01 to 10, read-only]
     skin_timeout_s: 0.25
     # YAML list of {joint: position} poses for ~/explore_key_poses ('': the installed
     #   config/key_poses.yaml) [live]

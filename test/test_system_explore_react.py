@@ -5,6 +5,7 @@ Explore a pose, then touch units and measure in the sim how they move along thei
 """
 
 import signal
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -146,9 +147,18 @@ def explore_until_second_joint(system):
     client.wait(explore.service_is_ready, 30.0, 'the explorer')
     start = len(system.progress)
     future = explore.call_async(Trigger.Request())
-    client.wait(lambda: any('dof 2/7' in p for p in system.progress[start:]), 120.0,
-                'the exploration of the second joint')
+    wait_for_progress(system, start, 'dof 2/7')
     return future
+
+
+def wait_for_progress(system, start, text):
+    """Wait for a progress line with text since progress[start]; fail at once on an abort."""
+    def seen():
+        lines = system.progress[start:]
+        aborted = [p for p in lines if p.startswith('aborted')]
+        assert not aborted, aborted
+        return any(text in p for p in lines)
+    system.client.wait(seen, 120.0, f'the progress line {text!r}')
 
 
 def assert_arm_stops(client):
@@ -215,14 +225,24 @@ def test_stale_skin_data_gives_zero_velocity(system):
                 'the stale-data warning')
 
 
-def test_skin_frames_stopping_mid_pattern_abort_at_once_and_stop_the_arm(system):
+def test_skin_frames_pausing_replay_the_pattern_and_stopping_abort_and_stop_the_arm(system):
     bringup, client = system.bringup, system.client
     if 'skin_bridge' not in bringup.nodes or not bringup.nodes['skin_bridge'].alive():
         bringup.start('skin_bridge', listen_port=system.port)   # the test above stopped it
+    start = len(system.progress)
     future = explore_until_second_joint(system)
     bridge = bringup.nodes['skin_bridge']
     # frozen at once, well before the 1.5 s record of the joint ends (SIGSTOP, not SIGKILL:
-    # a killed process leaves its DDS shared memory behind)
+    # a killed process leaves its DDS shared memory behind): for 1 s, a bridge starved of
+    # the CPU, whose datagrams wait in its socket; the explorer plays the joint again
+    bridge.process.send_signal(signal.SIGSTOP)
+    time.sleep(1.0)
+    bridge.process.send_signal(signal.SIGCONT)
+    wait_for_progress(system, start, 'dof 2/7 lbr_iiwa_joint_2 (retry 1)')
+    wait_for_progress(system, start, 'dof 3/7')
+    assert 'they came back: the pattern is played again' in \
+        bringup.nodes['pose_explorer'].output()
+    # and now for good
     bridge.process.send_signal(signal.SIGSTOP)
     try:
         client.wait(future.done, 60.0, 'the answer of ~/explore')

@@ -16,12 +16,15 @@ the mixer's ``~/react`` service first, renews that quiet lease every 0.2 s of si
 and restores the mixer afterwards; should the explorer die, the lease lapses and the
 mixer reacts again by itself.
 
-An exploration aborts (no tile stored, a zero command sent) when skin frames stop (none
-for ``skin_timeout_s`` of sim time while a pattern plays, or fewer than 98 % of a
-record's frames at ``skin_rate_hz`` in the end), a unit is touched (proximity above
-``touch_threshold_ticks``) or a unit dies; a joint that does not come back to the pose
-within ``return_tolerance_rad`` is retried up to ``max_retries`` times, then the
-exploration aborts.
+When no skin frame comes for ``skin_timeout_s`` of sim time while a pattern plays, the
+arm is stopped at once (an arm moving without its skin cannot tell a touch); should the
+frames come back within ``SKIN_RESUME_S`` of wall time (a bridge that fell behind on a
+busy machine), the joint's pattern is played again. An exploration aborts (no tile
+stored, a zero command sent) when they do not, when fewer than 98 % of a record's frames
+at ``skin_rate_hz`` arrive in the end, when a unit is touched (proximity above
+``touch_threshold_ticks``) or a unit dies; a joint whose pattern was interrupted, or that
+does not come back to the pose within ``return_tolerance_rad``, is retried up to
+``max_retries`` times, then the exploration aborts.
 """
 
 import math
@@ -55,6 +58,10 @@ class ExplorationAborted(RuntimeError):
     """An exploration that had to stop; the message says why."""
 
 
+class PatternInterrupted(ExplorationAborted):
+    """A joint's pattern stopped half-way for a reason that has passed: play it again."""
+
+
 PARAMETERS = (
     Param('joints', [], 'joints to explore, in command order (empty: every joint of '
           '/joint_states)', read_only=True, list_type=STRING_ARRAY),
@@ -75,7 +82,8 @@ PARAMETERS = (
           'unit, weight 0', (0.0, 100.0)),
     Param('return_tolerance_rad', 0.02, 'a joint must come back this close to the pose',
           (1e-4, 1.0)),
-    Param('max_retries', 1, 'retries of a joint that did not come back', (0, 10)),
+    Param('max_retries', 1, 'retries of a joint that did not come back or whose pattern '
+          'the skin interrupted', (0, 10)),
     Param('move_speed_rad_s', 0.4, 'speed of moves between poses', (0.01, 2.0)),
     Param('move_tolerance_rad', 0.003, 'a move ends this close to its target', (1e-4, 0.1)),
     Param('touch_threshold_ticks', 350.0, 'a touched unit aborts the exploration',
@@ -83,7 +91,8 @@ PARAMETERS = (
     Param('skin_rate_hz', 1000.0, "skin frame rate (the sim's 1 / time_step_s)",
           (10.0, 100000.0), read_only=True),
     Param('skin_timeout_s', 0.25, 'no skin frame for this long (sim time) while a pattern '
-          'plays: stop the arm, abort', (0.01, 10.0), read_only=True),
+          'plays: stop the arm; play it again if the frames come back, else abort',
+          (0.01, 10.0), read_only=True),
     Param('key_poses_file', '', 'YAML list of {joint: position} poses for '
           "~/explore_key_poses ('': the installed config/key_poses.yaml)",
           resolve=lambda node: share_path('config', 'key_poses.yaml')),
@@ -95,6 +104,9 @@ PARAMETERS = (
 # how often the mixer's quiet lease is renewed while exploring (sim time; the lease is
 # the mixer's quiet_lease_s, 1 s by default)
 MIXER_RENEWAL_S = 0.2
+# how long (wall time) skin frames that stopped mid-pattern are waited for before the
+# exploration aborts: a bridge starved of the CPU for a moment catches up well within it
+SKIN_RESUME_S = 2.0
 # parameter -> attribute, for the values read at start and those applied live
 WEIGHT_METHODS = (METHOD_PAPER, METHOD_REGRESSION)
 ATTRIBUTES = {
@@ -425,15 +437,22 @@ class PoseExplorer(Node):
             for attempt in range(self.max_retries + 1):
                 self.progress(f'{label}: dof {d + 1}/{len(joints)} {joint}'
                               + (f' (retry {attempt})' if attempt else ''))
-                record = self.play(joints, d, pattern)
+                try:
+                    record = self.play(joints, d, pattern)
+                except PatternInterrupted as err:
+                    failure = str(err)
+                    self.get_logger().warn(failure)
+                    self.move_to(joints, pose)
+                    continue
                 back = abs(record['q_end'][joint] - pose[joint])
                 if back <= self.return_tolerance:
                     break
+                failure = (f'{joint} did not come back to the pose within '
+                           f'{self.return_tolerance:g} rad')
                 self.get_logger().warn(f'{joint} ended {back:.4f} rad from the pose')
                 self.move_to(joints, pose)
             else:
-                raise ExplorationAborted(f'{joint} did not come back to the pose within '
-                                         f'{self.return_tolerance:g} rad')
+                raise ExplorationAborted(f'{failure} ({self.max_retries + 1} tries)')
             accel = fill_gaps(np.stack(record['accel']), self.su_ids, joint)
             if method == METHOD_REGRESSION:
                 result = regress_jacobians(*record_motion(record, joints, accel,
@@ -473,8 +492,14 @@ class PoseExplorer(Node):
             if self.streams['frames'] > frames:
                 last_frame_t, frames = t, self.streams['frames']
             elif t - last_frame_t > self.skin_timeout_s:
-                raise ExplorationAborted(f'skin frames stopped: none for {t - last_frame_t:.2f} '
-                                         f's of sim time while {joints[d]} moved')
+                self.stop_arm(joints)
+                self.recording = None
+                stopped = (f'skin frames stopped: none for {t - last_frame_t:.2f} s of sim '
+                           f'time while {joints[d]} moved')
+                if not self.frames_resume(joints, frames):
+                    raise ExplorationAborted(f'{stopped}, nor in {SKIN_RESUME_S:g} s after')
+                raise PatternInterrupted(f'{stopped}; they came back: the pattern is '
+                                         'played again')
             touched = (self.max_prox is not None
                        and np.nanmax(self.max_prox, initial=0.0) > self.touch_threshold)
             if touched:
@@ -495,6 +520,16 @@ class PoseExplorer(Node):
             raise ExplorationAborted(f'skin frames stopped: only {len(record["accel"])} of '
                                      f'{expected} in {total:g} s')
         return record
+
+    def frames_resume(self, joints, frames):
+        """Hold the arm still; return True if skin frames come within SKIN_RESUME_S."""
+        deadline = time.monotonic() + SKIN_RESUME_S
+        while time.monotonic() < deadline:
+            self.stop_arm(joints)      # a command a tick: a sim in lockstep goes on
+            self.next_tick()
+            if self.streams['frames'] > frames:
+                return True
+        return False
 
     def send_tile(self, tile):
         request_id = uuid.uuid4().hex
