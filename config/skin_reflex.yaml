@@ -9,6 +9,9 @@
   ros__parameters:
     # every node but kuka_sim runs on kuka_sim's /clock (on a real arm: false)
     use_sim_time: true
+    # MAP_NAME=ROBOT_NAME entries: what a joint of the map is called on this robot (a joint not
+    #   listed: the same name); one list for map_server, reflex_mixer and pose_explorer [read-only]
+    joint_name_map: []
 
 /**/kuka_sim:
   ros__parameters:
@@ -91,7 +94,7 @@
 
 /**/reflex_mixer:
   ros__parameters:
-    # command order (empty: the active tile's joint order) [read-only]
+    # command order, the robot's names (empty: the active tile's joint order) [read-only]
     joints: []
     # clamp on every joint velocity command [0 to 10, live]
     max_velocity_rad_s: 0.5
@@ -133,7 +136,8 @@
 
 /**/pose_explorer:
   ros__parameters:
-    # joints to explore, in command order (empty: every joint of /joint_states) [read-only]
+    # joints to explore, in command order, the robot's names (empty: every joint of /joint_states)
+    #   [read-only]
     joints: []
     # pattern amplitude A [0.01 to 5, live]
     amplitude_rad_s: 0.4

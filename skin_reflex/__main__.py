@@ -235,7 +235,9 @@ def replay(args):
     from skin_reflex.ros import bag_session
 
     def action(client):
-        count = bag_session.replay(client, args.bag, args.topics, args.rate, progress=print)
+        count = bag_session.replay(client, args.bag, args.topics, args.rate, progress=print,
+                                   wait_for_subscribers=args.wait_for_subscribers,
+                                   discovery_s=args.discovery_timeout, delay_s=args.delay)
         print(f'played {count} messages')
         return 0
     return on_graph('skin_reflex_player_cli', action)
@@ -259,6 +261,8 @@ def bag_info(args):
 
 
 def map_command(args):
+    if args.map_command == 'rename-joints':
+        return rename_joints(args)
     from skin_reflex.core.smmap import MapError
     from skin_reflex.map_compare import as_json, compare_map, CompareError, table
     from skin_reflex.sim.robot import SimError
@@ -268,6 +272,22 @@ def map_command(args):
         print(f'error: {err}', file=sys.stderr)
         return 2
     print(as_json(results) if args.json else table(results))
+    return 0
+
+
+def rename_joints(args):
+    from skin_reflex.core.joint_names import JointNameError, JointNames
+    from skin_reflex.core.smmap import MapError, SensoryMotorMap
+    out = args.out or args.map
+    try:
+        names = JointNames(args.renames).robot_of
+        renamed = SensoryMotorMap.load(args.map).renamed_joints(names)
+        renamed.save(out)
+    except (JointNameError, MapError, OSError) as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+    print(f'renamed {len(names)} joints in {len(renamed)} tiles: '
+          + ', '.join(f'{old} -> {new}' for old, new in names.items()) + f'; wrote {out}')
     return 0
 
 
@@ -302,6 +322,13 @@ def main(argv=None):
     p.add_argument('bag')
     p.add_argument('--topics', nargs='+', help='default: every topic of the bag')
     p.add_argument('--rate', type=float, default=1.0)
+    p.add_argument('--wait-for-subscribers', type=int, default=0, metavar='N',
+                   help='before playing, wait until every played topic has N matched '
+                   'subscribers (always: until every subscriber the graph shows is matched)')
+    p.add_argument('--discovery-timeout', type=float, default=10.0, metavar='S',
+                   help='wait for the subscribers at most this long, then play (default 10)')
+    p.add_argument('--delay', type=float, default=0.0, metavar='S',
+                   help='then wait this long more before the first message')
     i = commands.add_parser('bag-info', help="a bag's topics, and a check that all read back")
     i.add_argument('bag')
     commands.add_parser('params', help="every node's parameters with their defaults, as "
@@ -312,6 +339,12 @@ def main(argv=None):
     c.add_argument('--urdf', required=True)
     c.add_argument('--map', required=True)
     c.add_argument('--json', action='store_true', help='{"tiles": [...]}, one per tile')
+    n = m.add_parser('rename-joints', help="rename a map's joints, e.g. those of the sim to "
+                     "those of a real arm's driver (the file is replaced atomically)")
+    n.add_argument('--map', required=True)
+    n.add_argument('--out', help='write the renamed map here (default: replace --map)')
+    n.add_argument('renames', nargs='+', metavar='OLD=NEW',
+                   help="a map joint's name and its new name, as joint_name_map entries")
     args = parser.parse_args(argv)
     np.set_printoptions(precision=3, suppress=True)
     return {'demo': demo, 'explore': explore, 'record': record, 'replay': replay,

@@ -9,7 +9,7 @@ the launch file and the make-demo bring-up (which all read this file) at once.
 import textwrap
 
 from skin_reflex.nodes import kuka_sim, map_server, pose_explorer, reflex_mixer, skin_bridge
-from skin_reflex.ros.params import yaml_value
+from skin_reflex.ros.params import SHARED, yaml_value
 
 # executable -> its parameter table, in the order the bring-up starts them
 TABLES = {
@@ -38,16 +38,24 @@ HEADER = """\
 def parameter_file_text():
     """Return the text of config/skin_reflex.yaml."""
     lines = [HEADER.rstrip('\n')]
+    lines += row_lines(SHARED)
     for node, table in TABLES.items():
         lines += ['', f'/**/{node}:', '  ros__parameters:']
         if node == 'kuka_sim':
             lines += ['    # the sim is the clock', '    use_sim_time: false']
-        for row in table:
-            notes = [f'{row.value_range[0]:g} to {row.value_range[1]:g}'] \
-                if row.value_range else []
-            notes += ['read-only'] if row.read_only else ['live']
-            lines += textwrap.wrap(f'{row.description} [{", ".join(notes)}]', width=99,
-                                   initial_indent='    # ', subsequent_indent='    #   ',
-                                   break_on_hyphens=False)
-            lines.append(f'    {row.name}: {yaml_value(row)}')
+        lines += row_lines([row for row in table if row not in SHARED])
     return '\n'.join(lines) + '\n'
+
+
+def row_lines(table):
+    """Return the lines of a table's rows: each one's description, then its default."""
+    lines = []
+    for row in table:
+        notes = [f'{row.value_range[0]:g} to {row.value_range[1]:g}'] \
+            if row.value_range else []
+        notes += ['read-only'] if row.read_only else ['live']
+        lines += textwrap.wrap(f'{row.description} [{", ".join(notes)}]', width=99,
+                               initial_indent='    # ', subsequent_indent='    #   ',
+                               break_on_hyphens=False)
+        lines.append(f'    {row.name}: {yaml_value(row)}')
+    return lines

@@ -199,3 +199,47 @@ def test_sigkill_while_saving_leaves_a_map_that_loads_and_no_temporary_file(grap
             assert len(SensoryMotorMap.load(path)) > 0, kill
     finally:
         bringup.env.pop('FASTDDS_BUILTIN_TRANSPORTS')
+
+
+def test_joint_name_map_selects_tiles_from_a_real_arms_joint_names(server, tmp_path):
+    """A map explored on the sim's names; joint states of a real LBR's driver, out of order."""
+    bringup, client, publisher = server
+    bringup.nodes.pop('map_server').stop()
+    sim = ['lbr_iiwa_joint_1', 'lbr_iiwa_joint_2']
+    real = ['lbr_joint_1', 'lbr_joint_0']
+    path = str(tmp_path / 'sim_map.yaml')
+    smmap = SensoryMotorMap()
+    for q in ([0.0, 0.0], [1.0, 2.0]):
+        smmap.add(Tile([1, 2], sim, q, np.full((2, 2), 0.5)))
+    smmap.save(path)
+    # without the mapping: a warning that names both sets, and no tile
+    node = bringup.start('map_server', use_sim_time=False, map_file=path,
+                         joint_state_timeout_s=0.3)
+    client.wait(lambda: publisher.get_subscription_count() > 0, 30.0, 'map_server')
+    count = client.counts[messages.ACTIVE_TILE_INFO]
+    publish_for(client, publisher, [2.0, 1.0], 1.0, names=real)
+    client.wait(lambda: "/joint_states names ['lbr_joint_1', 'lbr_joint_0'], the map "
+                "['lbr_iiwa_joint_1', 'lbr_iiwa_joint_2'] (joint_name_map: none"
+                in node.output(), 10.0, 'the warning naming both sets')
+    client.wait(lambda: 'no /joint_states for 0.3 s' in node.output(), 10.0, 'stale')
+    assert client.counts[messages.ACTIVE_TILE_INFO] == count
+    assert 'no longer published' not in node.output()     # none ever was
+    bringup.nodes.pop('map_server').stop()
+    # with it: lbr_joint_0 is lbr_iiwa_joint_1, whatever the order of the message
+    node = bringup.start('map_server', use_sim_time=False, map_file=path,
+                         joint_state_timeout_s=0.3,
+                         joint_name_map=['lbr_iiwa_joint_1=lbr_joint_0',
+                                         'lbr_iiwa_joint_2=lbr_joint_1'])
+    client.wait(lambda: publisher.get_subscription_count() > 0, 30.0, 'map_server')
+    publish_for(client, publisher, [2.0, 1.0], 1.0, names=real)
+    client.wait(lambda: client.counts[messages.ACTIVE_TILE_INFO] > count, 10.0, 'a tile')
+    info = yaml.safe_load(client.latest[messages.ACTIVE_TILE_INFO].data)
+    assert info['index'] == 1 and info['distance'] == pytest.approx(0.0)
+    assert info['dof_names'] == sim      # the map's names: the mixer maps them too
+    assert 'joint_name_map: lbr_iiwa_joint_1=lbr_joint_0' in node.output()
+    bad = bringup.start('map_server', name='map_server_bad', use_sim_time=False,
+                        map_file=path, joint_name_map=['lbr_iiwa_joint_1'])
+    assert bad.process.wait(30.0) != 0
+    assert "joint_name_map entry 'lbr_iiwa_joint_1' is not MAP_NAME=ROBOT_NAME" in bad.output()
+    assert 'Traceback' not in bad.output()
+    bringup.nodes.pop('map_server_bad').stop()

@@ -337,3 +337,19 @@ def test_normal_dls_moves_the_touched_unit_along_its_normal_and_needs_jacobians(
     client.set_parameters('reflex_mixer', reaction='lateral_eq8')
     fake.jacobian = None
     settle(client, fake, [0.0, 0.0], proximity=[0, 0, 0])
+
+
+def test_joint_name_map_puts_the_tiles_columns_on_the_robots_joints(mixer):
+    """The tile names j1, j2 (the map's); the arm's driver r1, r2, r3, in its own order."""
+    bringup, client, fake = mixer
+    bringup.nodes.pop('reflex_mixer').stop()
+    node = bringup.start('reflex_mixer', use_sim_time=False, joints=['r2', 'r3', 'r1'],
+                         joint_name_map=['j1=r1', 'j2=r2'], stale_timeout_s=0.5,
+                         tile_timeout_s=2.0, max_velocity_rad_s=0.5)
+    client.wait(lambda: '3 skin units' in node.output(), 30.0, 'the new mixer')
+    settle(client, fake, 0.4 * np.array([TILE[0, 1], 0.0, TILE[0, 0]]), proximity=[400, 0, 0])
+    # the joint the tile lacks is named, with the tile's joints and the mapping
+    assert ("joints ['r3'] are not in the tile, which has ['j1', 'j2']: they get zero "
+            'velocity (joint_name_map: j1=r1, j2=r2)') in node.output()
+    settle(client, fake, [0.0, 0.0, 0.0], proximity=[0, 0, 0])
+    bringup.check_alive()

@@ -23,6 +23,7 @@ from skin_reflex import bringup
 from skin_reflex.parameter_file import parameter_file_text, TABLES  # noqa: I101
 from skin_reflex.ros import messages
 from skin_reflex.ros.client import GraphClient
+from skin_reflex.ros.params import SHARED
 import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -193,8 +194,11 @@ def test_the_shipped_parameter_file_is_what_the_nodes_declare():
                     stack.append((f'{prefix}{key}.', value))
                 else:
                     names.add(prefix + key)
-        # use_sim_time: under /** for all, and kuka_sim's own false
-        assert names | RCLPY_PARAMETERS == table_names(executable), executable
+        # use_sim_time: under /** for all, and kuka_sim's own false; joint_name_map
+        # under /** for the nodes that declare it
+        shared = {row.name for row in SHARED if row in TABLES[executable]}
+        assert names | shared | RCLPY_PARAMETERS == table_names(executable), executable
+    assert set(data['/**']['ros__parameters']) == {'use_sim_time'} | {r.name for r in SHARED}
 
 
 @pytest.fixture(scope='module')

@@ -21,7 +21,10 @@ from std_srvs.srv import SetBool, Trigger
 import yaml
 
 ROW = {u: u - 1 for u in range(1, 16)}    # the sim's units are 1..15 in order
-PROGRESS = '/pose_explorer/progress'
+# the map names the joints otherwise than the arm does, as a map explored in simulation
+# and used on a real arm would: every node that reads the map maps the names
+MAP_JOINTS = [f'arm_{k}' for k in range(1, 8)]
+JOINT_NAME_MAP = [f'arm_{k}=lbr_iiwa_joint_{k}' for k in range(1, 8)]
 
 
 @pytest.fixture(scope='module')
@@ -31,19 +34,17 @@ def system(graph, domain_id, tmp_path_factory):
     port = 42000 + domain_id
     bringup.start('kuka_sim', skin_port=port)
     bringup.start('skin_bridge', listen_port=port)
-    bringup.start('map_server', map_file=map_file)
-    bringup.start('reflex_mixer')
-    bringup.start('pose_explorer')
+    bringup.start('map_server', map_file=map_file, joint_name_map=JOINT_NAME_MAP)
+    bringup.start('reflex_mixer', joint_name_map=JOINT_NAME_MAP)
+    bringup.start('pose_explorer', joint_name_map=JOINT_NAME_MAP)
     trials = TouchTrials(client, list(range(1, 16)))
-    progress = []
-    client.subscribe(String, PROGRESS, on_message=lambda msg: progress.append(msg.data))
     client.subscribe(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
     client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RELIABLE)
     trials.wait_ready()
     answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=400.0)
     assert answer.success, answer.message
     return SimpleNamespace(bringup=bringup, client=client, trials=trials, map_file=map_file,
-                           port=port, progress=progress)
+                           port=port)
 
 
 def touch(client, trials, units, measured=11):
@@ -56,6 +57,7 @@ def touch(client, trials, units, measured=11):
 def test_exploring_a_pose_gives_the_papers_fig8_result(system):
     smmap = SensoryMotorMap.load(system.map_file)
     assert len(smmap) == 1 and smmap.su_ids == tuple(range(1, 16))
+    assert smmap.dof_names == tuple(MAP_JOINTS)      # the explorer stores the map's names
     lateral = smmap.tiles[0].lateral
     top = lateral[[ROW[u] for u in (11, 12, 13, 14)]]
     # units 11-14 side by side on one face: nearly the same weights on the joints that
@@ -132,7 +134,7 @@ def test_a_restarted_map_server_reloads_the_map_and_selects_the_same_tile(system
     before = yaml.safe_load(client.wait_for_message(messages.ACTIVE_TILE_INFO).data)
     bringup.nodes['map_server'].stop()
     count = client.counts[messages.ACTIVE_TILE_INFO]
-    bringup.start('map_server', map_file=system.map_file)
+    bringup.start('map_server', map_file=system.map_file, joint_name_map=JOINT_NAME_MAP)
     after = yaml.safe_load(client.wait_for_message(messages.ACTIVE_TILE_INFO, 60.0,
                                                    after=count).data)
     assert after['index'] == before['index'] and after['tiles'] == before['tiles']
@@ -141,24 +143,32 @@ def test_a_restarted_map_server_reloads_the_map_and_selects_the_same_tile(system
 
 
 def explore_until_second_joint(system):
-    """Start ~/explore; return its future once the second joint's pattern has begun."""
-    client = system.client
+    """
+    Start ~/explore; once the second joint's pattern has begun, return its future.
+
+    And the log position of the start. The moment is read from the explorer's log, not
+    its progress topic: this test's own subscriptions may fall a second behind on a busy
+    machine.
+    """
+    client, explorer = system.client, system.bringup.nodes['pose_explorer']
+    start = len(explorer.output())
     explore = client.node.create_client(Trigger, '/pose_explorer/explore')
     client.wait(explore.service_is_ready, 30.0, 'the explorer')
-    start = len(system.progress)
     future = explore.call_async(Trigger.Request())
-    wait_for_progress(system, start, 'dof 2/7')
-    return future
+    wait_for_log(explorer, start, 'dof 2/7')
+    return future, start
 
 
-def wait_for_progress(system, start, text):
-    """Wait for a progress line with text since progress[start]; fail at once on an abort."""
-    def seen():
-        lines = system.progress[start:]
-        aborted = [p for p in lines if p.startswith('aborted')]
-        assert not aborted, aborted
-        return any(text in p for p in lines)
-    system.client.wait(seen, 120.0, f'the progress line {text!r}')
+def wait_for_log(node, start, text, timeout_s=120.0):
+    """Wait for text in a node's log after its first start characters; fail on an abort."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        log = node.output()[start:]
+        assert 'aborted' not in log, log
+        if text in log:
+            return
+        time.sleep(0.005)
+    raise TimeoutError(f'no {text!r} in the log of {node.name} in {timeout_s:g} s')
 
 
 def assert_arm_stops(client):
@@ -186,7 +196,7 @@ def test_ctrl_c_while_exploring_stops_cleanly_and_the_arm_stops(system):
     count = client.counts[messages.COMMANDS]
     client.wait(lambda: client.counts[messages.COMMANDS] > count, 10.0, 'its zero commands')
     assert not any(client.latest[messages.COMMANDS].data)
-    bringup.start('pose_explorer')
+    bringup.start('pose_explorer', joint_name_map=JOINT_NAME_MAP)
 
 
 def test_a_regression_tile_and_normal_dls_move_the_touched_unit_straight_away(system):
@@ -229,20 +239,18 @@ def test_skin_frames_pausing_replay_the_pattern_and_stopping_abort_and_stop_the_
     bringup, client = system.bringup, system.client
     if 'skin_bridge' not in bringup.nodes or not bringup.nodes['skin_bridge'].alive():
         bringup.start('skin_bridge', listen_port=system.port)   # the test above stopped it
-    start = len(system.progress)
-    future = explore_until_second_joint(system)
-    bridge = bringup.nodes['skin_bridge']
+    future, start = explore_until_second_joint(system)
+    explorer, bridge = bringup.nodes['pose_explorer'], bringup.nodes['skin_bridge']
     # frozen at once, well before the 1.5 s record of the joint ends (SIGSTOP, not SIGKILL:
     # a killed process leaves its DDS shared memory behind): for 1 s, a bridge starved of
     # the CPU, whose datagrams wait in its socket; the explorer plays the joint again
     bridge.process.send_signal(signal.SIGSTOP)
     time.sleep(1.0)
     bridge.process.send_signal(signal.SIGCONT)
-    wait_for_progress(system, start, 'dof 2/7 lbr_iiwa_joint_2 (retry 1)')
-    wait_for_progress(system, start, 'dof 3/7')
-    assert 'they came back: the pattern is played again' in \
-        bringup.nodes['pose_explorer'].output()
+    wait_for_log(explorer, start, 'dof 2/7 lbr_iiwa_joint_2 (retry 1)')
+    assert 'they came back: the pattern is played again' in explorer.output()[start:]
     # and now for good
+    wait_for_log(explorer, start, 'dof 3/7')
     bridge.process.send_signal(signal.SIGSTOP)
     try:
         client.wait(future.done, 60.0, 'the answer of ~/explore')

@@ -24,7 +24,7 @@ The file (see the README) is YAML::
     tile_count: 1                       # written last: a truncated file lacks it
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import datetime
 import math
 import os
@@ -162,6 +162,23 @@ class SensoryMotorMap:
                 return index, True
         self.tiles.append(tile)
         return len(self.tiles) - 1, False
+
+    def renamed_joints(self, names):
+        """
+        Return this map with its joints renamed ({old name: new name}; others keep theirs).
+
+        Raise MapError when a name to rename is not a joint of the map, or when two
+        joints would end with one name.
+        """
+        unknown = sorted(set(names) - set(self.dof_names))
+        if unknown:
+            raise MapError(f'the map has no joints {unknown}; its joints are '
+                           f'{list(self.dof_names)}')
+        dof_names = [names.get(n, n) for n in self.dof_names]
+        renamed = SensoryMotorMap(self.su_ids, dof_names, self.same_pose_tolerance_rad)
+        renamed.tiles = [replace(t, dof_names=tuple(names.get(n, n) for n in t.dof_names))
+                         for t in self.tiles]
+        return renamed
 
     def clear(self):
         """Remove every tile (the unit and joint order stay)."""

@@ -8,7 +8,8 @@ starts empty, never saving over it), stores tiles that arrive on
 dof_names) and answers each on ``/sensory_motor_map/tile_result`` (String, YAML:
 ``id``, ``stored``, ``message``), saving the map atomically after every new tile and on
 ``~/save``; ``~/clear`` empties it. Every ``select_period_s`` it picks the tile nearest to
-``/joint_states`` (joints by name) and publishes, transient local:
+``/joint_states`` (joints by name; ``joint_name_map`` says what a map joint is called on
+this robot, see ``skin_reflex.core.joint_names``) and publishes, transient local:
 ``/sensory_motor_map/active_tile`` (Float32MultiArray, dims ``unit`` x ``dof``) and
 ``/sensory_motor_map/active_tile_info`` (String, YAML: index, distance, pose by joint name,
 su_ids and dof_names: the row and column labels of the table, the tile's method and
@@ -34,7 +35,7 @@ from skin_reflex.core.yaml_file import load_yaml_text
 from skin_reflex.paths import default_map_file
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, use_sim_time_by_default
-from skin_reflex.ros.params import declare_table, Param
+from skin_reflex.ros.params import declare_table, JOINT_NAME_MAP, joint_names, Param
 from skin_reflex.ros.polling import PolledReader
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -87,6 +88,7 @@ PARAMETERS = (
           read_only=True),
     Param('joint_state_timeout_s', 0.5, 'no new /joint_states for this long: stop publishing '
           'the active tile', (0.001, 60.0), read_only=True),
+    JOINT_NAME_MAP,
 )
 
 
@@ -103,6 +105,8 @@ class MapServer(Node):
         use_sim_time_by_default(self)
         p = declare_table(self, PARAMETERS)
         self.joint_state_timeout_s = p['joint_state_timeout_s']
+        self.joint_names = joint_names(self, p['joint_name_map'])
+        self.robot_joints = None      # the names of the last /joint_states
         self.smmap = SensoryMotorMap()
         self.map_file = p['map_file']
         # a file that exists but could not be loaded is never saved over
@@ -167,7 +171,9 @@ class MapServer(Node):
         msg = self.js_sub.newest()
         if msg is not None:
             try:
-                self.positions = messages.positions_by_name(msg)
+                robot = messages.positions_by_name(msg)
+                self.positions = self.joint_names.positions_to_map(robot)
+                self.robot_joints = list(robot)
                 self.positions_s = now
             except ValueError as err:
                 self.get_logger().warn(f'joint state ignored: {err}', throttle_duration_sec=5.0)
@@ -175,8 +181,9 @@ class MapServer(Node):
             return False
         stale = now - self.positions_s > self.joint_state_timeout_s
         if stale and not self.stale:
-            self.get_logger().warn(f'no /joint_states for {self.joint_state_timeout_s:g} s: '
-                                   'active tile no longer published')
+            self.get_logger().warn(f'no /joint_states for {self.joint_state_timeout_s:g} s'
+                                   + (': active tile no longer published'
+                                      if self.active is not None else ''))
         elif self.stale and not stale:
             self.get_logger().info('/joint_states back: publishing the active tile')
         self.stale = stale
@@ -188,7 +195,11 @@ class MapServer(Node):
         try:
             index, tile, distance = self.smmap.nearest(self.positions)
         except MapError as err:
-            self.get_logger().warn(f'cannot select a tile: {err}', throttle_duration_sec=5.0)
+            self.get_logger().warn(
+                f'cannot select a tile: {err}; /joint_states names {self.robot_joints}, the map '
+                f'{list(self.smmap.dof_names)} ({self.joint_names.describe()}; or rename the '
+                "map's joints: python -m skin_reflex map rename-joints)",
+                throttle_duration_sec=5.0)
             return
         if self.active != index:
             self.get_logger().info(f'active tile {index} at distance {distance:.3f} rad')

@@ -47,7 +47,7 @@ from skin_reflex.nodes.map_server import tile_to_yaml
 from skin_reflex.paths import share_path
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
-from skin_reflex.ros.params import declare_table, Param, STRING_ARRAY
+from skin_reflex.ros.params import declare_table, JOINT_NAME_MAP, joint_names, Param, STRING_ARRAY
 from skin_reflex.ros.polling import (helper_arguments, helper_name, HELPER_OPTIONS,
                                      PolledReader)
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
@@ -63,8 +63,9 @@ class PatternInterrupted(ExplorationAborted):
 
 
 PARAMETERS = (
-    Param('joints', [], 'joints to explore, in command order (empty: every joint of '
-          '/joint_states)', read_only=True, list_type=STRING_ARRAY),
+    Param('joints', [], "joints to explore, in command order, the robot's names (empty: every "
+          'joint of /joint_states)', read_only=True, list_type=STRING_ARRAY),
+    JOINT_NAME_MAP,
     Param('amplitude_rad_s', 0.4, 'pattern amplitude A', (0.01, 5.0)),
     Param('frequency_hz', 2.0, 'pattern frequency f', (0.1, 50.0)),
     Param('duration_s', 0.5, 'pattern length (whole periods)', (0.01, 10.0)),
@@ -131,6 +132,7 @@ class PoseExplorer(Node):
         for name, attribute in ATTRIBUTES.items():
             setattr(self, attribute, p[name])
         self.joints = list(self.joints)
+        self.joint_names = joint_names(self, p['joint_name_map'])
         self.add_post_set_parameters_callback(self.on_parameters)
 
         # the answers (unit list, tile results, the mixer's) and /clock come through a
@@ -383,6 +385,8 @@ class PoseExplorer(Node):
         def body(joints):
             stored = []
             for n, pose in enumerate(poses, start=1):
+                # written with the map's names or the robot's
+                pose = {self.joint_names.to_robot(j): v for j, v in pose.items()}
                 unknown = sorted(set(pose) - set(joints))
                 if unknown:
                     raise ExplorationAborted(f'pose {n} names unknown joints {unknown}')
@@ -467,7 +471,9 @@ class PoseExplorer(Node):
             traces[joint] = record
             self.move_to(joints, pose)
         duration = messages.clock_s(self.data) - started
-        tile = Tile(self.su_ids, joints, [pose[j] for j in joints], lateral, duration,
+        # the map's names: a map explored on one robot serves another (joint_name_map)
+        tile = Tile(self.su_ids, [self.joint_names.to_map(j) for j in joints],
+                    [pose[j] for j in joints], lateral, duration,
                     method=method,
                     jacobian=jacobian if method == METHOD_REGRESSION else None)
         self.write_trace(label, tile, traces)

@@ -48,7 +48,8 @@ from skin_reflex.ros import messages
 from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.counted_log import CountedWarning, CountedWarnings
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
-from skin_reflex.ros.params import declare_row, declare_table, DOUBLE_ARRAY, Param, STRING_ARRAY
+from skin_reflex.ros.params import (declare_row, declare_table, DOUBLE_ARRAY, JOINT_NAME_MAP,
+                                    joint_names, Param, STRING_ARRAY)
 from skin_reflex.ros.polling import PolledReader
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
@@ -72,8 +73,9 @@ MODALITIES_PARAMETER = Param(
     'modalities', list(MODALITIES), f'modalities to react to, of {", ".join(MODALITIES)}',
     read_only=True, list_type=STRING_ARRAY)
 PARAMETERS = (
-    Param('joints', [], "command order (empty: the active tile's joint order)",
-          read_only=True, list_type=STRING_ARRAY),
+    Param('joints', [], "command order, the robot's names (empty: the active tile's joint "
+          'order)', read_only=True, list_type=STRING_ARRAY),
+    JOINT_NAME_MAP,
     Param('max_velocity_rad_s', 0.5, 'clamp on every joint velocity command', (0.0, 10.0)),
     MODALITIES_PARAMETER,
 ) + tuple(
@@ -156,6 +158,7 @@ class ReflexMixer(Node):
         for name, attribute in LIVE_PARAMETERS.items():
             setattr(self, attribute, p[name])
         self.joints = list(p['joints'])
+        self.joint_names = joint_names(self, p['joint_name_map'])
         self.keepalive_period_s = p['keepalive_period_s']
         chill_k, impact = p['chill_threshold_k'], p['impact_threshold_m_s2']
         self.psi = {}
@@ -650,9 +653,16 @@ class ReflexMixer(Node):
             row_of = {u: i for i, u in enumerate(self.su_ids)}
             names = self.tile_info['dof_names']
             column = {n: i for i, n in enumerate(names)}
+            commanded = [self.joint_names.to_map(j) for j in self.joints] or names
             self.mapping = (
                 np.array([row_of.get(u, -1) for u in self.tile_info['su_ids']], dtype=int),
-                np.array([column.get(j, -1) for j in self.joints or names], dtype=int))
+                np.array([column.get(j, -1) for j in commanded], dtype=int))
+            lacking = [j for j, c in zip(self.joints, self.mapping[1]) if c < 0]
+            if lacking:
+                # said once a tile's labels, not once a frame
+                self.get_logger().warn(
+                    f'joints {lacking} are not in the tile, which has {names}: they get '
+                    f'zero velocity ({self.joint_names.describe()})')
         return self.mapping
 
     def command_size(self):

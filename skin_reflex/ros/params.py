@@ -21,6 +21,7 @@ import typing
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.parameter import Parameter
+from skin_reflex.core.joint_names import JointNameError, JointNames
 from skin_reflex.ros.node_main import StartupError
 
 STRING_ARRAY = Parameter.Type.STRING_ARRAY
@@ -99,6 +100,25 @@ def declare_row(node, row):
         raise StartupError(f'parameter {row.name}: {err} ({row.description})') \
             from None
     return value
+
+
+# one value for several nodes: the parameter file sets it once, in its /** section
+JOINT_NAME_MAP = Param(
+    'joint_name_map', [], 'MAP_NAME=ROBOT_NAME entries: what a joint of the map is called on '
+    'this robot (a joint not listed: the same name); one list for map_server, reflex_mixer '
+    'and pose_explorer', read_only=True, list_type=STRING_ARRAY)
+SHARED = (JOINT_NAME_MAP,)
+
+
+def joint_names(node, value):
+    """Return the JointNames of a joint_name_map value (said once), or raise StartupError."""
+    try:
+        names = JointNames(value)
+    except JointNameError as err:
+        raise StartupError(str(err)) from None
+    if names:
+        node.get_logger().info(names.describe())
+    return names
 
 
 def yaml_value(row):
