@@ -153,7 +153,7 @@ def recorded(graph, domain_id, tmp_path_factory):
     topics = (messages.JOINT_STATES, messages.SKIN_PROXIMITY, messages.SKIN_UNITS)
     client.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED)
     client.wait_for_message(messages.SKIN_UNITS, 60.0)
-    counts = bag_session.record(client, path, topics, duration_s=1.0, discovery_s=10.0)
+    counts = bag_session.record(client, path, topics, duration_s=1.0)
     bringup.nodes.pop('kuka_sim').stop()
     bringup.nodes.pop('skin_bridge').stop()
     return client, path, counts
@@ -260,3 +260,217 @@ def test_a_topic_is_latched_only_when_all_its_recorded_publishers_were(tmp_path)
         assert not bag.latched('/mixed')
         assert bag.latched('/all_latched')
         assert not bag.latched('/not_there')
+
+
+# --- issue #12: real robots' bags, discovery, foreign types and names ---------------------------
+
+KUKA_NAMES = ['lbr_joint_1', 'lbr_joint_2', 'lbr_joint_3', 'lbr_joint_0', 'lbr_joint_4',
+              'lbr_joint_5', 'lbr_joint_6']
+KUKA_RATE_HZ, KUKA_COUNT = 400, 800
+# rosbag2 Foxy's offered_qos_profiles string (reliable, volatile)
+QOS_V4 = ('- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n'
+          '  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n'
+          '  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n'
+          '  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n'
+          '  avoid_ros_namespace_conventions: false')
+
+
+def kuka_positions(k):
+    """Return the positions of message k, in KUKA_NAMES order."""
+    return [0.1 * j + 0.001 * k for j in range(len(KUKA_NAMES))]
+
+
+def kuka_like_bag(path):
+    """
+    Write a bag as a real KUKA LBR's driver recorded it; return its path.
+
+    /joint_states at 400 Hz, joint names out of order, sqlite3 in rosbag2 Foxy's schema,
+    metadata version 4.
+    """
+    import sqlite3
+    import yaml
+    path.mkdir()
+    db = sqlite3.connect(path / 'kuka_0.db3')
+    db.executescript("""
+        CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL,
+                            serialization_format TEXT NOT NULL,
+                            offered_qos_profiles TEXT NOT NULL);
+        CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL,
+                              timestamp INTEGER NOT NULL, data BLOB NOT NULL);
+        CREATE INDEX timestamp_idx ON messages (timestamp ASC);""")
+    db.execute('INSERT INTO topics VALUES (1, ?, ?, ?, ?)',
+               ('/joint_states', 'sensor_msgs/msg/JointState', 'cdr', QOS_V4))
+    t0, period_ns = 1_700_000_000_000_000_000, 1_000_000_000 // KUKA_RATE_HZ
+    for k in range(KUKA_COUNT):
+        msg = JointState(name=KUKA_NAMES, position=kuka_positions(k))
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t0 + k * period_ns, 10**9)
+        db.execute('INSERT INTO messages (topic_id, timestamp, data) VALUES (1, ?, ?)',
+                   (t0 + k * period_ns, serialize_message(msg)))
+    db.commit()
+    db.close()
+    (path / 'metadata.yaml').write_text(yaml.safe_dump({'rosbag2_bagfile_information': {
+        'version': 4, 'storage_identifier': 'sqlite3', 'relative_file_paths': ['kuka_0.db3'],
+        'duration': {'nanoseconds': (KUKA_COUNT - 1) * period_ns},
+        'starting_time': {'nanoseconds_since_epoch': t0}, 'message_count': KUKA_COUNT,
+        'topics_with_message_count': [{'topic_metadata': {
+            'name': '/joint_states', 'type': 'sensor_msgs/msg/JointState',
+            'serialization_format': 'cdr', 'offered_qos_profiles': QOS_V4},
+            'message_count': KUKA_COUNT}],
+        'compression_format': '', 'compression_mode': ''}}, sort_keys=False))
+    return path
+
+
+def test_a_kuka_like_bag_of_metadata_version_4_reads_whole(tmp_path):
+    path = kuka_like_bag(tmp_path / 'kuka')
+    with BagReader(path) as bag:
+        assert bag.check() == {'/joint_states': KUKA_COUNT}
+        assert bag.duration_s() == pytest.approx((KUKA_COUNT - 1) / KUKA_RATE_HZ)
+    first = messages_of(path, '/joint_states', JointState)[0]
+    assert first.name == KUKA_NAMES
+
+
+def test_replay_at_rate_16_into_a_subscriber_started_before_it_gets_every_message(
+        graph, domain_id, tmp_path):
+    # issue #12: at --rate 16, 0 of 2839 messages arrived in 3 of 3 runs (a fixed 0.5 s
+    # of discovery)
+    _, client = graph
+    path = kuka_like_bag(tmp_path / 'kuka')
+    reader = PolledReader(client.node, 'rate16')
+    states = reader.subscribe(JointState, '/joint_states', messages.RECORDING)
+    player = cli('replay', [str(path), '--rate', '16'], domain_id)
+    stdout, stderr = player.communicate(timeout=120)
+    assert player.returncode == 0, stderr
+    got = []
+    client.wait(lambda: got.extend(states.take_all()) or len(got) >= KUKA_COUNT, 20.0,
+                'every message')
+    reader.close()
+    np.testing.assert_allclose([m.position for m in got],
+                               [kuka_positions(k) for k in range(KUKA_COUNT)])
+    assert f'/joint_states: {KUKA_COUNT} messages, 1 subscribers' in stdout, stdout
+    assert 'missed' not in stdout
+
+
+def bag_with_types(path, topics):
+    """Write a bag of {topic: message type}: UInt16MultiArray, or types of our own; 5 each."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for msgtype in set(topics.values()):
+        if msgtype not in store.types:
+            store.register(get_types_from_msg('uint32 seq', msgtype))
+    writer = Writer(path, version=9)
+    writer.open()
+    for n, (topic, msgtype) in enumerate(sorted(topics.items())):
+        connection = writer.add_connection(topic, msgtype, typestore=store)
+        for k in range(5):
+            if msgtype.startswith('std_msgs'):
+                data = serialize_message(UInt16MultiArray(data=[k]))
+            else:
+                data = bytes(store.serialize_cdr(store.types[msgtype](seq=k), msgtype))
+            writer.write(connection, 10**9 + (5 * n + k) * 10**6, data)
+    writer.close()
+    return path
+
+
+def test_a_bag_with_types_not_installed_plays_the_rest_and_names_each_once(graph, tmp_path):
+    # issue #12: one unknown type made a whole bag unplayable, naming only the first
+    _, client = graph
+    path = bag_with_types(tmp_path / 'mixed', {
+        '/tf_like': 'robot_drivers_msgs/msg/Status', '/plan': 'planning_msgs/msg/Trajectory',
+        '/bag_units': 'std_msgs/msg/UInt16MultiArray'})
+    reader = PolledReader(client.node, 'mixed')
+    units = reader.subscribe(UInt16MultiArray, '/bag_units', messages.RECORDING)
+    said = []
+    assert bag_session.replay(client, path, progress=said.append) == 5
+    skipped = [s for s in said if s.startswith('not played')]
+    assert skipped == ['not played, message type not installed: /plan '
+                       '(planning_msgs/msg/Trajectory), /tf_like (robot_drivers_msgs/msg/Status)']
+    got = []
+    client.wait(lambda: got.extend(units.take_all()) or len(got) >= 5, 10.0, 'the rest')
+    assert [list(m.data) for m in got] == [[k] for k in range(5)]
+    reader.close()
+    only = bag_with_types(tmp_path / 'foreign', {'/plan': 'planning_msgs/msg/Trajectory'})
+    with pytest.raises(BagError, match='no topic of .* can be played'):
+        bag_session.replay(client, only)
+
+
+def test_record_started_before_the_publisher_records_it_from_then_on(
+        graph, domain_id, tmp_path):
+    # issue #12: a topic with no publisher in the first 5 s was dropped for good
+    _, client = graph
+    out = tmp_path / 'late'
+    recorder = cli('record', ['--out', str(out), '--topics', '/bag_late', '--seconds',
+                              '600'], domain_id)
+    # the recorder runs, nobody publishes /bag_late yet: past the 5 s that were all
+    time.sleep(5.5)
+    publisher = client.node.create_publisher(UInt16MultiArray, '/bag_late', 10)
+    client.wait(lambda: publisher.get_subscription_count() > 0, 60.0, 'the recorder')
+    for k in range(20):
+        publisher.publish(UInt16MultiArray(data=[k]))
+        client.spin_for(0.02)
+    client.spin_for(0.5)
+    recorder.send_signal(signal.SIGINT)
+    stdout, stderr = recorder.communicate(timeout=60)
+    assert recorder.returncode == 0, stderr
+    assert '/bag_late: a publisher after' in stdout, stdout
+    assert [list(m.data) for m in messages_of(out, '/bag_late', UInt16MultiArray)] == [
+        [k] for k in range(20)]
+
+
+def test_recorded_stamps_are_each_messages_receive_time_not_the_polls(graph, tmp_path):
+    # issue #12: 893 of 1459 gaps were under 0.1 ms: every message of a poll got its time
+    _, client = graph
+    reader = PolledReader(client.node, 'stamps')
+    sub = reader.subscribe(UInt16MultiArray, '/bag_stamps', messages.RECORDING, raw=True)
+    publisher = client.node.create_publisher(UInt16MultiArray, '/bag_stamps',
+                                             messages.RELIABLE)
+    client.wait(lambda: publisher.get_subscription_count() > 0, 30.0, 'the subscription')
+    sent = []
+    for k in range(30):
+        sent.append(time.time_ns())
+        publisher.publish(UInt16MultiArray(data=[k]))
+        time.sleep(0.02)
+    time.sleep(0.2)
+    # one late poll takes them all, as a recorder that fell behind does
+    writer = BagWriter(tmp_path / 'stamps', 'mcap')
+    writer.add_topic('/bag_stamps', 'std_msgs/msg/UInt16MultiArray')
+    bag_session.write_taken(writer, {'/bag_stamps': sub})
+    writer.close()
+    reader.close()
+    with BagReader(tmp_path / 'stamps') as bag:
+        stamps = np.array([stamp for _, _, stamp, _ in bag.messages(['/bag_stamps'])])
+    assert len(stamps) == 30 and np.all(np.diff(stamps) > 0)
+    # the span of the receive times is that of the sending (a poll's time: 0)
+    assert stamps[-1] - stamps[0] > 0.5 * (sent[-1] - sent[0])
+    assert np.all(stamps >= np.array(sent))     # received after it was sent
+
+
+def test_a_kuka_bag_replayed_into_map_server_selects_tiles_by_the_mapped_names(
+        graph, tmp_path):
+    """Issue #12: a map explored on lbr_iiwa_joint_* and a real LBR's lbr_joint_* states."""
+    import yaml
+    from skin_reflex.core.smmap import SensoryMotorMap, Tile
+    from std_msgs.msg import String
+    bringup, client = graph
+    path = kuka_like_bag(tmp_path / 'kuka')
+    sim = [f'lbr_iiwa_joint_{k}' for k in range(1, 8)]     # lbr_joint_0 .. 6 on the arm
+    by_name = dict(zip(KUKA_NAMES, kuka_positions(KUKA_COUNT - 1)))
+    right = [by_name[f'lbr_joint_{k}'] for k in range(7)]
+    wrong = kuka_positions(KUKA_COUNT - 1)     # the message's order taken for the map's
+    smmap = SensoryMotorMap()
+    for pose in (wrong, right):
+        smmap.add(Tile([1], sim, pose, np.full((1, 7), 0.5)))
+    map_file = tmp_path / 'sim_map.yaml'
+    smmap.save(map_file)
+    node = bringup.start('map_server', use_sim_time=False, map_file=str(map_file),
+                         joint_name_map=[f'lbr_iiwa_joint_{k + 1}=lbr_joint_{k}'
+                                         for k in range(7)])
+    infos = []
+    client.subscribe(String, messages.ACTIVE_TILE_INFO, messages.LATCHED,
+                     on_message=lambda msg: infos.append(yaml.safe_load(msg.data)))
+    client.wait(lambda: client.node.count_subscribers('/joint_states') > 0, 30.0, 'map_server')
+    bag_session.replay(client, path)
+    client.wait(lambda: infos and infos[-1]['distance'] < 0.01, 20.0, 'the right tile')
+    assert infos[-1]['index'] == 1 and infos[-1]['dof_names'] == sim
+    bringup.nodes.pop('map_server').stop()
+    assert 'cannot select' not in node.output()

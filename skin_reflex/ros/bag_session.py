@@ -6,13 +6,16 @@ What ``ros2 bag record`` and ``ros2 bag play`` do, for an install without the ro
 CDR bytes from polled subscriptions (``skin_reflex.ros.polling``: the 1 kHz skin frames
 cost no deserialization and no executor wake-up), with each topic's QoS adapted to its
 publishers as rosbag2 does: transient local when they all are (the unit list, the
-active tile), reliable when they all are. Stamps are the receive times (system clock),
-as rosbag2's. The player publishes the bytes again at the recorded pace.
+active tile), reliable when they all are; topics whose publishers appear later are
+recorded from then on. Stamps are each message's receive time (system clock), as
+rosbag2's. The player publishes the bytes again at the recorded pace, once discovery has
+matched the subscribers that are there, and skips topics whose types are not installed.
 """
 
 import importlib
 import time
 
+from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from skin_reflex.bag import BagError, BagReader, BagWriter, refuse_existing
 from skin_reflex.ros import messages
@@ -51,47 +54,43 @@ def recording_qos(node, topic):
 
 
 def record(client, out, topics=SESSION_TOPICS, duration_s=10.0, storage='mcap',
-           discovery_s=5.0, progress=None):
+           progress=None):
     """
     Record topics of the graph a GraphClient sees into a new bag; return {topic: count}.
 
-    Topics that have no publisher within discovery_s are left out (progress says so);
-    none at all is a BagError. The bag is closed, complete up to the last message taken,
-    also when recording is interrupted (Ctrl-C).
+    Recording starts at once; a topic is subscribed as soon as a publisher of it appears,
+    at any time of the recording (as ``ros2 bag record`` does), so the recorder may be
+    started before what it records. Each message is stamped with its own receive time
+    (DDS's reception timestamp, system clock), not the time of the poll that took it.
+    Topics that never had a publisher are said at the end. The bag is closed, complete up
+    to the last message taken, also when recording is interrupted (Ctrl-C).
     """
     say = progress or (lambda text: None)
     refuse_existing(out)   # before discovery, not after it
     topics = [client.node.resolve_topic_name(t) for t in topics]   # as the graph names them
-    types = {}
-    deadline = time.monotonic() + discovery_s
-    while time.monotonic() < deadline and len(types) < len(topics):
-        client.spin(0.05)
-        graph = dict(client.node.get_topic_names_and_types())
-        types = {t: graph[t][0] for t in topics if t in graph
-                 and client.node.get_publishers_info_by_topic(t)}
-    missing = [t for t in topics if t not in types]
-    if not types:
-        raise BagError(f'none of the topics {list(topics)} has a publisher')
-    if missing:
-        say(f'not recorded, no publisher: {missing}')
     writer = BagWriter(out, storage)
     reader = PolledReader(client.node, 'recorder')
+    subs = {}
+    say(f'recording {topics} for {duration_s:g} s into {out}')
+    start = time.monotonic()
     try:
-        subs = {}
-        for topic, msgtype in types.items():
-            qos = recording_qos(client.node, topic)
-            writer.add_topic(topic, msgtype, qos.reliability == ReliabilityPolicy.RELIABLE,
-                             qos.durability == DurabilityPolicy.TRANSIENT_LOCAL)
-            subs[topic] = reader.subscribe(message_class(msgtype), topic, qos, raw=True)
-        say(f'recording {sorted(subs)} for {duration_s:g} s into {out}')
-        start = time.monotonic()
-        end = start + duration_s
         try:
+            next_look = start
             while True:
-                finished = time.monotonic() >= end
-                for topic, sub in subs.items():
-                    for data in sub.take_all():
-                        writer.write(topic, time.time_ns(), data)
+                now = time.monotonic()
+                if now >= next_look and len(subs) < len(topics):
+                    next_look = now + LOOK_PERIOD_S
+                    for topic, msgtype in new_publishers(client.node, topics, subs).items():
+                        qos = recording_qos(client.node, topic)
+                        writer.add_topic(topic, msgtype,
+                                         qos.reliability == ReliabilityPolicy.RELIABLE,
+                                         qos.durability == DurabilityPolicy.TRANSIENT_LOCAL)
+                        subs[topic] = reader.subscribe(message_class(msgtype), topic, qos,
+                                                       raw=True)
+                        if now > start + LOOK_PERIOD_S:
+                            say(f'{topic}: a publisher after {now - start:.1f} s: recording it')
+                finished = now >= start + duration_s
+                write_taken(writer, subs)
                 if finished:
                     break
                 time.sleep(0.005)
@@ -101,16 +100,60 @@ def record(client, out, topics=SESSION_TOPICS, duration_s=10.0, storage='mcap',
     finally:
         reader.close()
         writer.close()
+    missing = [t for t in topics if t not in subs]
+    if missing:
+        say(f'not recorded, no publisher in {time.monotonic() - start:.1f} s: {missing}')
     return dict(writer.counts)
 
 
-def replay(client, path, topics=None, rate=1.0, progress=None):
+# how often the recorder looks for publishers of the topics it has not subscribed yet
+LOOK_PERIOD_S = 0.2
+
+
+def new_publishers(node, topics, subscribed):
+    """Return {topic: type} of the topics not subscribed yet that have a publisher now."""
+    graph = dict(node.get_topic_names_and_types())
+    return {t: graph[t][0] for t in topics if t not in subscribed and t in graph
+            and node.get_publishers_info_by_topic(t)}
+
+
+def write_taken(writer, subs):
+    """Write every message waiting in the subscriptions, in the order they were received."""
+    taken = []
+    for topic, sub in subs.items():
+        message = sub.take_with_info()
+        while message is not None:
+            data, info = message
+            taken.append((info.get('received_timestamp') or time.time_ns(), topic, data))
+            message = sub.take_with_info()
+    taken.sort(key=lambda m: m[0])
+    for stamp_ns, topic, data in taken:
+        writer.write(topic, stamp_ns, data)
+
+
+# before playing: at least this long for discovery, and until the matched subscribers
+# have not changed for SETTLE_S, at most discovery_s (replay's argument)
+MIN_DISCOVERY_S = 1.0
+SETTLE_S = 0.5
+# after playing: how long reliable subscribers may take to acknowledge the last messages
+ACK_TIMEOUT_S = 5.0
+
+
+def replay(client, path, topics=None, rate=1.0, progress=None, wait_for_subscribers=0,
+           discovery_s=10.0, delay_s=0.0):
     """
     Publish a bag's messages again at their recorded pace (times rate); return the count.
 
-    Topics recorded from transient-local publishers are published transient local.
-    A bag that cannot be read, or whose storage disagrees with its metadata, raises
-    BagError (after what could be read was played).
+    Topics recorded from transient-local publishers are published transient local. A
+    topic whose message type is not installed is left out, said once with the others
+    (as ``ros2 bag play`` does). Before the first message the player waits until every
+    subscriber the graph shows on the played topics is matched (no message lost to
+    discovery), and with wait_for_subscribers until each played topic has that many,
+    up to discovery_s; then delay_s more. In the end, reliable subscribers get
+    ACK_TIMEOUT_S to acknowledge every message, and progress says how many subscribers
+    each topic had, and which joined after its first message. A bag that cannot be read,
+    or whose storage disagrees with its metadata, raises BagError (after what could be
+    read was played).
     """
     if not rate > 0.0:
         raise BagError(f'rate must be positive, got {rate}')
@@ -120,30 +163,84 @@ def replay(client, path, topics=None, rate=1.0, progress=None):
         chosen = [client.node.resolve_topic_name(t) for t in topics] if topics \
             else sorted(known)
         bag.check_topics(chosen)
-        publishers = {}
+        classes, skipped = {}, {}
         for topic in chosen:
+            try:
+                classes[topic] = message_class(known[topic][0])
+            except BagError:
+                skipped[topic] = known[topic][0]
+        if skipped:
+            say('not played, message type not installed: '
+                + ', '.join(f'{t} ({m})' for t, m in sorted(skipped.items())))
+        if not classes:
+            raise BagError(f'no topic of {path} can be played: the message types of '
+                           f'{sorted(skipped)} are not installed')
+        publishers = {}
+        for topic, msg_class in classes.items():
             latched = bag.latched(topic)
             qos = QoSProfile(depth=1 if latched else 1000,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
                              else DurabilityPolicy.VOLATILE)
-            publishers[topic] = client.node.create_publisher(
-                message_class(known[topic][0]), topic, qos)
-        say(f'playing {sum(known[t][1] for t in chosen)} messages on {chosen} from {path} '
-            f'({bag.duration_s():.1f} s) at rate {rate:g}')
-        client.spin_for(0.5)   # discovery: let the subscribers match
+            publishers[topic] = client.node.create_publisher(msg_class, topic, qos)
+        wait_for_matches(client.node, publishers, wait_for_subscribers, discovery_s, say)
+        if delay_s > 0.0:
+            time.sleep(delay_s)
+        say(f'playing {sum(known[t][1] for t in publishers)} messages on {sorted(publishers)} '
+            f'from {path} ({bag.duration_s():.1f} s) at rate {rate:g}')
         count = 0
+        counts = dict.fromkeys(publishers, 0)
+        at_first = {}
         start_wall = start_bag = None
         try:
-            for topic, _, stamp_ns, data in bag.messages(chosen):
+            for topic, _, stamp_ns, data in bag.messages(list(publishers)):
                 if start_bag is None:
                     start_wall, start_bag = time.monotonic(), stamp_ns
                 ahead = start_wall + (stamp_ns - start_bag) * 1e-9 / rate - time.monotonic()
                 if ahead > 0.0:
                     time.sleep(ahead)
-                publishers[topic].publish(bytes(data))
+                publisher = publishers[topic]
+                if topic not in at_first:
+                    at_first[topic] = publisher.get_subscription_count()
+                publisher.publish(bytes(data))
+                counts[topic] += 1
                 count += 1
-            client.spin_for(0.2)   # the last messages leave
+            for publisher in publishers.values():      # the last messages arrive
+                publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
         except KeyboardInterrupt:
             say(f'stopped by Ctrl-C after {count} messages')
+        for topic, publisher in sorted(publishers.items()):
+            now = publisher.get_subscription_count()
+            late = now - at_first.get(topic, now)
+            say(f'  {topic}: {counts[topic]} messages, {now} subscribers'
+                + (f' ({late} matched after its first message: they missed what came '
+                   'before)' if late > 0 else ''))
     return count
+
+
+def wait_for_matches(node, publishers, wanted, timeout_s, say):
+    """
+    Wait until the publishers are matched to every subscriber the graph shows.
+
+    And to at least ``wanted`` each, the matches unchanged for SETTLE_S, at least
+    MIN_DISCOVERY_S; at most timeout_s, then say what is missing.
+    """
+    start = time.monotonic()
+    last, changed = None, start
+    while True:
+        now = time.monotonic()
+        matched = {t: p.get_subscription_count() for t, p in publishers.items()}
+        # the graph's subscribers, less none of ours: the player subscribes to nothing
+        seen = {t: node.count_subscribers(t) for t in publishers}
+        if matched != last:
+            last, changed = matched, now
+        complete = all(matched[t] >= max(seen[t], wanted) for t in publishers)
+        if complete and now - start >= MIN_DISCOVERY_S and now - changed >= SETTLE_S:
+            return
+        if now - start >= timeout_s:
+            short = {t: f'{matched[t]} of {max(seen[t], wanted)}' for t in publishers
+                     if matched[t] < max(seen[t], wanted)}
+            say(f'playing after {timeout_s:g} s of discovery with subscribers still '
+                f'missing: {short}')
+            return
+        time.sleep(0.02)
