@@ -91,6 +91,12 @@
     select_period_s: 0.1
     # no new /joint_states for this long: stop publishing the active tile [0.001 to 60, read-only]
     joint_state_timeout_s: 0.5
+    # beyond the paper: publish the blend of the blend_tiles nearest tiles, weighted by inverse
+    #   distance, so that the table does not jump where the nearest tile changes (false: the
+    #   nearest tile, as the paper) [live]
+    tile_blending: false
+    # how many nearest tiles tile_blending blends [2 to 10, live]
+    blend_tiles: 2
 
 /**/reflex_mixer:
   ros__parameters:

@@ -57,6 +57,34 @@ def test_the_tile_nearest_to_the_newest_joint_state_is_active(server):
     client.wait(lambda: active_index(client) == 0, 10.0, 'tile 0 active')
 
 
+def test_tile_blending_publishes_the_inverse_distance_blend_of_the_nearest_tiles(server):
+    """Issue #10: tiles at (0, 0) and (1, 1) with weights 0.25 and 0.75."""
+    from std_msgs.msg import Float32MultiArray
+    _, client, publisher = server
+    client.subscribe(Float32MultiArray, messages.ACTIVE_TILE, messages.LATCHED)
+    assert client.set_parameters('map_server', tile_blending=True)[0].successful
+    try:
+        # distances 0.354 and 1.061 rad: weights 3/4 and 1/4
+        count = client.counts[messages.ACTIVE_TILE_INFO]
+        publish_for(client, publisher, [0.25, 0.25], 1.0)
+        client.wait(lambda: client.counts[messages.ACTIVE_TILE_INFO] > count + 2, 10.0,
+                    'blended tiles')
+        info = yaml.safe_load(client.latest[messages.ACTIVE_TILE_INFO].data)
+        assert [b['index'] for b in info['blend']] == [0, 1] and info['index'] == 0
+        assert [b['weight'] for b in info['blend']] == pytest.approx([0.75, 0.25])
+        table = messages.from_multiarray(client.latest[messages.ACTIVE_TILE], ('unit', 'dof'))
+        np.testing.assert_allclose(table, 0.75 * 0.25 + 0.25 * 0.75, rtol=1e-6)
+        assert not client.set_parameters('map_server', blend_tiles=1)[0].successful
+    finally:
+        assert client.set_parameters('map_server', tile_blending=False)[0].successful
+    count = client.counts[messages.ACTIVE_TILE_INFO]
+    publish_for(client, publisher, [0.25, 0.25], 0.5)
+    client.wait(lambda: client.counts[messages.ACTIVE_TILE_INFO] > count + 2, 10.0, 'tiles')
+    assert 'blend' not in yaml.safe_load(client.latest[messages.ACTIVE_TILE_INFO].data)
+    table = messages.from_multiarray(client.latest[messages.ACTIVE_TILE], ('unit', 'dof'))
+    np.testing.assert_allclose(table, 0.25)     # the nearest tile alone, as the paper
+
+
 def test_a_malformed_joint_state_is_logged_and_ignored(server):
     bringup, client, publisher = server
     publisher.publish(JointState(name=JOINTS, position=[0.5]))

@@ -198,3 +198,46 @@ def test_a_version_1_map_still_loads_without_jacobians(tmp_path):
 def test_an_impossible_jacobian_is_refused(bad, message):
     with pytest.raises(MapError, match=message):
         Tile(SU, DOFS, [0, 0, 0], np.zeros((3, 3)), jacobian=bad)
+
+
+def line_map(jacobians=True):
+    """Return tiles at q = 0, 1, 2, 3 of one joint: lateral weight 0.1 q, Jacobian 0.01 q."""
+    smmap = SensoryMotorMap()
+    for q in range(4):
+        smmap.add(Tile([1], ['j'], [float(q)], [[0.1 * q]],
+                       jacobian=np.full((1, 3, 1), 0.01 * q) if jacobians or q else None))
+    return smmap
+
+
+def test_a_blend_on_a_tile_is_that_tile_and_between_tiles_leans_to_the_nearer():
+    smmap = line_map()
+    on = smmap.blend({'j': 2.0}, 2)
+    assert on.indices[0] == 2 and on.weights[0] == 1.0 and on.lateral[0, 0] == pytest.approx(0.2)
+    near_one = smmap.blend({'j': 1.2}, 2)
+    assert near_one.indices == [1, 2]
+    assert near_one.weights[0] > near_one.weights[1] > 0.0
+    assert sum(near_one.weights) == pytest.approx(1.0)
+    assert 0.1 < near_one.lateral[0, 0] < 0.15
+    assert near_one.jacobian[0, 0, 0] == pytest.approx(0.1 * near_one.lateral[0, 0])
+
+
+def test_the_blended_table_never_jumps_where_the_nearest_tile_changes():
+    """The nearest tile alone jumps from 0.1 to 0.2 at q = 1.5; the blend goes smoothly."""
+    smmap = line_map()
+    q = np.linspace(0.05, 2.95, 2901)     # steps of 1 mrad, across every change of set
+    blended = np.array([smmap.blend({'j': x}, 2).lateral[0, 0] for x in q])
+    nearest = np.array([smmap.nearest({'j': x})[1].lateral[0, 0] for x in q])
+    assert np.max(np.abs(np.diff(nearest))) == pytest.approx(0.1)
+    assert np.max(np.abs(np.diff(blended))) < 0.002
+    # and with k = 3: the third tile comes in at weight 0 too
+    blended3 = np.array([smmap.blend({'j': x}, 3).lateral[0, 0] for x in q])
+    assert np.max(np.abs(np.diff(blended3))) < 0.002
+
+
+def test_a_blend_has_jacobians_only_when_every_tile_in_it_has():
+    smmap = line_map(jacobians=False)      # tile 0 has none
+    assert smmap.blend({'j': 0.3}, 2).jacobian is None
+    assert smmap.blend({'j': 2.3}, 2).jacobian is not None
+    assert SensoryMotorMap().blend({'j': 0.0}, 2) is None
+    with pytest.raises(MapError, match='lacks the map joints'):
+        smmap.blend({'k': 0.0}, 2)

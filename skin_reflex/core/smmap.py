@@ -113,6 +113,21 @@ class Tile:
                     self.duration_s, self.created, self.method, jacobian)
 
 
+# a pose closer than this to a tile's is on it (a blend of that tile alone)
+ON_TILE_RAD = 1e-9
+
+
+@dataclass
+class Blend:
+    """The k nearest tiles blended (``SensoryMotorMap.blend``), nearest first."""
+
+    indices: list          # the tiles' indices in the map
+    weights: list          # their weights, summing to 1
+    distances: list        # their distances to the pose, rad
+    lateral: np.ndarray    # (units, dofs), the weighted sum of their tables
+    jacobian: np.ndarray   # (units, 3, dofs), or None when one of them has none
+
+
 def check_jacobian_values(jacobian):
     """Raise MapError unless every entry of a tile's Jacobians is finite and possible."""
     if not np.all(np.isfinite(jacobian)) or np.any(
@@ -200,6 +215,41 @@ class SensoryMotorMap:
         distances = np.linalg.norm(poses - current, axis=1)
         index = int(np.argmin(distances))
         return index, self.tiles[index], float(distances[index])
+
+    def blend(self, joint_positions, k):
+        """
+        Return the k nearest tiles blended by inverse distance: a Blend, or None if empty.
+
+        Beyond the paper (issue #10's ``tile_blending``): the weights are Shepard's,
+        w_i ~ 1/d_i - 1/d_(k+1), with the distance of the next tile out as the cut-off,
+        so that a tile enters and leaves the blend with weight 0 and the table never
+        jumps where the nearest tiles change, as the nearest tile alone does. A pose on
+        a tile (d = 0) is that tile; with k tiles or fewer, plain 1/d. The Jacobians
+        are blended when every blended tile has them, else the blend has none.
+        """
+        if not self.tiles:
+            return None
+        current = self.pose_vector(joint_positions)
+        distances = np.linalg.norm(np.stack([t.pose for t in self.tiles]) - current, axis=1)
+        order = np.argsort(distances, kind='stable')
+        nearest = order[:k]
+        d = distances[nearest]
+        if d[0] < ON_TILE_RAD:
+            weights = np.zeros(len(nearest))
+            weights[0] = 1.0
+        else:
+            cutoff = 1.0 / distances[order[k]] if len(order) > k else 0.0
+            weights = np.maximum(1.0 / d - cutoff, 0.0)
+            if not weights.sum() > 0.0:         # the k nearest all as far as the next
+                weights = np.ones(len(nearest))
+            weights = weights / weights.sum()
+        tiles = [self.tiles[i] for i in nearest]
+        lateral = np.tensordot(weights, np.stack([t.lateral for t in tiles]), axes=1)
+        jacobian = None
+        if all(t.jacobian is not None for t in tiles):
+            jacobian = np.tensordot(weights, np.stack([t.jacobian for t in tiles]), axes=1)
+        return Blend([int(i) for i in nearest], weights.tolist(), d.tolist(), lateral,
+                     jacobian)
 
     # --- the file --------------------------------------------------------------------
 

@@ -19,6 +19,11 @@ each unit's frame). When no new joint state
 has come for ``joint_state_timeout_s`` it stops publishing, so that the mixer's tile goes
 stale and the arm stops.
 
+With ``tile_blending`` (beyond the paper, off by default) the published table is the
+blend of the ``blend_tiles`` nearest tiles (``SensoryMotorMap.blend``: inverse distance,
+continuous in the pose), and the info lists them with their weights under ``blend``;
+``index`` and ``distance`` stay the nearest tile's.
+
 ``/joint_states`` comes at 1 kHz and only the newest matters every 100 ms: it is read
 with a polled subscription (``skin_reflex.ros.polling``), so the executor does not wake
 for every message.
@@ -88,6 +93,10 @@ PARAMETERS = (
           read_only=True),
     Param('joint_state_timeout_s', 0.5, 'no new /joint_states for this long: stop publishing '
           'the active tile', (0.001, 60.0), read_only=True),
+    Param('tile_blending', False, 'beyond the paper: publish the blend of the blend_tiles '
+          'nearest tiles, weighted by inverse distance, so that the table does not jump '
+          'where the nearest tile changes (false: the nearest tile, as the paper)'),
+    Param('blend_tiles', 2, 'how many nearest tiles tile_blending blends', (2, 10)),
     JOINT_NAME_MAP,
 )
 
@@ -106,6 +115,7 @@ class MapServer(Node):
         p = declare_table(self, PARAMETERS)
         self.joint_state_timeout_s = p['joint_state_timeout_s']
         self.joint_names = joint_names(self, p['joint_name_map'])
+        self.tile_blending, self.blend_tiles = p['tile_blending'], p['blend_tiles']
         self.robot_joints = None      # the names of the last /joint_states
         self.smmap = SensoryMotorMap()
         self.map_file = p['map_file']
@@ -160,6 +170,8 @@ class MapServer(Node):
 
     def apply_parameters(self, parameters):
         for p in parameters:
+            if p.name in ('tile_blending', 'blend_tiles'):
+                setattr(self, p.name, p.value)
             if p.name == 'map_file' and p.value != self.map_file:
                 self.map_file = p.value
                 self.get_logger().info(f'map_file is now {p.value}: the next save writes '
@@ -204,15 +216,21 @@ class MapServer(Node):
         if self.active != index:
             self.get_logger().info(f'active tile {index} at distance {distance:.3f} rad')
             self.active = index
-        self.tile_pub.publish(messages.to_multiarray(tile.lateral, ('unit', 'dof')))
-        if tile.jacobian is not None:
-            self.jacobian_pub.publish(messages.to_multiarray(tile.jacobian,
+        lateral, jacobian, info = tile.lateral, tile.jacobian, {}
+        if self.tile_blending and len(self.smmap) > 1:
+            blend = self.smmap.blend(self.positions, self.blend_tiles)
+            lateral, jacobian = blend.lateral, blend.jacobian
+            info['blend'] = [{'index': i, 'weight': round(w, 6)}
+                             for i, w in zip(blend.indices, blend.weights)]
+        self.tile_pub.publish(messages.to_multiarray(lateral, ('unit', 'dof')))
+        if jacobian is not None:
+            self.jacobian_pub.publish(messages.to_multiarray(jacobian,
                                                              ('unit', 'axis', 'dof')))
         self.info_pub.publish(String(data=yaml.safe_dump({
             'index': index, 'distance': distance, 'pose': tile.pose_by_name(),
             'su_ids': list(self.smmap.su_ids), 'dof_names': list(self.smmap.dof_names),
             'tiles': len(self.smmap), 'method': tile.method,
-            'jacobian': tile.jacobian is not None}, default_flow_style=None)))
+            'jacobian': jacobian is not None, **info}, default_flow_style=None)))
 
     def on_new_tile(self, msg):
         request_id, saved = '', False
