@@ -271,3 +271,46 @@ def test_joint_name_map_selects_tiles_from_a_real_arms_joint_names(server, tmp_p
     assert "joint_name_map entry 'lbr_iiwa_joint_1' is not MAP_NAME=ROBOT_NAME" in bad.output()
     assert 'Traceback' not in bad.output()
     bringup.nodes.pop('map_server_bad').stop()
+
+
+def test_a_clock_that_jumps_back_forgets_the_joint_state_instead_of_keeping_it_fresh(
+        graph, tmp_path):
+    """Issue #12: a bag played twice; before, the old joint state was fresh for 90 s."""
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+    from skin_reflex.bringup import NodeProcess
+    bringup, client = graph
+    ns = '/replayed'
+    path = str(tmp_path / 'map.yaml')
+    smmap = SensoryMotorMap()
+    smmap.add(Tile([1, 2], JOINTS, [0.0, 0.0], np.full((2, 2), 0.5)))
+    smmap.save(path)
+    node = bringup.nodes['replayed_server'] = NodeProcess(
+        'map_server', {'map_file': path, 'joint_state_timeout_s': 0.3}, bringup.env,
+        bringup.log_dir, use_sim_time=True, name='replayed_server', namespace=ns)
+    clock_pub = client.node.create_publisher(Clock, messages.CLOCK, 10)
+    states = client.node.create_publisher(JointState, f'{ns}/{messages.JOINT_STATES}',
+                                          messages.RELIABLE)
+    infos = []
+    client.subscribe(String, f'{ns}/{messages.ACTIVE_TILE_INFO}', messages.LATCHED,
+                     on_message=infos.append)
+    client.wait(lambda: states.get_subscription_count() > 0, 30.0, 'the server')
+
+    def play(t_ns, steps, with_states):
+        for _ in range(steps):
+            t_ns += 5_000_000
+            clock_pub.publish(Clock(clock=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)))
+            if with_states:
+                states.publish(JointState(name=JOINTS, position=[0.0, 0.0]))
+            client.spin_for(0.005)
+        return t_ns
+
+    t_ns = play(100 * 10**9, 100, with_states=True)
+    client.wait(lambda: infos, 10.0, 'a tile')
+    play(t_ns, 20, with_states=False)      # 0.1 s: every joint state taken, none stale
+    play(10 * 10**9, 200, with_states=False)    # back to 10 s; 1 s without joint states
+    count = len(infos)
+    play(11 * 10**9, 100, with_states=False)
+    assert len(infos) == count, 'the tile of a joint state from before the jump'
+    assert 'time jumped back' in node.output()
+    bringup.nodes.pop('replayed_server').stop()

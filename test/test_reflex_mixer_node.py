@@ -353,3 +353,63 @@ def test_joint_name_map_puts_the_tiles_columns_on_the_robots_joints(mixer):
             'velocity (joint_name_map: j1=r1, j2=r2)') in node.output()
     settle(client, fake, [0.0, 0.0, 0.0], proximity=[0, 0, 0])
     bringup.check_alive()
+
+
+def test_a_clock_that_jumps_back_resets_the_ages_and_stale_frames_still_stop_the_arm(graph):
+    """
+    Issue #12: a bag played twice in a row takes sim time back.
+
+    Before, every age measured against the old time was negative: frames that stopped
+    after the jump were never stale, so the arm kept its last reaction.
+    """
+    bringup, client = graph
+    ns = '/replayed'
+    node = bringup.nodes['replayed_mixer'] = NodeProcess(
+        'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity'],
+                         'stale_timeout_s': 0.2, 'tile_timeout_s': 60.0},
+        bringup.env, bringup.log_dir, use_sim_time=True, name='replayed_mixer', namespace=ns)
+    pub = {topic: client.node.create_publisher(msg_type, f'{ns}/{topic}', qos) for
+           topic, msg_type, qos in (
+               (messages.SKIN_UNITS, UInt16MultiArray, messages.LATCHED),
+               (messages.ACTIVE_TILE, Float32MultiArray, messages.LATCHED),
+               (messages.ACTIVE_TILE_INFO, String, messages.LATCHED),
+               (messages.SKIN_PROXIMITY, Float32MultiArray, messages.RELIABLE))}
+    clock_pub = client.node.create_publisher(Clock, messages.CLOCK, 10)
+    commands = []
+    client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
+                     on_message=lambda msg: commands.append(np.array(msg.data)))
+    clock_pub.publish(Clock(clock=Time(sec=100)))
+    pub[messages.SKIN_UNITS].publish(to_multiarray(np.array(UNITS), ('unit',),
+                                                   UInt16MultiArray))
+    client.wait(lambda: pub[messages.SKIN_PROXIMITY].get_subscription_count() > 0
+                and '3 skin units' in node.output(), 30.0, 'the mixer')
+
+    def play(t_ns, steps, touched):
+        """Advance the clock 2 ms a step from t_ns; with a touch frame each step if touched."""
+        for k in range(steps):
+            t_ns += 2_000_000
+            clock_pub.publish(Clock(clock=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)))
+            if touched:
+                if k % 25 == 0:
+                    pub[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
+                    pub[messages.ACTIVE_TILE_INFO].publish(String(data=yaml.safe_dump(
+                        {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
+                pub[messages.SKIN_PROXIMITY].publish(
+                    to_multiarray(np.array([400.0, 0.0, 0.0]), ('unit',)))
+            client.spin_for(0.002)
+        return t_ns
+
+    play(100 * 10**9, 150, touched=True)
+    client.wait(lambda: commands and np.allclose(commands[-1], 0.4 * TILE[0], atol=1e-6),
+                10.0, 'the reaction')
+    # the bag again: time back to 10 s, and the frames stop
+    count = len(commands)
+    t_ns = play(10 * 10**9, 250, touched=False)
+    client.wait(lambda: len(commands) > count and not np.any(commands[-1]), 10.0,
+                'a zero command: stale frames stop the arm')
+    assert 'time jumped back' in node.output()
+    # and the mixer reacts on the new time as on the old
+    play(t_ns, 150, touched=True)
+    client.wait(lambda: np.allclose(commands[-1], 0.4 * TILE[0], atol=1e-6), 10.0,
+                'the reaction after the jump')
+    bringup.nodes.pop('replayed_mixer').stop()

@@ -142,7 +142,15 @@ class MapServer(Node):
                                                  messages.RELIABLE)
         self.save_srv = self.create_service(Trigger, '~/save', self.on_save)
         self.clear_srv = self.create_service(Trigger, '~/clear', self.on_clear)
+        self.time_jump = messages.on_time_jump_back(self, self.on_time_jump)
         self.timer = self.create_timer(p['select_period_s'], self.select)
+
+    def on_time_jump(self, back_s):
+        """The clock went back (a bag played again): the last joint state is forgotten."""
+        self.get_logger().warn(f'time jumped back {back_s:.3f} s (a bag played again?): '
+                               'waiting for fresh /joint_states')
+        self.positions = self.positions_s = None
+        self.stale = False
 
     def load(self, path):
         """Load the map file at start: none there is an empty map, an unreadable one an error."""

@@ -227,6 +227,7 @@ class ReflexMixer(Node):
                                              lambda req, resp, m=m, a=action:
                                              self.on_psi_action(m, a, resp))
                          for m in self.modalities for action in reaction.PSI_ACTIONS]
+        self.time_jump = messages.on_time_jump_back(self, self.on_time_jump)
         self.watchdog = self.create_timer(self.keepalive_period_s, self.on_watchdog)
         self.marker_timer = self.create_timer(0.2, self.publish_markers)
         self.running = True
@@ -291,6 +292,19 @@ class ReflexMixer(Node):
             self.impact = reaction.ImpactDetector(len(self.su_ids), self.impact_m_s2)
         self.rx_s.pop('accel', None)
         self.prox_rx_s = -math.inf
+
+    @holding_lock
+    def on_time_jump(self, back_s):
+        """The clock went back (a bag played again): every age starts afresh."""
+        now = messages.clock_s(self)
+        self.get_logger().warn(f'time jumped back {back_s:.3f} s (a bag played again?): '
+                               'skin data and tile forgotten until fresh ones come')
+        self.rx_s = {}
+        self.fresh_baselines()
+        self.tile_rx_s = self.jacobian_rx_s = self.last_publish_s = -math.inf
+        self.loop_alive_s = now
+        if self.quiet_until_s is not None:
+            self.quiet_until_s = now + self.quiet_lease_s    # a lease of the new time
 
     @holding_lock
     def on_psi_action(self, modality, action, response):

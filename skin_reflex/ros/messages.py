@@ -13,6 +13,8 @@ import collections
 import time
 
 import numpy as np
+from rclpy.clock import JumpThreshold
+from rclpy.duration import Duration
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -173,6 +175,25 @@ def positions_by_name(joint_state):
 def clock_s(node):
     """Return a node's clock (sim time under use_sim_time) in seconds."""
     return node.get_clock().now().nanoseconds * 1e-9
+
+
+# a clock that goes back by more than this (a bag played again, a sim restarted) is a jump
+TIME_JUMP_BACK_S = 0.1
+
+
+def on_time_jump_back(node, callback):
+    """
+    Call callback(seconds back) when the node's clock jumps back; return the handle to keep.
+
+    Under sim time a bag played twice in a row, or a restarted sim, takes the clock back:
+    whatever a node measured against it (ages, leases, the last command's time) would
+    read as in the future, fresh for as long as the jump was.
+    """
+    def post(jump):
+        callback(-jump.delta.nanoseconds * 1e-9)
+    return node.get_clock().create_jump_callback(
+        JumpThreshold(min_forward=None, min_backward=Duration(seconds=-TIME_JUMP_BACK_S),
+                      on_clock_change=False), post_callback=post)
 
 
 def stamp_to_s(stamp):
