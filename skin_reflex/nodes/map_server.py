@@ -146,7 +146,7 @@ class MapServer(Node):
         self.timer = self.create_timer(p['select_period_s'], self.select)
 
     def on_time_jump(self, back_s):
-        """The clock went back (a bag played again): the last joint state is forgotten."""
+        """Forget the last joint state: the clock went back (a bag played again)."""
         self.get_logger().warn(f'time jumped back {back_s:.3f} s (a bag played again?): '
                                'waiting for fresh /joint_states')
         self.positions = self.positions_s = None

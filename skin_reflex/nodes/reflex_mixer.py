@@ -295,7 +295,7 @@ class ReflexMixer(Node):
 
     @holding_lock
     def on_time_jump(self, back_s):
-        """The clock went back (a bag played again): every age starts afresh."""
+        """Start every age afresh: the clock went back (a bag played again)."""
         now = messages.clock_s(self)
         self.get_logger().warn(f'time jumped back {back_s:.3f} s (a bag played again?): '
                                'skin data and tile forgotten until fresh ones come')
