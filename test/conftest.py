@@ -1,5 +1,6 @@
 """Shared fixtures: an isolated ROS domain per test module, real node processes, a client."""
 
+import fcntl
 import itertools
 import os
 import tempfile
@@ -20,9 +21,30 @@ def pytest_report_header(config):
     return f'numpy {numpy.__version__}, scipy {scipy.__version__}'
 
 
+# the domain ids this process holds: a lock file each, released when the process ends
+_held = []
+
+
 def next_domain_id():
-    """Return a ROS domain id no other test module of this run uses."""
-    return 10 + (next(_domains) - 10) % 190
+    """
+    Return a ROS domain id that no other test module uses, of this run or of another.
+
+    Two runs of the suite on one machine (a developer's beside CI) would otherwise share
+    domains and UDP ports, and each would command the other's nodes: a lock file per
+    domain, held while this process lives, keeps them apart.
+    """
+    for _ in range(190):
+        domain = 10 + (next(_domains) - 10) % 190
+        lock = open(os.path.join(tempfile.gettempdir(), f'skin_reflex_test_domain_{domain}.lock'),
+                    'w')
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        _held.append(lock)
+        return domain
+    raise RuntimeError('every ROS domain 10..199 is held by another test run')
 
 
 @pytest.fixture(scope='module')
