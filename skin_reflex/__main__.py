@@ -263,6 +263,9 @@ def bag_info(args):
 def map_command(args):
     if args.map_command == 'rename-joints':
         return rename_joints(args)
+    if args.map_command == 'rebuild':
+        from skin_reflex import map_rebuild
+        return map_rebuild.main(args)
     from skin_reflex.core.smmap import MapError
     from skin_reflex.map_compare import as_json, compare_map, CompareError, table
     from skin_reflex.sim.robot import SimError
@@ -339,6 +342,12 @@ def main(argv=None):
     c.add_argument('--urdf', required=True)
     c.add_argument('--map', required=True)
     c.add_argument('--json', action='store_true', help='{"tiles": [...]}, one per tile')
+    b = m.add_parser('rebuild', help='compute the tiles of the explorations a bag holds '
+                     'again, offline (with the method used online, or another)')
+    b.add_argument('bag')
+    b.add_argument('--out', required=True, help='the new map file (never written over)')
+    b.add_argument('--weight-method', choices=['paper_eq6', 'regression'],
+                   default='paper_eq6')
     n = m.add_parser('rename-joints', help="rename a map's joints, e.g. those of the sim to "
                      "those of a real arm's driver (the file is replaced atomically)")
     n.add_argument('--map', required=True)

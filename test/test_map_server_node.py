@@ -243,12 +243,12 @@ def test_joint_name_map_selects_tiles_from_a_real_arms_joint_names(server, tmp_p
     # without the mapping: a warning that names both sets, and no tile
     node = bringup.start('map_server', use_sim_time=False, map_file=path,
                          joint_state_timeout_s=0.3)
-    client.wait(lambda: publisher.get_subscription_count() > 0, 30.0, 'map_server')
     count = client.counts[messages.ACTIVE_TILE_INFO]
-    publish_for(client, publisher, [2.0, 1.0], 1.0, names=real)
-    client.wait(lambda: "/joint_states names ['lbr_joint_1', 'lbr_joint_0'], the map "
+    # published until it is seen: the stopped server may still count as a subscriber
+    client.wait(lambda: publish_for(client, publisher, [2.0, 1.0], 0.05, names=real)
+                or "/joint_states names ['lbr_joint_1', 'lbr_joint_0'], the map "
                 "['lbr_iiwa_joint_1', 'lbr_iiwa_joint_2'] (joint_name_map: none"
-                in node.output(), 10.0, 'the warning naming both sets')
+                in node.output(), 30.0, 'the warning naming both sets')
     client.wait(lambda: 'no /joint_states for 0.3 s' in node.output(), 10.0, 'stale')
     assert client.counts[messages.ACTIVE_TILE_INFO] == count
     assert 'no longer published' not in node.output()     # none ever was
@@ -258,9 +258,8 @@ def test_joint_name_map_selects_tiles_from_a_real_arms_joint_names(server, tmp_p
                          joint_state_timeout_s=0.3,
                          joint_name_map=['lbr_iiwa_joint_1=lbr_joint_0',
                                          'lbr_iiwa_joint_2=lbr_joint_1'])
-    client.wait(lambda: publisher.get_subscription_count() > 0, 30.0, 'map_server')
-    publish_for(client, publisher, [2.0, 1.0], 1.0, names=real)
-    client.wait(lambda: client.counts[messages.ACTIVE_TILE_INFO] > count, 10.0, 'a tile')
+    client.wait(lambda: publish_for(client, publisher, [2.0, 1.0], 0.05, names=real)
+                or client.counts[messages.ACTIVE_TILE_INFO] > count, 30.0, 'a tile')
     info = yaml.safe_load(client.latest[messages.ACTIVE_TILE_INFO].data)
     assert info['index'] == 1 and info['distance'] == pytest.approx(0.0)
     assert info['dof_names'] == sim      # the map's names: the mixer maps them too

@@ -476,7 +476,7 @@ class PoseExplorer(Node):
                     [pose[j] for j in joints], lateral, duration,
                     method=method,
                     jacobian=jacobian if method == METHOD_REGRESSION else None)
-        self.write_trace(label, tile, traces)
+        self.write_trace(tile, traces, joints)
         return self.send_tile(tile)
 
     def play(self, joints, d, pattern):
@@ -552,7 +552,8 @@ class PoseExplorer(Node):
             time.sleep(0.01)
         raise ExplorationAborted('the map server did not answer (is map_server running?)')
 
-    def write_trace(self, label, tile, traces):
+    def write_trace(self, tile, traces, joints):
+        """Write each joint's record (the robot's joints, in tile.dof_names order)."""
         if not self.trace_dir:
             return
         os.makedirs(self.trace_dir, exist_ok=True)
@@ -563,7 +564,8 @@ class PoseExplorer(Node):
             arrays[f'accel_{d}'] = np.stack(record['accel']).astype(np.float32)
             arrays[f'command_{d}'] = np.array(record['command'])
             names = record['js'][0][1]
-            arrays[f'q_{d}'] = np.array([[t] + [pos[names.index(j)] for j in tile.dof_names]
+            # the record's joint states name the robot's joints, the tile the map's
+            arrays[f'q_{d}'] = np.array([[t] + [pos[names.index(j)] for j in joints]
                                          for t, _, pos in record['js']])
         np.savez_compressed(os.path.join(self.trace_dir, f'exploration_{stamp}.npz'), **arrays)
 

@@ -21,12 +21,14 @@ from skin_reflex.bag import BagError, BagReader, BagWriter, refuse_existing
 from skin_reflex.ros import messages
 from skin_reflex.ros.polling import PolledReader
 
-# what a skin_reflex session is: the arm, the skin, the commands, the map's choice (the
-# graph's names: a bag holds fully qualified topics)
+# what a skin_reflex session is: the arm, the skin, the commands, the map's choice, and
+# the explorer's progress and tiles, from which `map rebuild` computes the tiles again
+# (the graph's names: a bag holds fully qualified topics)
 SESSION_TOPICS = tuple('/' + topic.lstrip('/') for topic in (
     messages.JOINT_STATES, messages.SKIN_ACCEL, messages.SKIN_PROXIMITY,
     messages.SKIN_TEMPERATURE, messages.SKIN_UNITS, messages.COMMANDS,
-    messages.ACTIVE_TILE, messages.ACTIVE_TILE_INFO, messages.CLOCK, messages.DIAGNOSTICS))
+    messages.ACTIVE_TILE, messages.ACTIVE_TILE_INFO, messages.CLOCK, messages.DIAGNOSTICS,
+    messages.EXPLORER_PROGRESS, messages.NEW_TILE))
 RECORDING_DEPTH = 5000   # 5 s of a 1 kHz topic between two polls would still fit
 
 

@@ -35,6 +35,8 @@ ACTIVE_TILE_JACOBIAN = 'sensory_motor_map/active_tile_jacobian'
 NEW_TILE = 'sensory_motor_map/new_tile'
 TILE_RESULT = 'sensory_motor_map/tile_result'
 MARKERS = 'skin_reflex/markers'
+# the explorer's ~/progress, as the graph names it
+EXPLORER_PROGRESS = 'pose_explorer/progress'
 CLOCK = '/clock'
 DIAGNOSTICS = '/diagnostics'
 
