@@ -474,3 +474,23 @@ def test_a_kuka_bag_replayed_into_map_server_selects_tiles_by_the_mapped_names(
     assert infos[-1]['index'] == 1 and infos[-1]['dof_names'] == sim
     bringup.nodes.pop('map_server').stop()
     assert 'cannot select' not in node.output()
+
+
+def test_a_recorder_started_before_a_replay_records_every_message(graph, domain_id, tmp_path):
+    # issue #12: `record` beside a replay missed the first 2.96 s in 1 of 3 runs
+    _, client = graph
+    path = kuka_like_bag(tmp_path / 'kuka')
+    out = tmp_path / 'again'
+    recorder = cli('record', ['--out', str(out), '--topics', '/joint_states', '--seconds',
+                              '600'], domain_id)
+    time.sleep(2.0)        # the recorder runs, with nothing to record yet
+    player = cli('replay', [str(path), '--rate', '4'], domain_id)
+    stdout, stderr = player.communicate(timeout=120)
+    assert player.returncode == 0, stderr
+    assert '/joint_states: 800 messages, 1 subscribers' in stdout, stdout
+    recorder.send_signal(signal.SIGINT)
+    stdout, stderr = recorder.communicate(timeout=60)
+    assert recorder.returncode == 0, stderr
+    again = messages_of(out, '/joint_states', JointState)
+    np.testing.assert_allclose([m.position for m in again],
+                               [kuka_positions(k) for k in range(KUKA_COUNT)])

@@ -99,6 +99,11 @@ def test_map_rebuild_gives_the_tile_the_explorer_stored(session, capsys):
     assert np.all(diff[w >= 0.1] < 0.01), diff
     assert np.all(diff[w < 0.1] <= 2 * w[w < 0.1] + 0.01), diff
     assert diff.mean() < 0.005
+    # with the other method: that method's tile, from the same records
+    (other, _), = map_rebuild.rebuild(session.work / 'exploring', 'regression')[0]
+    assert other.method == 'regression' and other.jacobian is not None
+    strong = np.abs(stored[0].lateral) >= 0.3
+    assert np.mean(np.sign(other.lateral[strong]) == np.sign(stored[0].lateral[strong])) > 0.9
     # the command line writes it, and never over an existing file
     from skin_reflex.__main__ import main
     out = session.work / 'rebuilt.yaml'

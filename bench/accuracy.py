@@ -1,0 +1,247 @@
+#!/usr/bin/env python3
+"""
+Benchmark (issue #10): how close each weight method's tiles come to the kinematics.
+
+Random skin layouts of our own (units on every segment of the default arm, at random
+places around and along it, normals tilted up to 30 degrees from the surface's) at
+random poses, and the default robot at its key poses, explored in this process on the
+pybullet sim with its sensor noise (no DDS: the same records the explorer takes), and
+measured against the URDF's Jacobians as ``map compare`` measures a map:
+
+- ``paper_eq6`` and ``regression`` on the same sequential records (each joint in turn,
+  the paper's 2 Hz pattern, Hann window for the regression's sake, 0.5 s before and
+  after: 1.5 s a joint, 10.5 s a pose for 7 joints);
+- ``regression`` with ``simultaneous`` excitation: every joint at once, joint j with a
+  Hann-windowed sine of (j + 2) periods in 1.6 s (1.25 to 5 Hz: distinct, and each joint
+  back at the pose in the end), its amplitude the paper's 0.4 rad/s or less, so that it
+  stays within 10 rad/s^2; 0.2 s before and after: 2.0 s a pose. An experiment of the
+  bench only (the explorer has no ``excitation`` parameter yet), and it does not work
+  yet: with every joint moving, the regressors (7 accelerations, 28 velocity products,
+  7 displacements) are nearly collinear over one short record, and the least squares
+  comes out far off (34 times the Jacobian's size without the significance test); the
+  test zeroes every coefficient, which the row shows as a 100 % error.
+
+Figures per row, over every tile: mean |w - w*|, sign agreement where |w*| >= 0.1, the
+spurious mean |w| where w* = 0, the Jacobian error (Frobenius, per unit), and the share
+of units the arm can move whose motion under ``normal_dls`` (on the tile's own
+Jacobians; eq. 8 for paper_eq6) is at least 0.9 along the normal.
+
+    .venv/bin/python bench/accuracy.py [--layouts 3] [--poses 2] [--units 12] [--seed 1]
+"""
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+import time
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, '..', 'urdf'))
+
+import make_kuka_lbr_skin as urdf_maker  # noqa: E402
+from skin_reflex.core import packet  # noqa: E402
+from skin_reflex.core.compare import compare_tile  # noqa: E402
+from skin_reflex.core.pattern import ExplorationPattern  # noqa: E402
+from skin_reflex.core.regression import regress_jacobians  # noqa: E402
+from skin_reflex.core.weights import lateral_weights  # noqa: E402
+from skin_reflex.nodes.pose_explorer import load_poses  # noqa: E402
+from skin_reflex.paths import share_path  # noqa: E402
+from skin_reflex.sim.kinematics import Kinematics  # noqa: E402
+from skin_reflex.sim.robot import default_urdf, SimulatedArm  # noqa: E402
+from skin_reflex.sim.skin import SimulatedSkin  # noqa: E402
+
+RATE_HZ = 1000.0
+SEQUENTIAL = {'pattern': ExplorationPattern(0.4, 2.0, 0.5, 'hann'), 'pre_s': 0.5,
+              'post_s': 0.5}
+SIMULTANEOUS_S, SIMULTANEOUS_EDGE_S = 1.6, 0.2
+MAX_ACCELERATION = 10.0
+NOISE_FLOOR = 0.5
+MAX_TILT_RAD = math.radians(30.0)
+SEGMENTS = [f'lbr_iiwa_link_{k}' for k in range(1, 8)]
+
+
+def random_layout_urdf(path, n_units, rng):
+    """Write the default arm with n_units random units of our own; return the path."""
+    text = open(default_urdf(), encoding='utf-8').read()
+    # the arm without its own units: everything up to the first su_ link
+    arm = text[:text.index('  <link name="su_')]
+    units = []
+    for unit in range(1, n_units + 1):
+        parent = SEGMENTS[(unit - 1) % len(SEGMENTS)]
+        axis, length = urdf_maker.LINKS[parent][3]
+        around = rng.uniform(0.0, 2.0 * math.pi)
+        along = rng.uniform(0.2, 0.8) * length
+        # the outward radial direction, in the plane normal to the segment's axis
+        radial = (np.array([math.cos(around), math.sin(around), 0.0]) if axis == 'z'
+                  else np.array([math.cos(around), 0.0, math.sin(around)]))
+        xyz = urdf_maker.RADIUS * radial
+        xyz[2 if axis == 'z' else 1] += along
+        # the normal: the radial direction tilted by up to MAX_TILT_RAD
+        tilt_axis = np.cross(radial, rng.standard_normal(3))
+        tilt = Rotation.from_rotvec(tilt_axis / np.linalg.norm(tilt_axis)
+                                    * rng.uniform(0.0, MAX_TILT_RAD))
+        normal = tilt.apply(radial)
+        x = np.cross(normal, [0.0, 0.0, 1.0] if abs(normal[2]) < 0.9 else [1.0, 0.0, 0.0])
+        x /= np.linalg.norm(x)
+        frame = np.column_stack([x, np.cross(normal, x), normal])
+        rpy = Rotation.from_matrix(frame).as_euler('xyz')
+        units.append(urdf_maker.unit_link(unit, parent, xyz, rpy))
+    with open(path, 'w', encoding='utf-8') as stream:
+        stream.write(arm + ''.join(units) + '</robot>\n')
+    return path
+
+
+class InProcessExplorer:
+    """The explorer's records, taken straight from the sim (reset to the pose each time)."""
+
+    def __init__(self, urdf):
+        self.arm = SimulatedArm(urdf)
+        self.skin = SimulatedSkin(self.arm, seed=7)
+
+    def record(self, pose, velocity_of):
+        """Play velocity_of(t) -> joint velocities from the pose; return (t, q, accel)."""
+        self.arm.reset(pose)
+        self.skin.update()
+        self.skin._previous_velocity = None    # no acceleration from the reset itself
+        self.skin.update()
+        steps = int(round(velocity_of.duration_s * RATE_HZ))
+        t = np.arange(steps) / RATE_HZ
+        q = np.zeros((steps, self.arm.n_joints))
+        accel = np.zeros((steps, len(self.skin.su_ids), 3))
+        for k in range(steps):
+            self.arm.command_velocity(velocity_of(t[k]))
+            self.arm.step()
+            self.skin.update()
+            accel[k] = self.skin.sample().accel_counts * packet.ACCEL_M_S2_PER_COUNT
+            q[k] = self.arm.positions
+        return t, q, accel
+
+    def sequential(self, pose):
+        """Return {method: (lateral, jacobian or None)} of joint-by-joint records."""
+        n = self.arm.n_joints
+        pattern, pre = SEQUENTIAL['pattern'], SEQUENTIAL['pre_s']
+        units = len(self.skin.su_ids)
+        eq6, lateral, jacobian = np.zeros((units, n)), np.zeros((units, n)), \
+            np.zeros((units, 3, n))
+        for d in range(n):
+            def velocity(t, d=d):
+                v = np.zeros(n)
+                v[d] = pattern.velocity(t - pre)
+                return v
+            velocity.duration_s = pre + pattern.duration_s + SEQUENTIAL['post_s']
+            t, q, accel = self.record(pose, velocity)
+            eq6[:, d] = lateral_weights(accel, RATE_HZ, pattern.frequency_hz,
+                                        noise_floor_m_s2=NOISE_FLOOR).weights
+            result = regress_jacobians(t, q, accel)
+            jacobian[:, :, d] = result.jacobian[:, :, d]
+            lateral[:, d] = result.lateral[:, d]
+        return {'paper_eq6': (eq6, None), 'regression': (lateral, jacobian)}
+
+    def simultaneous(self, pose):
+        """Return (lateral, jacobian) of one record with every joint excited at once."""
+        patterns = simultaneous_patterns(self.arm.n_joints)
+
+        def velocity(t):
+            return np.array([p.velocity(t - SIMULTANEOUS_EDGE_S) for p in patterns])
+        velocity.duration_s = SIMULTANEOUS_S + 2 * SIMULTANEOUS_EDGE_S
+        result = regress_jacobians(*self.record(pose, velocity))
+        return result.lateral, result.jacobian
+
+    def close(self):
+        self.arm.close()
+
+
+def simultaneous_patterns(n_joints):
+    """Return one Hann-windowed pattern a joint: (j + 2) periods in SIMULTANEOUS_S."""
+    patterns = []
+    for j in range(n_joints):
+        f = (j + 2) / SIMULTANEOUS_S
+        unit = ExplorationPattern(1.0, f, SIMULTANEOUS_S, 'hann')
+        amplitude = min(0.4, 0.98 * MAX_ACCELERATION / unit.peak_acceleration())
+        patterns.append(ExplorationPattern(amplitude, f, SIMULTANEOUS_S, 'hann')
+                        .check_limits(1.0, MAX_ACCELERATION))
+    return patterns
+
+
+def measure(rows, name, lateral, truth, jacobian):
+    figures = compare_tile(lateral, truth, jacobian)
+    fractions = [f for f in figures['normal_fraction']['normal_dls'] if f is not None]
+    row = rows.setdefault(name, {'err': [], 'sign': [], 'spurious': [], 'jacobian': [],
+                                 'normal': []})
+    row['err'].append(figures['mean_abs_err'])
+    row['sign'].append(figures['sign_agreement'])
+    row['spurious'].append(figures['spurious'])
+    if figures['jacobian_error'] is not None:
+        row['jacobian'].append(figures['jacobian_error'])
+    row['normal'] += [f >= 0.9 for f in fractions]
+
+
+def explore_robot(rows, urdf, poses, label):
+    kinematics = Kinematics(urdf)
+    explorer = InProcessExplorer(urdf)
+    names = explorer.arm.joint_names
+    try:
+        for pose in poses:
+            by_name = dict(zip(names, pose))
+            truth = kinematics.unit_jacobians(by_name)
+            truth = np.stack([truth[u] for u in explorer.skin.su_ids])
+            for method, (lateral, jacobian) in explorer.sequential(pose).items():
+                measure(rows, (label, method, 'sequential'), lateral, truth, jacobian)
+            lateral, jacobian = explorer.simultaneous(pose)
+            measure(rows, (label, 'regression', 'simultaneous'), lateral, truth, jacobian)
+    finally:
+        explorer.close()
+        kinematics.close()
+
+
+def table(rows):
+    seconds = {'sequential': 7 * (SEQUENTIAL['pre_s'] + SEQUENTIAL['pattern'].duration_s
+                                  + SEQUENTIAL['post_s']),
+               'simultaneous': SIMULTANEOUS_S + 2 * SIMULTANEOUS_EDGE_S}
+    lines = ['| robot | method | excitation | mean abs(w - w*) | sign right | spurious | '
+             'Jacobian error | units >= 0.9 along the normal | s a pose |',
+             '|---|---|---|---|---|---|---|---|---|']
+    for (robot, method, excitation), r in rows.items():
+        jac = f'{100 * np.mean(r["jacobian"]):.1f} %' if r['jacobian'] else '-'
+        reaction = 'normal_dls' if r['jacobian'] else 'eq. 8'
+        normal = (f'{100 * np.mean(r["normal"]):.0f} % ({reaction})' if r['normal']
+                  else f'none moves ({reaction})')
+        lines.append(f'| {robot} | {method} | {excitation} | {np.mean(r["err"]):.4f} | '
+                     f'{100 * np.mean(r["sign"]):.1f} % | {np.mean(r["spurious"]):.4f} | '
+                     f'{jac} | {normal} | {seconds[excitation]:.1f} |')
+    return '\n'.join(lines)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n')[0])
+    parser.add_argument('--layouts', type=int, default=3)
+    parser.add_argument('--poses', type=int, default=2)
+    parser.add_argument('--units', type=int, default=12)
+    parser.add_argument('--seed', type=int, default=1)
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    rows = {}
+    start = time.perf_counter()
+    key_poses = load_poses(share_path('config', 'key_poses.yaml'))
+    arm = SimulatedArm(default_urdf())
+    names, lower, upper = arm.joint_names, arm.lower_limits, arm.upper_limits
+    arm.close()
+    default_poses = [[pose.get(n, 0.0) for n in names] for pose in key_poses]
+    explore_robot(rows, default_urdf(), default_poses, 'default robot, key poses')
+    with tempfile.TemporaryDirectory() as work:
+        for n in range(args.layouts):
+            urdf = random_layout_urdf(os.path.join(work, f'layout_{n}.urdf'), args.units, rng)
+            poses = [rng.uniform(0.5 * lower, 0.5 * upper) for _ in range(args.poses)]
+            explore_robot(rows, urdf, poses,
+                          f'{args.layouts} random layouts x {args.poses} poses')
+    print(table(rows))
+    print(f'({args.layouts} layouts of {args.units} units, seed {args.seed}; '
+          f'{time.perf_counter() - start:.0f} s)')
+
+
+if __name__ == '__main__':
+    main()
