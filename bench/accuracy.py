@@ -30,30 +30,37 @@ Jacobians; eq. 8 for paper_eq6) is at least 0.9 along the normal.
 """
 
 import argparse
+import importlib.util
 import math
 import os
-import sys
 import tempfile
 import time
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+from skin_reflex.core import packet
+from skin_reflex.core.compare import compare_tile
+from skin_reflex.core.pattern import ExplorationPattern
+from skin_reflex.core.regression import regress_jacobians
+from skin_reflex.core.weights import lateral_weights
+from skin_reflex.nodes.pose_explorer import load_poses
+from skin_reflex.paths import share_path
+from skin_reflex.sim.kinematics import Kinematics
+from skin_reflex.sim.robot import default_urdf, SimulatedArm
+from skin_reflex.sim.skin import SimulatedSkin
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, '..', 'urdf'))
 
-import make_kuka_lbr_skin as urdf_maker  # noqa: E402
-from skin_reflex.core import packet  # noqa: E402
-from skin_reflex.core.compare import compare_tile  # noqa: E402
-from skin_reflex.core.pattern import ExplorationPattern  # noqa: E402
-from skin_reflex.core.regression import regress_jacobians  # noqa: E402
-from skin_reflex.core.weights import lateral_weights  # noqa: E402
-from skin_reflex.nodes.pose_explorer import load_poses  # noqa: E402
-from skin_reflex.paths import share_path  # noqa: E402
-from skin_reflex.sim.kinematics import Kinematics  # noqa: E402
-from skin_reflex.sim.robot import default_urdf, SimulatedArm  # noqa: E402
-from skin_reflex.sim.skin import SimulatedSkin  # noqa: E402
+def load_urdf_maker():
+    """Return urdf/make_kuka_lbr_skin.py as a module: the arm's dimensions and unit links."""
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'urdf',
+                        'make_kuka_lbr_skin.py')
+    spec = importlib.util.spec_from_file_location('make_kuka_lbr_skin', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
+
+urdf_maker = load_urdf_maker()
 RATE_HZ = 1000.0
 SEQUENTIAL = {'pattern': ExplorationPattern(0.4, 2.0, 0.5, 'hann'), 'pre_s': 0.5,
               'post_s': 0.5}
