@@ -199,6 +199,21 @@ def test_ctrl_c_while_exploring_stops_cleanly_and_the_arm_stops(system):
     bringup.start('pose_explorer', joint_name_map=JOINT_NAME_MAP)
 
 
+def test_a_pattern_or_method_it_could_not_explore_with_is_refused_at_set_time(system):
+    client = system.client
+    for values, reason in (({'weight_method': 'sideways'}, 'is not one of'),
+                           ({'frequency_hz': 3.0}, 'not a whole number of periods'),
+                           ({'window': 'hamming'}, 'unknown window'),
+                           ({'amplitude_rad_s': 2.0}, 'exceeds the limit')):
+        result = client.set_parameters('pose_explorer', **values)[0]
+        assert not result.successful and reason in result.reason, (values, result.reason)
+    assert client.get_parameters('pose_explorer', 'frequency_hz')[0] == 2.0
+    # one at a time, as `ros2 param set` sets them, through patterns that fit
+    for name, value in (('duration_s', 1.0), ('frequency_hz', 3.0), ('frequency_hz', 2.0),
+                        ('duration_s', 0.5)):
+        assert client.set_parameters('pose_explorer', **{name: value})[0].successful
+
+
 def test_a_regression_tile_and_normal_dls_move_the_touched_unit_straight_away(system):
     """Issue #10: a regression tile holds Jacobians; normal_dls moves a unit away on them."""
     client, trials = system.client, system.trials

@@ -34,6 +34,7 @@ import time
 import uuid
 
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -133,6 +134,8 @@ class PoseExplorer(Node):
             setattr(self, attribute, p[name])
         self.joints = list(self.joints)
         self.joint_names = joint_names(self, p['joint_name_map'])
+        # a pattern or method it could not explore with is refused at `ros2 param set`
+        self.add_on_set_parameters_callback(self.validate_parameters)
         self.add_post_set_parameters_callback(self.on_parameters)
 
         # the answers (unit list, tile results, the mixer's) and /clock come through a
@@ -178,6 +181,17 @@ class PoseExplorer(Node):
         except ValueError as err:
             raise StartupError(str(err)) from None
 
+    def validate_parameters(self, parameters):
+        """Refuse values the explorer could not explore with, saying why."""
+        values = {name: getattr(self, attribute) for name, attribute in ATTRIBUTES.items()}
+        values.update({p.name: p.value for p in parameters if p.name in ATTRIBUTES})
+        try:
+            pattern_of(values)
+            check_weight_method(values['weight_method'])
+        except ValueError as err:      # a PatternError too
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
     def on_parameters(self, parameters):
         for p in parameters:
             if p.name in ATTRIBUTES and not self.describe_parameter(p.name).read_only:
@@ -185,9 +199,8 @@ class PoseExplorer(Node):
 
     def pattern(self):
         """Return the exploration pattern of the parameters, checked against the limits."""
-        return ExplorationPattern(self.amplitude, self.frequency, self.duration,
-                                  self.window).check_limits(self.max_velocity,
-                                                            self.max_acceleration)
+        return pattern_of({name: getattr(self, attribute)
+                           for name, attribute in ATTRIBUTES.items()})
 
     # --- data --------------------------------------------------------------------------------
 
@@ -568,6 +581,13 @@ class PoseExplorer(Node):
             arrays[f'q_{d}'] = np.array([[t] + [pos[names.index(j)] for j in joints]
                                          for t, _, pos in record['js']])
         np.savez_compressed(os.path.join(self.trace_dir, f'exploration_{stamp}.npz'), **arrays)
+
+
+def pattern_of(values):
+    """Return the pattern of {parameter name: value}, checked against the limits."""
+    return ExplorationPattern(values['amplitude_rad_s'], values['frequency_hz'],
+                              values['duration_s'], values['window']).check_limits(
+        values['max_velocity_rad_s'], values['max_acceleration_rad_s2'])
 
 
 def check_weight_method(method):
