@@ -413,3 +413,68 @@ def test_a_clock_that_jumps_back_resets_the_ages_and_stale_frames_still_stop_the
     client.wait(lambda: np.allclose(commands[-1], 0.4 * TILE[0], atol=1e-6), 10.0,
                 'the reaction after the jump')
     bringup.nodes.pop('replayed_mixer').stop()
+
+
+def test_the_mixer_reacts_to_the_union_of_skin_branches_and_a_silent_branch_stops_it(graph):
+    """Issue #9: two bridges (branches a and b) on the same topics, one mixer."""
+    bringup, client = graph
+    ns = '/branched'
+    node = bringup.nodes['branched_mixer'] = NodeProcess(
+        'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity', 'vibration'],
+                         'stale_timeout_s': 0.3, 'tile_timeout_s': 60.0},
+        bringup.env, bringup.log_dir, use_sim_time=False, name='branched_mixer',
+        namespace=ns)
+    pub = {}
+    for name, topic, msg_type, qos in (
+            ('units_a', messages.SKIN_UNITS, UInt16MultiArray, messages.LATCHED),
+            ('units_b', messages.SKIN_UNITS, UInt16MultiArray, messages.LATCHED),
+            ('units_c', messages.SKIN_UNITS, UInt16MultiArray, messages.LATCHED),
+            ('prox', messages.SKIN_PROXIMITY, Float32MultiArray, messages.RELIABLE),
+            ('accel', messages.SKIN_ACCEL, Float32MultiArray, messages.RELIABLE),
+            ('tile', messages.ACTIVE_TILE, Float32MultiArray, messages.LATCHED),
+            ('info', messages.ACTIVE_TILE_INFO, String, messages.LATCHED)):
+        pub[name] = client.node.create_publisher(msg_type, f'{ns}/{topic}', qos)
+    # units 1, 2 on branch a, 3 on branch b: the union is the tile's [1, 2, 3]
+    pub['units_b'].publish(to_multiarray(np.array([3]), ('unit:b',), UInt16MultiArray))
+    pub['units_a'].publish(to_multiarray(np.array([1, 2]), ('unit:a',), UInt16MultiArray))
+    pub['tile'].publish(to_multiarray(TILE, ('unit', 'dof')))
+    pub['info'].publish(String(data=yaml.safe_dump(
+        {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
+    commands = []
+    client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
+                     on_message=lambda msg: commands.append(np.array(msg.data)))
+    client.wait(lambda: '3 skin units: [1, 2, 3] (branches' in node.output(), 30.0,
+                'the union of both branches')
+
+    def play(duration_s, prox_a, prox_b):
+        end = time.monotonic() + duration_s
+        while time.monotonic() < end:
+            for label, prox in (('unit:a', prox_a), ('unit:b', prox_b)):
+                if prox is not None:
+                    pub['prox'].publish(to_multiarray(np.array(prox, dtype=float), (label,)))
+                    pub['accel'].publish(to_multiarray(np.array([GRAVITY] * len(prox)),
+                                                       (label, 'axis')))
+            client.spin_for(0.005)
+
+    def settle(expected, prox_a, prox_b):
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline:
+            play(0.1, prox_a, prox_b)
+            if commands and np.allclose(commands[-1], expected, atol=1e-6):
+                return
+        raise AssertionError(f'command {commands[-1:]} never became {expected}')
+
+    settle(0.4 * TILE[2], [0, 0], [400])                 # unit 3, on branch b
+    settle(0.4 * (TILE[0] + TILE[2]), [400, 0], [400])   # one unit of each
+    # branch b goes silent while a goes on: its units cannot sense, the arm stops
+    count = len(commands)
+    play(1.0, [400, 0], None)
+    assert len(commands) > count and not np.any(commands[-1])
+    assert "skin branches ['b'] sent no frame for over 0.3 s: zero velocity" in node.output()
+    # a branch that names another's units is refused; the union stays as it was
+    pub['units_c'].publish(to_multiarray(np.array([2, 9]), ('unit:c',), UInt16MultiArray))
+    client.wait(lambda: 'branch c names units [2], which branch a has' in node.output(),
+                10.0, 'the refusal')
+    settle(0.4 * TILE[0], [400, 0], [0])
+    bringup.check_alive()
+    bringup.nodes.pop('branched_mixer').stop()

@@ -51,6 +51,7 @@ from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.params import declare_table, JOINT_NAME_MAP, joint_names, Param, STRING_ARRAY
 from skin_reflex.ros.polling import (helper_arguments, helper_name, HELPER_OPTIONS,
                                      PolledReader)
+from skin_reflex.ros.skin_branches import SkinBranches
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
 
@@ -153,6 +154,8 @@ class PoseExplorer(Node):
         self.streams = None
         self.last_js = None
         self.su_ids = None
+        self.branches = SkinBranches()      # the union of the skin's branches
+        self.units_lock = threading.Lock()  # the data thread writes them, the session reads
         self.recording = None
         self.max_prox = None
         self.command_pub = self.create_publisher(Float64MultiArray, messages.COMMANDS,
@@ -161,7 +164,7 @@ class PoseExplorer(Node):
         self.progress_pub = self.create_publisher(String, '~/progress', 10)
         self.results = {}
         self.data.create_subscription(UInt16MultiArray, messages.SKIN_UNITS, self.on_units,
-                                      messages.LATCHED)
+                                      messages.UNIT_LISTS)
         self.data.create_subscription(String, messages.TILE_RESULT, self.on_tile_result, 10)
         self.react_client = self.data.create_client(SetBool, f'{self.mixer}/react')
         self.explore_srv = self.create_service(Trigger, '~/explore', self.on_explore)
@@ -205,7 +208,12 @@ class PoseExplorer(Node):
     # --- data --------------------------------------------------------------------------------
 
     def on_units(self, msg):
-        self.su_ids = [int(u) for u in msg.data]
+        with self.units_lock:
+            try:
+                if self.branches.on_units(msg):
+                    self.su_ids = list(self.branches.su_ids)
+            except ValueError as err:
+                self.get_logger().error(f'skin unit list refused: {err}')
 
     def on_tile_result(self, msg):
         try:
@@ -242,34 +250,52 @@ class PoseExplorer(Node):
                                       messages.RECORDING, raw=True),
             'prox': reader.subscribe(messages.Float32MultiArray, messages.SKIN_PROXIMITY,
                                      messages.RECORDING, raw=True),
-            'frames': 0, 'frame_reader': None, 'state_reader': messages.JointStateReader()}
+            'counts': {}, 'state_reader': messages.JointStateReader()}
 
     def close_streams(self):
         if self.streams is not None:
             self.streams['reader'].close()
             self.streams = None
 
+    def frame_count(self):
+        """Return how many accelerometer frames the stalest skin branch sent this session."""
+        counts = self.streams['counts']
+        return min((counts.get(name, 0) for name in self.branches.names()), default=0)
+
     def collect_frames(self):
         """Take the skin frames that arrived; keep them if a record is running."""
         accel_msgs = self.streams['accel'].take_all()
         prox_msgs = self.streams['prox'].take_all()
-        self.streams['frames'] += len(accel_msgs)
-        if self.recording is None or not self.su_ids:
-            return
-        frames = self.streams['frame_reader']
-        if frames is None or frames.n != len(self.su_ids):
-            frames = self.streams['frame_reader'] = messages.SkinFrameReader(len(self.su_ids))
-        for msg in accel_msgs:
-            try:
-                self.recording['accel'].append(frames.read(msg, ('unit', 'axis')))
-            except ValueError as err:
-                self.get_logger().warn(f'skin frame ignored: {err}', throttle_duration_sec=2.0)
-        for msg in prox_msgs:
-            try:
-                prox = frames.read(msg, ('unit',))
-            except ValueError:
-                continue
-            self.max_prox = prox if self.max_prox is None else np.fmax(self.max_prox, prox)
+        with self.units_lock:
+            if not len(self.branches):
+                return
+            counts, recording = self.streams['counts'], self.recording
+            for msg in accel_msgs:
+                try:
+                    branch, values = self.branches.read(msg, ('unit', 'axis'))
+                except ValueError as err:
+                    self.get_logger().warn(f'skin frame ignored: {err}',
+                                           throttle_duration_sec=2.0)
+                    continue
+                counts[branch.name] = counts.get(branch.name, 0) + 1
+                if recording is not None:
+                    recording['accel'].setdefault(branch.name, []).append(values)
+            if recording is None:
+                return
+            for msg in prox_msgs:
+                try:
+                    branch, prox = self.branches.read(msg, ('unit',))
+                except ValueError:
+                    continue
+                if self.max_prox is None or len(self.max_prox) != len(self.su_ids):
+                    self.max_prox = np.full(len(self.su_ids), np.nan)
+                self.max_prox[branch.rows] = np.fmax(self.max_prox[branch.rows], prox)
+
+    def recorded_frames(self):
+        """Return how many frames the running record holds of its stalest branch."""
+        per_branch = self.recording['accel']
+        return min((len(per_branch.get(name, ())) for name in self.branches.names()),
+                   default=0)
 
     def next_tick(self, timeout_s=2.0):
         """
@@ -305,7 +331,7 @@ class PoseExplorer(Node):
         while time.monotonic() < deadline:
             self.keep_mixer_quiet()
             self.collect_frames()
-            if self.su_ids and self.streams['frames']:
+            if self.su_ids and self.frame_count():
                 return
             time.sleep(0.01)
         raise ExplorationAborted('no skin frames (/skin/units, /skin/accel): is the skin '
@@ -495,21 +521,22 @@ class PoseExplorer(Node):
     def play(self, joints, d, pattern):
         """Play the pattern on joint d with recording around it; return the record."""
         self.collect_frames()   # older frames are not part of the record
-        self.recording = {'accel': [], 'js': [], 'command': []}
+        # the accelerometer frames of each branch; the union is made once it is done
+        self.recording = {'accel': {}, 'js': [], 'command': []}
         self.max_prox = None
         t0, _ = self.next_tick()
         t = t0
         total = self.pre_s + pattern.duration_s + self.post_s
         velocity = np.zeros(len(joints))
-        last_frame_t, frames = t0, self.streams['frames']
+        last_frame_t, frames = t0, self.frame_count()
         while t - t0 < total:
             velocity[:] = 0.0
             velocity[d] = pattern.velocity(t - t0 - self.pre_s)
             self.command(velocity)
             self.recording['command'].append((t, float(velocity[d])))
             t, q = self.next_tick()
-            if self.streams['frames'] > frames:
-                last_frame_t, frames = t, self.streams['frames']
+            if self.frame_count() > frames:
+                last_frame_t, frames = t, self.frame_count()
             elif t - last_frame_t > self.skin_timeout_s:
                 self.stop_arm(joints)
                 self.recording = None
@@ -528,16 +555,20 @@ class PoseExplorer(Node):
         self.stop_arm(joints)
         expected = int(round(total * self.skin_rate_hz))
         deadline = time.monotonic() + 10.0
-        while len(self.recording['accel']) < expected and time.monotonic() < deadline:
+        while self.recorded_frames() < expected and time.monotonic() < deadline:
             self.keep_mixer_quiet()
             time.sleep(0.005)   # frames still on their way
             self.collect_frames()
+        got = min(self.recorded_frames(), expected)
         record, self.recording = self.recording, None
         record['q_end'] = q
-        record['accel'] = record['accel'][:expected]
-        if len(record['accel']) < 0.98 * expected:
-            raise ExplorationAborted(f'skin frames stopped: only {len(record["accel"])} of '
-                                     f'{expected} in {total:g} s')
+        if got < 0.98 * expected:
+            raise ExplorationAborted(f'skin frames stopped: only {got} of {expected} in '
+                                     f'{total:g} s')
+        # frame k of every branch, side by side in the union's unit order
+        per_branch = record['accel']
+        record['accel'] = np.concatenate([np.stack(per_branch[name][:got])
+                                          for name in self.branches.names()], axis=1)
         return record
 
     def frames_resume(self, joints, frames):
@@ -546,7 +577,7 @@ class PoseExplorer(Node):
         while time.monotonic() < deadline:
             self.stop_arm(joints)      # a command a tick: a sim in lockstep goes on
             self.next_tick()
-            if self.streams['frames'] > frames:
+            if self.frame_count() > frames:
                 return True
         return False
 

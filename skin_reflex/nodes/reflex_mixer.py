@@ -51,6 +51,7 @@ from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.params import (declare_row, declare_table, DOUBLE_ARRAY, JOINT_NAME_MAP,
                                     joint_names, Param, STRING_ARRAY)
 from skin_reflex.ros.polling import PolledReader
+from skin_reflex.ros.skin_branches import SkinBranches
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import Marker, MarkerArray
@@ -141,6 +142,8 @@ class ReflexMixer(Node):
         self.in_process_skin = in_process_skin
         use_sim_time_by_default(self)
         self.su_ids = None
+        self.branches = SkinBranches()      # the union of the skin's branches
+        self.branch_rx_s = {}
         self.modalities = list(declare_row(self, MODALITIES_PARAMETER))
         unknown = [m for m in self.modalities if m not in MODALITIES]
         if unknown:
@@ -192,7 +195,7 @@ class ReflexMixer(Node):
                                                  messages.RELIABLE)
         self.marker_pub = self.create_publisher(MarkerArray, messages.MARKERS, 10)
         self.create_subscription(UInt16MultiArray, messages.SKIN_UNITS, self.on_units,
-                                 messages.LATCHED)
+                                 messages.UNIT_LISTS)
         # the 1 kHz skin frames, polled by the reaction loop; the accelerometer frames are
         # taken with each proximity frame
         self.reader = PolledReader(self, 'skin')
@@ -344,10 +347,18 @@ class ReflexMixer(Node):
 
     @holding_lock
     def on_units(self, msg):
-        su_ids = [int(u) for u in msg.data]
-        if su_ids == self.su_ids:
+        try:
+            changed = self.branches.on_units(msg)
+        except ValueError as err:
+            self.get_logger().error(f'skin unit list refused: {err}')
             return
+        if not changed:
+            return
+        su_ids = self.branches.su_ids
         self.su_ids = su_ids
+        # the newest frame of every branch, as one (NaN: a branch not heard yet)
+        self.union_prox = self.union_accel = self.union_temp = None
+        self.branch_rx_s = {}
         n = len(su_ids)
         self.chill = reaction.ChillDetector(n, self.chill_k)
         self.impact = reaction.ImpactDetector(n, self.impact_m_s2)
@@ -359,8 +370,9 @@ class ReflexMixer(Node):
         self.mapping = self.mapped = None
         self.psi_cache = None
         self.unit_reaction = None
-        self.frames = messages.SkinFrameReader(n)
-        self.get_logger().info(f'{n} skin units: {su_ids}')
+        names = self.branches.names()
+        self.get_logger().info(f'{n} skin units: {su_ids}' + (
+            f' (branches {names})' if names != [''] else ''))
         for m in self.modalities:
             if self.psi[m].size not in (1, n):
                 self.get_logger().error(
@@ -370,14 +382,14 @@ class ReflexMixer(Node):
 
     def frame(self, msg, labels):
         """
-        Return a skin frame as an array, or None (with a log line) if it does not fit.
+        Return (branch, array) of a skin frame, or None (with a log line) if it does not fit.
 
         ``msg`` is a message, or its CDR bytes (read in place in the bridge's layout).
         """
         if self.su_ids is None:
             return None
         try:
-            return self.frames.read(msg, labels)
+            return self.branches.read(msg, labels)
         except ValueError as err:
             self.frame_warnings(f'skin frame ignored: {err}')
             return None
@@ -390,8 +402,18 @@ class ReflexMixer(Node):
 
     def read_accel(self, now):
         """Take the accelerometer frames that arrived and update the impact reaction."""
-        frames = [self.frame(msg, ('unit', 'axis')) for msg in self.accel_sub.take_all()]
-        self.update_impact([accel for accel in frames if accel is not None], now)
+        frames = []
+        for msg in self.accel_sub.take_all():
+            read = self.frame(msg, ('unit', 'axis'))
+            if read is None:
+                continue
+            if len(self.branches) == 1:
+                frames.append(read[1])
+            else:
+                self.union_accel = self.branches.union(self.union_accel, read[1], read[0])
+        if len(self.branches) > 1 and self.union_accel is not None:
+            frames = [self.union_accel.copy()]   # the branches' newest, as one frame
+        self.update_impact(frames, now)
 
     def update_impact(self, frames, now):
         """Update the impact reaction with the accelerometer frames since the last ones."""
@@ -403,10 +425,11 @@ class ReflexMixer(Node):
 
     @holding_lock
     def on_temperature(self, msg):
-        temp = self.frame(msg, ('unit',))
-        if temp is not None:
+        read = self.frame(msg, ('unit',))
+        if read is not None:
+            self.union_temp = self.branches.union(self.union_temp, read[1], read[0])
             dt = self.elapsed_s('temp', 0.0, messages.clock_s(self))
-            self.rho['temperature'][:] = self.chill.update(temp, dt)
+            self.rho['temperature'][:] = self.chill.update(self.union_temp, dt)
 
     @holding_lock
     def on_tile(self, msg):
@@ -507,8 +530,12 @@ class ReflexMixer(Node):
             return
         prox = None
         for msg in frames:
-            values = self.frame(msg, ('unit',))
-            prox = values if values is not None else prox
+            read = self.frame(msg, ('unit',))
+            if read is not None:
+                branch, values = read
+                # the newest of each branch, in its rows of the union
+                prox = self.union_prox = self.branches.union(self.union_prox, values, branch)
+                self.branch_rx_s[branch.name] = now
         if prox is None:
             return
         if self.accel_sub is not None:
@@ -535,6 +562,8 @@ class ReflexMixer(Node):
                     return
                 if 'vibration' in self.rho:
                     self.update_impact([accel], now)
+                for name in self.branches.names():     # the one branch of this process
+                    self.branch_rx_s[name] = now
                 self.react(prox, now)
         except Exception:  # noqa: B902  the bridge must go on whatever the mixer does
             if self.running and self.context.ok():
@@ -543,9 +572,20 @@ class ReflexMixer(Node):
 
     def react(self, prox, now):
         """Eq. 7's proximity term of a frame, then eqs. 7-8 into a command, published."""
+        # the skin is as fresh as its stalest branch: one gone silent stops the arm, as
+        # the whole skin does (its units could not sense what the arm runs into)
+        self.prox_rx_s = min(self.branch_rx_s.get(name, -math.inf)
+                             for name in self.branches.names())
+        if now - self.prox_rx_s > self.stale_timeout_s:
+            silent = [name for name in self.branches.names() if now - self.branch_rx_s.get(
+                name, -math.inf) > self.stale_timeout_s]
+            self.frame_warnings(f'skin branches {silent} sent no frame for over '
+                                f'{self.stale_timeout_s:g} s: zero velocity')
+            moving = self.last_command is not None and np.any(self.last_command)
+            self.publish_command(np.zeros(self.command_size()), now, force=moving)
+            return
         if not np.all(prox >= 0.0):     # NaN >= 0 is False: one comparison finds both
             prox = self.unusable_proximity(prox)
-        self.prox_rx_s = now
         self.rho['proximity'][:] = reaction.proximity_reaction(
             prox, self.threshold_ticks, self.proximity_mode)
         self.publish_command(self.compute(now), now)

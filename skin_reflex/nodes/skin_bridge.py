@@ -31,6 +31,7 @@ from skin_reflex.core import packet
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.params import declare_table, INTEGER_ARRAY, Param, skin_port
+from skin_reflex.ros.skin_branches import unit_label
 from std_msgs.msg import UInt16MultiArray
 
 
@@ -73,6 +74,9 @@ PARAMETERS = (
     Param('sender_address', '', "take datagrams from this IP address only ('': from the "
           'first sender of a good datagram; another one is adopted when it has been silent '
           f'for {SENDER_TIMEOUT_S:g} s)', read_only=True),
+    Param('branch', '', "this bridge's skin branch, when several bridges (each its own "
+          "port) share the skin topics: its unit dimension is unit:<branch>; '': the one "
+          'bridge of the skin (see skin_reflex.ros.skin_branches)', read_only=True),
 )
 
 
@@ -90,6 +94,7 @@ class SkinBridge(Node):
         self.freeze_samples = p['freeze_samples']
         self.temperature_decimation = p['temperature_decimation']
         self.sender_address = p['sender_address']
+        self.unit_label = unit_label(p['branch'].strip())
         self.sender = None            # (address, port) of the skin
         self.sender_seen_s = -math.inf
         self.foreign_logged_s = -math.inf
@@ -153,11 +158,11 @@ class SkinBridge(Node):
         self.n_pending = 0
         self.n_alive = n
         self.frame_count = 0
-        self.units_pub.publish(messages.to_multiarray(np.array(self.su_ids), ('unit',),
-                                                      UInt16MultiArray))
+        self.units_pub.publish(messages.to_multiarray(np.array(self.su_ids),
+                                                      (self.unit_label,), UInt16MultiArray))
         # the frames are published as CDR bytes: their layout is fixed by the unit list
-        self.accel_layout = messages.skin_frame_layout(n, ('unit', 'axis'))
-        self.unit_layout = messages.skin_frame_layout(n, ('unit',))
+        self.accel_layout = messages.skin_frame_layout(n, (self.unit_label, 'axis'))
+        self.unit_layout = messages.skin_frame_layout(n, (self.unit_label,))
 
     # --- receiving -----------------------------------------------------------------------
 

@@ -48,6 +48,9 @@ def _reliable(depth, durability=DurabilityPolicy.VOLATILE):
 
 # kept for a late joiner: maps, layouts, the unit list
 LATCHED = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
+# the unit lists of the skin's branches, one latched message from each bridge: a reader
+# keeps them all until it has taken them
+UNIT_LISTS = _reliable(64, DurabilityPolicy.TRANSIENT_LOCAL)
 # a stream: commands, joint states, skin frames
 RELIABLE = _reliable(10)
 # only the newest message matters (pacing, touch detection): the reader drops the rest
@@ -95,22 +98,36 @@ def skin_frame_layout(n_units, labels):
                        {'data': ('<f4', int(np.prod(shape)))})
 
 
+# the unit dimension of the skin's messages (a branch of several: see skin_branches)
+UNIT_LABEL = 'unit'
+
+
 class SkinFrameReader:
     """Skin frames of n units from CDR bytes (or messages) as arrays; ValueError if unfit."""
 
-    def __init__(self, n_units):
+    def __init__(self, n_units, unit_label=UNIT_LABEL):
         self.n = n_units
-        self.layouts = {labels: skin_frame_layout(n_units, labels)
+        self.unit_label = unit_label
+        self.layouts = {labels: skin_frame_layout(n_units, self.dims(labels))
                         for labels in (('unit',), ('unit', 'axis'))}
+
+    def dims(self, labels):
+        """Return the frame's dim labels: ``labels`` with this reader's unit label."""
+        return (self.unit_label,) + tuple(labels[1:])
+
+    def decode(self, raw, labels):
+        """Return the array of CDR bytes in the bridge's layout, read in place, or None."""
+        fields = self.layouts[labels].decode(raw)
+        return None if fields is None else fields['data'].reshape((self.n, 3)[:len(labels)])
 
     def read(self, msg, labels):
         """Return the frame's array (units, or units x 3); raise ValueError saying why not."""
         if isinstance(msg, bytes):
-            fields = self.layouts[labels].decode(msg)
-            if fields is not None:
-                return fields['data'].reshape((self.n, 3)[:len(labels)])   # read in place
+            values = self.decode(msg, labels)
+            if values is not None:
+                return values
             msg = deserialize(msg, Float32MultiArray)
-        values = from_multiarray(msg, labels)
+        values = from_multiarray(msg, self.dims(labels))
         if values.shape[0] != self.n:
             raise ValueError(f'{values.shape[0]} units, {self.n} units known')
         if values.shape[1:] not in ((), (3,)):

@@ -1,0 +1,121 @@
+"""
+A skin of several branches: one skin bridge each, on the same topics, and their union.
+
+One Python process decodes about 100,000 datagrams a second: a whole-body skin (1260
+units at 1 kHz) needs several bridges, one per skin branch, each on its own port (and
+possibly its own machine). Each bridge names its branch (its ``branch`` parameter) in
+the unit dimension of everything it publishes: ``unit`` for the one bridge of a skin,
+``unit:<branch>`` for a branch. They all publish on ``/skin/units``, ``/skin/accel``,
+``/skin/proximity`` and ``/skin/temperature``; the unit list is latched per bridge, so a
+reader gets every branch's.
+
+``SkinBranches`` is a reader's view: the union of the branches' units, in the order of
+the branch names, each branch a slice of it; ``read`` tells a frame's branch by its
+layout (its CDR bytes, compared in place) and returns its values; the union of the
+latest frames of every branch is what the mixer reacts to and the explorer records.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from skin_reflex.ros.messages import deserialize, SkinFrameReader, UNIT_LABEL
+from std_msgs.msg import Float32MultiArray
+
+
+def unit_label(branch):
+    """Return the unit dimension's label of a branch: ``unit``, or ``unit:<branch>``."""
+    return f'{UNIT_LABEL}:{branch}' if branch else UNIT_LABEL
+
+
+def branch_of(label):
+    """Return the branch of a unit dimension's label ('' for ``unit``), or None."""
+    if label == UNIT_LABEL:
+        return ''
+    prefix = UNIT_LABEL + ':'
+    return label[len(prefix):] if label.startswith(prefix) and len(label) > len(prefix) \
+        else None
+
+
+@dataclass
+class Branch:
+    """One bridge's part of the skin."""
+
+    name: str
+    su_ids: list
+    reader: SkinFrameReader
+    rows: slice = None          # its rows in the union
+
+
+class SkinBranches:
+    """The union of the skin branches a reader has heard of."""
+
+    def __init__(self):
+        self.branches = {}
+        self.su_ids = None
+
+    def __len__(self):
+        return len(self.branches)
+
+    def on_units(self, msg):
+        """
+        Take a branch's unit list (a UInt16MultiArray); return True if the union changed.
+
+        Raise ValueError when the list is not a unit list, or names units another
+        branch has: that branch's list is refused, the others stay.
+        """
+        dims = msg.layout.dim
+        name = branch_of(dims[0].label) if len(dims) == 1 else None
+        if name is None:
+            raise ValueError(f'a unit list with dims {[d.label for d in dims]}, expected '
+                             f"['{UNIT_LABEL}'] or ['{UNIT_LABEL}:<branch>']")
+        su_ids = [int(u) for u in msg.data]
+        old = self.branches.get(name)
+        if old is not None and old.su_ids == su_ids:
+            return False
+        others = {u: b.name for b in self.branches.values() if b.name != name
+                  for u in b.su_ids}
+        shared = sorted(set(su_ids) & set(others))
+        if shared:
+            raise ValueError(f'branch {name or "(unnamed)"} names units {shared}, which '
+                             f'branch {others[shared[0]] or "(unnamed)"} has: its unit list '
+                             'is refused')
+        self.branches[name] = Branch(name, su_ids, SkinFrameReader(len(su_ids),
+                                                                   unit_label(name)))
+        start, union = 0, []
+        for branch in (self.branches[n] for n in sorted(self.branches)):
+            branch.rows = slice(start, start + len(branch.su_ids))
+            start += len(branch.su_ids)
+            union += branch.su_ids
+        self.su_ids = union
+        return True
+
+    def names(self):
+        """Return the branch names, in union order."""
+        return sorted(self.branches)
+
+    def read(self, msg, labels):
+        """
+        Return (branch, array) of a frame (CDR bytes or a message); raise ValueError.
+
+        ``labels``: ``('unit',)`` or ``('unit', 'axis')``, whatever the branch's name.
+        """
+        if isinstance(msg, bytes):
+            for branch in self.branches.values():     # in place: a byte compare each
+                values = branch.reader.decode(msg, labels)
+                if values is not None:
+                    return branch, values
+            msg = deserialize(msg, Float32MultiArray)
+        dims = msg.layout.dim
+        name = branch_of(dims[0].label) if dims else None
+        branch = self.branches.get(name)
+        if branch is None:
+            raise ValueError(f'a frame of no branch known (dims {[d.label for d in dims]}; '
+                             f'branches {self.names()})')
+        return branch, branch.reader.read(msg, labels)
+
+    def union(self, parts, values, branch, fill=np.nan):
+        """Write a branch's frame into the union array parts (allocated on first use)."""
+        if parts is None or parts.shape[0] != len(self.su_ids):
+            parts = np.full((len(self.su_ids),) + values.shape[1:], fill)
+        parts[branch.rows] = values
+        return parts
