@@ -54,6 +54,9 @@
     # UDP port of the skin bridge (0: 47800 + ROS_DOMAIN_ID, so that systems in two domains on one
     #   machine stay apart) [0 to 65535, read-only]
     skin_port: 0
+    # a skin of several branches: the units (in id order) dealt out in equal blocks to these UDP
+    #   ports, one skin bridge each (empty: all to skin_port) [read-only]
+    skin_ports: []
     # accelerometer noise (rms) [0 to 5, read-only]
     accel_noise_m_s2: 0.05
     # YAML touch script that ~/play_touch_script plays [live]
@@ -81,6 +84,10 @@
     # take datagrams from this IP address only ('': from the first sender of a good datagram;
     #   another one is adopted when it has been silent for 0.5 s) [read-only]
     sender_address: ''
+    # this bridge's skin branch, when several bridges (each its own port) share the skin topics:
+    #   its unit dimension is unit:<branch>; '': the one bridge of the skin (see
+    #   skin_reflex.ros.skin_branches) [read-only]
+    branch: ''
 
 /**/map_server:
   ros__parameters:

@@ -24,8 +24,8 @@ from skin_reflex.core import packet
 from skin_reflex.ros import messages
 from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.node_main import run, StartupError
-from skin_reflex.ros.params import (declare_table, DOUBLE_ARRAY, Param, skin_port,
-                                    STRING_ARRAY)
+from skin_reflex.ros.params import (declare_table, DOUBLE_ARRAY, INTEGER_ARRAY, Param,
+                                    skin_port, STRING_ARRAY)
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.sim.robot import DEFAULT_POSE, default_urdf, SimError, SimulatedArm
 from skin_reflex.sim.skin import (load_touch_script, SimulatedSkin, TouchScriptError,
@@ -70,6 +70,9 @@ PARAMETERS = (
     Param('skin_port', 0, 'UDP port of the skin bridge (0: 47800 + ROS_DOMAIN_ID, so that '
           'systems in two domains on one machine stay apart)', (0, 65535), read_only=True,
           resolve=skin_port),
+    Param('skin_ports', [], 'a skin of several branches: the units (in id order) dealt out '
+          'in equal blocks to these UDP ports, one skin bridge each (empty: all to '
+          'skin_port)', read_only=True, list_type=INTEGER_ARRAY),
     Param('accel_noise_m_s2', 0.05, 'accelerometer noise (rms)', (0.0, 5.0), read_only=True),
     Param('touch_script', '', 'YAML touch script that ~/play_touch_script plays'),
     Param('seed', 0, 'noise seed', (0, 2**31 - 1), read_only=True),
@@ -131,7 +134,13 @@ class KukaSim(Node):
         self.commander_waited = False     # lockstep: wait for a command before each step
 
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.skin_target = (p['skin_address'], p['skin_port'])
+        # each unit's bridge: one port, or blocks of units to several (skin branches)
+        ports = list(p['skin_ports']) or [p['skin_port']]
+        if not all(0 < port < 65536 for port in ports):
+            raise StartupError(f'skin_ports must be UDP ports, got {ports}')
+        n_units = len(self.skin.su_ids)
+        self.skin_targets = [(p['skin_address'], ports[k * len(ports) // n_units])
+                             for k in range(n_units)]
         self.joint_state_pub = self.create_publisher(JointState, messages.JOINT_STATES,
                                                      messages.RELIABLE)
         self.clock_pub = self.create_publisher(Clock, messages.CLOCK, 10)
@@ -151,8 +160,8 @@ class KukaSim(Node):
         self.script_srv = self.create_service(Trigger, '~/play_touch_script', self.on_script)
         self.get_logger().info(
             f'from {p["urdf"]}: {len(joints)} joints {joints}, {len(self.skin.su_ids)} skin '
-            f'units {self.skin.su_ids}, skin datagrams to {self.skin_target[0]}:'
-            f'{self.skin_target[1]}')
+            f'units {self.skin.su_ids}, skin datagrams to {p["skin_address"]} port'
+            f'{"s" if len(ports) > 1 else ""} {", ".join(str(port) for port in ports)}')
         self.running = True
         self.loop_thread = threading.Thread(target=self.loop, daemon=True)
         self.loop_thread.start()
@@ -361,11 +370,11 @@ class KukaSim(Node):
         stamp_us = int(round(self.arm.time_s * 1e6))
         self.sequence += 1
         rows = zip(self.skin.su_ids, frame.accel_counts.tolist(), frame.proximity_ticks.tolist(),
-                   frame.temperature_counts.tolist())
+                   frame.temperature_counts.tolist(), self.skin_targets)
         try:
-            for unit, (ax, ay, az), prox, temp in rows:
+            for unit, (ax, ay, az), prox, temp, target in rows:
                 self.socket.sendto(packet.encode_fields(unit, self.sequence, stamp_us, ax, ay,
-                                                        az, prox, temp), self.skin_target)
+                                                        az, prox, temp), target)
         except OSError as err:
             self.get_logger().error(f'skin datagram not sent: {err}', throttle_duration_sec=5.0)
 

@@ -110,6 +110,9 @@ MIXER_RENEWAL_S = 0.2
 # how long (wall time) skin frames that stopped mid-pattern are waited for before the
 # exploration aborts: a bridge starved of the CPU for a moment catches up well within it
 SKIN_RESUME_S = 2.0
+# a session begins once no skin branch's unit list has come for this long (wall time):
+# the bridges' latched lists arrive as each is discovered, a moment apart
+UNITS_SETTLE_S = 0.5
 # parameter -> attribute, for the values read at start and those applied live
 WEIGHT_METHODS = (METHOD_PAPER, METHOD_REGRESSION)
 ATTRIBUTES = {
@@ -156,6 +159,7 @@ class PoseExplorer(Node):
         self.su_ids = None
         self.branches = SkinBranches()      # the union of the skin's branches
         self.units_lock = threading.Lock()  # the data thread writes them, the session reads
+        self.units_changed_s = -math.inf
         self.recording = None
         self.max_prox = None
         self.command_pub = self.create_publisher(Float64MultiArray, messages.COMMANDS,
@@ -212,6 +216,10 @@ class PoseExplorer(Node):
             try:
                 if self.branches.on_units(msg):
                     self.su_ids = list(self.branches.su_ids)
+                    self.units_changed_s = time.monotonic()
+                    names = self.branches.names()
+                    self.get_logger().info(f'{len(self.su_ids)} skin units' + (
+                        f' (branches {names})' if names != [''] else ''))
             except ValueError as err:
                 self.get_logger().error(f'skin unit list refused: {err}')
 
@@ -331,7 +339,9 @@ class PoseExplorer(Node):
         while time.monotonic() < deadline:
             self.keep_mixer_quiet()
             self.collect_frames()
-            if self.su_ids and self.frame_count():
+            # and no branch's unit list came for a moment: the others' are in too
+            if self.su_ids and self.frame_count() and \
+                    time.monotonic() - self.units_changed_s >= UNITS_SETTLE_S:
                 return
             time.sleep(0.01)
         raise ExplorationAborted('no skin frames (/skin/units, /skin/accel): is the skin '
@@ -462,6 +472,7 @@ class PoseExplorer(Node):
         """Explore the current pose; send its tile; return what the map server said."""
         if not self.su_ids:
             raise ExplorationAborted('no /skin/units: is the skin bridge running?')
+        su_ids = list(self.su_ids)
         pattern = self.pattern()
         method = self.weight_method
         try:
@@ -473,8 +484,8 @@ class PoseExplorer(Node):
         _, q0 = self.next_tick()
         pose = {j: q0[j] for j in joints}
         self.explored_pose = pose
-        lateral = np.zeros((len(self.su_ids), len(joints)))
-        jacobian = np.zeros((len(self.su_ids), 3, len(joints)))
+        lateral = np.zeros((len(su_ids), len(joints)))
+        jacobian = np.zeros((len(su_ids), 3, len(joints)))
         traces = {}
         for d, joint in enumerate(joints):
             for attempt in range(self.max_retries + 1):
@@ -496,7 +507,11 @@ class PoseExplorer(Node):
                 self.move_to(joints, pose)
             else:
                 raise ExplorationAborted(f'{failure} ({self.max_retries + 1} tries)')
-            accel = fill_gaps(np.stack(record['accel']), self.su_ids, joint)
+            if record['accel'].shape[1] != len(su_ids):
+                raise ExplorationAborted(
+                    f'the skin units changed while exploring ({len(su_ids)}, then '
+                    f'{record["accel"].shape[1]}): a skin branch came or went; explore again')
+            accel = fill_gaps(record['accel'], su_ids, joint)
             if method == METHOD_REGRESSION:
                 result = regress_jacobians(*record_motion(record, joints, accel,
                                                           self.skin_rate_hz))
@@ -511,7 +526,7 @@ class PoseExplorer(Node):
             self.move_to(joints, pose)
         duration = messages.clock_s(self.data) - started
         # the map's names: a map explored on one robot serves another (joint_name_map)
-        tile = Tile(self.su_ids, [self.joint_names.to_map(j) for j in joints],
+        tile = Tile(su_ids, [self.joint_names.to_map(j) for j in joints],
                     [pose[j] for j in joints], lateral, duration,
                     method=method,
                     jacobian=jacobian if method == METHOD_REGRESSION else None)
