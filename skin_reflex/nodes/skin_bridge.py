@@ -464,11 +464,12 @@ class SkinBridge(Node):
                     else:
                         level, text = DiagnosticStatus.OK, 'alive'
                     units.append(DiagnosticStatus(
-                        level=level, name=f'skin_bridge: unit {unit}', message=text,
+                        level=level, name=f'{self.get_name()}: unit {unit}', message=text,
                         hardware_id=f'su_{unit}'))
         summary = DiagnosticStatus(
             level=DiagnosticStatus.WARN if dropped else DiagnosticStatus.OK,
-            name='skin_bridge: datagrams',
+            # named after the node: several bridges (skin branches) stay apart
+            name=f'{self.get_name()}: datagrams',
             message=f'{counters["received"]} received, {dropped} dropped',
             values=[KeyValue(key=k, value=str(v)) for k, v in counters.items()])
         msg = DiagnosticArray(status=[summary] + units)
