@@ -295,6 +295,12 @@ class ReflexMixer(Node):
             self.impact = reaction.ImpactDetector(len(self.su_ids), self.impact_m_s2)
         self.rx_s.pop('accel', None)
         self.prox_rx_s = -math.inf
+        self.branch_grace()
+
+    def branch_grace(self):
+        """Give every skin branch stale_timeout_s from now to send a frame, as if it had."""
+        now = messages.clock_s(self)
+        self.branch_rx_s = {name: now for name in self.branches.names()}
 
     @holding_lock
     def on_time_jump(self, back_s):
@@ -358,7 +364,7 @@ class ReflexMixer(Node):
         self.su_ids = su_ids
         # the newest frame of every branch, as one (NaN: a branch not heard yet)
         self.union_prox = self.union_accel = self.union_temp = None
-        self.branch_rx_s = {}
+        self.branch_grace()
         n = len(su_ids)
         self.chill = reaction.ChillDetector(n, self.chill_k)
         self.impact = reaction.ImpactDetector(n, self.impact_m_s2)
