@@ -41,6 +41,9 @@ REBUILD_TOPICS = (PROGRESS, UNITS, ACCEL, JOINT_STATES, NEW_TILE)
 DOF_LINE = re.compile(r'^(?P<label>.*): dof (?P<d>\d+)/(?P<n>\d+) (?P<joint>\S+)'
                       r'( \(retry \d+\))?$')
 DEFAULTS = {row.name: row.default for row in pose_explorer.PARAMETERS}
+# a joint state this soon after an exploration began still gives its pose: the explorer
+# reads it, then holds the arm still, before the first pattern
+POSE_AFTER_NS = 50_000_000
 
 
 class RebuildError(RuntimeError):
@@ -155,9 +158,13 @@ def rebuild_tile(exploration, data, method):
     rate = DEFAULTS['skin_rate_hz']
     expected = int(round((DEFAULTS['pre_s'] + DEFAULTS['duration_s'] + DEFAULTS['post_s'])
                          * rate))
+    # the pose: the last joint state before it began (the arm holds still there), or the
+    # first after it in a recording that began with the exploration
     before = np.searchsorted(js_ns, exploration.start_ns) - 1
     if before < 0:
-        raise RebuildError('no joint state before it began')
+        if not len(js_ns) or js_ns[0] - exploration.start_ns > POSE_AFTER_NS:
+            raise RebuildError('no joint state when it began')
+        before = 0
     q0 = messages.positions_by_name(data['js'][before][1])
     lateral = np.zeros((len(su_ids), len(joints)))
     jacobian = np.zeros((len(su_ids), 3, len(joints)))

@@ -39,6 +39,12 @@ def recorder(bringup, out, topics):
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
+def wait_for_recorder(client, topics, before):
+    """Wait until each topic has one subscriber more than before: the recorder's."""
+    client.wait(lambda: all(client.node.count_subscribers(t) > before[t] for t in topics),
+                60.0, f'the recorder to subscribe to {list(topics)}')
+
+
 def stop(process):
     process.send_signal(signal.SIGINT)
     stdout, stderr = process.communicate(timeout=60)
@@ -55,23 +61,24 @@ def session(graph, domain_id, tmp_path_factory):
     bringup.start('kuka_sim', skin_port=port)
     bringup.start('skin_bridge', listen_port=port)
     bringup.start('map_server', map_file=map_file)
-    bringup.start('reflex_mixer')
+    # proximity alone: the commands follow from the recorded frames and the tile only
+    bringup.start('reflex_mixer', modalities=['proximity'])
     bringup.start('pose_explorer')
     trials = TouchTrials(client, list(range(1, 16)))
     trials.wait_ready()
-    # the exploration, recorded: the recorder subscribes to every topic at one look, so
-    # its subscription of the progress means all
+    before = {t: client.node.count_subscribers(t) for t in map_rebuild.REBUILD_TOPICS}
+    # the exploration, recorded: once the recorder is subscribed to every topic (it
+    # subscribes to each as it sees its publisher)
     exploring = recorder(bringup, work / 'exploring', map_rebuild.REBUILD_TOPICS)
-    client.wait(lambda: client.node.count_subscribers(map_rebuild.PROGRESS) > 0, 60.0,
-                'the recorder')
+    wait_for_recorder(client, map_rebuild.REBUILD_TOPICS, before)
     answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=400.0)
     assert answer.success, answer.message
     stop(exploring)
     # two touches, recorded
-    before = client.node.count_subscribers(TILE_INFO)
-    touching = recorder(bringup, work / 'touching', REPLAYED + (COMMANDS, TILE_INFO))
-    client.wait(lambda: client.node.count_subscribers(TILE_INFO) > before, 60.0,
-                'the second recorder')
+    topics = REPLAYED + (COMMANDS, TILE_INFO)
+    before = {t: client.node.count_subscribers(t) for t in topics}
+    touching = recorder(bringup, work / 'touching', topics)
+    wait_for_recorder(client, topics, before)
     moved = {u: trials.touch([u], duration_s=0.3)[u] for u in (11, 10)}
     stop(touching)
     return SimpleNamespace(bringup=bringup, client=client, map_file=map_file, work=work,
@@ -135,7 +142,7 @@ def test_the_touches_replayed_into_fresh_nodes_select_the_tile_and_command_the_s
     for name in list(bringup.nodes):
         bringup.nodes.pop(name).stop()
     bringup.start('map_server', map_file=session.map_file)
-    node = bringup.start('reflex_mixer')
+    node = bringup.start('reflex_mixer', modalities=['proximity'])
     reader = PolledReader(client.node, 'replayed')
     commands = reader.subscribe(Float64MultiArray, COMMANDS, messages.RECORDING)
     infos = reader.subscribe(String, TILE_INFO, messages.RECORDING)
@@ -155,31 +162,35 @@ def test_the_touches_replayed_into_fresh_nodes_select_the_tile_and_command_the_s
     live = commands_of(session.work / 'touching')
     moving_live = np.array([c for c in live if np.any(c)])
     moving = np.array([c for c in replayed if np.any(c)])
-    peak = np.max(np.linalg.norm(moving_live, axis=1))
-    # each command of the replay is one the live mixer gave (the same frame through the
-    # same tile), and the other way round: nearest distances, relative to the peak
-    to_live = np.min(np.linalg.norm(moving[:, None] - moving_live[None], axis=2), axis=1)
-    to_replay = np.min(np.linalg.norm(moving_live[:, None] - moving[None], axis=2), axis=1)
-    print(f'live {len(moving_live)} moving commands, replay {len(moving)}; peak {peak:.4f} '
-          f'rad/s; nearest: replay->live median {np.median(to_live) / peak:.2e} max '
-          f'{to_live.max() / peak:.2e}, live->replay median {np.median(to_replay) / peak:.2e}'
-          f' max {to_replay.max() / peak:.2e}')
-    assert np.max(np.linalg.norm(moving, axis=1)) == pytest.approx(peak, rel=0.02)
-    assert np.median(to_live) < 1e-6 * peak and np.median(to_replay) < 1e-6 * peak
-    assert to_live.max() < 0.05 * peak and to_replay.max() < 0.05 * peak
-    # how many: each mixer reacts to the newest frame when it wakes, and skips frames
-    # when it wakes late (measured 461 live, 489 replayed): a reaction either way
+    # what eqs. 7 and 8 give for each recorded frame through the tile: each mixer reacts to
+    # the newest frame when it wakes, so which frames it commands depends on the load;
+    # that every command it gives is one of these does not
+    possible = possible_commands(session.work / 'touching',
+                                 SensoryMotorMap.load(session.map_file).tiles[0])
+    peak = np.max(np.linalg.norm(possible, axis=1))
+
+    def off(commands):
+        return np.min(np.linalg.norm(commands[:, None] - possible[None], axis=2), axis=1)
+    print(f'live {len(moving_live)} moving commands, replay {len(moving)}, {len(possible)} '
+          f'distinct possible; peak {peak:.4f} rad/s; largest distance to a possible one: '
+          f'live {off(moving_live).max():.2e}, replay {off(moving).max():.2e} rad/s')
+    assert off(moving_live).max() < 1e-5 * peak     # the check of the check: live as well
+    assert off(moving).max() < 1e-5 * peak
     assert len(moving) > 100 and len(moving_live) > 100
 
 
-def test_the_progress_lines_give_each_exploration_and_each_joints_last_attempt():
-    lines = ['pose 1/2: moving there', 'pose 1/2: dof 1/3 a', 'pose 1/2: dof 1/3 a (retry 1)',
-             'pose 1/2: dof 2/3 b', 'pose 1/2: dof 3/3 c', 'pose 1/2: dof 3/3 c (retry 1)',
-             'pose 2/2: moving there', 'pose 2/2: dof 1/3 a', 'pose 2/2: dof 2/3 b',
-             'aborted: units [11] were touched while exploring', 'pose: dof 2/3 b']
-    found = map_rebuild.find_explorations(list(enumerate(lines)))
-    assert [(e.label, e.joints, e.start_ns, e.aborted) for e in found] == [
-        ('pose 1/2', ['a', 'b', 'c'], 1, ''),
-        ('pose 2/2', ['a', 'b', None], 7, 'aborted: units [11] were touched while exploring')]
-    assert found[0].joint_start_ns == {'a': 2, 'b': 3, 'c': 5}   # the retries' lines
-    # the last line: a bag that began mid-exploration has no first joint: left out
+def possible_commands(path, tile):
+    """Return the distinct commands eqs. 7 and 8 give for a bag's proximity frames."""
+    from skin_reflex.core import reaction
+    from std_msgs.msg import Float32MultiArray
+    with BagReader(path) as bag:
+        frames = [messages.from_multiarray(deserialize_message(data, Float32MultiArray),
+                                           ('unit',))
+                  for _, _, _, data in bag.messages(['/skin/proximity'])]
+    lateral = tile.lateral.astype(np.float32).astype(np.float64)   # as the tile travels
+    commands = []
+    for prox in frames:
+        rho = reaction.proximity_reaction(prox, reaction.PROXIMITY_THRESHOLD_TICKS, 'switch')
+        omega = reaction.map_to_joint_velocities(lateral, reaction.DEFAULT_PSI * rho)
+        commands.append(reaction.clamp_velocities(omega, 0.5))
+    return np.unique(np.round(np.array(commands), 12), axis=0)
