@@ -336,14 +336,19 @@ def test_replay_at_rate_16_into_a_subscriber_started_before_it_gets_every_messag
     _, client = graph
     path = kuka_like_bag(tmp_path / 'kuka')
     reader = PolledReader(client.node, 'rate16')
-    states = reader.subscribe(JointState, '/joint_states', messages.RECORDING)
-    player = cli('replay', [str(path), '--rate', '16'], domain_id)
-    stdout, stderr = player.communicate(timeout=120)
-    assert player.returncode == 0, stderr
-    got = []
-    client.wait(lambda: got.extend(states.take_all()) or len(got) >= KUKA_COUNT, 20.0,
-                'every message')
-    reader.close()
+    try:
+        states = reader.subscribe(JointState, '/joint_states', messages.RECORDING)
+        # the subscriber is known to be there: asked for, the player waits for it (a
+        # clean CI machine once took over 1.5 s to discover it, past the default wait)
+        player = cli('replay', [str(path), '--rate', '16', '--wait-for-subscribers', '1'],
+                     domain_id)
+        stdout, stderr = player.communicate(timeout=120)
+        assert player.returncode == 0, stderr
+        got = []
+        client.wait(lambda: got.extend(states.take_all()) or len(got) >= KUKA_COUNT, 20.0,
+                    'every message')
+    finally:
+        reader.close()
     np.testing.assert_allclose([m.position for m in got],
                                [kuka_positions(k) for k in range(KUKA_COUNT)])
     assert f'/joint_states: {KUKA_COUNT} messages, 1 subscribers' in stdout, stdout
@@ -484,7 +489,8 @@ def test_a_recorder_started_before_a_replay_records_every_message(graph, domain_
     recorder = cli('record', ['--out', str(out), '--topics', '/joint_states', '--seconds',
                               '600'], domain_id)
     time.sleep(2.0)        # the recorder runs, with nothing to record yet
-    player = cli('replay', [str(path), '--rate', '4'], domain_id)
+    player = cli('replay', [str(path), '--rate', '4', '--wait-for-subscribers', '1'],
+                 domain_id)
     stdout, stderr = player.communicate(timeout=120)
     assert player.returncode == 0, stderr
     assert '/joint_states: 800 messages, 1 subscribers' in stdout, stdout

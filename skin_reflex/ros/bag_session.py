@@ -135,7 +135,7 @@ def write_taken(writer, subs):
 
 # before playing: at least this long for discovery, and until the matched subscribers
 # have not changed for SETTLE_S, at most discovery_s (replay's argument)
-MIN_DISCOVERY_S = 1.0
+MIN_DISCOVERY_S = 2.0
 SETTLE_S = 0.5
 # after playing: how long reliable subscribers may take to acknowledge the last messages
 ACK_TIMEOUT_S = 5.0
@@ -224,8 +224,10 @@ def wait_for_matches(node, publishers, wanted, timeout_s, say):
     """
     Wait until the publishers are matched to every subscriber the graph shows.
 
-    And to at least ``wanted`` each, the matches unchanged for SETTLE_S, at least
-    MIN_DISCOVERY_S; at most timeout_s, then say what is missing.
+    And to at least ``wanted`` each, the matches and the graph's nodes unchanged for
+    SETTLE_S, at least MIN_DISCOVERY_S; at most timeout_s, then say what is missing. A
+    subscriber whose participant is not discovered in that time can still miss the
+    start: ``wanted`` is the sure way, and the summary names a late one.
     """
     start = time.monotonic()
     last, changed = None, start
@@ -234,8 +236,10 @@ def wait_for_matches(node, publishers, wanted, timeout_s, say):
         matched = {t: p.get_subscription_count() for t, p in publishers.items()}
         # the graph's subscribers, less none of ours: the player subscribes to nothing
         seen = {t: node.count_subscribers(t) for t in publishers}
-        if matched != last:
-            last, changed = matched, now
+        # and the graph's nodes: one more may bring subscribers the graph does not show yet
+        state = (matched, sorted(node.get_node_names_and_namespaces()))
+        if state != last:
+            last, changed = state, now
         complete = all(matched[t] >= max(seen[t], wanted) for t in publishers)
         if complete and now - start >= MIN_DISCOVERY_S and now - changed >= SETTLE_S:
             return
