@@ -481,7 +481,11 @@ def test_the_mixer_reacts_to_the_union_of_skin_branches_and_a_silent_branch_stop
     play(1.0, [400, 0], None)
     assert len(commands) > count and not np.any(commands[-1])
     assert "skin branches ['b'] sent no frame for over 0.3 s: zero velocity" in node.output()
+    # a list without dims is the one unnamed bridge's (a hand-typed `ros2 topic pub`), and
     # a branch that names another's units is refused; the union stays as it was
+    pub['units_c'].publish(UInt16MultiArray(data=[1]))
+    client.wait(lambda: 'branch (unnamed) names units [1], which branch a has' in
+                node.output(), 10.0, 'the unnamed one refused')
     pub['units_c'].publish(to_multiarray(np.array([2, 9]), ('unit:c',), UInt16MultiArray))
     client.wait(lambda: 'branch c names units [2], which branch a has' in node.output(),
                 10.0, 'the refusal')

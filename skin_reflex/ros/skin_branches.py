@@ -64,7 +64,8 @@ class SkinBranches:
         branch has: that branch's list is refused, the others stay.
         """
         dims = msg.layout.dim
-        name = branch_of(dims[0].label) if len(dims) == 1 else None
+        # a list without dims (a hand-typed `ros2 topic pub`) is the one bridge's, as before
+        name = '' if not dims else branch_of(dims[0].label) if len(dims) == 1 else None
         if name is None:
             raise ValueError(f'a unit list with dims {[d.label for d in dims]}, expected '
                              f"['{UNIT_LABEL}'] or ['{UNIT_LABEL}:<branch>']")
