@@ -339,7 +339,7 @@ def test_replay_at_rate_16_into_a_subscriber_started_before_it_gets_every_messag
     try:
         states = reader.subscribe(JointState, '/joint_states', messages.RECORDING)
         # the subscriber is known to be there: asked for, the player waits for it (a
-        # clean CI machine once took over 1.5 s to discover it, past the default wait)
+        # clean CI machine once took over 1 s to discover it, past the default wait)
         player = cli('replay', [str(path), '--rate', '16', '--wait-for-subscribers', '1'],
                      domain_id)
         stdout, stderr = player.communicate(timeout=120)
