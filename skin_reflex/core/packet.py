@@ -19,11 +19,18 @@ import binascii
 from dataclasses import dataclass
 import struct
 
+import numpy as np
+
 MAGIC = b'HS'
 VERSION = 1
 _BODY = struct.Struct('<2sBHIQhhhHh')
 _CRC = struct.Struct('<H')
 SIZE = _BODY.size + _CRC.size
+# the same layout as a numpy record, for many datagrams in one buffer (the sim's batches)
+DATAGRAM = np.dtype([('magic', 'S2'), ('version', 'u1'), ('unit', '<u2'), ('sequence', '<u4'),
+                     ('stamp_us', '<u8'), ('accel', '<i2', (3,)), ('proximity', '<u2'),
+                     ('temperature', '<i2'), ('crc', '<u2')])
+assert DATAGRAM.itemsize == SIZE
 
 STANDARD_GRAVITY = 9.80665
 ACCEL_RANGE_G = 2.0
@@ -83,6 +90,34 @@ def encode_fields(unit_id, sequence, timestamp_us, ax, ay, az, proximity_ticks,
     body = _BODY.pack(MAGIC, VERSION, unit_id, sequence % SEQUENCE_MODULUS, timestamp_us,
                       ax, ay, az, proximity_ticks, temperature_counts)
     return body + _CRC.pack(_crc(body))
+
+
+class DatagramBatch:
+    """
+    One sample of every unit, datagram after datagram, in one buffer (the sim's send path).
+
+    The bytes of each row are what ``encode_fields`` gives for that unit; ``records`` is
+    the buffer as a DATAGRAM array, ``rows`` the datagrams' (start, end) offsets in it.
+    """
+
+    def __init__(self, unit_ids):
+        self.records = np.zeros(len(unit_ids), DATAGRAM)
+        self.records['magic'] = MAGIC
+        self.records['version'] = VERSION
+        self.records['unit'] = unit_ids
+        self.buffer = memoryview(self.records.view(np.uint8))
+        self.rows = [(k * SIZE, (k + 1) * SIZE) for k in range(len(unit_ids))]
+
+    def encode(self, sequence, timestamp_us, accel, proximity, temperature):
+        """Write a sample of each unit: accel units x 3 counts, the others one value each."""
+        records = self.records
+        records['sequence'] = sequence % SEQUENCE_MODULUS
+        records['stamp_us'] = timestamp_us
+        records['accel'] = accel
+        records['proximity'] = proximity
+        records['temperature'] = temperature
+        buffer = self.buffer
+        records['crc'] = [_crc(buffer[start:end - _CRC.size]) for start, end in self.rows]
 
 
 def decode(data):

@@ -75,12 +75,16 @@ class ImpactDetector:
         """Return rho per unit for a new accelerometer frame (units x 3) after dt_s."""
         accel = np.asarray(accel_m_s2, dtype=np.float64)
         # a first difference is the simplest high-pass: smooth arm motion changes the
-        # reading little from one 1 ms sample to the next, an impact a lot
-        jump = np.linalg.norm(accel - self.previous, axis=1)
+        # reading little from one 1 ms sample to the next, an impact a lot. Squared
+        # lengths and ufuncs (a tenth of np.linalg.norm and np.nan_to_num on a frame):
+        # a NaN (a dead unit, the first frame) compares false, as no jump
+        step = accel - self.previous
         self.previous = accel
-        hit = np.nan_to_num(jump, nan=0.0) > self.threshold_m_s2
-        self.remaining_s = np.where(hit, self.hold_s, np.maximum(self.remaining_s - dt_s, 0.0))
-        return (self.remaining_s > 0.0).astype(np.float64)
+        hit = np.einsum('ij,ij->i', step, step) > self.threshold_m_s2 ** 2
+        remaining = np.maximum(self.remaining_s - dt_s, 0.0)
+        remaining[hit] = self.hold_s
+        self.remaining_s = remaining
+        return (remaining > 0.0).astype(np.float64)
 
 
 def superpose_unit_reactions(psi, rho):
@@ -112,9 +116,13 @@ def clamp_velocities(omega, limits_rad_s):
     touched unit sideways.
     """
     omega = np.asarray(omega, dtype=np.float64)
-    omega = np.where(omega == omega, omega, 0.0)     # NaN != NaN
-    limits = np.abs(np.asarray(limits_rad_s, dtype=np.float64))
-    over = np.max(np.abs(omega) / np.maximum(limits, 1e-300), initial=0.0)
+    finite = omega == omega                           # NaN != NaN
+    if not finite.all():
+        omega = np.where(finite, omega, 0.0)
+    # ufuncs and array methods: np.max and np.where cost several times more on 7 values,
+    # and this runs on every frame
+    ratio = np.abs(omega) / np.maximum(np.abs(limits_rad_s), 1e-300)
+    over = ratio.max(initial=0.0)
     return omega / over if over > 1.0 else omega
 
 

@@ -27,6 +27,7 @@ from skin_reflex.ros.node_main import run, StartupError
 from skin_reflex.ros.params import (declare_table, DOUBLE_ARRAY, INTEGER_ARRAY, Param,
                                     skin_port, STRING_ARRAY)
 from skin_reflex.ros.polling import PolledReader
+from skin_reflex.sim.datagram_sender import DatagramSender
 from skin_reflex.sim.robot import DEFAULT_POSE, default_urdf, SimError, SimulatedArm
 from skin_reflex.sim.skin import (load_touch_script, SimulatedSkin, TouchScriptError,
                                   TouchScriptPlayer)
@@ -139,8 +140,14 @@ class KukaSim(Node):
         if not all(0 < port < 65536 for port in ports):
             raise StartupError(f'skin_ports must be UDP ports, got {ports}')
         n_units = len(self.skin.su_ids)
-        self.skin_targets = [(p['skin_address'], ports[k * len(ports) // n_units])
-                             for k in range(n_units)]
+        skin_targets = [(p['skin_address'], ports[k * len(ports) // n_units])
+                        for k in range(n_units)]
+        # one datagram a unit and step, all sent in one system call
+        self.datagrams = packet.DatagramBatch(self.skin.su_ids)
+        try:
+            self.sender = DatagramSender(self.socket, self.datagrams, skin_targets)
+        except OSError as err:
+            raise StartupError(f'skin_address {p["skin_address"]!r}: {err}') from None
         self.joint_state_pub = self.create_publisher(JointState, messages.JOINT_STATES,
                                                      messages.RELIABLE)
         self.clock_pub = self.create_publisher(Clock, messages.CLOCK, 10)
@@ -367,14 +374,11 @@ class KukaSim(Node):
                     throttle_duration_sec=1.0)
             self.skin.update()
             frame = self.skin.sample()
-        stamp_us = int(round(self.arm.time_s * 1e6))
         self.sequence += 1
-        rows = zip(self.skin.su_ids, frame.accel_counts.tolist(), frame.proximity_ticks.tolist(),
-                   frame.temperature_counts.tolist(), self.skin_targets)
+        self.datagrams.encode(self.sequence, int(round(self.arm.time_s * 1e6)),
+                              frame.accel_counts, frame.proximity_ticks, frame.temperature_counts)
         try:
-            for unit, (ax, ay, az), prox, temp, target in rows:
-                self.socket.sendto(packet.encode_fields(unit, self.sequence, stamp_us, ax, ay,
-                                                        az, prox, temp), target)
+            self.sender.send()
         except OSError as err:
             self.get_logger().error(f'skin datagram not sent: {err}', throttle_duration_sec=5.0)
 

@@ -30,6 +30,7 @@ for every message.
 """
 
 import os
+import threading
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -124,6 +125,8 @@ class MapServer(Node):
         self.load(self.map_file)
         self.add_on_set_parameters_callback(self.validate_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)
+        # the joint state read, written by the timer and by a time jump (the clock thread)
+        self.state_lock = threading.Lock()
         self.positions = None
         self.positions_s = None
         self.stale = False
@@ -149,8 +152,9 @@ class MapServer(Node):
         """Forget the last joint state: the clock went back (a bag played again)."""
         self.get_logger().warn(f'time jumped back {back_s:.3f} s (a bag played again?): '
                                'waiting for fresh /joint_states')
-        self.positions = self.positions_s = None
-        self.stale = False
+        with self.state_lock:
+            self.positions = self.positions_s = None
+            self.stale = False
 
     def load(self, path):
         """Load the map file at start: none there is an empty map, an unreadable one an error."""
@@ -210,6 +214,11 @@ class MapServer(Node):
         return not stale
 
     def select(self):
+        with self.state_lock:
+            self.select_tile()
+
+    def select_tile(self):
+        """Publish the tile of the newest joint state (or the blend of the nearest)."""
         if not self.read_joint_states() or not len(self.smmap):
             return
         try:

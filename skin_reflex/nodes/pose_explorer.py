@@ -37,7 +37,6 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from skin_reflex.core.pattern import ExplorationPattern, PatternError, WINDOWS
 from skin_reflex.core.regression import METHOD_REGRESSION, regress_jacobians
@@ -132,7 +131,7 @@ class PoseExplorer(Node):
 
     def __init__(self):
         super().__init__('pose_explorer')
-        use_sim_time_by_default(self)
+        clock_source = use_sim_time_by_default(self)
         p = declare_table(self, PARAMETERS)
         for name, attribute in ATTRIBUTES.items():
             setattr(self, attribute, p[name])
@@ -144,14 +143,13 @@ class PoseExplorer(Node):
 
         # the answers (unit list, tile results, the mixer's) and /clock come through a
         # second node with its own single-threaded executor, so that they keep flowing
-        # while a service callback of this node runs a whole exploration. The 1 kHz
-        # streams are polled (skin_reflex.ros.polling) and only subscribed during a
-        # session: an idle explorer costs nothing
-        use_sim_time = self.get_parameter('use_sim_time').value
-        options = dict(HELPER_OPTIONS, parameter_overrides=HELPER_OPTIONS[
-            'parameter_overrides'] + [Parameter('use_sim_time', value=use_sim_time)])
+        # while a service callback of this node runs a whole exploration. /clock comes
+        # through this node's clock thread (skin_reflex.ros.sim_clock), which sets both
+        # nodes' clocks. The 1 kHz streams are polled (skin_reflex.ros.polling) and only
+        # subscribed during a session: an idle explorer costs nothing
         self.data = Node(helper_name(self, 'data'), context=self.context,
-                         cli_args=helper_arguments(self, 'data'), **options)
+                         cli_args=helper_arguments(self, 'data'), **HELPER_OPTIONS)
+        clock_source.attach_clock(self.data.get_clock())
         self.data_executor = SingleThreadedExecutor(context=self.context)
         self.data_executor.add_node(self.data)
         self.streams = None

@@ -590,7 +590,7 @@ class ReflexMixer(Node):
             moving = self.last_command is not None and np.any(self.last_command)
             self.publish_command(np.zeros(self.command_size()), now, force=moving)
             return
-        if not np.all(prox >= 0.0):     # NaN >= 0 is False: one comparison finds both
+        if not (prox >= 0.0).all():     # NaN >= 0 is False: one comparison finds both
             prox = self.unusable_proximity(prox)
         self.rho['proximity'][:] = reaction.proximity_reaction(
             prox, self.threshold_ticks, self.proximity_mode)
@@ -642,7 +642,7 @@ class ReflexMixer(Node):
         self.unit_reaction = reaction.superpose_unit_reactions(self.psi_matrix(),
                                                                self.rho_matrix)  # eq. 7
         if problem is not None:
-            if np.any(self.unit_reaction != 0):
+            if self.unit_reaction.any():
                 self.tile_warning(problem)
             return np.zeros(self.command_size())
         if self.reaction == 'normal_dls':
@@ -734,7 +734,7 @@ class ReflexMixer(Node):
         if command.size == 0:
             return
         now = messages.clock_s(self) if now is None else now
-        idle = not np.any(command)
+        idle = not command.any()      # the method: a fifth of np.any's cost
         if idle and not force and now - self.last_publish_s < self.keepalive_period_s:
             return
         layout = self.command_layouts.get(command.size)

@@ -8,6 +8,8 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
+from skin_reflex.ros.sim_clock import close_clock, poll_clock
+
 
 class StartupError(RuntimeError):
     """A node cannot start with its parameters; the message says why."""
@@ -71,6 +73,7 @@ def run(node_class, args=None, connect=None):
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
+            close_clock(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return code
@@ -82,11 +85,14 @@ def use_sim_time_by_default(node, clock_wait_s=5.0):
 
     The system runs on kuka_sim's /clock, so that a busy machine that runs the sim slower
     than real time leaves every timeout its meaning; ``ros2 run`` alone must give that
-    too. On a real arm, ``use_sim_time:=false``.
+    too. On a real arm, ``use_sim_time:=false``. /clock is taken by a thread of the
+    node's own, not by its executor (``skin_reflex.ros.sim_clock``); the returned
+    PolledTimeSource takes more clocks with ``attach_clock``.
     """
+    source = poll_clock(node)
     # rclpy keeps the command line's and parameter files' values here (no public API)
     if 'use_sim_time' in node._parameter_overrides:
-        return
+        return source
     node.set_parameters([Parameter('use_sim_time', value=True)])
 
     def check_clock():
@@ -97,3 +103,4 @@ def use_sim_time_by_default(node, clock_wait_s=5.0):
                 'of wall time: is kuka_sim running? On a real arm set use_sim_time:=false')
     timer = node.create_timer(clock_wait_s, check_clock,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
+    return source

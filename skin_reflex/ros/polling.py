@@ -99,10 +99,14 @@ class PolledReader:
         self.node.destroy_node()
 
 
-# a helper serves nothing (nobody would answer its services: fewer endpoints to discover)
+# a helper serves nothing (nobody would answer its services: fewer endpoints to discover),
+# and follows no /clock of its own: a process-wide use_sim_time:=true (what ros2 launch and
+# ros2 run pass) would give it a /clock subscription; an owner that needs its clock on sim
+# time attaches it to its own (skin_reflex.ros.sim_clock)
 HELPER_OPTIONS = {
     'start_parameter_services': False, 'enable_rosout': False,
-    'parameter_overrides': [Parameter('start_type_description_service', value=False)]}
+    'parameter_overrides': [Parameter('start_type_description_service', value=False),
+                            Parameter('use_sim_time', value=False)]}
 
 
 def helper_name(owner, role):

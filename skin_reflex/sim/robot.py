@@ -115,7 +115,9 @@ class SimulatedArm:
         velocities = np.asarray(velocities, dtype=np.float64)
         if velocities.shape != (self.n_joints,) or not np.all(np.isfinite(velocities)):
             raise ValueError(f'a command needs {self.n_joints} finite velocities')
-        self.command = np.clip(velocities, -self.velocity_limits, self.velocity_limits)
+        # np.minimum/maximum: what np.clip does, at a fraction of its cost on 7 values
+        self.command = np.minimum(np.maximum(velocities, -self.velocity_limits),
+                                  self.velocity_limits)
         return self.command
 
     def stop(self):
@@ -131,8 +133,10 @@ class SimulatedArm:
             self.target = self.command.copy()
         # a joint at its position limit may only move back from it
         q = self.positions
-        self.target = np.where((q <= self.lower_limits) & (self.target < 0), 0.0, self.target)
-        self.target = np.where((q >= self.upper_limits) & (self.target > 0), 0.0, self.target)
+        at_limit = ((q <= self.lower_limits) & (self.target < 0)) | (
+            (q >= self.upper_limits) & (self.target > 0))
+        if at_limit.any():
+            self.target = np.where(at_limit, 0.0, self.target)
         self._apply_motors()
         pybullet.stepSimulation(physicsClientId=self.client)
         self.time_s += self.time_step_s

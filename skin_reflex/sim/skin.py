@@ -53,6 +53,11 @@ def distance_to_ticks(distance_m):
                                                                 / PROXIMITY_DECAY_M)
 
 
+def _clip_round(values, low, high):
+    """Return values rounded (half to even, as np.round) and clipped, as int64."""
+    return np.minimum(np.maximum(np.rint(values), low), high).astype(np.int64)
+
+
 def _cross(a, b):
     """Return row-wise a x b of (n, 3) arrays (np.cross costs more for small arrays)."""
     out = np.empty_like(a)
@@ -102,6 +107,8 @@ class SimulatedSkin:
         self.positions = self.rotations = None
         self.accel_m_s2 = np.zeros((len(self.su_ids), 3))
         self.distances_m = np.full(len(self.su_ids), np.inf)
+        self._ticks = None     # the noise-free proximity of distances_m
+        self._hands_seen = False
         self._hand_shape = pybullet.createCollisionShape(
             pybullet.GEOM_BOX, halfExtents=HAND_HALF_EXTENTS, physicsClientId=arm.client)
         self._hand_visual = pybullet.createVisualShape(
@@ -137,21 +144,27 @@ class SimulatedSkin:
         force_world = accel - GRAVITY
         self.accel_m_s2 = np.einsum('nji,nj->ni', self.rotations, force_world)
         self._update_hands()
-        self.distances_m = self.proximity_distances()
+        # without hands every distance stays infinite: computed once after the last one went
+        if self.hands or self._ticks is None or self._hands_seen:
+            self.distances_m = self.proximity_distances()
+            self._ticks = distance_to_ticks(self.distances_m)
+            self._hands_seen = bool(self.hands)
         self._update_temperature(dt)
 
     def sample(self):
         """Return a SkinFrame of raw counts with sensor noise (call after update)."""
+        # ufuncs only (np.clip and np.round cost several times more on arrays this small):
+        # the sim samples every unit every millisecond
         noise = self.rng.standard_normal((len(self.su_ids), 5))
         accel = self.accel_m_s2 + noise[:, :3] * self.accel_noise_m_s2
         if self.taps:
             accel += self._tap_signal()
-        counts = np.clip(np.round(accel / packet.ACCEL_M_S2_PER_COUNT),
-                         packet.ACCEL_COUNT_MIN, packet.ACCEL_COUNT_MAX).astype(np.int64)
-        ticks = distance_to_ticks(self.distances_m) + noise[:, 3] * self.proximity_noise_ticks
-        ticks = np.clip(np.round(ticks), 0, 1023).astype(np.int64)
+        counts = _clip_round(accel / packet.ACCEL_M_S2_PER_COUNT, packet.ACCEL_COUNT_MIN,
+                             packet.ACCEL_COUNT_MAX)
+        ticks = self._ticks + noise[:, 3] * self.proximity_noise_ticks
+        ticks = _clip_round(ticks, 0, packet.PROXIMITY_MAX_TICKS)
         temp = self.temperature_c + noise[:, 4] * self.temperature_noise_c
-        temp_counts = np.round(temp / packet.TEMPERATURE_C_PER_COUNT).astype(np.int64)
+        temp_counts = np.rint(temp / packet.TEMPERATURE_C_PER_COUNT).astype(np.int64)
         return SkinFrame(counts, ticks, temp_counts)
 
     def normals(self):

@@ -1,0 +1,111 @@
+"""
+/clock without an executor: rclpy's TimeSource, fed by a thread of its own.
+
+Under ``use_sim_time`` rclpy's TimeSource subscribes to /clock through the node's
+executor, and the executor spends most of a millisecond of Python on every message (it
+rebuilds its wait set from every entity of the node, parameter services and QoS events
+included). At kuka_sim's 100 Hz that was 6-12 % of a core in every node on sim time,
+a third of what the idle system used. ``poll_clock`` replaces a node's TimeSource with a
+``PolledTimeSource``: the same class, whose /clock subscription is polled
+(``skin_reflex.ros.polling``) by a thread that blocks in rcl's wait and hands each
+message to TimeSource's own ``clock_callback``. The clock is set as rclpy sets it
+(``set_ros_time_override``), so timers, ``now()`` and jump callbacks behave as before;
+jump callbacks run in that thread. ``use_sim_time`` stays an ordinary parameter:
+set it and the thread starts or stops.
+"""
+
+import threading
+
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time_source import CLOCK_TOPIC, TimeSource
+from rosgraph_msgs.msg import Clock
+
+from skin_reflex.ros.polling import PolledReader
+
+# rclpy's own TimeSource QoS: only the newest time matters
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+# how often the thread looks whether it should stop (wall time)
+WAIT_S = 0.1
+
+
+class PolledTimeSource(TimeSource):
+    """A TimeSource whose /clock is taken by a thread of its own, not by an executor."""
+
+    def __init__(self, *, node=None):
+        self._reader = None
+        self._clock_poll = None
+        self._thread = None
+        self._running = False
+        super().__init__(node=node)
+
+    @TimeSource.ros_time_is_active.setter
+    def ros_time_is_active(self, enabled):
+        TimeSource.ros_time_is_active.fset(self, enabled)
+        if not enabled:
+            self._stop()
+
+    def _subscribe_to_clock_topic(self):
+        node = self._get_node()
+        if self._reader is not None or node is None:
+            return
+        self._reader = PolledReader(node, 'clock')
+        self._clock_poll = self._reader.subscribe(Clock, CLOCK_TOPIC, CLOCK_QOS)
+        self._running = True
+        self._thread = threading.Thread(target=self._follow, daemon=True,
+                                        name=f'{node.get_name()}_clock')
+        self._thread.start()
+
+    def _follow(self):
+        poll, context = self._clock_poll, self._reader.node.context
+        while self._running:
+            try:
+                if not poll.wait(WAIT_S):
+                    continue
+                msg = poll.newest()
+            except Exception:  # noqa: B902  the context may go away while shutting down
+                if self._running and context.ok():
+                    raise
+                return
+            if msg is not None:
+                self.clock_callback(msg)
+
+    def _stop(self):
+        self._running = False
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0 * WAIT_S + 1.0)
+        self._thread = None
+        if self._reader is not None:
+            self._reader.close()
+        self._reader = self._clock_poll = None
+
+    def detach_node(self):
+        self._stop()
+        super().detach_node()
+
+
+def poll_clock(node, *others):
+    """
+    Give ``node`` a PolledTimeSource in place of rclpy's; return it.
+
+    The clocks of ``others`` (helper nodes of the same node, whose own TimeSource stays
+    off) follow the same /clock. Call before anything reads ``use_sim_time``'s value
+    from the TimeSource; ``close_clock`` stops the thread.
+    """
+    # rclpy keeps a node's TimeSource here and nowhere else (rclpy/node.py, no public API)
+    old = node._time_source
+    node.remove_on_set_parameters_callback(old._on_parameter_event)
+    old.detach_node()
+    source = PolledTimeSource(node=node)
+    source.attach_clock(node.get_clock())
+    for other in others:
+        source.attach_clock(other.get_clock())
+    node._time_source = source
+    return source
+
+
+def close_clock(node):
+    """Stop a node's /clock thread, if poll_clock gave it one."""
+    source = getattr(node, '_time_source', None)
+    if isinstance(source, PolledTimeSource):
+        source.detach_node()

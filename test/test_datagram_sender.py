@@ -1,0 +1,80 @@
+"""The sim's batched datagrams: the bytes of encode_fields, sent to each unit's port."""
+
+import socket
+
+import numpy as np
+import pytest
+from skin_reflex.core import packet
+from skin_reflex.sim.datagram_sender import DatagramSender, SENDMMSG
+
+UNITS = np.array([1, 2, 3, 7, 300])
+
+
+def sample(rng):
+    return (rng.integers(packet.ACCEL_COUNT_MIN, packet.ACCEL_COUNT_MAX + 1, (len(UNITS), 3)),
+            rng.integers(0, packet.PROXIMITY_MAX_TICKS + 1, len(UNITS)),
+            rng.integers(packet.TEMPERATURE_MIN_COUNTS, packet.TEMPERATURE_MAX_COUNTS + 1,
+                         len(UNITS)))
+
+
+def expected(sequence, stamp_us, accel, prox, temp):
+    return [packet.encode_fields(int(u), sequence, stamp_us, *map(int, a), int(p), int(t))
+            for u, a, p, t in zip(UNITS, accel, prox, temp)]
+
+
+def test_a_batch_holds_each_units_datagram_as_encode_fields_gives_it():
+    batch = packet.DatagramBatch(UNITS)
+    rng = np.random.default_rng(3)
+    for sequence in (1, 2, packet.SEQUENCE_MODULUS + 5):
+        accel, prox, temp = sample(rng)
+        batch.encode(sequence, 10**12 + sequence, accel, prox, temp)
+        data = bytes(batch.buffer)
+        assert [data[a:b] for a, b in batch.rows] == expected(sequence, 10**12 + sequence,
+                                                              accel, prox, temp)
+        assert all(packet.decode(data[a:b]).sequence == sequence % packet.SEQUENCE_MODULUS
+                   for a, b in batch.rows)
+
+
+def receivers(count):
+    socks = []
+    for _ in range(count):
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind(('127.0.0.1', 0))
+        sock.settimeout(5.0)
+        socks.append(sock)
+    return socks
+
+
+@pytest.mark.parametrize('use_sendmmsg', [True, False])
+def test_each_datagram_reaches_its_units_port(use_sendmmsg):
+    if use_sendmmsg and SENDMMSG is None:
+        pytest.skip('no sendmmsg in this C library')
+    a, b = receivers(2)
+    port_a, port_b = a.getsockname()[1], b.getsockname()[1]
+    # the first three units to one bridge, the others to another (skin branches)
+    targets = [('localhost', port_a)] * 3 + [('127.0.0.1', port_b)] * 2
+    batch = packet.DatagramBatch(UNITS)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sender = DatagramSender(tx, batch, targets, use_sendmmsg=use_sendmmsg)
+    assert (sender.sendmmsg is not None) == use_sendmmsg
+    rng = np.random.default_rng(4)
+    for sequence in (1, 2):
+        accel, prox, temp = sample(rng)
+        batch.encode(sequence, 1000 * sequence, accel, prox, temp)
+        sender.send()
+        want = expected(sequence, 1000 * sequence, accel, prox, temp)
+        assert [a.recv(64) for _ in range(3)] == want[:3]
+        assert [b.recv(64) for _ in range(2)] == want[3:]
+    for sock in (a, b, tx):
+        sock.close()
+
+
+def test_a_target_per_datagram_is_required_and_a_closed_socket_raises():
+    batch = packet.DatagramBatch(UNITS)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    with pytest.raises(ValueError, match='5 datagrams but 2 targets'):
+        DatagramSender(tx, batch, [('127.0.0.1', 9)] * 2)
+    sender = DatagramSender(tx, batch, [('127.0.0.1', 9)] * 5)
+    tx.close()
+    with pytest.raises(OSError):
+        sender.send()
