@@ -12,7 +12,8 @@ object per tile in map order.
 import json
 
 import numpy as np
-from skin_reflex.core.compare import compare_tile, REACTIONS
+from skin_reflex.core.compare import compare_tile, ideal_lateral, REACTIONS
+from skin_reflex.core.regression import METHOD_REGRESSION
 from skin_reflex.core.smmap import SensoryMotorMap
 
 
@@ -20,8 +21,14 @@ class CompareError(ValueError):
     """The map and the URDF do not fit together; the message says how."""
 
 
-def compare_map(urdf_path, map_path, psi=0.4, max_velocity_rad_s=0.5):
-    """Return the figures of every tile of a map file against a URDF's kinematics."""
+def compare_map(urdf_path, map_path, psi=0.4, max_velocity_rad_s=0.5, from_jacobian=False):
+    """
+    Return the figures of every tile of a map file against a URDF's kinematics.
+
+    ``from_jacobian``: measure instead the lateral weights that each tile's stored
+    Jacobian gives (what the regression method stores; ``method`` says ``regression``),
+    so that one exploration shows both methods; tiles without a Jacobian are left out.
+    """
     smmap = SensoryMotorMap.load(map_path)
     from skin_reflex.sim.kinematics import Kinematics   # pybullet: only for this command
     kinematics = Kinematics(urdf_path)
@@ -40,9 +47,15 @@ def compare_map(urdf_path, map_path, psi=0.4, max_velocity_rad_s=0.5):
             jacobians = kinematics.unit_jacobians(tile.pose_by_name())
             truth = np.array([jacobians[unit][:, columns] for unit in smmap.su_ids])
             stored = getattr(tile, 'jacobian', None)
-            figures = compare_tile(tile.lateral, truth, stored, psi, max_velocity_rad_s)
+            lateral, method = tile.lateral, tile.method
+            if from_jacobian:
+                if stored is None:
+                    continue
+                lateral = np.array([ideal_lateral(c) for c in stored])
+                method = METHOD_REGRESSION
+            figures = compare_tile(lateral, truth, stored, psi, max_velocity_rad_s)
             results.append({'index': index, 'pose': tile.pose.tolist(),
-                            'method': tile.method, 'su_ids': list(smmap.su_ids),
+                            'method': method, 'su_ids': list(smmap.su_ids),
                             'dof_names': list(smmap.dof_names), **figures})
         return results
     finally:

@@ -8,8 +8,8 @@ again offline, with the method used online or another one. What a bag must hold
 - ``/pose_explorer/progress``: ``<label>: dof d/n <joint>`` as each joint's pattern begins
   (``(retry k)`` when it is played again) and ``aborted: ...`` when an exploration stops;
 - ``/skin/units`` (the row order) and ``/skin/accel`` (the frames);
-- ``/joint_states``: the pose (the last state before ``dof 1/n``) and, for the
-  ``regression`` method, the joint motion.
+- ``/joint_states``: the pose (the last state before ``dof 1/n``) and the joint motion
+  (the regression's Jacobian, kept in every tile).
 
 Each joint's record is what the explorer took: the ``pre_s + duration_s + post_s``
 seconds of frames at ``skin_rate_hz`` that arrived after its progress line (the explorer
@@ -176,22 +176,22 @@ def rebuild_tile(exploration, data, method):
                                'the bag')
         accel = pose_explorer.fill_gaps(
             np.stack([frames.read(raw, ('unit', 'axis')) for _, raw in chosen]), su_ids, joint)
+        # the joint states around the record (all of them: the explorer had the newest);
+        # the Jacobian column by either method, as the explorer keeps it
+        around = slice(max(np.searchsorted(js_ns, chosen[0][0]) - 1, 0),
+                       np.searchsorted(js_ns, chosen[-1][0]) + 1)
+        record = {'js': [(state.stamp_s, list(state.name), state.position.tolist())
+                         for _, state in data['js'][around]]}
+        result = regress_jacobians(*pose_explorer.record_motion(record, joints, accel, rate))
+        jacobian[:, :, d] = result.jacobian[:, :, d]
         if method == METHOD_REGRESSION:
-            # the joint states around the record (all of them: the explorer had the newest)
-            around = slice(max(np.searchsorted(js_ns, chosen[0][0]) - 1, 0),
-                           np.searchsorted(js_ns, chosen[-1][0]) + 1)
-            record = {'js': [(state.stamp_s, list(state.name), state.position.tolist())
-                             for _, state in data['js'][around]]}
-            result = regress_jacobians(*pose_explorer.record_motion(record, joints, accel,
-                                                                    rate))
-            jacobian[:, :, d] = result.jacobian[:, :, d]
             lateral[:, d] = result.lateral[:, d]
         else:
             lateral[:, d] = lateral_weights(
                 accel, rate, DEFAULTS['frequency_hz'],
                 noise_floor_m_s2=DEFAULTS['noise_floor_m_s2']).weights
     return Tile(su_ids, joints, [q0[j] for j in joints], lateral, method=method,
-                jacobian=jacobian if method == METHOD_REGRESSION else None)
+                jacobian=jacobian)
 
 
 def explorer_tile(tile, sent):

@@ -97,15 +97,27 @@ def exploration_traces(trace_dir, out_dir, unit=8, dof=1):
 
 def touch_table(results, out_dir):
     """Write touch_table.md: how each measured unit moved along its normal."""
-    lines = ['| scenario | touched units | measured unit | displacement along its normal, mm '
-             '| direction |', '|---|---|---|---|---|']
+    lines = ['| reaction | scenario | touched units | measured unit | displacement along its '
+             'normal, mm | direction |', '|---|---|---|---|---|---|']
     for r in results:
-        lines.append(f'| {r["name"]} | {r["touched"]} | {r["measured"]} | '
-                     f'{r["displacement_mm"]:+.1f} | {r["direction"]} |')
+        lines.append(f'| {r.get("reaction", "lateral_eq8")} | {r["name"]} | {r["touched"]} | '
+                     f'{r["measured"]} | {r["displacement_mm"]:+.1f} | {r["direction"]} |')
     path = os.path.join(out_dir, 'touch_table.md')
     with open(path, 'w', encoding='utf-8') as stream:
         stream.write('\n'.join(lines) + '\n\nNegative: away from the hand (the hand is on the '
                      "unit's +z side); positive: toward it.\n")
+    return path
+
+
+def accuracy_table(results, out_dir):
+    """Write accuracy.md: each tile by each method against the URDF (map compare's table)."""
+    from skin_reflex.map_compare import table
+    path = os.path.join(out_dir, 'accuracy.md')
+    with open(path, 'w', encoding='utf-8') as stream:
+        stream.write('Each tile against the kinematics of the URDF (`python -m skin_reflex map '
+                     'compare`): the stored lateral weights (paper_eq6) and those of the '
+                     "tile's stored Jacobians (regression), from the same exploration.\n\n"
+                     '```\n' + table(results) + '\n```\n')
     return path
 
 

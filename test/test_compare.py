@@ -65,7 +65,7 @@ def run_compare(*args):
                           capture_output=True, text=True, timeout=120)
 
 
-def ideal_map(path, sign=1.0):
+def ideal_map(path, sign=1.0, jacobian=False):
     """Write a one-tile map of the ideal weights at the default pose (times sign)."""
     from skin_reflex.sim.kinematics import Kinematics
     kinematics = Kinematics(default_urdf())
@@ -75,7 +75,8 @@ def ideal_map(path, sign=1.0):
         lateral = np.array([compare.ideal_lateral(jacobians[u]) for u in kinematics.su_ids])
         smmap = SensoryMotorMap(kinematics.su_ids, kinematics.joint_names)
         smmap.add(Tile(kinematics.su_ids, kinematics.joint_names, DEFAULT_POSE,
-                       sign * lateral))
+                       sign * lateral, jacobian=np.array(
+                           [jacobians[u] for u in kinematics.su_ids]) if jacobian else None))
         smmap.save(str(path))
     finally:
         kinematics.close()
@@ -99,3 +100,18 @@ def test_map_compare_finds_the_ideal_map_exact_and_a_deliberately_wrong_one_wron
     missing = run_compare('--urdf', default_urdf(), '--map', str(tmp_path / 'none.yaml'))
     assert missing.returncode == 2
     assert missing.stderr.strip().splitlines()[-1].startswith('error: cannot read map file')
+
+
+def test_from_jacobian_measures_the_weights_of_the_stored_jacobians(tmp_path):
+    """The demo's second method: the same tiles, their Jacobians' weights (regression's)."""
+    from skin_reflex.map_compare import compare_map
+    ideal_map(tmp_path / 'wrong_weights.yaml', sign=-1.0, jacobian=True)
+    ideal_map(tmp_path / 'no_jacobian.yaml')
+    stored, = compare_map(default_urdf(), str(tmp_path / 'wrong_weights.yaml'))
+    assert stored['sign_agreement'] == 0.0 and stored['jacobian_error'] == pytest.approx(0.0)
+    derived, = compare_map(default_urdf(), str(tmp_path / 'wrong_weights.yaml'),
+                           from_jacobian=True)
+    assert derived['method'] == 'regression' and derived['sign_agreement'] == 1.0
+    assert derived['mean_abs_err'] == pytest.approx(0.0, abs=1e-12)
+    assert compare_map(default_urdf(), str(tmp_path / 'no_jacobian.yaml'),
+                       from_jacobian=True) == []

@@ -71,6 +71,10 @@ def test_exploring_a_pose_gives_the_papers_fig8_result(system):
     assert np.all(np.sign(lateral[ROW[10], strong]) == -np.sign(top.mean(axis=0)[strong]))
     # unit 4, three DoFs from the base: moved by joint 2 above all (the paper's finding)
     assert np.argmax(np.abs(lateral[ROW[4]])) == 1
+    # the paper's weights, and beside them the regression's Jacobians of the same records
+    tile = smmap.tiles[0]
+    assert tile.method == 'paper_eq6' and tile.jacobian.shape == (15, 3, len(MAP_JOINTS))
+    assert np.abs(tile.jacobian[ROW[11], :, 1]).max() > 0.05   # joint 2 moves unit 11
 
 
 def test_touching_unit_11_moves_it_away_inverted_toward_inhibited_not(system):

@@ -110,6 +110,7 @@ class KukaSim(Node):
                                f'({self.arm.joint_names})')
         self.joints = joints
         self.command_index = np.array([self.arm.joint_names.index(j) for j in joints])
+        self.command_limits = self.arm.velocity_limits[self.command_index]
         start = list(p['initial_positions'])
         if not start:
             start = (list(DEFAULT_POSE) if len(self.arm.joint_names) == len(DEFAULT_POSE)
@@ -199,13 +200,14 @@ class KukaSim(Node):
                 f'command of {data.size} values rejected: expected {len(self.joints)} for '
                 f'{self.joints}', throttle_duration_sec=1.0)
             return
-        if not np.all(np.isfinite(data)):
+        # array methods, not np.all / np.any: a command comes every millisecond
+        if not np.isfinite(data).all():
             self.get_logger().warn(f'command with NaN or infinity rejected: {data.tolist()}',
                                    throttle_duration_sec=1.0)
             return
-        limits = self.arm.velocity_limits[self.command_index]
-        if np.any(np.abs(data) > limits):
-            over = np.abs(data) > limits
+        limits = self.command_limits
+        over = np.abs(data) > limits
+        if over.any():
             names = np.asarray(self.joints)[over].tolist()
             self.get_logger().warn(
                 f'command {np.round(data[over], 3).tolist()} for {names} beyond their '

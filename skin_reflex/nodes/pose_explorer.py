@@ -4,8 +4,10 @@ pose_explorer: explores poses and sends their tiles to the map server (II-B).
 ``~/explore`` (std_srvs/Trigger) explores the current pose: each joint in turn plays
 the pattern (``amplitude_rad_s``, ``frequency_hz``, ``duration_s``, ``window``) while
 ``/skin/accel`` and ``/joint_states`` are recorded from ``pre_s`` before to ``post_s``
-after it; eq. 6 turns each record into one column of lateral weights, and the tile goes
-to the map server on ``/sensory_motor_map/new_tile``. ``~/explore_key_poses`` moves to
+after it; eq. 6 (``weight_method`` paper_eq6) or the regression turns each record into
+one column of lateral weights, and the regression into one column of the units'
+Jacobians, which every tile keeps (``normal_dls``, ``map compare``); the tile goes to the
+map server on ``/sensory_motor_map/new_tile``. ``~/explore_key_poses`` moves to
 each pose of ``key_poses_file`` (a YAML list of ``{joint name: position}``), explores it
 and moves on; ``~/return_to_pose`` drives the arm back to the last explored pose.
 Progress goes to ``~/progress`` (std_msgs/String) and the log; the answer says what was
@@ -510,11 +512,13 @@ class PoseExplorer(Node):
                     f'the skin units changed while exploring ({len(su_ids)}, then '
                     f'{record["accel"].shape[1]}): a skin branch came or went; explore again')
             accel = fill_gaps(record['accel'], su_ids, joint)
+            # the Jacobian column of the joint that was excited (the others moved little),
+            # by either method: the tile keeps it beside the lateral weights, so that a
+            # map of the paper's weights serves normal_dls too and shows both against a URDF
+            result = regress_jacobians(*record_motion(record, joints, accel,
+                                                      self.skin_rate_hz))
+            jacobian[:, :, d] = result.jacobian[:, :, d]
             if method == METHOD_REGRESSION:
-                result = regress_jacobians(*record_motion(record, joints, accel,
-                                                          self.skin_rate_hz))
-                # the column of the joint that was excited (the others moved little)
-                jacobian[:, :, d] = result.jacobian[:, :, d]
                 lateral[:, d] = result.lateral[:, d]
             else:
                 lateral[:, d] = lateral_weights(accel, self.skin_rate_hz,
@@ -526,8 +530,7 @@ class PoseExplorer(Node):
         # the map's names: a map explored on one robot serves another (joint_name_map)
         tile = Tile(su_ids, [self.joint_names.to_map(j) for j in joints],
                     [pose[j] for j in joints], lateral, duration,
-                    method=method,
-                    jacobian=jacobian if method == METHOD_REGRESSION else None)
+                    method=method, jacobian=jacobian)
         self.write_trace(tile, traces, joints)
         return self.send_tile(tile)
 
