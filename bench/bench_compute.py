@@ -5,9 +5,14 @@ Benchmark: the per-message work of the 1 kHz path, in this process, no DDS in be
 - skin_bridge: datagrams decoded per second of one core (``on_datagram`` fed with 15
   units' datagrams, frames published as the node does);
 - reflex_mixer: the time of eqs. 7 and 8 with the tile mapping and clamping for one
-  frame (``compute``), p50 and p99, at 15 x 7, 100 x 7 and 1260 x 50 units x joints.
+  frame (``compute``), p50 and p99, at 15 x 7, 100 x 7 and 1260 x 50 units x joints;
+- pose_explorer, with ``--trace``: a pose's tile computed from the records of an
+  exploration trace (``trace_dir``; ``make demo`` writes two to demo_report/traces), by
+  each method: eq. 6 (paper_eq6) and the regression the explorer also runs for the
+  tile's Jacobians, the explorer's own functions on its own records.
 
     .venv/bin/python bench/bench_compute.py [--datagrams 150000] [--frames 5000]
+        [--trace demo_report/traces/exploration_<stamp>.npz]
 """
 
 import argparse
@@ -87,9 +92,45 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--datagrams', type=int, default=150000)
     parser.add_argument('--frames', type=int, default=5000)
+    parser.add_argument('--trace', help="an explorer trace (.npz): time a pose's tile")
     args = parser.parse_args()
     bench_bridge(args.datagrams)
     bench_mixer(args.frames)
+    if args.trace:
+        bench_tile(args.trace)
+
+
+def bench_tile(path, repeats=5):
+    """Time a pose's tile from a trace's records, by method (the explorer's functions)."""
+    from skin_reflex.core.regression import regress_jacobians
+    from skin_reflex.core.weights import lateral_weights
+    from skin_reflex.nodes.pose_explorer import fill_gaps, PARAMETERS, record_motion
+    defaults = {p.name: p.default for p in PARAMETERS}
+    trace = np.load(path)
+    su_ids, joints = trace['su_ids'].tolist(), trace['joints'].tolist()
+    records = []
+    for d, joint in enumerate(joints):
+        q = trace[f'q_{d}']
+        records.append((joint, trace[f'accel_{d}'].astype(np.float64),
+                        {'js': [(row[0], joints, row[1:].tolist()) for row in q]}))
+    rate = defaults['skin_rate_hz']
+    methods = {
+        'paper_eq6': lambda joint, accel, record: lateral_weights(
+            fill_gaps(accel, su_ids, joint), rate, defaults['frequency_hz'],
+            noise_floor_m_s2=defaults['noise_floor_m_s2']),
+        'regression': lambda joint, accel, record: regress_jacobians(*record_motion(
+            record, joints, fill_gaps(accel, su_ids, joint), rate)),
+    }
+    for name, method in methods.items():
+        times = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            for joint, accel, record in records:
+                method(joint, accel, record)
+            times.append(time.perf_counter() - t)
+        print(f'pose_explorer tile of one pose ({len(su_ids)} units x {len(joints)} joints, '
+              f'{len(records[0][1])} frames a joint), {name}: {1000 * min(times):.0f} ms '
+              f'(best of {repeats}), {1000 * np.median(times):.0f} ms median')
 
 
 if __name__ == '__main__':
