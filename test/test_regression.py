@@ -73,6 +73,25 @@ def test_a_coupled_second_joint_is_told_apart_from_the_excited_one():
         assert np.linalg.norm(result.jacobian[unit, :, 2] - true) <= 0.05 * np.linalg.norm(true)
 
 
+@pytest.mark.parametrize('lag_ms', [0, 7, 48, 95])
+def test_frames_that_lag_the_joint_states_are_aligned_first(lag_ms):
+    """The explorer's frames arrive late on a busy machine: 2-48 ms, seen in the demo."""
+    c = jacobians(seed=5)
+    t, q, accel = record(c, excited=2, seed=6, window='rectangular')
+    # frame i holds the sample of lag_ms earlier (the first ones repeat the rest before)
+    late = np.concatenate([np.repeat(accel[:1], lag_ms, axis=0), accel[:len(t) - lag_ms]])
+    result = regress_jacobians(t, q, late)
+    assert result.lag_s == pytest.approx(lag_ms / 1000.0, abs=0.0015)
+    for unit in (0, 2, 3):
+        true = c[unit, :, 2]
+        assert np.linalg.norm(result.jacobian[unit, :, 2] - true) <= 0.05 * np.linalg.norm(true)
+    if lag_ms >= 48:
+        # taken as aligned, the same record misses (what the explorer stored before)
+        aligned = regress_jacobians(t, q, late, max_lag_s=0.0)
+        assert max(np.linalg.norm(aligned.jacobian[u, :, 2] - c[u, :, 2])
+                   / np.linalg.norm(c[u, :, 2]) for u in (0, 2, 3)) > 0.05
+
+
 def test_noise_alone_gives_no_weight():
     c = np.zeros((3, 3, 4))
     t, q, accel = record(c, excited=1, noise=0.2, seed=7)

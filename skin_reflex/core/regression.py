@@ -19,6 +19,15 @@ The joint motion is differentiated, and the accelerations smoothed, by one
 Savitzky-Golay filter (the same on both sides of the equation, so that the linear
 relation holds through it).
 
+The skin frames carry no time stamps, and the explorer takes them as they arrive: on a
+busy machine a record's frames lag its joint states by a few to tens of milliseconds
+(2-40 ms in one demo run, different for every record), and a lag turns the tangential
+term into a residual as large as itself (a joint whose column came out zero). The lag
+is found from the record itself: the accelerations against the excited joint's motion
+shifted by 0 to ``MAX_LAG_S``, the shift of least residual (all units and axes
+together: they share the one stream), first in steps of ``LAG_STEP_S``, then to the
+millisecond; the regression then runs on the aligned record.
+
 Under the paper's rectangular window a joint's displacement and its acceleration are
 proportional while the sine plays (q - q0 = A / w - q'' / w^2): gravity's turning is
 told apart from C only at the window's edges. The Hann window breaks the proportion
@@ -37,6 +46,9 @@ SMOOTHING_S = 0.051      # the filter's window: a tenth of the pattern's 2 Hz pe
 T_MIN = 4.0              # a coefficient below t_min standard errors is zero
 STILL_RAD = 1e-4         # a joint that moved less than this in a record did not move
 COUPLED_FRACTION = 0.1   # nor did one that moved less than this share of the most moved
+MAX_LAG_S = 0.1          # the frames may lag the joint states by up to this
+EARLY_LAG_S = 0.01       # or, should the clocks disagree a little, lead them by this
+LAG_STEP_S = 0.004       # the coarse search's step, refined to one sample
 
 
 @dataclass
@@ -46,14 +58,17 @@ class RegressionResult:
     jacobian: np.ndarray     # (units, 3, dofs) m/rad, unit frames
     stderr: np.ndarray       # (units, 3, dofs)
     lateral: np.ndarray      # (units, dofs)
+    lag_s: float = 0.0       # how far the frames lagged the joint states
 
 
-def regress_jacobians(t_s, positions, accel, t_min=T_MIN, smoothing_s=SMOOTHING_S):
+def regress_jacobians(t_s, positions, accel, t_min=T_MIN, smoothing_s=SMOOTHING_S,
+                      max_lag_s=MAX_LAG_S):
     """
     Return the RegressionResult of a record.
 
     ``t_s`` (T,), ``positions`` (T, dofs) rad and ``accel`` (T, units, 3) m/s^2 in the
-    units' frames, sampled together at a steady rate (1 kHz).
+    units' frames, sampled together at a steady rate (1 kHz); the accelerations may lag
+    the positions by up to ``max_lag_s`` (0: taken as aligned).
     """
     t_s = np.asarray(t_s, dtype=np.float64)
     q = np.asarray(positions, dtype=np.float64)
@@ -72,6 +87,15 @@ def regress_jacobians(t_s, positions, accel, t_min=T_MIN, smoothing_s=SMOOTHING_
         return savgol_filter(x, window, 3, deriv=deriv, delta=dt, axis=0)
 
     qd, qdd = smooth(q, 1), smooth(q, 2)
+    y = smooth(a.reshape(n_samples, -1))
+    lag = find_lag(q, qd, qdd, y, dt, max_lag_s, window) if max_lag_s else 0
+    if lag > 0:
+        # sample i + lag of the frames goes with sample i of the motion
+        q, qd, qdd, y = q[:-lag], qd[:-lag], qdd[:-lag], y[lag:]
+        n_samples -= lag
+    elif lag < 0:
+        q, qd, qdd, y = q[-lag:], qd[-lag:], qdd[-lag:], y[:lag]
+        n_samples += lag
     # a joint that did not move has no column: its weight is zero, with no error to it;
     # nor has one that moved only a little, dragged along by the excited one: its motion
     # follows the excited joint's acceleration, and a column for it would only share out
@@ -82,7 +106,6 @@ def regress_jacobians(t_s, positions, accel, t_min=T_MIN, smoothing_s=SMOOTHING_
     regressors = np.column_stack(
         [qdd[:, moved]] + [qd[:, j] * qd[:, k] for j, k in pairs]
         + [q[:, moved] - q[0, moved], np.ones(n_samples)])
-    y = smooth(a.reshape(n_samples, -1))
     # the first and last half window are the filter's guesses: left out
     keep = slice(window // 2, n_samples - window // 2)
     x, y = regressors[keep], y[keep]
@@ -106,4 +129,34 @@ def regress_jacobians(t_s, positions, accel, t_min=T_MIN, smoothing_s=SMOOTHING_
     c = np.where(np.abs(c) >= t_min * se, c, 0.0)
     jacobian = c.T.reshape(n_units, 3, n_dofs)
     return RegressionResult(jacobian, se.T.reshape(n_units, 3, n_dofs),
-                            np.array([ideal_lateral(j) for j in jacobian]))
+                            np.array([ideal_lateral(j) for j in jacobian]), lag * dt)
+
+
+def find_lag(q, qd, qdd, y, dt, max_lag_s, window):
+    """
+    Return by how many samples the smoothed accelerations ``y`` lag the joint motion.
+
+    The fit of every output on the most moved joint's acceleration, squared velocity and
+    displacement (and a constant), for each shift from -EARLY_LAG_S to ``max_lag_s``:
+    the shift of least residual, first in LAG_STEP_S steps, then to the sample.
+    """
+    n = len(y)
+    max_lag, early = int(round(max_lag_s / dt)), int(round(EARLY_LAG_S / dt))
+    step = max(1, int(round(LAG_STEP_S / dt)))
+    margin = window // 2 + max(max_lag, early)
+    if n <= 2 * margin + 4 * window:
+        return 0      # too short a record to tell
+    joint = int(np.argmax(np.ptp(q, axis=0)))
+    x = np.column_stack([qdd[:, joint], qd[:, joint] ** 2, q[:, joint] - q[0, joint],
+                         np.ones(n)])
+    x = x / np.maximum(np.linalg.norm(x, axis=0), 1e-300)
+    rows = slice(margin, n - margin)
+
+    def residual(lag):
+        shifted = y[margin + lag:n - margin + lag]
+        beta, *_ = np.linalg.lstsq(x[rows], shifted, rcond=None)
+        return float(np.sum((shifted - x[rows] @ beta) ** 2))
+
+    coarse = min(range(-early, max_lag + 1, step), key=residual)
+    return min(range(max(coarse - step + 1, -early), min(coarse + step, max_lag + 1)),
+               key=residual)

@@ -116,6 +116,8 @@ SKIN_RESUME_S = 2.0
 UNITS_SETTLE_S = 0.5
 # parameter -> attribute, for the values read at start and those applied live
 WEIGHT_METHODS = (METHOD_PAPER, METHOD_REGRESSION)
+# a record whose frames lagged its joint states this much says so (a busy machine)
+LAG_SAID_S = 0.01
 ATTRIBUTES = {
     'joints': 'joints', 'amplitude_rad_s': 'amplitude', 'frequency_hz': 'frequency',
     'duration_s': 'duration', 'window': 'window', 'pre_s': 'pre_s', 'post_s': 'post_s',
@@ -518,6 +520,9 @@ class PoseExplorer(Node):
             result = regress_jacobians(*record_motion(record, joints, accel,
                                                       self.skin_rate_hz))
             jacobian[:, :, d] = result.jacobian[:, :, d]
+            if result.lag_s >= LAG_SAID_S:
+                self.get_logger().info(f'{joint}: the skin frames were {1000 * result.lag_s:.0f}'
+                                       ' ms behind the joint states (aligned)')
             if method == METHOD_REGRESSION:
                 lateral[:, d] = result.lateral[:, d]
             else:
