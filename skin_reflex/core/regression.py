@@ -43,7 +43,11 @@ from skin_reflex.core.compare import ideal_lateral
 
 METHOD_REGRESSION = 'regression'     # a tile's method, beside weights.METHOD_PAPER
 SMOOTHING_S = 0.051      # the filter's window: a tenth of the pattern's 2 Hz period
-T_MIN = 4.0              # a coefficient below t_min standard errors is zero
+# a coefficient below t_min standard errors is zero. The errors count a filter window's
+# samples as one, which makes them conservative: 2 kept the random layouts' spurious
+# weights at 0 and put their sign agreement at 99.6 % (4: 96.1 %, a weak joint's cell
+# zeroed; bench/accuracy.py)
+T_MIN = 2.0
 STILL_RAD = 1e-4         # a joint that moved less than this in a record did not move
 COUPLED_FRACTION = 0.1   # nor did one that moved less than this share of the most moved
 MAX_LAG_S = 0.1          # the frames may lag the joint states by up to this
