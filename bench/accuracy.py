@@ -11,15 +11,10 @@ measured against the URDF's Jacobians as ``map compare`` measures a map:
 - ``paper_eq6`` and ``regression`` on the same sequential records (each joint in turn,
   the paper's 2 Hz pattern, Hann window for the regression's sake, 0.5 s before and
   after: 1.5 s a joint, 10.5 s a pose for 7 joints);
-- ``regression`` with ``simultaneous`` excitation: every joint at once, joint j with a
-  Hann-windowed sine of (j + 2) periods in 1.6 s (1.25 to 5 Hz: distinct, and each joint
-  back at the pose in the end), its amplitude the paper's 0.4 rad/s or less, so that it
-  stays within 10 rad/s^2; 0.2 s before and after: 2.0 s a pose. An experiment of the
-  bench only (the explorer has no ``excitation`` parameter yet), and it does not work
-  yet: with every joint moving, the regressors (7 accelerations, 28 velocity products,
-  7 displacements) are nearly collinear over one short record, and the least squares
-  comes out far off (34 times the Jacobian's size without the significance test); the
-  test zeroes every coefficient, which the row shows as a 100 % error.
+- ``regression`` with ``simultaneous`` excitation (the explorer's ``excitation``):
+  every joint at once, ``pattern.simultaneous_patterns`` (joint j a Hann-windowed sine
+  of (2j + 6) periods in 1.6 s, within 0.4 rad/s and 10 rad/s^2), 0.2 s before and
+  after: 2.0 s a pose, ``regress_simultaneous`` on the one record.
 
 Figures per row, over every tile: mean |w - w*|, sign agreement where |w*| >= 0.1, the
 spurious mean |w| where w* = 0, the Jacobian error (Frobenius, per unit), and the share
@@ -40,8 +35,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from skin_reflex.core import packet
 from skin_reflex.core.compare import compare_tile
-from skin_reflex.core.pattern import ExplorationPattern
-from skin_reflex.core.regression import regress_jacobians
+from skin_reflex.core.pattern import (ExplorationPattern, SIMULTANEOUS_EDGE_S,
+                                      simultaneous_patterns, SIMULTANEOUS_S)
+from skin_reflex.core.regression import regress_jacobians, regress_simultaneous
 from skin_reflex.core.weights import lateral_weights
 from skin_reflex.nodes.pose_explorer import load_poses
 from skin_reflex.paths import share_path
@@ -64,7 +60,6 @@ urdf_maker = load_urdf_maker()
 RATE_HZ = 1000.0
 SEQUENTIAL = {'pattern': ExplorationPattern(0.4, 2.0, 0.5, 'hann'), 'pre_s': 0.5,
               'post_s': 0.5}
-SIMULTANEOUS_S, SIMULTANEOUS_EDGE_S = 1.6, 0.2
 MAX_ACCELERATION = 10.0
 NOISE_FLOOR = 0.5
 MAX_TILT_RAD = math.radians(30.0)
@@ -150,28 +145,16 @@ class InProcessExplorer:
 
     def simultaneous(self, pose):
         """Return (lateral, jacobian) of one record with every joint excited at once."""
-        patterns = simultaneous_patterns(self.arm.n_joints)
+        patterns = simultaneous_patterns(self.arm.n_joints, 0.4, MAX_ACCELERATION)
 
         def velocity(t):
             return np.array([p.velocity(t - SIMULTANEOUS_EDGE_S) for p in patterns])
         velocity.duration_s = SIMULTANEOUS_S + 2 * SIMULTANEOUS_EDGE_S
-        result = regress_jacobians(*self.record(pose, velocity))
+        result = regress_simultaneous(*self.record(pose, velocity))
         return result.lateral, result.jacobian
 
     def close(self):
         self.arm.close()
-
-
-def simultaneous_patterns(n_joints):
-    """Return one Hann-windowed pattern a joint: (j + 2) periods in SIMULTANEOUS_S."""
-    patterns = []
-    for j in range(n_joints):
-        f = (j + 2) / SIMULTANEOUS_S
-        unit = ExplorationPattern(1.0, f, SIMULTANEOUS_S, 'hann')
-        amplitude = min(0.4, 0.98 * MAX_ACCELERATION / unit.peak_acceleration())
-        patterns.append(ExplorationPattern(amplitude, f, SIMULTANEOUS_S, 'hann')
-                        .check_limits(1.0, MAX_ACCELERATION))
-    return patterns
 
 
 def measure(rows, name, lateral, truth, jacobian):

@@ -30,6 +30,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from skin_reflex.bringup import Bringup
 from skin_reflex.core import packet
+from skin_reflex.nodes.skin_bridge import datagram_counters
 from skin_reflex.ros import messages
 from skin_reflex.ros.client import GraphClient
 from std_msgs.msg import Float32MultiArray, Float64MultiArray, String
@@ -67,12 +68,6 @@ def play_branch(port, units, rate_hz, seconds, touch_every_s, sent, touches):
             if ahead > 0:
                 time.sleep(ahead)
     sent.value = step * len(units) / (time.monotonic() - start)
-
-
-def bridge_counters(msg):
-    """Return {bridge name: its datagram counters} of a /diagnostics message."""
-    return {status.name.split(':')[0]: {kv.key: int(kv.value) for kv in status.values}
-            for status in msg.status if status.name.endswith(': datagrams')}
 
 
 def main():
@@ -118,7 +113,7 @@ def main():
     snapshots = []         # (arrival time, bridge, counters): the bridges say them at 1 Hz
     client.subscribe(DiagnosticArray, messages.DIAGNOSTICS, on_message=lambda msg: (
         snapshots.extend((time.monotonic(), name, counters)
-                         for name, counters in bridge_counters(msg).items())))
+                         for name, counters in datagram_counters(msg).items())))
     manager = multiprocessing.Manager()
     touches = manager.list()
     sent = [multiprocessing.Value('d', 0.0) for _ in range(BRANCHES)]

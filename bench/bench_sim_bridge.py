@@ -25,7 +25,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from skin_reflex.bringup import Bringup
 from skin_reflex.nodes.kuka_sim import touch_yaml
-from skin_reflex.nodes.skin_bridge import BAD
+from skin_reflex.nodes.skin_bridge import BAD, datagram_counters
 from skin_reflex.ros import bag_session
 from skin_reflex.ros.client import GraphClient
 from skin_reflex.ros.messages import stamp_to_s
@@ -35,10 +35,8 @@ from std_srvs.srv import Trigger
 
 
 def bridge_counters(msg):
-    for status in msg.status:
-        if status.name == 'skin_bridge: datagrams':
-            return {kv.key: int(kv.value) for kv in status.values}
-    return None
+    """Return the skin bridge's datagram counters of a /diagnostics message, or None."""
+    return datagram_counters(msg).get('skin_bridge')
 
 
 def cpu_seconds(pid):

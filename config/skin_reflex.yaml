@@ -163,6 +163,9 @@
     # paper_eq6 (the paper's eq. 6) or regression (least squares on the measured joint motion: each
     #   unit's Jacobian too, stored in the tile; best with window hann) [live]
     weight_method: 'paper_eq6'
+    # sequential (each joint in turn, the paper's) or simultaneous (every joint at once, each at a
+    #   frequency of its own, 2 s a pose; needs weight_method regression) [live]
+    excitation: 'sequential'
     # recording before the pattern [0 to 5, live]
     pre_s: 0.5
     # recording after the pattern [0 to 5, live]

@@ -77,9 +77,10 @@ def explore_poses(client, timeout_s):
 # --- explore ---------------------------------------------------------------------------------
 
 def explore(args):
-    from skin_reflex.nodes.pose_explorer import load_poses
+    from skin_reflex.nodes.pose_explorer import check_excitation, load_poses
     from skin_reflex.sim.robot import SimError, SimulatedArm
     try:
+        check_excitation(args.excitation, args.weight_method)
         arm = SimulatedArm(args.urdf)
         joints = list(arm.joint_names)
         arm.close()
@@ -104,7 +105,8 @@ def explore(args):
         with running_system(work, map_file=partial, urdf=os.path.abspath(args.urdf),
                             key_poses_file=os.path.abspath(args.poses),
                             mixer=False, lockstep=args.lockstep,
-                            weight_method=args.weight_method) as (bringup, client):
+                            weight_method=args.weight_method,
+                            excitation=args.excitation) as (bringup, client):
             answer = explore_poses(client, timeout_s=120.0 + 120.0 * len(poses))
             bringup.check_alive()
     except (RuntimeError, TimeoutError) as err:
@@ -333,6 +335,10 @@ def main(argv=None):
     e.add_argument('--weight-method', choices=['paper_eq6', 'regression'],
                    default='paper_eq6', help="paper_eq6 (the paper's eq. 6) or regression "
                    "(least squares on the joint motion; the tiles hold each unit's Jacobian)")
+    e.add_argument('--excitation', choices=['sequential', 'simultaneous'],
+                   default='sequential', help="sequential (each joint in turn, the paper's) or "
+                   'simultaneous (every joint at once, 2 s a pose; needs --weight-method '
+                   'regression)')
     e.add_argument('--no-lockstep', dest='lockstep', action='store_false',
                    help='let the sim run at its own pace (default: it steps only once the '
                    'explorer has answered each joint state, whatever the load)')

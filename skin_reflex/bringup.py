@@ -162,7 +162,7 @@ class Bringup:
 
 def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace_dir='',
                  mixer=True, initial_positions=None, lockstep=False, reflex_path=False,
-                 weight_method=None):
+                 weight_method=None, excitation=None):
     """Start the whole system (or all but the mixer) in a Bringup; return the Bringup."""
     sim = {'skin_port': port, 'lockstep': lockstep}
     if urdf:
@@ -174,6 +174,8 @@ def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace
               'pose_explorer': {'key_poses_file': key_poses_file, 'trace_dir': trace_dir}}
     if weight_method:
         params['pose_explorer']['weight_method'] = weight_method
+    if excitation:
+        params['pose_explorer']['excitation'] = excitation
     params['reflex_path'] = params['skin_bridge']
     for executable in system_nodes(mixer=mixer, reflex_path=reflex_path):
         bringup.start(executable, **params.get(executable, {}))

@@ -12,6 +12,7 @@ import socket
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from skin_reflex.core import packet
+from skin_reflex.nodes.skin_bridge import datagram_counters
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import to_multiarray
 from std_msgs.msg import (Float32MultiArray, Float64MultiArray, MultiArrayDimension, String,
@@ -44,8 +45,7 @@ def mutations(rng, good, count):
 
 
 def bridge_counters(msg):
-    summary = next(s for s in msg.status if s.name == 'skin_bridge: datagrams')
-    return {kv.key: int(kv.value) for kv in summary.values}
+    return datagram_counters(msg)['skin_bridge']
 
 
 def test_fuzzed_datagrams_are_each_counted_and_the_real_units_keep_coming(graph, domain_id):

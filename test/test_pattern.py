@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from skin_reflex.core.pattern import ExplorationPattern, PatternError
+from skin_reflex.core.pattern import ExplorationPattern, PatternError, simultaneous_patterns
 
 PAPER = {'amplitude_rad_s': 0.4, 'frequency_hz': 2.0, 'duration_s': 0.5}
 
@@ -73,3 +73,21 @@ def test_limits_are_checked_with_a_clear_error():
 def test_bad_patterns_are_refused(kwargs, message):
     with pytest.raises(PatternError, match=message):
         ExplorationPattern(**{**PAPER, **kwargs})
+
+
+def test_simultaneous_patterns_are_apart_in_frequency_and_each_returns_to_the_pose():
+    patterns = simultaneous_patterns(7, 0.4, 10.0)
+    frequencies = [p.frequency_hz for p in patterns]
+    # whole periods in 1.6 s, 2 / T apart: the Hann lobes of two joints do not overlap
+    assert frequencies == pytest.approx([3.75 + 1.25 * j for j in range(7)])
+    for p in patterns:
+        assert p.window == 'hann' and p.duration_s == 1.6
+        assert p.peak_acceleration() <= 10.0 and p.amplitude_rad_s <= 0.4
+        assert abs(float(p.position(p.duration_s))) < 1e-9
+    t = np.arange(0.0, 1.6, 0.001)
+    # over the record two joints' accelerations are uncorrelated, but for neighbours in
+    # frequency (the Hann lobes touch: 1/6)
+    correlation = np.abs(np.corrcoef([p.acceleration(t) for p in patterns]))
+    neighbours = np.abs(np.subtract.outer(range(7), range(7))) == 1
+    assert np.all(correlation[neighbours] < 0.2)
+    assert np.all(correlation[~neighbours & ~np.eye(7, dtype=bool)] < 0.01)

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 from skin_reflex.core.compare import ideal_lateral
-from skin_reflex.core.regression import regress_jacobians
+from skin_reflex.core.pattern import simultaneous_patterns
+from skin_reflex.core.regression import regress_jacobians, regress_simultaneous
 
 DT = 0.001
 
@@ -105,3 +106,37 @@ def test_a_record_of_the_wrong_shape_is_refused():
         regress_jacobians(t, q, accel[:, :, :2])
     with pytest.raises(ValueError):
         regress_jacobians(t[:20], q[:20], accel[:20])
+
+
+def simultaneous_record(c, noise=0.05, seed=2, lag_samples=0):
+    """Every joint at once (pattern.simultaneous_patterns), with gravity, centripetal, noise."""
+    rng = np.random.default_rng(seed)
+    n_units, _, n_dofs = c.shape
+    patterns = simultaneous_patterns(n_dofs, 0.4, 10.0)
+    t = np.arange(0.0, 2.0, DT)
+    omega = np.array([p.velocity(t - 0.2) for p in patterns]).T
+    q = np.cumsum(omega, axis=0) * DT + np.linspace(0.2, -0.4, n_dofs)
+    qd = np.gradient(q, DT, axis=0)
+    qdd = np.gradient(qd, DT, axis=0)
+    turning = rng.normal(0, 5.0, (n_units, 3, n_dofs))
+    centripetal = rng.normal(0, 0.3, (n_units, 3, n_dofs))
+    accel = (np.einsum('uad,td->tua', c, qdd) + np.einsum('uad,td->tua', turning, q - q[0])
+             + np.einsum('uad,td->tua', centripetal, qd ** 2) + rng.normal(0, 5.0, (n_units, 3))
+             + rng.normal(0, noise, (len(t), n_units, 3)))
+    if lag_samples:
+        accel = np.concatenate([np.repeat(accel[:1], lag_samples, axis=0),
+                                accel[:len(t) - lag_samples]])
+    return t, q, accel
+
+
+@pytest.mark.parametrize('lag_ms', [0, 30])
+def test_a_simultaneous_record_gives_every_column_within_5_percent(lag_ms):
+    c = jacobians(seed=8, n_dofs=7)
+    c[2, :, 4:] = 0.0       # the last joints cannot move unit 2 (a unit near the base)
+    result = regress_simultaneous(*simultaneous_record(c, lag_samples=lag_ms))
+    assert result.lag_s == pytest.approx(lag_ms / 1000.0, abs=0.0015)
+    for unit in range(c.shape[0]):
+        error = np.linalg.norm(result.jacobian[unit] - c[unit]) / np.linalg.norm(c[unit])
+        assert error <= 0.05, (unit, error)
+    # no weight from joints that cannot move the unit (their crosstalk stays out)
+    assert np.all(result.jacobian[2, :, 4:] == 0.0) and np.all(result.lateral[2, 4:] == 0.0)

@@ -20,6 +20,7 @@ from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 from rclpy.parameter import Parameter, parameter_value_to_python
 from sensor_msgs.msg import JointState
 from skin_reflex import bringup
+from skin_reflex.nodes.skin_bridge import datagram_counters
 from skin_reflex.parameter_file import parameter_file_text, TABLES  # noqa: I101
 from skin_reflex.ros import messages
 from skin_reflex.ros.client import GraphClient
@@ -374,9 +375,7 @@ def test_two_sigints_at_once_end_every_node_cleanly(launched):
 # --- two systems on one machine ------------------------------------------------------------
 
 def bridge_counters(client):
-    msg = client.wait_for_message(messages.DIAGNOSTICS, 10.0)
-    summary = next(s for s in msg.status if s.name == 'skin_bridge: datagrams')
-    return {kv.key: int(kv.value) for kv in summary.values}
+    return datagram_counters(client.wait_for_message(messages.DIAGNOSTICS, 10.0))['skin_bridge']
 
 
 def test_two_systems_in_two_domains_stay_apart(tmp_path):

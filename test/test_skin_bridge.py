@@ -13,6 +13,7 @@ import pytest
 from skin_reflex.bringup import NodeProcess
 from skin_reflex.core import packet
 from skin_reflex.core.packet import SkinSample
+from skin_reflex.nodes.skin_bridge import datagram_counters
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import from_multiarray
 from std_msgs.msg import Float32MultiArray, UInt16MultiArray
@@ -72,9 +73,8 @@ class Skin:
     def diagnostics(self):
         """Return ({counter: value}, {unit status name: message}) of the next diagnostics."""
         msg = self.client.wait_for_message('/diagnostics', 5.0)
-        summary = next(s for s in msg.status if s.name == 'skin_bridge: datagrams')
         units = {s.name: s.message for s in msg.status if 'unit' in s.name}
-        return {kv.key: int(kv.value) for kv in summary.values}, units
+        return datagram_counters(msg)['skin_bridge'], units
 
 
 def test_every_field_of_a_datagram_arrives_decoded(bridge):

@@ -243,6 +243,47 @@ def test_a_regression_tile_and_normal_dls_move_the_touched_unit_straight_away(sy
         client.set_parameters('pose_explorer', weight_method='paper_eq6')
 
 
+def test_a_simultaneous_exploration_gives_the_urdfs_jacobians_in_two_seconds(system):
+    """Issue #10: every joint at once, over DDS, on the sim: Jacobians within 5 %."""
+    from skin_reflex.core.compare import compare_tile
+    from skin_reflex.sim.kinematics import Kinematics
+    from skin_reflex.sim.robot import default_urdf
+    client = system.client
+    refused = client.set_parameters('pose_explorer', excitation='simultaneous')[0]
+    assert not refused.successful and 'needs weight_method regression' in refused.reason
+    try:
+        # one at a time, as ros2 param set sets them: the method first
+        results = client.set_parameters('pose_explorer', weight_method='regression',
+                                        excitation='simultaneous')
+        assert all(r.successful for r in results), [r.reason for r in results]
+        answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=400.0)
+        assert answer.success, answer.message
+    finally:
+        client.set_parameters('pose_explorer', excitation='sequential',
+                              weight_method='paper_eq6')
+    tiles = [t for t in SensoryMotorMap.load(system.map_file).tiles
+             if t.method == 'regression' and t.duration_s < 5.0]
+    assert len(tiles) == 1, [(t.method, t.duration_s) for t in tiles]
+    tile = tiles[0]
+    kinematics = Kinematics(default_urdf())
+    try:
+        pose = {name.replace('arm_', 'lbr_iiwa_joint_'): q
+                for name, q in tile.pose_by_name().items()}
+        columns = [kinematics.joint_names.index(name) for name in pose]
+        jacobians = kinematics.unit_jacobians(pose)
+        truth = np.array([jacobians[u][:, columns] for u in tile.su_ids])
+    finally:
+        kinematics.close()
+    figures = compare_tile(tile.lateral, truth, tile.jacobian)
+    print(f'simultaneous: {tile.duration_s:.2f} s of sim time, Jacobian error '
+          f'{figures["jacobian_error"]:.1%}, sign {figures["sign_agreement"]:.1%}, spurious '
+          f'{figures["spurious"]:.4f}')
+    # the patterns take 2.0 s; the move back to the pose and the computing add a little
+    assert tile.duration_s < 3.0
+    assert figures['jacobian_error'] <= 0.05
+    assert figures['sign_agreement'] >= 0.95
+
+
 def test_stale_skin_data_gives_zero_velocity(system):
     bringup, client = system.bringup, system.client
     bringup.nodes['skin_bridge'].stop()

@@ -114,3 +114,32 @@ class ExplorationPattern:
             raise PatternError(f'pattern peak acceleration {acc:.3g} rad/s^2 exceeds the limit '
                                f'{max_acceleration_rad_s2:g} rad/s^2 {where}')
         return self
+
+
+# simultaneous excitation (beyond the paper, issue #10): every joint at once
+EXCITATIONS = ('sequential', 'simultaneous')
+SIMULTANEOUS_S = 1.6          # the patterns' duration
+SIMULTANEOUS_EDGE_S = 0.2     # recorded at rest before and after
+
+
+def simultaneous_patterns(n_joints, amplitude_rad_s, max_acceleration_rad_s2,
+                          duration_s=SIMULTANEOUS_S):
+    """
+    Return one Hann-windowed pattern a joint, all played at once: joint j at (2j + 6) / T.
+
+    Whole numbers of periods 2 / T apart (3.75 to 11.25 Hz for 7 joints in 1.6 s), so
+    that each comes back to the pose and, over the record, the joints' accelerations are
+    uncorrelated but for neighbours in frequency (1/6: the Hann lobes touch). At these
+    frequencies the tangential acceleration C q'' outweighs what gravity's turning and
+    the centripetal terms add (their share of C goes as 1 / (2 pi f)^2: under 2 % at 3.75
+    Hz), which lets the regression fit C alone. The amplitude is ``amplitude_rad_s``, or
+    less where the acceleration limit asks for it.
+    """
+    patterns = []
+    for j in range(n_joints):
+        frequency = (2 * j + 6) / duration_s
+        unit = ExplorationPattern(1.0, frequency, duration_s, 'hann')
+        amplitude = min(amplitude_rad_s, 0.98 * max_acceleration_rad_s2
+                        / unit.peak_acceleration())
+        patterns.append(ExplorationPattern(amplitude, frequency, duration_s, 'hann'))
+    return patterns

@@ -93,8 +93,11 @@ def superpose_unit_reactions(psi, rho):
     rho = np.asarray(rho, dtype=np.float64)
     if psi.shape != rho.shape:
         raise ValueError(f'psi {psi.shape} and rho {rho.shape} must have the same shape')
-    # einsum and a self-comparison for NaN: a few microseconds for a frame of units
-    return np.einsum('im,im->i', psi, np.where(rho == rho, rho, 0.0))
+    # a self-comparison finds NaN; ufuncs and array methods: a few microseconds a frame
+    known = rho == rho
+    if not known.all():
+        rho = np.where(known, rho, 0.0)
+    return (psi * rho).sum(axis=1)
 
 
 def map_to_joint_velocities(lateral, unit_reaction):
@@ -122,7 +125,7 @@ def clamp_velocities(omega, limits_rad_s):
     # ufuncs and array methods: np.max and np.where cost several times more on 7 values,
     # and this runs on every frame
     ratio = np.abs(omega) / np.maximum(np.abs(limits_rad_s), 1e-300)
-    over = ratio.max(initial=0.0)
+    over = ratio.max() if ratio.size else 0.0
     return omega / over if over > 1.0 else omega
 
 

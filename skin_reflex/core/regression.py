@@ -43,6 +43,11 @@ from skin_reflex.core.compare import ideal_lateral
 
 METHOD_REGRESSION = 'regression'     # a tile's method, beside weights.METHOD_PAPER
 SMOOTHING_S = 0.051      # the filter's window: a tenth of the pattern's 2 Hz period
+SIMULTANEOUS_SMOOTHING_S = 0.021   # simultaneous excitation: patterns up to 11 Hz
+# every joint moves every unit's record there, also those that cannot move the unit: a
+# stricter test keeps their crosstalk out (bench/accuracy.py, random layouts: spurious
+# weights 0.149 at 2, 0.051 at 4, 0.022 at 6, 0 at 8; sign agreement 98.3 % at 8)
+SIMULTANEOUS_T_MIN = 8.0
 # a coefficient below t_min standard errors is zero. The errors count a filter window's
 # samples as one, which makes them conservative: 2 kept the random layouts' spurious
 # weights at 0 and put their sign agreement at 99.6 % (4: 96.1 %, a weak joint's cell
@@ -68,38 +73,20 @@ class RegressionResult:
 def regress_jacobians(t_s, positions, accel, t_min=T_MIN, smoothing_s=SMOOTHING_S,
                       max_lag_s=MAX_LAG_S):
     """
-    Return the RegressionResult of a record.
+    Return the RegressionResult of a record of one joint excited (sequential excitation).
 
     ``t_s`` (T,), ``positions`` (T, dofs) rad and ``accel`` (T, units, 3) m/s^2 in the
     units' frames, sampled together at a steady rate (1 kHz); the accelerations may lag
     the positions by up to ``max_lag_s`` (0: taken as aligned).
     """
-    t_s = np.asarray(t_s, dtype=np.float64)
-    q = np.asarray(positions, dtype=np.float64)
-    a = np.asarray(accel, dtype=np.float64)
-    n_samples, n_dofs = q.shape
-    if a.shape[0] != n_samples or a.ndim != 3 or a.shape[2] != 3:
-        raise ValueError(f'accel of shape {a.shape} for {n_samples} samples of '
-                         f'{n_dofs} joints: (samples, units, 3) expected')
-    dt = float(np.median(np.diff(t_s)))
-    window = max(5, int(round(smoothing_s / dt)) | 1)
-    if window >= n_samples:
-        raise ValueError(f'{n_samples} samples: too short a record for a {window}-sample '
-                         'filter')
-
-    def smooth(x, deriv=0):
-        return savgol_filter(x, window, 3, deriv=deriv, delta=dt, axis=0)
-
-    qd, qdd = smooth(q, 1), smooth(q, 2)
-    y = smooth(a.reshape(n_samples, -1))
-    lag = find_lag(q, qd, qdd, y, dt, max_lag_s, window) if max_lag_s else 0
-    if lag > 0:
-        # sample i + lag of the frames goes with sample i of the motion
-        q, qd, qdd, y = q[:-lag], qd[:-lag], qdd[:-lag], y[lag:]
-        n_samples -= lag
-    elif lag < 0:
-        q, qd, qdd, y = q[-lag:], qd[-lag:], qdd[-lag:], y[:lag]
-        n_samples += lag
+    record = Record(t_s, positions, accel, smoothing_s)
+    q, qd, qdd, n_samples = record.q, record.qd, record.qdd, len(record.q)
+    lag = 0
+    if max_lag_s:
+        joint = int(np.argmax(np.ptp(q, axis=0)))    # the excited one
+        lag = record.find_lag(np.column_stack(
+            [qdd[:, joint], qd[:, joint] ** 2, q[:, joint] - q[0, joint],
+             np.ones(n_samples)]), max_lag_s)
     # a joint that did not move has no column: its weight is zero, with no error to it;
     # nor has one that moved only a little, dragged along by the excited one: its motion
     # follows the excited joint's acceleration, and a column for it would only share out
@@ -110,39 +97,99 @@ def regress_jacobians(t_s, positions, accel, t_min=T_MIN, smoothing_s=SMOOTHING_
     regressors = np.column_stack(
         [qdd[:, moved]] + [qd[:, j] * qd[:, k] for j, k in pairs]
         + [q[:, moved] - q[0, moved], np.ones(n_samples)])
-    # the first and last half window are the filter's guesses: left out
-    keep = slice(window // 2, n_samples - window // 2)
-    x, y = regressors[keep], y[keep]
-    # columns scaled to unit norm: a joint that barely moved does not spoil the others
-    scale = np.linalg.norm(x, axis=0)
-    scale[scale == 0.0] = 1.0
-    beta, _, rank, _ = np.linalg.lstsq(x / scale, y, rcond=None)
-    residual = y - (x / scale) @ beta
-    dof = max(x.shape[0] - rank, 1)
-    sigma2 = np.sum(residual ** 2, axis=0) / dof
-    # samples of a smoothed signal are not independent: the errors count the window's
-    # worth of samples as one
-    sigma2 *= window
-    covariance = np.linalg.pinv((x / scale).T @ (x / scale))
-    stderr = np.sqrt(np.outer(np.diag(covariance), sigma2)) / scale[:, None]
-    beta = beta / scale[:, None]
-    n_units = a.shape[1]
-    c = np.zeros((n_dofs, n_units * 3))
-    se = np.full((n_dofs, n_units * 3), np.inf)
-    c[moved], se[moved] = beta[:len(moved)], stderr[:len(moved)]
-    c = np.where(np.abs(c) >= t_min * se, c, 0.0)
-    jacobian = c.T.reshape(n_units, 3, n_dofs)
-    return RegressionResult(jacobian, se.T.reshape(n_units, 3, n_dofs),
-                            np.array([ideal_lateral(j) for j in jacobian]), lag * dt)
+    return record.fit(regressors, moved, lag, t_min)
 
 
-def find_lag(q, qd, qdd, y, dt, max_lag_s, window):
+def regress_simultaneous(t_s, positions, accel, t_min=SIMULTANEOUS_T_MIN,
+                         smoothing_s=SIMULTANEOUS_SMOOTHING_S, max_lag_s=MAX_LAG_S):
+    """
+    Return the RegressionResult of a record of every joint excited at once.
+
+    The patterns of ``pattern.simultaneous_patterns``: each joint at a frequency of its
+    own, high enough that the tangential term is what the units feel, so the model is
+    a(t) = C q''(t) + a0 over every joint that moved (no velocity products, no
+    displacement: over a record of several sines both would be nearly collinear with
+    the accelerations, 4500 times worse conditioned). A shorter filter than the
+    sequential one: the patterns reach 11 Hz. Arguments as regress_jacobians'.
+    """
+    record = Record(t_s, positions, accel, smoothing_s)
+    travel = np.ptp(record.q, axis=0)
+    moved = np.flatnonzero(travel > STILL_RAD)
+    regressors = np.column_stack([record.qdd[:, moved], np.ones(len(record.q))])
+    lag = record.find_lag(regressors, max_lag_s) if max_lag_s else 0
+    return record.fit(regressors, moved, lag, t_min)
+
+
+class Record:
+    """A record's joint motion and accelerations, smoothed by one Savitzky-Golay filter."""
+
+    def __init__(self, t_s, positions, accel, smoothing_s):
+        t_s = np.asarray(t_s, dtype=np.float64)
+        self.q = np.asarray(positions, dtype=np.float64)
+        a = np.asarray(accel, dtype=np.float64)
+        n_samples, self.n_dofs = self.q.shape
+        if a.shape[0] != n_samples or a.ndim != 3 or a.shape[2] != 3:
+            raise ValueError(f'accel of shape {a.shape} for {n_samples} samples of '
+                             f'{self.n_dofs} joints: (samples, units, 3) expected')
+        self.n_units = a.shape[1]
+        self.dt = float(np.median(np.diff(t_s)))
+        self.window = max(5, int(round(smoothing_s / self.dt)) | 1)
+        if self.window >= n_samples:
+            raise ValueError(f'{n_samples} samples: too short a record for a '
+                             f'{self.window}-sample filter')
+        self.qd, self.qdd = self.smooth(self.q, 1), self.smooth(self.q, 2)
+        self.y = self.smooth(a.reshape(n_samples, -1))
+
+    def smooth(self, x, deriv=0):
+        return savgol_filter(x, self.window, 3, deriv=deriv, delta=self.dt, axis=0)
+
+    def find_lag(self, regressors, max_lag_s):
+        """Return how many samples the frames lag the motion (``find_lag``)."""
+        return find_lag(regressors, self.y, self.dt, max_lag_s, self.window)
+
+    def fit(self, regressors, moved, lag, t_min):
+        """
+        Return the RegressionResult of the accelerations on the regressors.
+
+        The frames are taken ``lag`` samples later; the first len(moved) columns are those
+        joints' accelerations: their coefficients, where they stand out of t_min standard
+        errors, are the Jacobian.
+        """
+        (regressors,), y = aligned(lag, (regressors,), self.y)
+        window = self.window
+        # the first and last half window are the filter's guesses: left out
+        keep = slice(window // 2, len(y) - window // 2)
+        x, y = regressors[keep], y[keep]
+        # columns scaled to unit norm: a joint that barely moved does not spoil the others
+        scale = np.linalg.norm(x, axis=0)
+        scale[scale == 0.0] = 1.0
+        beta, _, rank, _ = np.linalg.lstsq(x / scale, y, rcond=None)
+        residual = y - (x / scale) @ beta
+        dof = max(x.shape[0] - rank, 1)
+        sigma2 = np.sum(residual ** 2, axis=0) / dof
+        # samples of a smoothed signal are not independent: the errors count the window's
+        # worth of samples as one
+        sigma2 *= window
+        covariance = np.linalg.pinv((x / scale).T @ (x / scale))
+        stderr = np.sqrt(np.outer(np.diag(covariance), sigma2)) / scale[:, None]
+        beta = beta / scale[:, None]
+        c = np.zeros((self.n_dofs, self.n_units * 3))
+        se = np.full((self.n_dofs, self.n_units * 3), np.inf)
+        c[moved], se[moved] = beta[:len(moved)], stderr[:len(moved)]
+        c = np.where(np.abs(c) >= t_min * se, c, 0.0)
+        jacobian = c.T.reshape(self.n_units, 3, self.n_dofs)
+        return RegressionResult(jacobian, se.T.reshape(self.n_units, 3, self.n_dofs),
+                                np.array([ideal_lateral(j) for j in jacobian]),
+                                lag * self.dt)
+
+
+def find_lag(x, y, dt, max_lag_s, window):
     """
     Return by how many samples the smoothed accelerations ``y`` lag the joint motion.
 
-    The fit of every output on the most moved joint's acceleration, squared velocity and
-    displacement (and a constant), for each shift from -EARLY_LAG_S to ``max_lag_s``:
-    the shift of least residual, first in LAG_STEP_S steps, then to the sample.
+    ``x``: the regressors of the motion (samples x columns). The fit of every output on
+    them for each shift from -EARLY_LAG_S to ``max_lag_s``: the shift of least residual,
+    first in LAG_STEP_S steps, then to the sample.
     """
     n = len(y)
     max_lag, early = int(round(max_lag_s / dt)), int(round(EARLY_LAG_S / dt))
@@ -150,9 +197,6 @@ def find_lag(q, qd, qdd, y, dt, max_lag_s, window):
     margin = window // 2 + max(max_lag, early)
     if n <= 2 * margin + 4 * window:
         return 0      # too short a record to tell
-    joint = int(np.argmax(np.ptp(q, axis=0)))
-    x = np.column_stack([qdd[:, joint], qd[:, joint] ** 2, q[:, joint] - q[0, joint],
-                         np.ones(n)])
     x = x / np.maximum(np.linalg.norm(x, axis=0), 1e-300)
     rows = slice(margin, n - margin)
 
@@ -164,3 +208,12 @@ def find_lag(q, qd, qdd, y, dt, max_lag_s, window):
     coarse = min(range(-early, max_lag + 1, step), key=residual)
     return min(range(max(coarse - step + 1, -early), min(coarse + step, max_lag + 1)),
                key=residual)
+
+
+def aligned(lag, motion, y):
+    """Return the motion arrays and y cut so that sample i of both goes together."""
+    if lag > 0:       # sample i + lag of the frames goes with sample i of the motion
+        return [m[:-lag] for m in motion], y[lag:]
+    if lag < 0:
+        return [m[-lag:] for m in motion], y[:lag]
+    return motion, y

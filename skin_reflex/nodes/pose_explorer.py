@@ -7,7 +7,9 @@ the pattern (``amplitude_rad_s``, ``frequency_hz``, ``duration_s``, ``window``) 
 after it; eq. 6 (``weight_method`` paper_eq6) or the regression turns each record into
 one column of lateral weights, and the regression into one column of the units'
 Jacobians, which every tile keeps (``normal_dls``, ``map compare``); the tile goes to the
-map server on ``/sensory_motor_map/new_tile``. ``~/explore_key_poses`` moves to
+map server on ``/sensory_motor_map/new_tile``. With ``excitation`` simultaneous (and
+weight_method regression) every joint plays a pattern of its own at once, 2 s a pose,
+and one record gives every column (``regress_simultaneous``). ``~/explore_key_poses`` moves to
 each pose of ``key_poses_file`` (a YAML list of ``{joint name: position}``), explores it
 and moves on; ``~/return_to_pose`` drives the arm back to the last explored pose.
 Progress goes to ``~/progress`` (std_msgs/String) and the log; the answer says what was
@@ -40,8 +42,10 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from skin_reflex.core.pattern import ExplorationPattern, PatternError, WINDOWS
-from skin_reflex.core.regression import METHOD_REGRESSION, regress_jacobians
+from skin_reflex.core.pattern import (EXCITATIONS, ExplorationPattern, PatternError,
+                                      SIMULTANEOUS_EDGE_S, simultaneous_patterns, WINDOWS)
+from skin_reflex.core.regression import (METHOD_REGRESSION, regress_jacobians,
+                                         regress_simultaneous)
 from skin_reflex.core.smmap import Tile
 from skin_reflex.core.weights import lateral_weights, METHOD_PAPER
 from skin_reflex.core.yaml_file import load_yaml_text, read_yaml_file
@@ -76,6 +80,9 @@ PARAMETERS = (
     Param('weight_method', METHOD_PAPER, f"{METHOD_PAPER} (the paper's eq. 6) or "
           f"{METHOD_REGRESSION} (least squares on the measured joint motion: each unit's "
           'Jacobian too, stored in the tile; best with window hann)'),
+    Param('excitation', 'sequential', "sequential (each joint in turn, the paper's) or "
+          'simultaneous (every joint at once, each at a frequency of its own, 2 s a pose; '
+          'needs weight_method regression)'),
     Param('pre_s', 0.5, 'recording before the pattern', (0.0, 5.0)),
     Param('post_s', 0.5, 'recording after the pattern', (0.0, 5.0)),
     Param('max_velocity_rad_s', 1.0, 'the pattern must stay below this velocity',
@@ -114,14 +121,14 @@ SKIN_RESUME_S = 2.0
 # a session begins once no skin branch's unit list has come for this long (wall time):
 # the bridges' latched lists arrive as each is discovered, a moment apart
 UNITS_SETTLE_S = 0.5
-# parameter -> attribute, for the values read at start and those applied live
 WEIGHT_METHODS = (METHOD_PAPER, METHOD_REGRESSION)
 # a record whose frames lagged its joint states this much says so (a busy machine)
 LAG_SAID_S = 0.01
+# parameter -> attribute, for the values read at start and those applied live
 ATTRIBUTES = {
     'joints': 'joints', 'amplitude_rad_s': 'amplitude', 'frequency_hz': 'frequency',
     'duration_s': 'duration', 'window': 'window', 'pre_s': 'pre_s', 'post_s': 'post_s',
-    'weight_method': 'weight_method',
+    'weight_method': 'weight_method', 'excitation': 'excitation',
     'max_velocity_rad_s': 'max_velocity', 'max_acceleration_rad_s2': 'max_acceleration',
     'noise_floor_m_s2': 'noise_floor', 'return_tolerance_rad': 'return_tolerance',
     'max_retries': 'max_retries', 'move_speed_rad_s': 'move_speed',
@@ -187,6 +194,7 @@ class PoseExplorer(Node):
             raise StartupError(str(err)) from None
         try:
             check_weight_method(self.weight_method)
+            check_excitation(self.excitation, self.weight_method)
         except ValueError as err:
             raise StartupError(str(err)) from None
 
@@ -197,6 +205,7 @@ class PoseExplorer(Node):
         try:
             pattern_of(values)
             check_weight_method(values['weight_method'])
+            check_excitation(values['excitation'], values['weight_method'])
         except ValueError as err:      # a PatternError too
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
@@ -476,9 +485,10 @@ class PoseExplorer(Node):
             raise ExplorationAborted('no /skin/units: is the skin bridge running?')
         su_ids = list(self.su_ids)
         pattern = self.pattern()
-        method = self.weight_method
+        method, excitation = self.weight_method, self.excitation
         try:
             check_weight_method(method)     # live: set since the start
+            check_excitation(excitation, method)
         except ValueError as err:
             raise ExplorationAborted(str(err)) from None
         # the data node's clock: it keeps receiving /clock while a service runs
@@ -489,40 +499,31 @@ class PoseExplorer(Node):
         lateral = np.zeros((len(su_ids), len(joints)))
         jacobian = np.zeros((len(su_ids), 3, len(joints)))
         traces = {}
-        for d, joint in enumerate(joints):
-            for attempt in range(self.max_retries + 1):
-                self.progress(f'{label}: dof {d + 1}/{len(joints)} {joint}'
-                              + (f' (retry {attempt})' if attempt else ''))
-                try:
-                    record = self.play(joints, d, pattern)
-                except PatternInterrupted as err:
-                    failure = str(err)
-                    self.get_logger().warn(failure)
-                    self.move_to(joints, pose)
-                    continue
-                back = abs(record['q_end'][joint] - pose[joint])
-                if back <= self.return_tolerance:
-                    break
-                failure = (f'{joint} did not come back to the pose within '
-                           f'{self.return_tolerance:g} rad')
-                self.get_logger().warn(f'{joint} ended {back:.4f} rad from the pose')
-                self.move_to(joints, pose)
-            else:
-                raise ExplorationAborted(f'{failure} ({self.max_retries + 1} tries)')
-            if record['accel'].shape[1] != len(su_ids):
-                raise ExplorationAborted(
-                    f'the skin units changed while exploring ({len(su_ids)}, then '
-                    f'{record["accel"].shape[1]}): a skin branch came or went; explore again')
-            accel = fill_gaps(record['accel'], su_ids, joint)
+        if excitation == 'simultaneous':
+            # every joint at once, each at its own frequency: one record, every column
+            patterns = simultaneous_patterns(len(joints), self.amplitude,
+                                             self.max_acceleration)
+            record = self.play_until_back(joints, pose, dict(enumerate(patterns)),
+                                          SIMULTANEOUS_EDGE_S, SIMULTANEOUS_EDGE_S,
+                                          f'{label}: all {len(joints)} dofs at once')
+            accel = fill_gaps(self.union_record(record, su_ids), su_ids, 'every joint')
+            result = regress_simultaneous(*record_motion(record, joints, accel,
+                                                         self.skin_rate_hz))
+            self.say_lag(result, 'every joint')
+            jacobian, lateral = result.jacobian, result.lateral
+            self.move_to(joints, pose)
+        for d, joint in enumerate(joints if excitation == 'sequential' else ()):
+            record = self.play_until_back(joints, pose, {d: pattern}, self.pre_s,
+                                          self.post_s, f'{label}: dof {d + 1}/{len(joints)} '
+                                          f'{joint}')
+            accel = fill_gaps(self.union_record(record, su_ids), su_ids, joint)
             # the Jacobian column of the joint that was excited (the others moved little),
             # by either method: the tile keeps it beside the lateral weights, so that a
             # map of the paper's weights serves normal_dls too and shows both against a URDF
             result = regress_jacobians(*record_motion(record, joints, accel,
                                                       self.skin_rate_hz))
             jacobian[:, :, d] = result.jacobian[:, :, d]
-            if result.lag_s >= LAG_SAID_S:
-                self.get_logger().info(f'{joint}: the skin frames were {1000 * result.lag_s:.0f}'
-                                       ' ms behind the joint states (aligned)')
+            self.say_lag(result, joint)
             if method == METHOD_REGRESSION:
                 lateral[:, d] = result.lateral[:, d]
             else:
@@ -539,22 +540,69 @@ class PoseExplorer(Node):
         self.write_trace(tile, traces, joints)
         return self.send_tile(tile)
 
-    def play(self, joints, d, pattern):
-        """Play the pattern on joint d with recording around it; return the record."""
+    def play_until_back(self, joints, pose, patterns, pre_s, post_s, line):
+        """
+        Play patterns {joint index: pattern} once the progress line is out; return the record.
+
+        A pattern the skin interrupted, or one after which a joint did not come back to
+        the pose, is played again (max_retries times), then the exploration aborts.
+        """
+        for attempt in range(self.max_retries + 1):
+            self.progress(line + (f' (retry {attempt})' if attempt else ''))
+            try:
+                record = self.play(joints, patterns, pre_s, post_s)
+            except PatternInterrupted as err:
+                failure = str(err)
+                self.get_logger().warn(failure)
+                self.move_to(joints, pose)
+                continue
+            back = {joints[d]: abs(record['q_end'][joints[d]] - pose[joints[d]])
+                    for d in patterns}
+            worst = max(back, key=back.get)
+            if back[worst] <= self.return_tolerance:
+                return record
+            failure = (f'{worst} did not come back to the pose within '
+                       f'{self.return_tolerance:g} rad')
+            self.get_logger().warn(f'{worst} ended {back[worst]:.4f} rad from the pose')
+            self.move_to(joints, pose)
+        raise ExplorationAborted(f'{failure} ({self.max_retries + 1} tries)')
+
+    def union_record(self, record, su_ids):
+        """Return a record's frames (frames x units x 3); abort if the units changed."""
+        if record['accel'].shape[1] != len(su_ids):
+            raise ExplorationAborted(
+                f'the skin units changed while exploring ({len(su_ids)}, then '
+                f'{record["accel"].shape[1]}): a skin branch came or went; explore again')
+        return record['accel']
+
+    def say_lag(self, result, what):
+        if result.lag_s >= LAG_SAID_S:
+            self.get_logger().info(f'{what}: the skin frames were {1000 * result.lag_s:.0f}'
+                                   ' ms behind the joint states (aligned)')
+
+    def play(self, joints, patterns, pre_s, post_s):
+        """
+        Play {joint index: pattern} with recording around it; return the record.
+
+        Each pattern starts ``pre_s`` after the record does; the record ends ``post_s``
+        after the longest.
+        """
         self.collect_frames()   # older frames are not part of the record
         # the accelerometer frames of each branch; the union is made once it is done
         self.recording = {'accel': {}, 'js': [], 'command': []}
         self.max_prox = None
         t0, _ = self.next_tick()
         t = t0
-        total = self.pre_s + pattern.duration_s + self.post_s
+        total = pre_s + max(p.duration_s for p in patterns.values()) + post_s
         velocity = np.zeros(len(joints))
+        moving = ', '.join(joints[d] for d in patterns)
         last_frame_t, frames = t0, self.frame_count()
         while t - t0 < total:
             velocity[:] = 0.0
-            velocity[d] = pattern.velocity(t - t0 - self.pre_s)
+            for d, pattern in patterns.items():
+                velocity[d] = pattern.velocity(t - t0 - pre_s)
             self.command(velocity)
-            self.recording['command'].append((t, float(velocity[d])))
+            self.recording['command'].append((t, *velocity[list(patterns)].tolist()))
             t, q = self.next_tick()
             if self.frame_count() > frames:
                 last_frame_t, frames = t, self.frame_count()
@@ -562,7 +610,7 @@ class PoseExplorer(Node):
                 self.stop_arm(joints)
                 self.recording = None
                 stopped = (f'skin frames stopped: none for {t - last_frame_t:.2f} s of sim '
-                           f'time while {joints[d]} moved')
+                           f'time while {moving} moved')
                 if not self.frames_resume(joints, frames):
                     raise ExplorationAborted(f'{stopped}, nor in {SKIN_RESUME_S:g} s after')
                 raise PatternInterrupted(f'{stopped}; they came back: the pattern is '
@@ -640,6 +688,15 @@ def pattern_of(values):
     return ExplorationPattern(values['amplitude_rad_s'], values['frequency_hz'],
                               values['duration_s'], values['window']).check_limits(
         values['max_velocity_rad_s'], values['max_acceleration_rad_s2'])
+
+
+def check_excitation(excitation, method):
+    """Raise ValueError for an excitation the explorer cannot explore with."""
+    if excitation not in EXCITATIONS:
+        raise ValueError(f'excitation {excitation!r} is not one of {list(EXCITATIONS)}')
+    if excitation == 'simultaneous' and method != METHOD_REGRESSION:
+        raise ValueError(f'excitation simultaneous needs weight_method {METHOD_REGRESSION} '
+                         f'(eq. 6 takes one joint at a time), not {method!r}')
 
 
 def check_weight_method(method):

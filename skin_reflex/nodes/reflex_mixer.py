@@ -654,8 +654,9 @@ class ReflexMixer(Node):
                 return reaction.clamp_velocities(omega, self.max_velocity)
             if not self.fallback_said:
                 self.fallback_said = True
-                self.get_logger().warn('normal_dls: the active tile has no Jacobians (explore '
-                                       'with weight_method regression): eq. 8 instead')
+                self.get_logger().warn('normal_dls: the active tile has no Jacobians (a map '
+                                       'explored before tiles kept them: explore it again): '
+                                       'eq. 8 instead')
         omega = reaction.map_to_joint_velocities(self.mapped_tile(), self.unit_reaction)  # eq. 8
         return reaction.clamp_velocities(omega, self.max_velocity)
 

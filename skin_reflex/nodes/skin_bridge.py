@@ -469,7 +469,7 @@ class SkinBridge(Node):
         summary = DiagnosticStatus(
             level=DiagnosticStatus.WARN if dropped else DiagnosticStatus.OK,
             # named after the node: several bridges (skin branches) stay apart
-            name=f'{self.get_name()}: datagrams',
+            name=f'{self.get_name()}{DATAGRAMS_STATUS}',
             message=f'{counters["received"]} received, {dropped} dropped',
             values=[KeyValue(key=k, value=str(v)) for k, v in counters.items()])
         msg = DiagnosticArray(status=[summary] + units)
@@ -494,6 +494,16 @@ def udp_drops(sock):
             if len(fields) > 12 and fields[9] == inode:
                 return int(fields[-1])
     raise ValueError('socket not in /proc/net/udp')
+
+
+DATAGRAMS_STATUS = ': datagrams'   # a bridge's summary status: "<node name>: datagrams"
+
+
+def datagram_counters(msg):
+    """Return {bridge node name: {counter: value}} of a /diagnostics message."""
+    return {status.name[:-len(DATAGRAMS_STATUS)]: {kv.key: int(kv.value)
+                                                   for kv in status.values}
+            for status in msg.status if status.name.endswith(DATAGRAMS_STATUS)}
 
 
 def main(args=None):
