@@ -182,8 +182,18 @@ def rebuild_tile(exploration, data, method):
                        np.searchsorted(js_ns, chosen[-1][0]) + 1)
         record = {'js': [(state.stamp_s, list(state.name), state.position.tolist())
                          for _, state in data['js'][around]]}
-        result = regress_jacobians(*pose_explorer.record_motion(record, joints, accel, rate))
-        jacobian[:, :, d] = result.jacobian[:, :, d]
+        result = None
+        try:
+            if len(record['js']) < 2:
+                raise ValueError(f'{len(record["js"])} joint states in the bag while it played')
+            result = regress_jacobians(*pose_explorer.record_motion(record, joints, accel,
+                                                                    rate))
+        except ValueError as err:
+            if method == METHOD_REGRESSION:
+                raise RebuildError(f'{joint}: {err}: the regression needs the joint motion')
+            jacobian = None     # eq. 6 needs only the frames: a tile without Jacobians
+        if result is not None and jacobian is not None:
+            jacobian[:, :, d] = result.jacobian[:, :, d]
         if method == METHOD_REGRESSION:
             lateral[:, d] = result.lateral[:, d]
         else:

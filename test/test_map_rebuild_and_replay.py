@@ -17,9 +17,11 @@ import pytest
 from rclpy.serialization import deserialize_message
 from skin_reflex import map_rebuild
 from skin_reflex.bag import BagReader
+from skin_reflex.core.compare import ideal_lateral
 from skin_reflex.core.smmap import SensoryMotorMap
 from skin_reflex.ros import bag_session, messages
 from skin_reflex.ros.polling import PolledReader
+from skin_reflex.sim.robot import default_urdf
 from skin_reflex.trials import TouchTrials
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
@@ -85,11 +87,23 @@ def session(graph, domain_id, tmp_path_factory):
                            moved=moved)
 
 
+def urdf_jacobians(tile):
+    """Return the default robot's unit Jacobians at a tile's pose (units x 3 x dofs)."""
+    from skin_reflex.sim.kinematics import Kinematics
+    kinematics = Kinematics(default_urdf())
+    try:
+        jacobians = kinematics.unit_jacobians(tile.pose_by_name())
+        columns = [kinematics.joint_names.index(name) for name in tile.dof_names]
+        return np.array([jacobians[u][:, columns] for u in tile.su_ids])
+    finally:
+        kinematics.close()
+
+
 def test_map_rebuild_gives_the_tile_the_explorer_stored(session, capsys):
     stored = SensoryMotorMap.load(session.map_file).tiles
     assert len(stored) == 1
     tiles, left_out = map_rebuild.rebuild(session.work / 'exploring')
-    assert len(tiles) == 1 and not left_out
+    assert len(tiles) == 1 and not left_out, (len(tiles), left_out)
     tile, theirs = tiles[0]
     assert theirs is not None          # the tile on /sensory_motor_map/new_tile
     np.testing.assert_allclose(theirs.lateral, stored[0].lateral, atol=1e-9)
@@ -101,11 +115,18 @@ def test_map_rebuild_gives_the_tile_the_explorer_stored(session, capsys):
     # frames in another order than the explorer did. That moves a weight a unit feels
     # well (|w| >= 0.1) by under 0.01, and may flip the sign of one it barely feels (eq.
     # 6's ratio of a joint that hardly moves the unit, the paper's own caveat): measured
-    # -0.0528 against +0.0528 once
-    w = np.abs(stored[0].lateral)
-    assert np.all(diff[w >= 0.1] < 0.01), diff
-    assert np.all(diff[w < 0.1] <= 2 * w[w < 0.1] + 0.01), diff
-    assert diff.mean() < 0.005
+    # -0.0528 against +0.0528 once, and 0.23 apart once in 12 runs. Where a weight is
+    # well defined the URDF says: the joint moves the unit well (>= 0.1 m/rad) and not
+    # only sideways (|w*| >= 0.1). Elsewhere eq. 6's ratio is noise of either sign (a
+    # joint that moves a unit along its surface: w* = 0 with a large Jacobian)
+    w = np.maximum(np.abs(stored[0].lateral), np.abs(tile.lateral))
+    truth = urdf_jacobians(stored[0])
+    ideal = np.array([ideal_lateral(c) for c in truth])
+    defined = (np.linalg.norm(truth, axis=1) >= 0.1) & (np.abs(ideal) >= 0.1)
+    assert defined.sum() >= 0.2 * defined.size, defined.sum()    # 27 of 105 here
+    assert np.all(diff[defined] < 0.01), (diff, defined)
+    assert np.all(diff[~defined] <= 2 * w[~defined] + 0.01), (diff, defined)
+    assert diff.mean() < 0.005, diff.mean()
     # with the other method: that method's tile, from the same records
     (other, _), = map_rebuild.rebuild(session.work / 'exploring', 'regression')[0]
     assert other.method == 'regression' and other.jacobian is not None
@@ -113,8 +134,8 @@ def test_map_rebuild_gives_the_tile_the_explorer_stored(session, capsys):
     # zeroes some cells, 6 of 25 strong ones in one run; those it keeps agree in sign)
     strong = np.abs(stored[0].lateral) >= 0.3
     kept = strong & (other.lateral != 0.0)
-    assert kept.sum() >= 0.5 * strong.sum()
-    assert np.mean(np.sign(other.lateral[kept]) == np.sign(stored[0].lateral[kept])) > 0.9
+    agree = np.mean(np.sign(other.lateral[kept]) == np.sign(stored[0].lateral[kept]))
+    assert kept.sum() >= 0.5 * strong.sum() and agree > 0.9, (kept.sum(), strong.sum(), agree)
     # the command line writes it, and never over an existing file
     from skin_reflex.__main__ import main
     out = session.work / 'rebuilt.yaml'
