@@ -152,8 +152,8 @@ class PoseExplorer(Node):
         self.add_on_set_parameters_callback(self.validate_parameters)
         self.add_post_set_parameters_callback(self.on_parameters)
 
-        # the answers (unit list, tile results, the mixer's) and /clock come through a
-        # second node with its own single-threaded executor, so that they keep flowing
+        # the answers (unit list, tile results, the mixer's) come through a second node
+        # with its own single-threaded executor, so that they keep flowing
         # while a service callback of this node runs a whole exploration. /clock comes
         # through this node's clock thread (skin_reflex.ros.sim_clock), which sets both
         # nodes' clocks. The 1 kHz streams are polled (skin_reflex.ros.polling) and only
