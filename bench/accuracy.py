@@ -13,8 +13,8 @@ measured against the URDF's Jacobians as ``map compare`` measures a map:
   after: 1.5 s a joint, 10.5 s a pose for 7 joints);
 - ``regression`` with ``simultaneous`` excitation (the explorer's ``excitation``):
   every joint at once, ``pattern.simultaneous_patterns`` (joint j a Hann-windowed sine
-  of (2j + 6) periods in 1.6 s, within 0.4 rad/s and 10 rad/s^2), 0.2 s before and
-  after: 2.0 s a pose, ``regress_simultaneous`` on the one record.
+  of (2j + 6) periods in 1.6 s, within 0.4 rad/s and 10 rad/s^2), 0.1 s before and
+  after: 1.8 s a pose, ``regress_simultaneous`` on the one record.
 
 Figures per row, over every tile: mean |w - w*|, sign agreement where |w*| >= 0.1, the
 spurious mean |w| where w* = 0, the Jacobian error (Frobenius, per unit), and the share

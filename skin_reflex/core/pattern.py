@@ -119,7 +119,7 @@ class ExplorationPattern:
 # simultaneous excitation (beyond the paper, issue #10): every joint at once
 EXCITATIONS = ('sequential', 'simultaneous')
 SIMULTANEOUS_S = 1.6          # the patterns' duration
-SIMULTANEOUS_EDGE_S = 0.2     # recorded at rest before and after
+SIMULTANEOUS_EDGE_S = 0.1     # recorded at rest before and after
 
 
 def simultaneous_patterns(n_joints, amplitude_rad_s, max_acceleration_rad_s2,
