@@ -21,6 +21,12 @@ def pytest_report_header(config):
     return f'numpy {numpy.__version__}, scipy {scipy.__version__}'
 
 
+# Fast DDS's ports of domain d are 7400 + 250 d and up (+11 + 2 pid: a participant's
+# user traffic). test_colcon_build puts the skin on 47500 + d: for domain 161 that is
+# 47661, the port the domain's own first participant takes (seen in CI: "cannot listen
+# on 127.0.0.1:47661: Address already in use"); no other test domain meets its ports so
+DDS_DOMAINS_ON_SKIN_PORT = {161}
+
 # the domain ids this process holds: a lock file each, released when the process ends
 _held = []
 
@@ -35,6 +41,8 @@ def next_domain_id():
     """
     for _ in range(190):
         domain = 10 + (next(_domains) - 10) % 190
+        if domain in DDS_DOMAINS_ON_SKIN_PORT:
+            continue
         lock = open(os.path.join(tempfile.gettempdir(), f'skin_reflex_test_domain_{domain}.lock'),
                     'w')
         try:
