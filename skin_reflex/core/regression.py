@@ -21,10 +21,11 @@ relation holds through it).
 
 The skin frames carry no time stamps, and the explorer takes them as they arrive: on a
 busy machine a record's frames lag its joint states by a few to tens of milliseconds
-(2-40 ms in one demo run, different for every record), and a lag turns the tangential
+(1-48 ms in one demo run, different for every record), and a lag turns the tangential
 term into a residual as large as itself (a joint whose column came out zero). The lag
 is found from the record itself: the accelerations against the excited joint's motion
-shifted by 0 to ``MAX_LAG_S``, the shift of least residual (all units and axes
+(every joint's, for a simultaneous record) shifted by -``EARLY_LAG_S`` to
+``MAX_LAG_S``, the shift of least residual (all units and axes
 together: they share the one stream), first in steps of ``LAG_STEP_S``, then to the
 millisecond; the regression then runs on the aligned record.
 
