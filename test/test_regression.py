@@ -140,3 +140,19 @@ def test_a_simultaneous_record_gives_every_column_within_5_percent(lag_ms):
         assert error <= 0.05, (unit, error)
     # no weight from joints that cannot move the unit (their crosstalk stays out)
     assert np.all(result.jacobian[2, :, 4:] == 0.0) and np.all(result.lateral[2, 4:] == 0.0)
+
+
+def test_a_joint_that_moves_a_unit_mostly_sideways_keeps_the_sign_of_its_weight():
+    """The column's test, not each axis's: a small z of a joint that moves the unit stays."""
+    c = jacobians(seed=8, n_dofs=7)
+    c[2, :, 4] = [0.06, 0.0, -0.012]   # sideways, a little away: w* = +0.17
+    c[2, :, 5:] = 0.0
+    # a residual of 0.25 m/s^2: what a sim record's unmodelled terms (velocity products
+    # of other joints) leave beside the sensor's noise
+    record = simultaneous_record(c, noise=0.25)
+    result = regress_simultaneous(*record)
+    assert ideal_lateral(c[2])[4] == pytest.approx(0.1667, abs=1e-4)
+    assert result.lateral[2, 4] > 0.05, result.jacobian[2, :, 4]
+    assert np.all(result.lateral[2, 5:] == 0.0)
+    # each axis on its own at 8 errors (the test before) loses the weight
+    assert regress_simultaneous(*record, t_min=8.0, t_column=0.0).lateral[2, 4] == 0.0

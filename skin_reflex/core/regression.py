@@ -12,8 +12,9 @@ every joint's measured motion as a regressor (angular acceleration, the velocity
 products, the displacement, a constant), least squares gives C free of the other terms,
 and the small coupled motion of joints that were not excited stands apart from the one
 that was. A coefficient that does not stand out of its own standard error (``t_min``
-times it) is zero: a joint that does not move a unit gets no weight. The lateral weight
-follows from C as ``core.compare.ideal_lateral`` defines it.
+times it) is zero, and so is a joint's whole column (its three axes) where none of them
+stands out of ``t_column`` times its error: a joint that does not move a unit gets no
+weight. The lateral weight follows from C as ``core.compare.ideal_lateral`` defines it.
 
 The joint motion is differentiated, and the accelerations smoothed, by one
 Savitzky-Golay filter (the same on both sides of the equation, so that the linear
@@ -46,9 +47,16 @@ METHOD_REGRESSION = 'regression'     # a tile's method, beside weights.METHOD_PA
 SMOOTHING_S = 0.051      # the filter's window: a tenth of the pattern's 2 Hz period
 SIMULTANEOUS_SMOOTHING_S = 0.021   # simultaneous excitation: patterns up to 11 Hz
 # every joint moves every unit's record there, also those that cannot move the unit: a
-# stricter test keeps their crosstalk out (bench/accuracy.py, random layouts: spurious
-# weights 0.149 at 2, 0.051 at 4, 0.022 at 6, 0 at 8; sign agreement 98.3 % at 8)
-SIMULTANEOUS_T_MIN = 8.0
+# strict test of the whole column keeps their crosstalk out, and within a column that
+# stands out each coefficient needs only its own error. The column's test decides
+# whether the joint moves the unit; a small axis of a joint that does (the part along
+# the normal of a unit moved mostly sideways: the sign of its weight) stays. Tested per
+# coefficient at 8 instead (the test before): sign agreement 98.3 % on the random layouts
+# of bench/accuracy.py (seed 1; 97.4 and 98.2 % with seeds 2, 3), spurious 0.0081;
+# by column at 10 and coefficient at 1: 100, 99.6, 99.1 %, spurious 0 (8 by column:
+# spurious 0.003)
+SIMULTANEOUS_T_COLUMN = 10.0
+SIMULTANEOUS_T_MIN = 1.0
 # a coefficient below t_min standard errors is zero. The errors count a filter window's
 # samples as one, which makes them conservative: 2 kept the random layouts' spurious
 # weights at 0 and put their sign agreement at 99.6 % (4: 96.1 %, a weak joint's cell
@@ -102,6 +110,7 @@ def regress_jacobians(t_s, positions, accel, t_min=T_MIN, smoothing_s=SMOOTHING_
 
 
 def regress_simultaneous(t_s, positions, accel, t_min=SIMULTANEOUS_T_MIN,
+                         t_column=SIMULTANEOUS_T_COLUMN,
                          smoothing_s=SIMULTANEOUS_SMOOTHING_S, max_lag_s=MAX_LAG_S):
     """
     Return the RegressionResult of a record of every joint excited at once.
@@ -118,7 +127,7 @@ def regress_simultaneous(t_s, positions, accel, t_min=SIMULTANEOUS_T_MIN,
     moved = np.flatnonzero(travel > STILL_RAD)
     regressors = np.column_stack([record.qdd[:, moved], np.ones(len(record.q))])
     lag = record.find_lag(regressors, max_lag_s) if max_lag_s else 0
-    return record.fit(regressors, moved, lag, t_min)
+    return record.fit(regressors, moved, lag, t_min, t_column)
 
 
 class Record:
@@ -148,13 +157,14 @@ class Record:
         """Return how many samples the frames lag the motion (``find_lag``)."""
         return find_lag(regressors, self.y, self.dt, max_lag_s, self.window)
 
-    def fit(self, regressors, moved, lag, t_min):
+    def fit(self, regressors, moved, lag, t_min, t_column=0.0):
         """
         Return the RegressionResult of the accelerations on the regressors.
 
         The frames are taken ``lag`` samples later; the first len(moved) columns are those
         joints' accelerations: their coefficients, where they stand out of t_min standard
-        errors, are the Jacobian.
+        errors and one axis of their joint's column stands out of t_column, are the
+        Jacobian.
         """
         (regressors,), y = aligned(lag, (regressors,), self.y)
         window = self.window
@@ -177,11 +187,15 @@ class Record:
         c = np.zeros((self.n_dofs, self.n_units * 3))
         se = np.full((self.n_dofs, self.n_units * 3), np.inf)
         c[moved], se[moved] = beta[:len(moved)], stderr[:len(moved)]
-        c = np.where(np.abs(c) >= t_min * se, c, 0.0)
         jacobian = c.T.reshape(self.n_units, 3, self.n_dofs)
-        return RegressionResult(jacobian, se.T.reshape(self.n_units, 3, self.n_dofs),
-                                np.array([ideal_lateral(j) for j in jacobian]),
-                                lag * self.dt)
+        stderr = se.T.reshape(self.n_units, 3, self.n_dofs)
+        # a joint that did not move has an infinite error: no coefficient, whatever t
+        size, moved_joint = np.abs(jacobian), np.isfinite(stderr)
+        error = np.where(moved_joint, stderr, 0.0)
+        column = (moved_joint & (size >= t_column * error)).any(axis=1, keepdims=True)
+        jacobian = np.where(column & moved_joint & (size >= t_min * error), jacobian, 0.0)
+        return RegressionResult(jacobian, stderr,
+                                np.array([ideal_lateral(j) for j in jacobian]), lag * self.dt)
 
 
 def find_lag(x, y, dt, max_lag_s, window):
@@ -198,13 +212,16 @@ def find_lag(x, y, dt, max_lag_s, window):
     margin = window // 2 + max(max_lag, early)
     if n <= 2 * margin + 4 * window:
         return 0      # too short a record to tell
+    # the motion's rows stay, only the frames shift: one basis of the motion's columns
+    # (what lstsq's rank cut keeps), and each shift's residual is what it leaves out
+    # (a tenth of a least squares a shift)
     x = x / np.maximum(np.linalg.norm(x, axis=0), 1e-300)
-    rows = slice(margin, n - margin)
+    basis, values, _ = np.linalg.svd(x[margin:n - margin], full_matrices=False)
+    basis = basis[:, values > values[0] * max(x.shape) * np.finfo(float).eps]
 
     def residual(lag):
         shifted = y[margin + lag:n - margin + lag]
-        beta, *_ = np.linalg.lstsq(x[rows], shifted, rcond=None)
-        return float(np.sum((shifted - x[rows] @ beta) ** 2))
+        return float(np.sum(shifted * shifted) - np.sum((basis.T @ shifted) ** 2))
 
     coarse = min(range(-early, max_lag + 1, step), key=residual)
     return min(range(max(coarse - step + 1, -early), min(coarse + step, max_lag + 1)),
