@@ -235,9 +235,8 @@ def test_a_regression_tile_and_normal_dls_move_the_touched_unit_straight_away(sy
         fraction = trials.normal_fraction(11)
         print(f'unit 11 touched: lateral_eq8 {1000 * eq8[0]:+.1f} mm along its normal, '
               f'normal fraction {eq8[1]:.3f}; normal_dls {1000 * moved:+.1f} mm, {fraction:.3f}')
-        # issue #10 asks 0.9; measured 0.875 at the default pose (eq. 8: 0.825): the hand
-        # follows the unit, its neighbours' proximity rises too, and the arm lags 20 ms
-        assert moved < 0 and fraction >= 0.8, (moved, fraction)
+        # issue #10 asks 0.9; measured 1.000 at the default pose in six runs (eq. 8: 0.82)
+        assert moved < 0 and fraction >= 0.9, (moved, fraction)
     finally:
         client.set_parameters('reflex_mixer', reaction='lateral_eq8')
         client.set_parameters('pose_explorer', weight_method='paper_eq6')
@@ -278,8 +277,10 @@ def test_a_simultaneous_exploration_gives_the_urdfs_jacobians_in_two_seconds(sys
     print(f'simultaneous: {tile.duration_s:.2f} s of sim time, Jacobian error '
           f'{figures["jacobian_error"]:.1%}, sign {figures["sign_agreement"]:.1%}, spurious '
           f'{figures["spurious"]:.4f}')
-    # the patterns take 2.0 s; the move back to the pose and the computing add a little
-    assert tile.duration_s < 3.0
+    # the record takes 1.8 s; waiting for its last frames and the computing add a little
+    # (the moves back to the pose are not counted). The sim runs free here: how much
+    # depends on the machine's load, so the bound is loose (measured 1.85-1.87 s)
+    assert 1.8 <= tile.duration_s < 3.0
     assert figures['jacobian_error'] <= 0.05
     assert figures['sign_agreement'] >= 0.95
 

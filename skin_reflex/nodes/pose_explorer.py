@@ -184,6 +184,7 @@ class PoseExplorer(Node):
         self.key_srv = self.create_service(Trigger, '~/explore_key_poses', self.on_key_poses)
         self.return_srv = self.create_service(Trigger, '~/return_to_pose', self.on_return)
         self.explored_pose = None
+        self.moves_s = 0.0      # sim time of the moves to the pose (move_to)
         self.mixer_quiet = False
         self.quiet_renewed_s = -math.inf
         self.data_thread = threading.Thread(target=self.spin_data, daemon=True)
@@ -458,7 +459,11 @@ class PoseExplorer(Node):
         return response
 
     def move_to(self, joints, pose, timeout_s=60.0):
-        """Drive the joints to a pose ({name: position}) with a clamped P-controller."""
+        """
+        Drive the joints to a pose ({name: position}) with a clamped P-controller.
+
+        The sim time it took, the hold at the pose included, adds to ``moves_s``.
+        """
         t0, q = self.next_tick()
         while True:
             error = np.array([pose.get(j, q[j]) - q[j] for j in joints])
@@ -470,14 +475,16 @@ class PoseExplorer(Node):
             if t - t0 > timeout_s:
                 raise ExplorationAborted(f'did not reach the pose in {timeout_s:g} s '
                                          f'(error {np.max(np.abs(error)):.3f} rad)')
-        self.hold(joints, 0.2)
+        self.moves_s += self.hold(joints, 0.2) - t0
 
     def hold(self, joints, duration_s):
+        """Hold the joints still for duration_s of sim time; return the sim time then."""
         t0, _ = self.next_tick()
         t = t0
         while t - t0 < duration_s:
             self.stop_arm(joints)
             t, _ = self.next_tick()
+        return t
 
     def explore_pose(self, joints, label):
         """Explore the current pose; send its tile; return what the map server said."""
@@ -492,7 +499,7 @@ class PoseExplorer(Node):
         except ValueError as err:
             raise ExplorationAborted(str(err)) from None
         # the data node's clock: it keeps receiving /clock while a service runs
-        started = messages.clock_s(self.data)
+        started, self.moves_s = messages.clock_s(self.data), 0.0
         _, q0 = self.next_tick()
         pose = {j: q0[j] for j in joints}
         self.explored_pose = pose
@@ -532,7 +539,8 @@ class PoseExplorer(Node):
                                                 noise_floor_m_s2=self.noise_floor).weights
             traces[joint] = record
             self.move_to(joints, pose)
-        duration = messages.clock_s(self.data) - started
+        # what the pose took, the moves back to it after each pattern excluded (issue #10)
+        duration = messages.clock_s(self.data) - started - self.moves_s
         # the map's names: a map explored on one robot serves another (joint_name_map)
         tile = Tile(su_ids, [self.joint_names.to_map(j) for j in joints],
                     [pose[j] for j in joints], lateral, duration,
