@@ -19,7 +19,9 @@ measured against the URDF's Jacobians as ``map compare`` measures a map:
 Figures per row, over every tile: mean |w - w*|, sign agreement where |w*| >= 0.1, the
 spurious mean |w| where w* = 0, the Jacobian error (Frobenius, per unit), and the share
 of units the arm can move whose motion under ``normal_dls`` (on the tile's own
-Jacobians; eq. 8 for paper_eq6) is at least 0.9 along the normal.
+Jacobians; eq. 8 for paper_eq6) is at least 0.9 along the normal, and that share among
+the units whose normal reach (``core.compare.normal_reach``: the most any joint velocity
+gives) is at least 0.9, beside how many units those are.
 
     .venv/bin/python bench/accuracy.py [--layouts 3] [--poses 2] [--units 12] [--seed 1]
 """
@@ -159,15 +161,19 @@ class InProcessExplorer:
 
 def measure(rows, name, lateral, truth, jacobian):
     figures = compare_tile(lateral, truth, jacobian)
-    fractions = [f for f in figures['normal_fraction']['normal_dls'] if f is not None]
+    # every unit the arm can move (a reach); a command that does not move it, not along
+    pairs = [(f is not None and f >= 0.9, r) for f, r in zip(
+        figures['normal_fraction']['normal_dls'], figures['normal_reach']) if r is not None]
     row = rows.setdefault(name, {'err': [], 'sign': [], 'spurious': [], 'jacobian': [],
-                                 'normal': []})
+                                 'normal': [], 'reachable': []})
     row['err'].append(figures['mean_abs_err'])
     row['sign'].append(figures['sign_agreement'])
     row['spurious'].append(figures['spurious'])
     if figures['jacobian_error'] is not None:
         row['jacobian'].append(figures['jacobian_error'])
-    row['normal'] += [f >= 0.9 for f in fractions]
+    row['normal'] += [along for along, _ in pairs]
+    # of the units some command could move 0.9 along the normal, how many this one does
+    row['reachable'] += [along for along, reach in pairs if reach >= 0.9]
 
 
 def explore_robot(rows, urdf, poses, label):
@@ -193,16 +199,20 @@ def table(rows):
                                   + SEQUENTIAL['post_s']),
                'simultaneous': SIMULTANEOUS_S + 2 * SIMULTANEOUS_EDGE_S}
     lines = ['| robot | method | excitation | mean abs(w - w*) | sign right | spurious | '
-             'Jacobian error | units >= 0.9 along the normal | s a pose |',
-             '|---|---|---|---|---|---|---|---|---|']
+             'Jacobian error | units >= 0.9 along the normal | of those that can be | '
+             's a pose |',
+             '|---|---|---|---|---|---|---|---|---|---|']
     for (robot, method, excitation), r in rows.items():
         jac = f'{100 * np.mean(r["jacobian"]):.1f} %' if r['jacobian'] else '-'
         reaction = 'normal_dls' if r['jacobian'] else 'eq. 8'
         normal = (f'{100 * np.mean(r["normal"]):.0f} % ({reaction})' if r['normal']
                   else f'none moves ({reaction})')
+        reachable = (f'{100 * np.mean(r["reachable"]):.0f} % of '
+                     f'{100 * len(r["reachable"]) / len(r["normal"]):.0f} %'
+                     if r['reachable'] else '-')
         lines.append(f'| {robot} | {method} | {excitation} | {np.mean(r["err"]):.4f} | '
                      f'{100 * np.mean(r["sign"]):.1f} % | {np.mean(r["spurious"]):.4f} | '
-                     f'{jac} | {normal} | {seconds[excitation]:.1f} |')
+                     f'{jac} | {normal} | {reachable} | {seconds[excitation]:.1f} |')
     return '\n'.join(lines)
 
 

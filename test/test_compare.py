@@ -42,6 +42,10 @@ def test_the_normal_reaction_moves_the_unit_straight_away_as_far_as_it_can():
     closest = 0.3 / np.hypot(0.1, 0.3)
     assert compare.normal_fraction(C, compare.reaction.normal_velocities(C, 0.4)) \
         == pytest.approx(closest, abs=1e-3)
+    # which is the most any command gives it: its normal reach
+    assert compare.normal_reach(C) == pytest.approx(closest)
+    assert compare.normal_reach(FULL) == pytest.approx(1.0)
+    assert compare.normal_reach(C[:, 1:]) == pytest.approx(0.0)    # sideways only
 
 
 def test_an_exact_tile_scores_perfectly_and_a_sign_flipped_one_fails():

@@ -9,7 +9,10 @@ The truth at a tile's pose is each unit's translational Jacobian in its own fram
   the unit along its -z, away from what it senses, weighs positive), 0 where the joint
   cannot move the unit;
 - the normal fraction of a command: how much of the unit's resulting velocity
-  ``v = C omega`` is straight along its -z, ``-v_z / |v|`` (1: straight away).
+  ``v = C omega`` is straight along its -z, ``-v_z / |v|`` (1: straight away);
+- the normal reach: the largest normal fraction any command can give, the length of
+  -z's projection onto the range of C (a unit on the first segment, moved only by the
+  first joint, only ever moves sideways: its reach is the cosine of its tilt).
 
 ``compare_tile`` measures a tile: mean |w - w*|, the share of cells with |w*| >= 0.1 whose
 sign is right, mean |w| where w* = 0, and, per unit touched alone with rho = 1, the
@@ -40,6 +43,14 @@ def normal_fraction(jacobian, omega):
     v = np.asarray(jacobian, dtype=np.float64) @ np.asarray(omega, dtype=np.float64)
     speed = float(np.linalg.norm(v))
     return -v[2] / speed if speed > STILL_M_PER_RAD * 1e-3 else float('nan')
+
+
+def normal_reach(jacobian):
+    """Return the largest normal fraction any joint velocity gives the unit (0 to 1)."""
+    basis, values, _ = np.linalg.svd(np.asarray(jacobian, dtype=np.float64),
+                                     full_matrices=False)
+    basis = basis[:, values > STILL_M_PER_RAD]
+    return float(np.linalg.norm(basis[2]))
 
 
 def single_touch_commands(lateral, psi=reaction.DEFAULT_PSI, max_velocity_rad_s=0.5):
@@ -94,6 +105,7 @@ def compare_tile(lateral, truth, stored=None, psi=reaction.DEFAULT_PSI,
         name: [None if not m else _finite(normal_fraction(c, w))
                for c, w, m in zip(truth, values, movable)]
         for name, values in omega.items()}
+    figures['normal_reach'] = [normal_reach(c) if m else None for c, m in zip(truth, movable)]
     return figures
 
 
