@@ -418,6 +418,8 @@ def test_record_started_before_the_publisher_records_it_from_then_on(
     stdout, stderr = recorder.communicate(timeout=60)
     assert recorder.returncode == 0, stderr
     assert '/bag_late: a publisher after' in stdout, stdout
+    # and when its messages began to reach the bag (what a user may wait for)
+    assert stdout.count('/bag_late: a first message after') == 1, stdout
     assert [list(m.data) for m in messages_of(out, '/bag_late', UInt16MultiArray)] == [
         [k] for k in range(20)]
 

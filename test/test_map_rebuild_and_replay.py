@@ -34,24 +34,37 @@ REPLAYED = ('/clock', '/joint_states', '/skin/units', '/skin/proximity', '/skin/
 
 def recorder(bringup, out, topics):
     """Start ``python -m skin_reflex record`` on the graph, as a terminal would."""
-    return subprocess.Popen(
+    process = subprocess.Popen(
         [sys.executable, '-m', 'skin_reflex', 'record', '--out', str(out), '--topics',
-         *topics, '--seconds', '600'], env=bringup.env, stdout=subprocess.PIPE,
+         *topics, '--seconds', '600'], env={**bringup.env, 'PYTHONUNBUFFERED': '1'},
+        stdout=open(f'{out}.log', 'w'),
         stderr=subprocess.PIPE, text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    process.log_path = f'{out}.log'
+    return process
 
 
-def wait_for_recorder(client, topics, before):
-    """Wait until each topic has one subscriber more than before: the recorder's."""
+def wait_for_recorder(client, process, topics, before, streaming):
+    """
+    Wait until the recorder records: its subscriptions, and a message of each stream.
+
+    Each topic has one subscriber more than before (the recorder's), and the recorder
+    has had a first message of each streaming topic: a subscription the graph shows may
+    not be matched to its publishers yet, and the first messages would be lost (seen on a
+    busy machine: 5 of some 450 commands of a touch in the bag).
+    """
     client.wait(lambda: all(client.node.count_subscribers(t) > before[t] for t in topics),
                 60.0, f'the recorder to subscribe to {list(topics)}')
+    client.wait(lambda: all(f'{t}: a first message' in open(process.log_path).read()
+                            for t in streaming), 60.0,
+                f'the recorder to have a message of each of {list(streaming)}')
 
 
 def stop(process):
     process.send_signal(signal.SIGINT)
-    stdout, stderr = process.communicate(timeout=60)
+    _, stderr = process.communicate(timeout=60)
     assert process.returncode == 0, stderr
-    return stdout
+    return open(process.log_path).read()
 
 
 @pytest.fixture(scope='module')
@@ -72,7 +85,9 @@ def session(graph, domain_id, tmp_path_factory):
     # the exploration, recorded: once the recorder is subscribed to every topic (it
     # subscribes to each as it sees its publisher)
     exploring = recorder(bringup, work / 'exploring', map_rebuild.REBUILD_TOPICS)
-    wait_for_recorder(client, map_rebuild.REBUILD_TOPICS, before)
+    # the explorer's progress and tiles come only once it explores
+    wait_for_recorder(client, exploring, map_rebuild.REBUILD_TOPICS, before,
+                      (map_rebuild.UNITS, map_rebuild.ACCEL, map_rebuild.JOINT_STATES))
     answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=400.0)
     assert answer.success, answer.message
     stop(exploring)
@@ -80,7 +95,7 @@ def session(graph, domain_id, tmp_path_factory):
     topics = REPLAYED + (COMMANDS, TILE_INFO)
     before = {t: client.node.count_subscribers(t) for t in topics}
     touching = recorder(bringup, work / 'touching', topics)
-    wait_for_recorder(client, topics, before)
+    wait_for_recorder(client, touching, topics, before, topics)
     moved = {u: trials.touch([u], duration_s=0.3)[u] for u in (11, 10)}
     stop(touching)
     return SimpleNamespace(bringup=bringup, client=client, map_file=map_file, work=work,

@@ -64,15 +64,17 @@ def record(client, out, topics=SESSION_TOPICS, duration_s=10.0, storage='mcap',
     at any time of the recording (as ``ros2 bag record`` does), so the recorder may be
     started before what it records. Each message is stamped with its own receive time
     (DDS's reception timestamp, system clock), not the time of the poll that took it.
-    Topics that never had a publisher are said at the end. The bag is closed, complete up
-    to the last message taken, also when recording is interrupted (Ctrl-C).
+    Each topic's first message is said (from then on its publishers reach the bag: a
+    subscription the graph shows may not be matched to them yet). Topics that never had
+    a publisher are said at the end. The bag is closed, complete up to the last message
+    taken, also when recording is interrupted (Ctrl-C).
     """
     say = progress or (lambda text: None)
     refuse_existing(out)   # before discovery, not after it
     topics = [client.node.resolve_topic_name(t) for t in topics]   # as the graph names them
     writer = BagWriter(out, storage)
     reader = PolledReader(client.node, 'recorder')
-    subs = {}
+    subs, heard = {}, set()
     say(f'recording {topics} for {duration_s:g} s into {out}')
     start = time.monotonic()
     try:
@@ -92,7 +94,9 @@ def record(client, out, topics=SESSION_TOPICS, duration_s=10.0, storage='mcap',
                         if now > start + LOOK_PERIOD_S:
                             say(f'{topic}: a publisher after {now - start:.1f} s: recording it')
                 finished = now >= start + duration_s
-                write_taken(writer, subs)
+                for topic in sorted(write_taken(writer, subs) - heard):
+                    heard.add(topic)
+                    say(f'{topic}: a first message after {time.monotonic() - start:.1f} s')
                 if finished:
                     break
                 time.sleep(0.005)
@@ -120,7 +124,7 @@ def new_publishers(node, topics, subscribed):
 
 
 def write_taken(writer, subs):
-    """Write every message waiting in the subscriptions, in the order they were received."""
+    """Write the messages waiting in the subscriptions in the order they came; return topics."""
     taken = []
     for topic, sub in subs.items():
         message = sub.take_with_info()
@@ -131,6 +135,7 @@ def write_taken(writer, subs):
     taken.sort(key=lambda m: m[0])
     for stamp_ns, topic, data in taken:
         writer.write(topic, stamp_ns, data)
+    return {topic for _, topic, _ in taken}
 
 
 # before playing: at least this long for discovery, and until the matched subscribers
