@@ -11,9 +11,12 @@ answers; the latency is the time from a frame's publication to its command's arr
 a listener that waits on it (both on this machine's monotonic clock). Prints p50, p99
 and max of the frames that got a command of their own, the share of touched frames
 commanded within 1 ms, and the share commanded at all (the mixer reacts to the newest
-of the frames that wait for it: an older one waiting beside it gets no command).
+of the frames that wait for it: an older one waiting beside it gets no command). ``--nice``
+and ``--realtime-priority`` set the mixer's ``nice`` and ``realtime_priority`` (0 and 0,
+their defaults) and this process's and the listener's alike.
 
     .venv/bin/python bench/bench_latency.py [--frames 20000] [--units 15] [--joints 7]
+        [--nice -10] [--realtime-priority 50]
 """
 
 import argparse
@@ -26,7 +29,7 @@ import numpy as np
 from skin_reflex.bringup import Bringup
 from skin_reflex.core.reaction import (DEFAULT_PSI, PROXIMITY_FULL_SCALE_TICKS,
                                        PROXIMITY_THRESHOLD_TICKS)
-from skin_reflex.ros import messages
+from skin_reflex.ros import messages, scheduling
 from skin_reflex.ros.client import GraphClient
 from skin_reflex.ros.messages import to_multiarray
 from skin_reflex.ros.polling import PolledReader
@@ -38,12 +41,14 @@ WEIGHT = 0.1      # the touched unit's weight on the first joint: no clamping
 PROXIMITY_SPAN = PROXIMITY_FULL_SCALE_TICKS - PROXIMITY_THRESHOLD_TICKS
 
 
-def listen(domain, ready, stop, arrivals):
+def listen(domain, ready, stop, arrivals, schedule):
     """Record when every nonzero command arrived (the middleware's stamp) until stop."""
     client = GraphClient('latency_listener', env_domain_id=domain)
     reader = PolledReader(client.node, 'commands')
     # a deep queue: the listener's own pace does not matter, the arrival stamp does
     commands = reader.subscribe(Float64MultiArray, messages.COMMANDS, messages.RECORDING)
+    # where the robot's driver would listen: scheduled as the mixer is
+    scheduling.apply(*schedule, client.node.get_logger())
     times = []
     ready.set()
     while not stop.is_set():
@@ -63,6 +68,10 @@ def main():
     parser.add_argument('--units', type=int, default=15)
     parser.add_argument('--joints', type=int, default=7)
     parser.add_argument('--rate', type=float, default=1000.0)
+    parser.add_argument('--nice', type=int, default=scheduling.DEFAULT_NICE,
+                        help="the nodes' nice and the listener's")
+    parser.add_argument('--realtime-priority', type=int, default=scheduling.DEFAULT_PRIORITY,
+                        help="the nodes' realtime_priority and the listener's (0: none)")
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     domain = 50 + os.getpid() % 50
@@ -73,10 +82,12 @@ def main():
     # has ticks of its own, 400 + its number modulo 599)
     mixer = bringup.start('reflex_mixer', use_sim_time=False, joints=joints,
                           modalities=['proximity'], stale_timeout_s=0.5, tile_timeout_s=5.0,
-                          proximity_mode='proportional')
+                          proximity_mode='proportional',
+                          nice=args.nice, realtime_priority=args.realtime_priority)
     ready, stop = multiprocessing.Event(), multiprocessing.Event()
     arrivals = multiprocessing.Queue()
-    listener = multiprocessing.Process(target=listen, args=(domain, ready, stop, arrivals))
+    listener = multiprocessing.Process(target=listen, args=(
+        domain, ready, stop, arrivals, (args.nice, args.realtime_priority)))
     listener.start()
     client = GraphClient('latency_skin', env_domain_id=domain)
     node = client.node
@@ -85,6 +96,8 @@ def main():
     info_pub = node.create_publisher(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
     prox_pub = node.create_publisher(Float32MultiArray, messages.SKIN_PROXIMITY,
                                      messages.RELIABLE)
+    # this process stands where the bridge would: scheduled as the mixer is
+    scheduling.apply(args.nice, args.realtime_priority, node.get_logger())
     rng = np.random.default_rng(0)
     weights = rng.uniform(-0.2, 0.2, (args.units, args.joints))
     weights[0, 0] = WEIGHT

@@ -12,12 +12,17 @@ prints sim seconds per wall second, datagrams sent by the sim and received by th
 per wall second, the loss (samples missing from the units' sequence numbers, as the
 bridge counts them) and each process's CPU (Linux /proc).
 
+``--busy-loop`` adds a process spinning one core beside the system; ``--nice`` and
+``--realtime-priority`` set every node's scheduling (their parameters; 0 and 0 by default).
+
     .venv/bin/python bench/bench_sim_bridge.py [--seconds 20] [--busy] [--only-sim-bridge]
-        [--reflex-path]
+        [--reflex-path] [--busy-loop] [--nice -10] [--realtime-priority 50]
 """
 
 import argparse
 import os
+import subprocess
+import sys
 import tempfile
 import time
 
@@ -26,7 +31,7 @@ from rosgraph_msgs.msg import Clock
 from skin_reflex.bringup import Bringup
 from skin_reflex.nodes.kuka_sim import touch_yaml
 from skin_reflex.nodes.skin_bridge import BAD, datagram_counters
-from skin_reflex.ros import bag_session
+from skin_reflex.ros import bag_session, scheduling
 from skin_reflex.ros.client import GraphClient
 from skin_reflex.ros.messages import stamp_to_s
 from skin_reflex.trials import TOUCH
@@ -96,19 +101,28 @@ def main():
     parser.add_argument('--only-sim-bridge', action='store_true')
     parser.add_argument('--reflex-path', action='store_true',
                         help='the skin bridge and the mixer in one process (reflex_path)')
+    parser.add_argument('--busy-loop', action='store_true',
+                        help='a process spinning one core beside the system')
+    parser.add_argument('--nice', type=int, default=scheduling.DEFAULT_NICE,
+                        help="every node's nice")
+    parser.add_argument('--realtime-priority', type=int, default=scheduling.DEFAULT_PRIORITY,
+                        help="every node's realtime_priority (0: none)")
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     domain = 150 + os.getpid() % 50
     work = tempfile.mkdtemp(prefix='bench_')
     bringup = Bringup(domain, work)
-    bringup.start('kuka_sim')
-    bringup.start('reflex_path' if args.reflex_path else 'skin_bridge')
+    schedule = {'nice': args.nice, 'realtime_priority': args.realtime_priority}
+    bringup.start('kuka_sim', **schedule)
+    bringup.start('reflex_path' if args.reflex_path else 'skin_bridge', **schedule)
     others = [] if args.only_sim_bridge else [
         'map_server'] + ([] if args.reflex_path else ['reflex_mixer']) + ['pose_explorer']
     for name in others:
         # the map in the bench's own folder, not the user's $ROS_HOME one
-        bringup.start(name, **({'map_file': os.path.join(work, 'map.yaml')}
-                               if name == 'map_server' else {}))
+        own = {'map_file': os.path.join(work, 'map.yaml')} if name == 'map_server' else {}
+        bringup.start(name, **schedule, **own)
+    busy = (subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            if args.busy_loop else None)
     client = GraphClient(env_domain_id=domain)
     client.subscribe(Clock, '/clock')
     client.subscribe(DiagnosticArray, '/diagnostics')
@@ -139,6 +153,8 @@ def main():
             print(f'recorded: {sum(counts.values())} messages, {counts}')
         bringup.check_alive()
     finally:
+        if busy is not None:
+            busy.kill()
         client.close()
         bringup.stop()
 

@@ -10,9 +10,12 @@ frames (unit 11 above the threshold), how many of them got a nonzero command bef
 the next frame came, the zero commands that fell between the first and the last
 nonzero one (a stutter), the time from a touched frame's arrival to the next command's
 arrival (p50, p99, max) and the mixer's stale-data warnings. ``--second-system`` runs a
-complete second system in another domain beside it; ``--busy`` adds a busy loop.
+complete second system in another domain beside it; ``--busy`` adds a busy loop. ``--nice``
+and ``--realtime-priority`` set the nodes' ``nice`` and ``realtime_priority`` (0 and 0,
+their defaults) and the listener's alike: it stands where the robot's driver would.
 
     .venv/bin/python bench/bench_touch.py [--trials 3] [--second-system] [--busy]
+        [--reflex-path] [--nice -10] [--realtime-priority 50]
 """
 
 import argparse
@@ -28,7 +31,7 @@ import numpy as np
 from skin_reflex.bringup import Bringup, start_system
 from skin_reflex.core.reaction import PROXIMITY_THRESHOLD_TICKS
 from skin_reflex.nodes.kuka_sim import touch_yaml
-from skin_reflex.ros import messages
+from skin_reflex.ros import messages, scheduling
 from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.client import GraphClient
 from skin_reflex.ros.params import SKIN_PORT_BASE
@@ -39,7 +42,7 @@ from std_srvs.srv import Trigger
 UNIT = 11
 
 
-def listen(domain, ready, stop, out):
+def listen(domain, ready, stop, out, schedule):
     """Record (arrival, touched?) of every proximity frame and (arrival, nonzero?) of commands."""
     client = GraphClient('touch_listener', env_domain_id=domain)
     client.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED)
@@ -69,6 +72,9 @@ def listen(domain, ready, stop, out):
         fields = command_layout.decode(raw)
         return bool(np.any(fields['data'])) if fields is not None else None
 
+    # where the robot's driver would listen: scheduled as the nodes are, or a busy
+    # machine delays the listener rather than the reflex it measures
+    scheduling.apply(*schedule, client.node.get_logger())
     threads = [threading.Thread(target=read, args=args) for args in (
         (prox, 'frame', touched), (commands, 'command', moving))]
     for thread in threads:
@@ -121,13 +127,18 @@ def main():
     parser.add_argument('--busy', action='store_true', help='a busy loop beside the system')
     parser.add_argument('--reflex-path', action='store_true',
                         help='the skin bridge and the mixer in one process')
+    parser.add_argument('--nice', type=int, default=scheduling.DEFAULT_NICE,
+                        help="the nodes' nice and the listener's")
+    parser.add_argument('--realtime-priority', type=int, default=scheduling.DEFAULT_PRIORITY,
+                        help="the nodes' realtime_priority and the listener's (0: none)")
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     domain = 100 + os.getpid() % 40
     work = tempfile.mkdtemp(prefix='bench_touch_')
     bringup = start_system(Bringup(domain, os.path.join(work, 'a')), SKIN_PORT_BASE + domain,
                            map_file=os.path.join(work, 'a.yaml'),
-                           reflex_path=args.reflex_path)
+                           reflex_path=args.reflex_path,
+                           scheduling=(args.nice, args.realtime_priority))
     others = []
     if args.second_system:
         others.append(start_system(Bringup(domain + 50, os.path.join(work, 'b')),
@@ -145,7 +156,8 @@ def main():
         for trial in range(1, args.trials + 1):
             ready, stop, out = (multiprocessing.Event(), multiprocessing.Event(),
                                 multiprocessing.Queue())
-            listener = multiprocessing.Process(target=listen, args=(domain, ready, stop, out))
+            listener = multiprocessing.Process(target=listen, args=(
+                domain, ready, stop, out, (args.nice, args.realtime_priority)))
             listener.start()
             ready.wait(60.0)
             client.spin_for(1.0)

@@ -12,6 +12,14 @@
     # MAP_NAME=ROBOT_NAME entries: what a joint of the map is called on this robot (a joint not
     #   listed: the same name); one list for map_server, reflex_mixer and pose_explorer [read-only]
     joint_name_map: []
+    # nice value of every thread of the process: below 0 the 1 kHz path runs before normal work on
+    #   a busy machine (needs CAP_SYS_NICE or an RLIMIT_NICE; without: one warning, 0) [-20 to 19,
+    #   read-only]
+    nice: 0
+    # SCHED_FIFO priority of every thread of the process, as ros2_control's controller_manager runs
+    #   its loop (needs an rtprio limit; without: one warning); 0: the normal scheduler. It starves
+    #   normal processes when real-time work exceeds the machine [0 to 99, read-only]
+    realtime_priority: 0
 
 /**/kuka_sim:
   ros__parameters:

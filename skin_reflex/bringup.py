@@ -162,8 +162,12 @@ class Bringup:
 
 def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace_dir='',
                  mixer=True, initial_positions=None, lockstep=False, reflex_path=False,
-                 weight_method=None, excitation=None):
-    """Start the whole system (or all but the mixer) in a Bringup; return the Bringup."""
+                 weight_method=None, excitation=None, scheduling=None):
+    """
+    Start the whole system (or all but the mixer) in a Bringup; return the Bringup.
+
+    ``scheduling``: (nice, realtime_priority) of every node (None: the defaults, 0 and 0).
+    """
     sim = {'skin_port': port, 'lockstep': lockstep}
     if urdf:
         sim['urdf'] = urdf
@@ -177,8 +181,9 @@ def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace
     if excitation:
         params['pose_explorer']['excitation'] = excitation
     params['reflex_path'] = params['skin_bridge']
+    everyone = dict(zip(('nice', 'realtime_priority'), scheduling or ()))
     for executable in system_nodes(mixer=mixer, reflex_path=reflex_path):
-        bringup.start(executable, **params.get(executable, {}))
+        bringup.start(executable, **everyone, **params.get(executable, {}))
     return bringup
 
 

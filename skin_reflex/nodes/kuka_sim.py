@@ -25,7 +25,7 @@ from skin_reflex.ros import messages
 from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.node_main import run, StartupError
 from skin_reflex.ros.params import (declare_table, DOUBLE_ARRAY, INTEGER_ARRAY, Param,
-                                    skin_port, STRING_ARRAY)
+                                    SCHEDULING, skin_port, STRING_ARRAY)
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.sim.datagram_sender import DatagramSender
 from skin_reflex.sim.robot import DEFAULT_POSE, default_urdf, SimError, SimulatedArm
@@ -77,6 +77,7 @@ PARAMETERS = (
     Param('accel_noise_m_s2', 0.05, 'accelerometer noise (rms)', (0.0, 5.0), read_only=True),
     Param('touch_script', '', 'YAML touch script that ~/play_touch_script plays'),
     Param('seed', 0, 'noise seed', (0, 2**31 - 1), read_only=True),
+    *SCHEDULING,
 )
 
 

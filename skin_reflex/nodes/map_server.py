@@ -41,7 +41,8 @@ from skin_reflex.core.yaml_file import load_yaml_text
 from skin_reflex.paths import default_map_file
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, use_sim_time_by_default
-from skin_reflex.ros.params import declare_table, JOINT_NAME_MAP, joint_names, Param
+from skin_reflex.ros.params import (declare_table, JOINT_NAME_MAP, joint_names, Param,
+                                    SCHEDULING)
 from skin_reflex.ros.polling import PolledReader
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -99,6 +100,7 @@ PARAMETERS = (
           'where the nearest tile changes (false: the nearest tile, as the paper)'),
     Param('blend_tiles', 2, 'how many nearest tiles tile_blending blends', (2, 10)),
     JOINT_NAME_MAP,
+    *SCHEDULING,
 )
 
 

@@ -53,7 +53,8 @@ from skin_reflex.nodes.map_server import tile_to_yaml
 from skin_reflex.paths import share_path
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
-from skin_reflex.ros.params import declare_table, JOINT_NAME_MAP, joint_names, Param, STRING_ARRAY
+from skin_reflex.ros.params import (declare_table, JOINT_NAME_MAP, joint_names, Param,
+                                    SCHEDULING, STRING_ARRAY)
 from skin_reflex.ros.polling import (helper_arguments, helper_name, HELPER_OPTIONS,
                                      PolledReader)
 from skin_reflex.ros.skin_branches import SkinBranches
@@ -73,6 +74,7 @@ PARAMETERS = (
     Param('joints', [], "joints to explore, in command order, the robot's names (empty: every "
           'joint of /joint_states)', read_only=True, list_type=STRING_ARRAY),
     JOINT_NAME_MAP,
+    *SCHEDULING,
     Param('amplitude_rad_s', 0.4, 'pattern amplitude A', (0.01, 5.0)),
     Param('frequency_hz', 2.0, 'pattern frequency f', (0.1, 50.0)),
     Param('duration_s', 0.5, 'pattern length (whole periods)', (0.01, 10.0)),

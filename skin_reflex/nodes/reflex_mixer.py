@@ -49,7 +49,7 @@ from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.counted_log import CountedWarning, CountedWarnings
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.params import (declare_row, declare_table, DOUBLE_ARRAY, JOINT_NAME_MAP,
-                                    joint_names, Param, STRING_ARRAY)
+                                    joint_names, Param, SCHEDULING, STRING_ARRAY)
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.ros.skin_branches import SkinBranches
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
@@ -77,6 +77,7 @@ PARAMETERS = (
     Param('joints', [], "command order, the robot's names (empty: the active tile's joint "
           'order)', read_only=True, list_type=STRING_ARRAY),
     JOINT_NAME_MAP,
+    *SCHEDULING,
     Param('max_velocity_rad_s', 0.5, 'clamp on every joint velocity command', (0.0, 10.0)),
     MODALITIES_PARAMETER,
 ) + tuple(

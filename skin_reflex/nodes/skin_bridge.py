@@ -30,7 +30,8 @@ from rclpy.node import Node
 from skin_reflex.core import packet
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
-from skin_reflex.ros.params import declare_table, INTEGER_ARRAY, Param, skin_port
+from skin_reflex.ros.params import (declare_table, INTEGER_ARRAY, Param, SCHEDULING,
+                                    skin_port)
 from skin_reflex.ros.skin_branches import unit_label
 from std_msgs.msg import UInt16MultiArray
 
@@ -77,6 +78,7 @@ PARAMETERS = (
     Param('branch', '', "this bridge's skin branch, when several bridges (each its own "
           "port) share the skin topics: its unit dimension is unit:<branch>; '': the one "
           'bridge of the skin (see skin_reflex.ros.skin_branches)', read_only=True),
+    *SCHEDULING,
 )
 
 

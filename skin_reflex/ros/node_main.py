@@ -8,6 +8,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
+from skin_reflex.ros import scheduling
 from skin_reflex.ros.sim_clock import close_clock, poll_clock
 
 
@@ -54,6 +55,8 @@ def run(node_class, args=None, connect=None):
             nodes.append(factory())
         if connect is not None:
             connect(nodes)
+        # every thread exists now (DDS's, the nodes' loops): nice, real-time if asked
+        scheduling.apply(*scheduling.process_scheduling(nodes), nodes[0].get_logger())
         executor = SingleThreadedExecutor()
         for node in nodes:
             executor.add_node(node)

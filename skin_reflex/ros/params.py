@@ -22,6 +22,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.parameter import Parameter
 from skin_reflex.core.joint_names import JointNameError, JointNames
+from skin_reflex.ros import scheduling
 from skin_reflex.ros.node_main import StartupError
 
 STRING_ARRAY = Parameter.Type.STRING_ARRAY
@@ -107,7 +108,18 @@ JOINT_NAME_MAP = Param(
     'joint_name_map', [], 'MAP_NAME=ROBOT_NAME entries: what a joint of the map is called on '
     'this robot (a joint not listed: the same name); one list for map_server, reflex_mixer '
     'and pose_explorer', read_only=True, list_type=STRING_ARRAY)
-SHARED = (JOINT_NAME_MAP,)
+# every node: how the kernel schedules its process (skin_reflex.ros.scheduling)
+NICE = Param(
+    scheduling.NICE, scheduling.DEFAULT_NICE, 'nice value of every thread of the process: below 0 '
+    'the 1 kHz path runs before normal work on a busy machine (needs CAP_SYS_NICE or an '
+    'RLIMIT_NICE; without: one warning, 0)', (-20, 19), read_only=True)
+REALTIME_PRIORITY = Param(
+    scheduling.PRIORITY, scheduling.DEFAULT_PRIORITY, 'SCHED_FIFO priority of every thread of '
+    "the process, as ros2_control's controller_manager runs its loop (needs an rtprio "
+    'limit; without: one warning); 0: the normal scheduler. It starves normal processes '
+    'when real-time work exceeds the machine', (0, 99), read_only=True)
+SCHEDULING = (NICE, REALTIME_PRIORITY)
+SHARED = (JOINT_NAME_MAP,) + SCHEDULING
 
 
 def joint_names(node, value):
