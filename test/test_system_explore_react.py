@@ -164,12 +164,13 @@ def explore_until_second_joint(system):
 
 
 def wait_for_log(node, start, text, timeout_s=120.0):
-    """Wait for text in a node's log after its first start characters; fail on an abort."""
+    """Wait for text (or one of a tuple) in a node's log after start; fail on an abort."""
+    texts = (text,) if isinstance(text, str) else text
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         log = node.output()[start:]
         assert 'aborted' not in log, log
-        if text in log:
+        if any(t in log for t in texts):
             return
         time.sleep(0.005)
     raise TimeoutError(f'no {text!r} in the log of {node.name} in {timeout_s:g} s')
@@ -300,15 +301,25 @@ def test_skin_frames_pausing_replay_the_pattern_and_stopping_abort_and_stop_the_
     bringup, client = system.bringup, system.client
     if 'skin_bridge' not in bringup.nodes or not bringup.nodes['skin_bridge'].alive():
         bringup.start('skin_bridge', listen_port=system.port)   # the test above stopped it
-    future, start = explore_until_second_joint(system)
     explorer, bridge = bringup.nodes['pose_explorer'], bringup.nodes['skin_bridge']
-    # frozen at once, well before the 1.5 s record of the joint ends (SIGSTOP, not SIGKILL:
-    # a killed process leaves its DDS shared memory behind): for 1 s, a bridge starved of
-    # the CPU, whose datagrams wait in its socket; the explorer plays the joint again
-    bridge.process.send_signal(signal.SIGSTOP)
-    time.sleep(1.0)
-    bridge.process.send_signal(signal.SIGCONT)
-    wait_for_log(explorer, start, 'dof 2/7 lbr_iiwa_joint_2 (retry 1)')
+    for attempt in range(3):
+        future, start = explore_until_second_joint(system)
+        # frozen at once, well before the 1.5 s record of the joint ends (SIGSTOP, not
+        # SIGKILL: a killed process leaves its DDS shared memory behind): for 1 s, a bridge
+        # starved of the CPU, whose datagrams wait in its socket; the explorer plays the
+        # joint again
+        bridge.process.send_signal(signal.SIGSTOP)
+        time.sleep(1.0)
+        bridge.process.send_signal(signal.SIGCONT)
+        replayed = 'dof 2/7 lbr_iiwa_joint_2 (retry 1)'
+        wait_for_log(explorer, start, (replayed, 'dof 3/7'))
+        if replayed in explorer.output()[start:]:
+            break
+        # the stop came after the record's last 0.25 s (this process saw the line late,
+        # a busy CI machine once): the frames it held came, the record was whole. Again
+        client.wait(future.done, 120.0, 'the answer of ~/explore')
+    else:
+        raise AssertionError('three stops of the bridge all missed the record')
     assert 'they came back: the pattern is played again' in explorer.output()[start:]
     # and now for good
     wait_for_log(explorer, start, 'dof 3/7')
