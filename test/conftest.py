@@ -21,11 +21,17 @@ def pytest_report_header(config):
     return f'numpy {numpy.__version__}, scipy {scipy.__version__}'
 
 
-# Fast DDS's ports of domain d are 7400 + 250 d and up (+11 + 2 pid: a participant's
-# user traffic). test_colcon_build puts the skin on 47500 + d: for domain 161 that is
-# 47661, the port the domain's own first participant takes (seen in CI: "cannot listen
-# on 127.0.0.1:47661: Address already in use"); no other test domain meets its ports so
-DDS_DOMAINS_ON_SKIN_PORT = {161}
+# Fast DDS's ports of domain d are 7400 + 250 d and up (+10 + 2 pid and +11 + 2 pid: a
+# participant's unicast metatraffic and user traffic; on LOCALHOST its discovery
+# announcements go to those ports of every participant id in range, whether or not one
+# is there). test_colcon_build puts the skin on 47500 + d: for domain 161 that is 47661,
+# the port the domain's own first participant takes (seen in CI: "cannot listen on
+# 127.0.0.1:47661: Address already in use"). The nodes' default skin port, 47800 + d for
+# the test domains 10..199, lies in domain 161's range (47650-47899) and domain 162's
+# (47900-48149): a test domain 162 announces onto another test's default skin ports
+# (seen in CI: 4 foreign datagrams at a bridge of test_two_systems_in_two_domains_stay_
+# apart that expects none). No other test domain meets a skin port
+DDS_DOMAINS_ON_SKIN_PORT = {161, 162}
 
 # the domain ids this process holds: a lock file each, released when the process ends
 _held = []
