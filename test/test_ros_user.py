@@ -407,7 +407,10 @@ def test_two_systems_in_two_domains_stay_apart(tmp_path):
         for before, after in zip(first, last):
             assert after['out_of_order'] == before['out_of_order'] == 0, after
             assert after['unknown_unit'] == 0 and after['frames'] > before['frames'], after
-        assert last[1]['foreign_sender'] == 0, last[1]
+        # the second bridge's log names whoever sent it foreign datagrams (one CI run: 4)
+        assert last[1]['foreign_sender'] == 0, (domains, last[1], [
+            line for line in systems[1].nodes['skin_bridge'].output().splitlines()
+            if 'dropped' in line or 'skin datagrams from' in line])
         for system in systems:
             system.check_alive()
     finally:
