@@ -191,11 +191,19 @@ def test_a_map_file_that_cannot_be_read_is_kept_and_never_saved_over(graph, tmp_
     assert not leftover.exists()
 
 
-def test_sigkill_while_saving_leaves_a_map_that_loads_and_no_temporary_file(graph, tmp_path):
+def test_sigkill_while_saving_leaves_a_map_that_loads_and_no_temporary_file(tmp_path):
     """Twenty SIGKILLs of a map server that saves a tile every few milliseconds."""
     import glob
     import random
-    bringup, client = graph
+    from conftest import next_domain_id
+    from skin_reflex.bringup import Bringup
+    from skin_reflex.ros.client import GraphClient
+    # a domain and a client of its own: twenty killed participants linger in a client's
+    # view until their leases end, and the module's client, after them, once saw no
+    # publication of the next restarted server for 30 s (two tests of a CI run)
+    domain = next_domain_id()
+    bringup = Bringup(domain, str(tmp_path / 'logs'))
+    client = GraphClient('sigkill_client', env_domain_id=domain)
     path = tmp_path / 'map.yaml'
     publisher = client.node.create_publisher(String, messages.NEW_TILE, messages.RELIABLE)
     # UDP only: a killed process leaves no shared-memory segments of Fast DDS behind
@@ -226,7 +234,8 @@ def test_sigkill_while_saving_leaves_a_map_that_loads_and_no_temporary_file(grap
             bringup.nodes.pop('map_server_killed').stop()     # reaps it, closes its log
             assert len(SensoryMotorMap.load(path)) > 0, kill
     finally:
-        bringup.env.pop('FASTDDS_BUILTIN_TRANSPORTS')
+        client.close()
+        bringup.stop()
 
 
 def test_joint_name_map_selects_tiles_from_a_real_arms_joint_names(server, tmp_path):
