@@ -505,23 +505,39 @@ class PoseExplorer(Node):
         _, q0 = self.next_tick()
         pose = {j: q0[j] for j in joints}
         self.explored_pose = pose
+        if excitation == 'simultaneous':
+            lateral, jacobian, traces = self.explore_at_once(joints, pose, su_ids, label)
+        else:
+            lateral, jacobian, traces = self.explore_in_turn(joints, pose, su_ids, label,
+                                                             pattern, method)
+        # what the pose took, the moves back to it after each pattern excluded (issue #10)
+        duration = messages.clock_s(self.data) - started - self.moves_s
+        # the map's names: a map explored on one robot serves another (joint_name_map)
+        tile = Tile(su_ids, [self.joint_names.to_map(j) for j in joints],
+                    [pose[j] for j in joints], lateral, duration,
+                    method=method, jacobian=jacobian)
+        self.write_trace(tile, traces, joints)
+        return self.send_tile(tile)
+
+    def explore_at_once(self, joints, pose, su_ids, label):
+        """Every joint at once, each at its own frequency: one record, every column."""
+        patterns = simultaneous_patterns(len(joints), self.amplitude, self.max_acceleration)
+        record = self.play_until_back(joints, pose, dict(enumerate(patterns)),
+                                      SIMULTANEOUS_EDGE_S, SIMULTANEOUS_EDGE_S,
+                                      f'{label}: all {len(joints)} dofs at once')
+        accel = fill_gaps(self.union_record(record, su_ids), su_ids, 'every joint')
+        result = regress_simultaneous(*record_motion(record, joints, accel,
+                                                     self.skin_rate_hz))
+        self.say_lag(result, 'every joint')
+        self.move_to(joints, pose)
+        return result.lateral, result.jacobian, {}
+
+    def explore_in_turn(self, joints, pose, su_ids, label, pattern, method):
+        """Each joint in turn, the paper's: a record and a column of the tile each."""
         lateral = np.zeros((len(su_ids), len(joints)))
         jacobian = np.zeros((len(su_ids), 3, len(joints)))
         traces = {}
-        if excitation == 'simultaneous':
-            # every joint at once, each at its own frequency: one record, every column
-            patterns = simultaneous_patterns(len(joints), self.amplitude,
-                                             self.max_acceleration)
-            record = self.play_until_back(joints, pose, dict(enumerate(patterns)),
-                                          SIMULTANEOUS_EDGE_S, SIMULTANEOUS_EDGE_S,
-                                          f'{label}: all {len(joints)} dofs at once')
-            accel = fill_gaps(self.union_record(record, su_ids), su_ids, 'every joint')
-            result = regress_simultaneous(*record_motion(record, joints, accel,
-                                                         self.skin_rate_hz))
-            self.say_lag(result, 'every joint')
-            jacobian, lateral = result.jacobian, result.lateral
-            self.move_to(joints, pose)
-        for d, joint in enumerate(joints if excitation == 'sequential' else ()):
+        for d, joint in enumerate(joints):
             record = self.play_until_back(joints, pose, {d: pattern}, self.pre_s,
                                           self.post_s, f'{label}: dof {d + 1}/{len(joints)} '
                                           f'{joint}')
@@ -541,14 +557,7 @@ class PoseExplorer(Node):
                                                 noise_floor_m_s2=self.noise_floor).weights
             traces[joint] = record
             self.move_to(joints, pose)
-        # what the pose took, the moves back to it after each pattern excluded (issue #10)
-        duration = messages.clock_s(self.data) - started - self.moves_s
-        # the map's names: a map explored on one robot serves another (joint_name_map)
-        tile = Tile(su_ids, [self.joint_names.to_map(j) for j in joints],
-                    [pose[j] for j in joints], lateral, duration,
-                    method=method, jacobian=jacobian)
-        self.write_trace(tile, traces, joints)
-        return self.send_tile(tile)
+        return lateral, jacobian, traces
 
     def play_until_back(self, joints, pose, patterns, pre_s, post_s, line):
         """
