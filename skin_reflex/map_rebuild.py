@@ -182,7 +182,6 @@ def rebuild_tile(exploration, data, method):
                        np.searchsorted(js_ns, chosen[-1][0]) + 1)
         record = {'js': [(state.stamp_s, list(state.name), state.position.tolist())
                          for _, state in data['js'][around]]}
-        result = None
         try:
             if len(record['js']) < 2:
                 raise ValueError(f'{len(record["js"])} joint states in the bag while it played')
@@ -192,7 +191,7 @@ def rebuild_tile(exploration, data, method):
             if method == METHOD_REGRESSION:
                 raise RebuildError(f'{joint}: {err}: the regression needs the joint motion')
             jacobian = None     # eq. 6 needs only the frames: a tile without Jacobians
-        if result is not None and jacobian is not None:
+        if jacobian is not None:    # a regression of every joint so far
             jacobian[:, :, d] = result.jacobian[:, :, d]
         if method == METHOD_REGRESSION:
             lateral[:, d] = result.lateral[:, d]

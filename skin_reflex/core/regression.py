@@ -189,11 +189,11 @@ class Record:
         c[moved], se[moved] = beta[:len(moved)], stderr[:len(moved)]
         jacobian = c.T.reshape(self.n_units, 3, self.n_dofs)
         stderr = se.T.reshape(self.n_units, 3, self.n_dofs)
-        # a joint that did not move has an infinite error: no coefficient, whatever t
+        # a joint that did not move has an infinite error: no column, whatever t
         size, moved_joint = np.abs(jacobian), np.isfinite(stderr)
         error = np.where(moved_joint, stderr, 0.0)
         column = (moved_joint & (size >= t_column * error)).any(axis=1, keepdims=True)
-        jacobian = np.where(column & moved_joint & (size >= t_min * error), jacobian, 0.0)
+        jacobian = np.where(column & (size >= t_min * error), jacobian, 0.0)
         return RegressionResult(jacobian, stderr,
                                 np.array([ideal_lateral(j) for j in jacobian]), lag * self.dt)
 
