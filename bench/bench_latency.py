@@ -68,10 +68,7 @@ def main():
     parser.add_argument('--units', type=int, default=15)
     parser.add_argument('--joints', type=int, default=7)
     parser.add_argument('--rate', type=float, default=1000.0)
-    parser.add_argument('--nice', type=int, default=scheduling.DEFAULT_NICE,
-                        help="the nodes' nice and the listener's")
-    parser.add_argument('--realtime-priority', type=int, default=scheduling.DEFAULT_PRIORITY,
-                        help="the nodes' realtime_priority and the listener's (0: none)")
+    scheduling.add_arguments(parser, "the nodes' and the listener's")
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     domain = 50 + os.getpid() % 50

@@ -103,10 +103,7 @@ def main():
                         help='the skin bridge and the mixer in one process (reflex_path)')
     parser.add_argument('--busy-loop', action='store_true',
                         help='a process spinning one core beside the system')
-    parser.add_argument('--nice', type=int, default=scheduling.DEFAULT_NICE,
-                        help="every node's nice")
-    parser.add_argument('--realtime-priority', type=int, default=scheduling.DEFAULT_PRIORITY,
-                        help="every node's realtime_priority (0: none)")
+    scheduling.add_arguments(parser)
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     domain = 150 + os.getpid() % 50

@@ -127,10 +127,7 @@ def main():
     parser.add_argument('--busy', action='store_true', help='a busy loop beside the system')
     parser.add_argument('--reflex-path', action='store_true',
                         help='the skin bridge and the mixer in one process')
-    parser.add_argument('--nice', type=int, default=scheduling.DEFAULT_NICE,
-                        help="the nodes' nice and the listener's")
-    parser.add_argument('--realtime-priority', type=int, default=scheduling.DEFAULT_PRIORITY,
-                        help="the nodes' realtime_priority and the listener's (0: none)")
+    scheduling.add_arguments(parser, "the nodes' and the listener's")
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     domain = 100 + os.getpid() % 40

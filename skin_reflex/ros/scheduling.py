@@ -63,6 +63,13 @@ def apply(nice, priority, logger):
         logger.info(f'{" and ".join(said)} for the {len(threads)} threads of the process')
 
 
+def add_arguments(parser, whose="every node's"):
+    """Add ``--nice`` and ``--realtime-priority`` (the nodes' two) to a bench's parser."""
+    parser.add_argument('--nice', type=int, default=DEFAULT_NICE, help=f'{whose} nice')
+    parser.add_argument('--realtime-priority', type=int, default=DEFAULT_PRIORITY,
+                        help=f'{whose} realtime_priority (0: none)')
+
+
 def _each(threads, undo):
     for tid in threads:
         try:
