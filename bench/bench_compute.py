@@ -2,8 +2,9 @@
 """
 Benchmark: the per-message work of the 1 kHz path, in this process, no DDS in between.
 
-- skin_bridge: datagrams decoded per second of one core (``on_datagram`` fed with 15
-  units' datagrams, frames published as the node does);
+- skin_bridge: datagrams decoded per second of one core, 15 units' datagrams with the
+  frames published as the node does: fed to ``on_datagram`` one at a time, and as the
+  receive loop reads them (a frame's datagrams in the socket, one ``recvmmsg``, one batch);
 - reflex_mixer: the time of eqs. 7 and 8 with the tile mapping and clamping for one
   frame (``compute``), p50 and p99, at 15 x 7, 100 x 7 and 1260 x 50 units x joints;
 - pose_explorer, with ``--trace``: a pose's tile computed from the records of an
@@ -28,6 +29,7 @@ SIZES = ((15, 7), (100, 7), (1260, 50))
 
 
 def bench_bridge(count):
+    import socket
     from skin_reflex.nodes.skin_bridge import SkinBridge
     units = list(range(1, 16))
     rclpy.init(args=['--ros-args', '-p', f'su_ids:={units}', '-p', 'listen_port:=47554',
@@ -36,6 +38,7 @@ def bench_bridge(count):
     node.running = False    # its receive thread stops: this process feeds it
     datagrams = [packet.encode_fields(u, seq, seq * 1000, 10 + seq % 5, -20, 256, 400, 2512)
                  for seq in range(1, count // len(units) + 1) for u in units]
+    frames = [datagrams[k:k + len(units)] for k in range(0, len(datagrams), len(units))]
     sender = ('127.0.0.1', 5555)
     start = time.perf_counter()
     for k, data in enumerate(datagrams):
@@ -44,17 +47,30 @@ def bench_bridge(count):
     seconds = time.perf_counter() - start
     print(f'skin_bridge: {len(datagrams) / seconds:.0f} datagrams/s on one core, one at a '
           f'time ({1e6 * seconds / len(datagrams):.1f} us each, frames published included)')
-    # as the receive loop hands them over: what one wake-up found, here a frame's worth
-    node.set_units(units)
-    batches = [[(data, sender) for data in datagrams[k:k + len(units)]]
-               for k in range(0, len(datagrams), len(units))]
-    start = time.perf_counter()
-    for batch in batches:
-        node.take(batch)
-    seconds = time.perf_counter() - start
-    print(f'skin_bridge: {len(datagrams) / seconds:.0f} datagrams/s on one core, in batches '
-          f'of {len(units)} as the receive loop takes them '
-          f'({1e6 * seconds / len(datagrams):.1f} us each)')
+    if node.receiver is None:
+        print('skin_bridge: no recvmmsg here: the receive path is the one above')
+    else:
+        # as the receive loop takes them: a frame's datagrams waiting in the skin's
+        # connected socket, read with one recvmmsg and decoded as one batch
+        node.set_units(units)
+        rx, tx = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
+        rx.bind(('127.0.0.1', 0))
+        tx.bind(('127.0.0.1', 0))
+        rx.connect(tx.getsockname())
+        tx.connect(rx.getsockname())
+        node.sender = tx.getsockname()
+        busy = 0.0
+        for k, frame in enumerate(frames):
+            for data in frame:
+                tx.send(data)
+            t = time.perf_counter()
+            node.take_received(rx)
+            busy += time.perf_counter() - t
+        print(f'skin_bridge: {len(datagrams) / busy:.0f} datagrams/s on one core, a frame of '
+              f'{len(units)} a recvmmsg and a batch, as the receive loop takes them '
+              f'({1e6 * busy / len(datagrams):.1f} us each, the system call included)')
+        rx.close()
+        tx.close()
     node.close()
     node.destroy_node()
     rclpy.shutdown()

@@ -21,13 +21,13 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from skin_reflex.core import packet
+from skin_reflex.mmsg import DatagramSender
 from skin_reflex.ros import messages
 from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.node_main import run, StartupError
 from skin_reflex.ros.params import (declare_table, DOUBLE_ARRAY, INTEGER_ARRAY, Param,
                                     SCHEDULING, skin_port, STRING_ARRAY)
 from skin_reflex.ros.polling import PolledReader
-from skin_reflex.sim.datagram_sender import DatagramSender
 from skin_reflex.sim.robot import DEFAULT_POSE, default_urdf, SimError, SimulatedArm
 from skin_reflex.sim.skin import (load_touch_script, SimulatedSkin, TouchScriptError,
                                   TouchScriptPlayer)

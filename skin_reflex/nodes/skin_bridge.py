@@ -28,6 +28,7 @@ import numpy as np
 import rclpy
 from rclpy.node import Node
 from skin_reflex.core import packet
+from skin_reflex.mmsg import DatagramReceiver, RECVMMSG
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.params import (declare_table, INTEGER_ARRAY, Param, SCHEDULING,
@@ -131,6 +132,8 @@ class SkinBridge(Node):
         # and the kernel keeps everyone else's in the first one: a flood from another
         # sender fills that socket's queue, not the skin's (see others_loop)
         self.skin_socket = None
+        # the skin's socket is read by recvmmsg where there is one: a batch a system call
+        self.receiver = DatagramReceiver(MAX_BATCH) if RECVMMSG is not None else None
         self.old_sockets = []
         self.listen_drops = 0
         self.diag_timer = self.create_timer(1.0, self.publish_diagnostics)
@@ -192,9 +195,25 @@ class SkinBridge(Node):
                 poller.register(sock, select.POLLIN)
             if not poller.poll(100):
                 continue
-            # what came since the last wake-up, at once (a frame is a burst of datagrams)
-            if not self.take(self.read_batch(sock, MAX_BATCH)):
+            # what came since the last wake-up, at once (a frame is a burst of datagrams):
+            # from the skin's own socket in one system call where recvmmsg is there
+            if sock is self.skin_socket and self.receiver is not None:
+                batch = self.receive_batch(sock)
+            else:
+                batch = self.read_batch(sock, MAX_BATCH)
+            if not self.take(batch):
                 return
+
+    def receive_batch(self, sock):
+        """Return the (datagram, sender) pairs waiting in the skin's socket: one recvmmsg."""
+        try:
+            count = self.receiver.receive(sock)
+        except OSError:
+            if self.running:
+                self.get_logger().error('skin socket failed', throttle_duration_sec=5.0)
+            return []
+        # the socket is connected: every datagram in it is the skin's
+        return [(self.receiver.datagram(k), self.sender) for k in range(count)]
 
     def read_batch(self, sock, limit):
         """Return up to limit (datagram, sender) pairs waiting in a socket, without waiting."""
@@ -399,9 +418,26 @@ class SkinBridge(Node):
         """Return which units' raw values have not changed for freeze_samples samples."""
         return np.array(self.same_count) >= self.freeze_samples
 
+    def all_alive(self, now):
+        """
+        Return True when no unit is dead: silent() and frozen() would find none.
+
+        The usual frame's question, in a few Python operations: the arrays of both
+        are made only when some unit may be dead.
+        """
+        if max(self.same_count) >= self.freeze_samples:
+            return False
+        stamps = self.last_stamp_us
+        median_us = sorted(stamps)[len(stamps) // 2]     # -inf: some unit never heard
+        return (min(stamps) >= median_us - self.silence_timeout_s * 1e6
+                and now - min(self.last_seen_s) <= max(self.silence_timeout_s, 0.5))
+
     def publish_frame(self, now):
-        silent, frozen = self.silent(now), self.frozen()
-        dead = silent | frozen
+        if self.all_alive(now):
+            n_dead = 0
+        else:
+            silent, frozen = self.silent(now), self.frozen()
+            n_dead = int(np.count_nonzero(silent | frozen))
         accel = np.array(self.accel, dtype=np.float32) * np.float32(packet.ACCEL_M_S2_PER_COUNT)
         prox = np.array(self.prox, dtype=np.float32)
         temp = None
@@ -409,7 +445,6 @@ class SkinBridge(Node):
         if self.frame_count % self.temperature_decimation == 0:
             temp = np.array(self.temp, dtype=np.float32) * np.float32(
                 packet.TEMPERATURE_C_PER_COUNT)
-        n_dead = int(np.count_nonzero(dead))
         if n_dead:
             # a dead unit's row is NaN, unless a silent one just sent this frame's sample
             invalid = (silent & ~np.array(self.pending)) | frozen

@@ -1,11 +1,11 @@
-"""The sim's batched datagrams: the bytes of encode_fields, sent to each unit's port."""
+"""Many datagrams a system call: the sim's batches (sendmmsg) and the bridge's reads (recvmmsg)."""
 
 import socket
 
 import numpy as np
 import pytest
 from skin_reflex.core import packet
-from skin_reflex.sim.datagram_sender import DatagramSender, SENDMMSG
+from skin_reflex.mmsg import DatagramReceiver, DatagramSender, RECVMMSG, SENDMMSG
 
 UNITS = np.array([1, 2, 3, 7, 300])
 
@@ -78,3 +78,33 @@ def test_a_target_per_datagram_is_required_and_a_closed_socket_raises():
     tx.close()
     with pytest.raises(OSError):
         sender.send()
+
+
+def connected_pair():
+    a, b = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
+    a.bind(('127.0.0.1', 0))
+    b.bind(('127.0.0.1', 0))
+    a.connect(b.getsockname())
+    b.connect(a.getsockname())
+    a.setblocking(False)
+    return a, b
+
+
+@pytest.mark.skipif(RECVMMSG is None, reason='no recvmmsg in this C library')
+def test_one_receive_reads_every_waiting_datagram_up_to_its_capacity():
+    rx, tx = connected_pair()
+    receiver = DatagramReceiver(4, size=64)
+    assert receiver.receive(rx) == 0        # none waiting: no wait either
+    sent = [bytes([k]) * (1 + 30 * k) for k in range(6)]    # 1, 31, 61, 91... bytes
+    for data in sent:
+        tx.send(data)
+    assert receiver.receive(rx) == 4
+    # a datagram longer than size is cut there, as recvfrom(size) cuts it
+    assert [receiver.datagram(k) for k in range(4)] == [d[:64] for d in sent[:4]]
+    assert receiver.lengths[:4].tolist() == [1, 31, 61, 64]
+    assert receiver.receive(rx) == 2
+    assert [receiver.datagram(k) for k in range(2)] == [d[:64] for d in sent[4:]]
+    rx.close()
+    with pytest.raises(OSError):
+        receiver.receive(rx)
+    tx.close()

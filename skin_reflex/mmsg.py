@@ -1,17 +1,22 @@
 """
-The sim's skin datagrams, one a unit, sent with one system call a sample (Linux sendmmsg).
+Many UDP datagrams in one system call: Linux's sendmmsg and recvmmsg, through ctypes.
 
 A real skin sends one UDP datagram per unit and sample, and so does the sim: 15 a
 millisecond for the default robot. Fifteen ``socket.sendto`` calls cost about 100 us of
-Python and system calls a step, a tenth of a core; Linux's ``sendmmsg`` sends the same
-datagrams, to the same addresses, in one call (glibc's, through ctypes; the standard
-library has no binding). Where it is missing the datagrams go out one ``sendto`` at a time.
+Python and system calls a step, a tenth of a core, and fifteen ``recvfrom`` as much at
+the bridge; Linux's ``sendmmsg`` sends the same datagrams, to the same addresses, in one
+call, and ``recvmmsg`` reads every datagram waiting in a socket into one buffer (glibc's,
+through ctypes; the standard library has no binding). Where they are missing the
+datagrams go one ``sendto`` or ``recvfrom`` at a time (``SENDMMSG``, ``RECVMMSG`` None).
 """
 
 import ctypes
 import ctypes.util
+import errno
 import os
 import socket
+
+import numpy as np
 
 
 class _IoVec(ctypes.Structure):
@@ -34,18 +39,25 @@ class _SockAddrIn(ctypes.Structure):
                 ('sin_addr', ctypes.c_uint8 * 4), ('sin_zero', ctypes.c_uint8 * 8)]
 
 
-def _sendmmsg():
+def _libc_function(name, argtypes):
     try:
         libc = ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6', use_errno=True)
-        function = libc.sendmmsg
+        function = getattr(libc, name)
     except (OSError, AttributeError):
         return None
-    function.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_uint, ctypes.c_int]
+    function.argtypes = argtypes
     function.restype = ctypes.c_int
     return function
 
 
-SENDMMSG = _sendmmsg()
+# int sendmmsg(int fd, struct mmsghdr *msgvec, unsigned int vlen, int flags)
+SENDMMSG = _libc_function('sendmmsg', [ctypes.c_int, ctypes.c_void_p, ctypes.c_uint,
+                                       ctypes.c_int])
+# int recvmmsg(int fd, struct mmsghdr *msgvec, unsigned int vlen, int flags,
+#              struct timespec *timeout)
+RECVMMSG = _libc_function('recvmmsg', [ctypes.c_int, ctypes.c_void_p, ctypes.c_uint,
+                                       ctypes.c_int, ctypes.c_void_p])
+MSG_DONTWAIT = 0x40
 
 
 class DatagramSender:
@@ -106,3 +118,44 @@ class DatagramSender:
                 error = ctypes.get_errno()
                 raise OSError(error, os.strerror(error))
             done += sent
+
+
+class DatagramReceiver:
+    """
+    Read the datagrams waiting in a connected UDP socket, up to ``capacity``, in one call.
+
+    Datagram k of the last ``receive`` is ``buffer[k, :lengths[k]]`` (at most ``size``
+    bytes: a longer one is cut there, as ``recvfrom(size)`` cuts it). Needs RECVMMSG.
+    """
+
+    def __init__(self, capacity, size=256):
+        if RECVMMSG is None:
+            raise OSError('no recvmmsg in this C library')
+        self.buffer = np.zeros((capacity, size), np.uint8)
+        self.messages = (_MMsgHdr * capacity)()
+        self.iovecs = (_IoVec * capacity)()
+        base = self.buffer.ctypes.data
+        for k in range(capacity):
+            self.iovecs[k].iov_base = base + k * size
+            self.iovecs[k].iov_len = size
+            self.messages[k].msg_hdr.msg_iov = ctypes.pointer(self.iovecs[k])
+            self.messages[k].msg_hdr.msg_iovlen = 1
+        self.first = ctypes.addressof(self.messages)
+        # each message's msg_len, where recvmmsg writes it, as one numpy array
+        self.lengths = np.ndarray((capacity,), np.uint32, buffer=self.messages,
+                                  offset=_MMsgHdr.msg_len.offset,
+                                  strides=(ctypes.sizeof(_MMsgHdr),))
+
+    def receive(self, sock):
+        """Read what waits in sock without waiting; return how many datagrams (0: none)."""
+        count = RECVMMSG(sock.fileno(), self.first, len(self.messages), MSG_DONTWAIT, None)
+        if count < 0:
+            error = ctypes.get_errno()
+            if error in (errno.EAGAIN, errno.EWOULDBLOCK):
+                return 0
+            raise OSError(error, os.strerror(error))
+        return count
+
+    def datagram(self, k):
+        """Return the bytes of datagram k of the last receive."""
+        return self.buffer[k, :self.lengths[k]].tobytes()
