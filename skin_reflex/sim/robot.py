@@ -91,6 +91,7 @@ class SimulatedArm:
         self.max_forces = np.array(effort) * float(max_force_scale)
         n = len(self.joint_indices)
         self.command = np.zeros(n)
+        self.commanded = None                   # the array command_velocity took last
         self.target = np.zeros(n)
         self.held = np.zeros(n, dtype=bool)     # joints held at their velocity limit
         self.time_s = 0.0
@@ -106,12 +107,21 @@ class SimulatedArm:
         for index, q in zip(self.joint_indices, positions):
             pybullet.resetJointState(self.body, index, float(q), 0.0, physicsClientId=self.client)
         self.command[:] = 0.0
+        self.commanded = None
         self.target[:] = 0.0
         self._apply_motors()
         self._hold_velocity_limits()
 
     def command_velocity(self, velocities):
-        """Take a velocity command (rad/s, joint order), clamped to the limits; return it."""
+        """
+        Take a velocity command (rad/s, joint order), clamped to the limits; return it.
+
+        The same array again (the sim applies its last command every step) is the
+        command already taken: pass a new array for a new command.
+        """
+        if velocities is self.commanded:
+            return self.command
+        self.commanded = velocities
         velocities = np.asarray(velocities, dtype=np.float64)
         if velocities.shape != (self.n_joints,) or not np.all(np.isfinite(velocities)):
             raise ValueError(f'a command needs {self.n_joints} finite velocities')
@@ -123,6 +133,7 @@ class SimulatedArm:
     def stop(self):
         """Command zero velocity on every joint."""
         self.command = np.zeros(self.n_joints)
+        self.commanded = None
 
     def step(self):
         """Advance the world by one time step."""
@@ -133,9 +144,10 @@ class SimulatedArm:
             self.target = self.command.copy()
         # a joint at its position limit may only move back from it
         q = self.positions
-        at_limit = ((q <= self.lower_limits) & (self.target < 0)) | (
-            (q >= self.upper_limits) & (self.target > 0))
+        at_limit = (q <= self.lower_limits) | (q >= self.upper_limits)
         if at_limit.any():
+            at_limit &= (q <= self.lower_limits) & (self.target < 0) | (
+                (q >= self.upper_limits) & (self.target > 0))
             self.target = np.where(at_limit, 0.0, self.target)
         self._apply_motors()
         pybullet.stepSimulation(physicsClientId=self.client)
@@ -144,11 +156,11 @@ class SimulatedArm:
 
     def _hold_velocity_limits(self):
         """Keep every joint within its URDF velocity limit, as the KUKA's controller does."""
-        states = pybullet.getJointStates(self.body, self.joint_indices,
-                                         physicsClientId=self.client)
-        self.positions = np.array([s[0] for s in states])
-        self.velocities = np.array([s[1] for s in states])
-        self.efforts = np.array([s[3] for s in states])
+        positions, velocities, _, efforts = zip(*pybullet.getJointStates(
+            self.body, self.joint_indices, physicsClientId=self.client))
+        self.positions = np.array(positions)
+        self.velocities = np.array(velocities)
+        self.efforts = np.array(efforts)
         # the motors' force keeps a joint at its target, but the other joints' motion can
         # drive a compliant one past its limit (2.8 times, seen): cap it there
         over = np.abs(self.velocities) > self.velocity_limits

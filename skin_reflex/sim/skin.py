@@ -58,13 +58,16 @@ def _clip_round(values, low, high):
     return np.minimum(np.maximum(np.rint(values), low), high).astype(np.int64)
 
 
+# the Levi-Civita symbol: (a x b)_i = eps_ijk a_j b_k, row-wise in one einsum (np.cross
+# and six products cost several times more on 15 rows)
+_EPSILON = np.zeros((3, 3, 3))
+_EPSILON[0, 1, 2] = _EPSILON[1, 2, 0] = _EPSILON[2, 0, 1] = 1.0
+_EPSILON[0, 2, 1] = _EPSILON[2, 1, 0] = _EPSILON[1, 0, 2] = -1.0
+
+
 def _cross(a, b):
-    """Return row-wise a x b of (n, 3) arrays (np.cross costs more for small arrays)."""
-    out = np.empty_like(a)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
+    """Return row-wise a x b of (n, 3) arrays."""
+    return np.einsum('ijk,nj,nk->ni', _EPSILON, a, b)
 
 
 @dataclass
@@ -115,6 +118,17 @@ class SimulatedSkin:
             pybullet.GEOM_BOX, halfExtents=HAND_HALF_EXTENTS, rgbaColor=(0.95, 0.75, 0.6, 0.8),
             physicsClientId=arm.client)
         self._spare_hands = []
+        # per channel (accel x, y, z in m/s^2, proximity ticks, temperature deg C): the
+        # noise, the counts a unit, and the sensors' range in counts
+        self._channels = np.zeros((len(self.su_ids), 5))
+        self._channel_noise = np.array([accel_noise_m_s2] * 3 + [proximity_noise_ticks,
+                                                                 temperature_noise_c])
+        self._channel_counts = np.array([1.0 / packet.ACCEL_M_S2_PER_COUNT] * 3 + [
+            1.0, 1.0 / packet.TEMPERATURE_C_PER_COUNT])
+        self._channel_range = (
+            np.array([packet.ACCEL_COUNT_MIN] * 3 + [0, packet.TEMPERATURE_MIN_COUNTS]),
+            np.array([packet.ACCEL_COUNT_MAX] * 3 + [packet.PROXIMITY_MAX_TICKS,
+                                                     packet.TEMPERATURE_MAX_COUNTS]))
         self._update_kinematics()
 
     # --- kinematics and the accelerometer ----------------------------------------------
@@ -153,19 +167,18 @@ class SimulatedSkin:
 
     def sample(self):
         """Return a SkinFrame of raw counts with sensor noise (call after update)."""
-        # ufuncs only (np.clip and np.round cost several times more on arrays this small):
-        # the sim samples every unit every millisecond
-        noise = self.rng.standard_normal((len(self.su_ids), 5))
-        accel = self.accel_m_s2 + noise[:, :3] * self.accel_noise_m_s2
+        # the five channels of every unit as one array, and ufuncs only (np.clip and
+        # np.round cost several times more on arrays this small): the sim samples every
+        # unit every millisecond
+        values = self._channels
+        values[:, :3] = self.accel_m_s2
         if self.taps:
-            accel += self._tap_signal()
-        counts = _clip_round(accel / packet.ACCEL_M_S2_PER_COUNT, packet.ACCEL_COUNT_MIN,
-                             packet.ACCEL_COUNT_MAX)
-        ticks = self._ticks + noise[:, 3] * self.proximity_noise_ticks
-        ticks = _clip_round(ticks, 0, packet.PROXIMITY_MAX_TICKS)
-        temp = self.temperature_c + noise[:, 4] * self.temperature_noise_c
-        temp_counts = np.rint(temp / packet.TEMPERATURE_C_PER_COUNT).astype(np.int64)
-        return SkinFrame(counts, ticks, temp_counts)
+            values[:, :3] += self._tap_signal()
+        values[:, 3] = self._ticks
+        values[:, 4] = self.temperature_c
+        values += self.rng.standard_normal(values.shape) * self._channel_noise
+        counts = _clip_round(values * self._channel_counts, *self._channel_range)
+        return SkinFrame(counts[:, :3], counts[:, 3], counts[:, 4])
 
     def normals(self):
         """Return each unit's surface normal (its +z) in the world frame."""
@@ -257,6 +270,9 @@ class SimulatedSkin:
                 self._place_hand(self.su_ids.index(uid), hand)
 
     def _update_temperature(self, dt):
+        if not self.hands:
+            self.temperature_c += min(dt / 5.0, 1.0) * (self.ambient_c - self.temperature_c)
+            return
         target = np.full(len(self.su_ids), self.ambient_c)
         rate = np.full(len(self.su_ids), dt / 5.0)
         if self.hands:
