@@ -70,6 +70,9 @@ class ImpactDetector:
         self.hold_s = hold_s
         self.previous = np.full((n_units, 3), np.nan)
         self.remaining_s = np.zeros(n_units)
+        self.holding = False        # some unit's remaining_s above 0
+        self.quiet = np.zeros(n_units)
+        self.quiet.setflags(write=False)
 
     def update(self, accel_m_s2, dt_s):
         """Return rho per unit for a new accelerometer frame (units x 3) after dt_s."""
@@ -81,10 +84,14 @@ class ImpactDetector:
         step = accel - self.previous
         self.previous = accel
         hit = np.einsum('ij,ij->i', step, step) > self.threshold_m_s2 ** 2
+        if not (self.holding or hit.any()):
+            return self.quiet       # no impact, none held: the usual frame, four operations
         remaining = np.maximum(self.remaining_s - dt_s, 0.0)
         remaining[hit] = self.hold_s
         self.remaining_s = remaining
-        return (remaining > 0.0).astype(np.float64)
+        rho = (remaining > 0.0).astype(np.float64)
+        self.holding = bool(rho.any())
+        return rho
 
 
 def superpose_unit_reactions(psi, rho):

@@ -34,6 +34,7 @@ normal, coloured by its reaction, in the unit's own frame ``su_<id>`` for RViz.
 import functools
 import math
 import threading
+import time
 import traceback
 
 from geometry_msgs.msg import Point, Quaternion
@@ -200,7 +201,7 @@ class ReflexMixer(Node):
         # the 1 kHz skin frames, polled by the reaction loop; the accelerometer frames are
         # taken with each proximity frame
         self.reader = PolledReader(self, 'skin')
-        self.frame_arrived = threading.Event()    # in-process frames: set by on_skin_frame
+        self.frame_wall_s = -math.inf   # in-process frames: time.monotonic() of the last
         self.prox_sub = self.accel_sub = None
         if not in_process_skin:
             # (CDR bytes, read in place in the bridge's layout: skin_reflex.ros.cdr)
@@ -507,10 +508,11 @@ class ReflexMixer(Node):
             try:
                 timeout_s = min(self.stale_timeout_s, 0.1)
                 if self.in_process_skin:
-                    # the bridge's thread reacts (on_skin_frame); here only the staleness
-                    arrived = self.frame_arrived.wait(timeout_s)
-                    self.frame_arrived.clear()
-                    if not arrived:
+                    # the bridge's thread reacts (on_skin_frame); here only the staleness,
+                    # looked at every timeout_s (not woken by each frame: a thousand
+                    # wake-ups a second, 3 % of a core)
+                    time.sleep(timeout_s)
+                    if time.monotonic() - self.frame_wall_s > timeout_s:
                         with self.lock:
                             self.on_no_frame()
                 elif self.prox_sub.wait(timeout_s):
@@ -560,7 +562,7 @@ class ReflexMixer(Node):
         try:
             with self.lock:
                 now = self.loop_alive_s = messages.clock_s(self)
-                self.frame_arrived.set()
+                self.frame_wall_s = time.monotonic()
                 if not self.reacting or self.su_ids is None:
                     return
                 if len(prox) != len(self.su_ids):
@@ -639,12 +641,13 @@ class ReflexMixer(Node):
 
     def compute(self, now):
         """Return the joint velocity command of the current reactions (command order)."""
-        problem = self.tile_problem(now)
         self.unit_reaction = reaction.superpose_unit_reactions(self.psi_matrix(),
                                                                self.rho_matrix)  # eq. 7
+        if not self.unit_reaction.any():
+            return np.zeros(self.command_size())    # no unit reacts: eq. 8 gives zero
+        problem = self.tile_problem(now)
         if problem is not None:
-            if self.unit_reaction.any():
-                self.tile_warning(problem)
+            self.tile_warning(problem)
             return np.zeros(self.command_size())
         if self.reaction == 'normal_dls':
             jacobian = self.tile_jacobian()
