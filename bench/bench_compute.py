@@ -4,7 +4,7 @@ Benchmark: the per-message work of the 1 kHz path, in this process, no DDS in be
 
 - skin_bridge: datagrams decoded per second of one core, 15 units' datagrams with the
   frames published as the node does: fed to ``on_datagram`` one at a time, and as the
-  receive loop reads them (a frame's datagrams in the socket, one ``recvmmsg``, one batch);
+  receive loop reads them (a frame's datagrams in the socket, one ``recvmmsg``);
 - reflex_mixer: the time of eqs. 7 and 8 with the tile mapping and clamping for one
   frame (``compute``), p50 and p99, at 15 x 7, 100 x 7 and 1260 x 50 units x joints;
 - pose_explorer, with ``--trace``: a pose's tile computed from the records of an
@@ -51,7 +51,7 @@ def bench_bridge(count):
         print('skin_bridge: no recvmmsg here: the receive path is the one above')
     else:
         # as the receive loop takes them: a frame's datagrams waiting in the skin's
-        # connected socket, read with one recvmmsg and decoded as one batch
+        # connected socket, read with one recvmmsg
         node.set_units(units)
         rx, tx = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
         rx.bind(('127.0.0.1', 0))
@@ -60,14 +60,14 @@ def bench_bridge(count):
         tx.connect(rx.getsockname())
         node.sender = tx.getsockname()
         busy = 0.0
-        for k, frame in enumerate(frames):
+        for frame in frames:
             for data in frame:
                 tx.send(data)
             t = time.perf_counter()
-            node.take_received(rx)
+            node.take(node.receive_batch(rx))
             busy += time.perf_counter() - t
         print(f'skin_bridge: {len(datagrams) / busy:.0f} datagrams/s on one core, a frame of '
-              f'{len(units)} a recvmmsg and a batch, as the receive loop takes them '
+              f'{len(units)} a recvmmsg, as the receive loop takes them '
               f'({1e6 * busy / len(datagrams):.1f} us each, the system call included)')
         rx.close()
         tx.close()
