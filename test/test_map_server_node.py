@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pytest
+from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from skin_reflex.core.smmap import SensoryMotorMap, Tile
 from skin_reflex.ros import messages
@@ -83,6 +84,19 @@ def test_tile_blending_publishes_the_inverse_distance_blend_of_the_nearest_tiles
     assert 'blend' not in yaml.safe_load(client.latest[messages.ACTIVE_TILE_INFO].data)
     table = messages.from_multiarray(client.latest[messages.ACTIVE_TILE], ('unit', 'dof'))
     np.testing.assert_allclose(table, 0.25)     # the nearest tile alone, as the paper
+
+
+def test_the_joint_states_are_read_best_effort_from_a_reliable_publisher(server):
+    # the newest every 100 ms: a reliable sim keeps no acknowledgements for this reader
+    _, client, publisher = server
+
+    def readers():
+        infos = client.node.get_subscriptions_info_by_topic('/' + messages.JOINT_STATES)
+        return [info.qos_profile.reliability for info in infos
+                if info.node_name == '_map_server_joint_states']
+    client.wait(readers, 30.0, "the map server's joint state reader")
+    assert readers() == [ReliabilityPolicy.BEST_EFFORT]
+    assert publisher.qos_profile.reliability == ReliabilityPolicy.RELIABLE
 
 
 def test_a_malformed_joint_state_is_logged_and_ignored(server):

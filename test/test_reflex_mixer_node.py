@@ -11,6 +11,7 @@ import time
 from builtin_interfaces.msg import Time
 import numpy as np
 import pytest
+from rclpy.qos import ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from skin_reflex.bringup import NodeProcess
 from skin_reflex.core import compare, reaction
@@ -101,6 +102,21 @@ def settle(client, fake, expected, **frames):
                                                               atol=1e-6):
             return
     raise AssertionError(f'command {command(client)} never became {expected}')
+
+
+def test_the_skin_frames_are_read_best_effort_from_a_reliable_publisher(mixer):
+    # sensor data: the mixer takes the newest frames, and a reliable bridge then keeps no
+    # acknowledgements for it (its DDS event thread had woken 5,500 times a second)
+    _, client, fake = mixer
+    for topic in (messages.SKIN_PROXIMITY, messages.SKIN_ACCEL):
+        readers = [info for info in client.node.get_subscriptions_info_by_topic('/' + topic)
+                   if info.node_name == '_reflex_mixer_skin']
+        assert [info.qos_profile.reliability for info in readers] == [
+            ReliabilityPolicy.BEST_EFFORT], topic
+    assert fake.prox_pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+    before = len(client.seen_commands)
+    fake.play(0.3, [400, 30, 30])       # and a reliable publisher's frames arrive
+    assert len(client.seen_commands) > before
 
 
 def test_a_touched_unit_gives_psi_times_its_tile_row(mixer):

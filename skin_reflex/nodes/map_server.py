@@ -142,7 +142,8 @@ class MapServer(Node):
                                               messages.LATCHED)
         self.result_pub = self.create_publisher(String, messages.TILE_RESULT, 10)
         self.reader = PolledReader(self, 'joint_states')
-        self.js_sub = self.reader.subscribe(JointState, messages.JOINT_STATES, messages.LATEST)
+        self.js_sub = self.reader.subscribe(JointState, messages.JOINT_STATES,
+                                            messages.SENSOR_LATEST)
         self.tile_sub = self.create_subscription(String, messages.NEW_TILE, self.on_new_tile,
                                                  messages.RELIABLE)
         self.save_srv = self.create_service(Trigger, '~/save', self.on_save)

@@ -206,11 +206,11 @@ class ReflexMixer(Node):
         if not in_process_skin:
             # (CDR bytes, read in place in the bridge's layout: skin_reflex.ros.cdr)
             self.prox_sub = self.reader.subscribe(messages.Float32MultiArray,
-                                                  messages.SKIN_PROXIMITY, messages.RELIABLE,
+                                                  messages.SKIN_PROXIMITY, messages.SENSOR,
                                                   raw=True)
             if 'vibration' in self.modalities:
                 self.accel_sub = self.reader.subscribe(messages.Float32MultiArray,
-                                                       messages.SKIN_ACCEL, messages.RELIABLE,
+                                                       messages.SKIN_ACCEL, messages.SENSOR,
                                                        raw=True)
         self.command_layouts = {}
         self.stale_warning = CountedWarning(self.get_logger())

@@ -57,6 +57,15 @@ RELIABLE = _reliable(10)
 LATEST = _reliable(1)
 # every message of a few seconds matters (recording at 1 kHz)
 RECORDING = _reliable(5000)
+# a 1 kHz stream read for its newest messages (the map server's joint states, the
+# mixer's skin frames): best effort, as sensor data are read (rclpy's
+# qos_profile_sensor_data). It takes a reliable publisher's messages as well, and the
+# publisher then keeps no acknowledgements for this reader: the sim's and the bridge's
+# DDS event threads had woken over a thousand times a second for them
+SENSOR = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                    reliability=ReliabilityPolicy.BEST_EFFORT)
+SENSOR_LATEST = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                           reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def to_multiarray(values, labels, msg_type=Float32MultiArray):
