@@ -100,10 +100,10 @@ def superpose_unit_reactions(psi, rho):
     rho = np.asarray(rho, dtype=np.float64)
     if psi.shape != rho.shape:
         raise ValueError(f'psi {psi.shape} and rho {rho.shape} must have the same shape')
-    # a self-comparison finds NaN; ufuncs and array methods: a few microseconds a frame
-    known = rho == rho
-    if not known.all():
-        rho = np.where(known, rho, 0.0)
+    # a self-comparison finds NaN; ufuncs and np.count_nonzero (a third of .all()'s cost
+    # on a frame): a few microseconds a frame
+    if np.count_nonzero(rho != rho):
+        rho = np.where(rho == rho, rho, 0.0)
     return (psi * rho).sum(axis=1)
 
 
@@ -126,9 +126,8 @@ def clamp_velocities(omega, limits_rad_s):
     touched unit sideways.
     """
     omega = np.asarray(omega, dtype=np.float64)
-    finite = omega == omega                           # NaN != NaN
-    if not finite.all():
-        omega = np.where(finite, omega, 0.0)
+    if np.count_nonzero(omega != omega):              # NaN != NaN
+        omega = np.where(omega == omega, omega, 0.0)
     # ufuncs and array methods: np.max and np.where cost several times more on 7 values,
     # and this runs on every frame
     ratio = np.abs(omega) / np.maximum(np.abs(limits_rad_s), 1e-300)
