@@ -84,13 +84,13 @@ class ImpactDetector:
         step = accel - self.previous
         self.previous = accel
         hit = np.einsum('ij,ij->i', step, step) > self.threshold_m_s2 ** 2
-        if not (self.holding or hit.any()):
+        if not (self.holding or np.count_nonzero(hit)):
             return self.quiet       # no impact, none held: the usual frame, four operations
         remaining = np.maximum(self.remaining_s - dt_s, 0.0)
         remaining[hit] = self.hold_s
         self.remaining_s = remaining
         rho = (remaining > 0.0).astype(np.float64)
-        self.holding = bool(rho.any())
+        self.holding = bool(np.count_nonzero(rho))
         return rho
 
 

@@ -201,14 +201,15 @@ class KukaSim(Node):
                 f'command of {data.size} values rejected: expected {len(self.joints)} for '
                 f'{self.joints}', throttle_duration_sec=1.0)
             return
-        # array methods, not np.all / np.any: a command comes every millisecond
-        if not np.isfinite(data).all():
+        # np.count_nonzero, not np.all / np.any or their methods: a command comes every
+        # millisecond
+        if np.count_nonzero(np.isfinite(data)) != data.size:
             self.get_logger().warn(f'command with NaN or infinity rejected: {data.tolist()}',
                                    throttle_duration_sec=1.0)
             return
         limits = self.command_limits
         over = np.abs(data) > limits
-        if over.any():
+        if np.count_nonzero(over):
             names = np.asarray(self.joints)[over].tolist()
             self.get_logger().warn(
                 f'command {np.round(data[over], 3).tolist()} for {names} beyond their '
@@ -370,7 +371,7 @@ class KukaSim(Node):
             if self.player is not None:
                 self.player.step(self.arm.time_s)
             self.arm.step()
-            if self.arm.held.any():
+            if np.count_nonzero(self.arm.held):
                 self.get_logger().warn(
                     f'joints {[self.arm.joint_names[k] for k in np.flatnonzero(self.arm.held)]}'
                     ' driven past their velocity limits by the others: held at them',

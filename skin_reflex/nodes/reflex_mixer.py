@@ -593,7 +593,8 @@ class ReflexMixer(Node):
             moving = self.last_command is not None and np.any(self.last_command)
             self.publish_command(np.zeros(self.command_size()), now, force=moving)
             return
-        if not (prox >= 0.0).all():     # NaN >= 0 is False: one comparison finds both
+        # NaN >= 0 is False: one comparison finds both
+        if np.count_nonzero(prox >= 0.0) != prox.size:
             prox = self.unusable_proximity(prox)
         self.rho['proximity'][:] = reaction.proximity_reaction(
             prox, self.threshold_ticks, self.proximity_mode)
@@ -739,7 +740,7 @@ class ReflexMixer(Node):
         if command.size == 0:
             return
         now = messages.clock_s(self) if now is None else now
-        idle = not command.any()      # the method: a fifth of np.any's cost
+        idle = not np.count_nonzero(command)     # a third of .any()'s cost
         if idle and not force and now - self.last_publish_s < self.keepalive_period_s:
             return
         layout = self.command_layouts.get(command.size)

@@ -145,7 +145,7 @@ class SimulatedArm:
         # a joint at its position limit may only move back from it
         q = self.positions
         at_limit = (q <= self.lower_limits) | (q >= self.upper_limits)
-        if at_limit.any():
+        if np.count_nonzero(at_limit):
             at_limit &= (q <= self.lower_limits) & (self.target < 0) | (
                 (q >= self.upper_limits) & (self.target > 0))
             self.target = np.where(at_limit, 0.0, self.target)
@@ -165,7 +165,7 @@ class SimulatedArm:
         # drive a compliant one past its limit (2.8 times, seen): cap it there
         over = np.abs(self.velocities) > self.velocity_limits
         self.held = over
-        if over.any():
+        if np.count_nonzero(over):
             for k in np.flatnonzero(over):
                 self.velocities[k] = np.sign(self.velocities[k]) * self.velocity_limits[k]
                 pybullet.resetJointState(self.body, self.joint_indices[k], self.positions[k],
