@@ -508,3 +508,28 @@ def test_the_mixer_reacts_to_the_union_of_skin_branches_and_a_silent_branch_stop
     settle(0.4 * TILE[0], [400, 0], [0])
     bringup.check_alive()
     bringup.nodes.pop('branched_mixer').stop()
+
+
+def test_the_same_tile_again_keeps_the_tile_in_command_order(domain_id):
+    # the map server republishes the active tile every 100 ms; made again in the mixer's
+    # order on the next reacting frame, at 1260 x 50 that frame waited milliseconds
+    # (bench_latency: 92 % of the touched frames commanded within 1 ms instead of 96 %)
+    import rclpy
+    from skin_reflex.nodes.reflex_mixer import ReflexMixer
+    rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false', '-p', f'joints:={JOINTS}',
+                     '--log-level', 'warn'], domain_id=domain_id)
+    try:
+        node = ReflexMixer()
+        node.on_units(to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
+        node.on_tile_info(String(data=yaml.safe_dump(
+            {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
+        node.on_tile(to_multiarray(TILE, ('unit', 'dof')))
+        mapped = node.mapped_tile()
+        node.on_tile(to_multiarray(TILE, ('unit', 'dof')))
+        assert node.mapped_tile() is mapped
+        node.on_tile(to_multiarray(-TILE, ('unit', 'dof')))      # a new tile: made again
+        assert np.allclose(node.mapped_tile(), -TILE, atol=1e-6)     # (float32 on the wire)
+        node.close()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()

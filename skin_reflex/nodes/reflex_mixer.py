@@ -439,8 +439,8 @@ class ReflexMixer(Node):
             dt = self.elapsed_s('temp', 0.0, messages.clock_s(self))
             self.rho['temperature'][:] = self.chill.update(self.union_temp, dt)
 
-    @holding_lock
     def on_tile(self, msg):
+        # read and checked outside the lock: the reaction loop goes on meanwhile
         try:
             tile = messages.from_multiarray(msg, ('unit', 'dof')).astype(np.float64)
             if not np.all(np.isfinite(tile)):
@@ -452,24 +452,32 @@ class ReflexMixer(Node):
         except ValueError as err:
             self.get_logger().error(f'active tile refused, no motion from it: {err}',
                                     throttle_duration_sec=2.0)
-            self.tile = self.mapped = None
+            with self.lock:
+                self.tile = self.mapped = None
             return
-        self.tile = tile
-        self.mapped = None
-        self.tile_rx_s = messages.clock_s(self)
+        with self.lock:
+            # the same tile again (the map server's 10 Hz): the tile in our order is kept,
+            # not made again on the next reacting frame (at 1260 x 50, milliseconds)
+            if self.tile is None or not np.array_equal(self.tile, tile):
+                self.tile = tile
+                self.mapped = None
+            self.tile_rx_s = messages.clock_s(self)
 
-    @holding_lock
     def on_jacobian(self, msg):
+        # as on_tile: read and checked outside the lock, kept in our order while the same
         try:
             jacobian = messages.from_multiarray(msg, ('unit', 'axis', 'dof')).astype(np.float64)
             check_jacobian_values(jacobian)
         except ValueError as err:     # MapError is one
             self.get_logger().error(f'active tile jacobian refused: {err}',
                                     throttle_duration_sec=2.0)
-            self.jacobian = self.mapped_jacobian = None
+            with self.lock:
+                self.jacobian = self.mapped_jacobian = None
             return
-        self.jacobian, self.mapped_jacobian = jacobian, None
-        self.jacobian_rx_s = messages.clock_s(self)
+        with self.lock:
+            if self.jacobian is None or not np.array_equal(self.jacobian, jacobian):
+                self.jacobian, self.mapped_jacobian = jacobian, None
+            self.jacobian_rx_s = messages.clock_s(self)
 
     @holding_lock
     def on_tile_info(self, msg):
