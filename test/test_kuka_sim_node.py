@@ -64,6 +64,9 @@ def test_command_moves_the_joint_and_a_timeout_stops_it(sim):
     assert abs(velocity(client)) < 0.01
     log = sim[0].nodes['kuka_sim'].output()
     assert 'no command for 0.1 s: stopping the arm' in log
+    # and the same command again moves it again (the sim takes each command once)
+    command_for(client, publisher, [0.3, 0, 0, 0, 0, 0, 0], 0.3)
+    assert velocity(client) == pytest.approx(0.3, abs=0.03)
 
 
 def test_a_wrong_length_or_nan_command_is_rejected_and_the_arm_stays_safe(sim):

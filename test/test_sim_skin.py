@@ -202,24 +202,6 @@ def test_velocity_lag_and_clamping():
         arm.close()
 
 
-def test_the_same_command_array_again_after_a_stop_or_a_reset_is_taken_again():
-    # kuka_sim hands the arm its last command every step, the same array: taken once,
-    # and again after stop() or reset(), which drop it
-    arm = SimulatedArm(default_urdf())
-    try:
-        arm.reset(DEFAULT_POSE)
-        command = np.array([0.5] + [0.0] * 6)
-        assert arm.command_velocity(command)[0] == 0.5
-        arm.stop()
-        assert arm.command[0] == 0.0
-        assert arm.command_velocity(command)[0] == 0.5
-        arm.reset(DEFAULT_POSE)
-        assert arm.command_velocity(command)[0] == 0.5
-        assert arm.command_velocity(np.array([9.0] + [0.0] * 6))[0] == pytest.approx(1.71)
-    finally:
-        arm.close()
-
-
 def test_no_joint_passes_its_velocity_limit_even_when_the_others_drive_it():
     # compliant motors (30 % force) and every joint at full speed back and forth: without
     # the hold, joint 1 reached 1.29 times its limit

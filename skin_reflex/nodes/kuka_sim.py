@@ -128,6 +128,7 @@ class KukaSim(Node):
         self.skin.update()
         self.lock = threading.Lock()
         self.last_command = np.zeros(self.arm.n_joints)
+        self.applied_command = None     # the last_command the arm has taken
         self.last_command_s = -np.inf
         self.last_publication = None
         self.last_reversal_s = -np.inf
@@ -365,9 +366,13 @@ class KukaSim(Node):
                     self.get_logger().warn(f'no command for {timeout:g} s: stopping the arm')
                 self.stopped_by_timeout = True
                 self.arm.stop()
-            else:
+                self.applied_command = None
+            elif self.last_command is not self.applied_command:
+                # each command is a new array (on_command_values), checked and clamped
+                # once, not again on every step it stays the last
                 self.stopped_by_timeout = False
                 self.arm.command_velocity(self.last_command)
+                self.applied_command = self.last_command
             if self.player is not None:
                 self.player.step(self.arm.time_s)
             self.arm.step()

@@ -91,7 +91,6 @@ class SimulatedArm:
         self.max_forces = np.array(effort) * float(max_force_scale)
         n = len(self.joint_indices)
         self.command = np.zeros(n)
-        self.commanded = None                   # the array command_velocity took last
         self.target = np.zeros(n)
         self.held = np.zeros(n, dtype=bool)     # joints held at their velocity limit
         self.time_s = 0.0
@@ -107,21 +106,12 @@ class SimulatedArm:
         for index, q in zip(self.joint_indices, positions):
             pybullet.resetJointState(self.body, index, float(q), 0.0, physicsClientId=self.client)
         self.command[:] = 0.0
-        self.commanded = None
         self.target[:] = 0.0
         self._apply_motors()
         self._hold_velocity_limits()
 
     def command_velocity(self, velocities):
-        """
-        Take a velocity command (rad/s, joint order), clamped to the limits; return it.
-
-        The same array again (the sim applies its last command every step) is the
-        command already taken: pass a new array for a new command.
-        """
-        if velocities is self.commanded:
-            return self.command
-        self.commanded = velocities
+        """Take a velocity command (rad/s, joint order), clamped to the limits; return it."""
         velocities = np.asarray(velocities, dtype=np.float64)
         if velocities.shape != (self.n_joints,) or not np.all(np.isfinite(velocities)):
             raise ValueError(f'a command needs {self.n_joints} finite velocities')
@@ -133,7 +123,6 @@ class SimulatedArm:
     def stop(self):
         """Command zero velocity on every joint."""
         self.command = np.zeros(self.n_joints)
-        self.commanded = None
 
     def step(self):
         """Advance the world by one time step."""
