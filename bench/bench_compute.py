@@ -30,7 +30,7 @@ SIZES = ((15, 7), (100, 7), (1260, 50))
 
 def bench_bridge(count):
     import socket
-    from skin_reflex.nodes.skin_bridge import SkinBridge
+    from skin_reflex.nodes.skin_bridge import MAX_BATCH, SkinBridge
     units = list(range(1, 16))
     rclpy.init(args=['--ros-args', '-p', f'su_ids:={units}', '-p', 'listen_port:=47554',
                      '-p', 'use_sim_time:=false', '--log-level', 'warn'])
@@ -58,13 +58,13 @@ def bench_bridge(count):
         tx.bind(('127.0.0.1', 0))
         rx.connect(tx.getsockname())
         tx.connect(rx.getsockname())
-        node.sender = tx.getsockname()
+        node.sender, node.skin_socket = tx.getsockname(), rx
         busy = 0.0
         for frame in frames:
             for data in frame:
                 tx.send(data)
             t = time.perf_counter()
-            node.take(node.receive_batch(rx))
+            node.take(node.read_batch(rx, MAX_BATCH))
             busy += time.perf_counter() - t
         print(f'skin_bridge: {len(datagrams) / busy:.0f} datagrams/s on one core, a frame of '
               f'{len(units)} a recvmmsg, as the receive loop takes them '

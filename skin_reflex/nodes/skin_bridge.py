@@ -195,38 +195,30 @@ class SkinBridge(Node):
                 poller.register(sock, select.POLLIN)
             if not poller.poll(100):
                 continue
-            # what came since the last wake-up, at once (a frame is a burst of datagrams):
-            # from the skin's own socket in one system call where recvmmsg is there
-            if sock is self.skin_socket and self.receiver is not None:
-                batch = self.receive_batch(sock)
-            else:
-                batch = self.read_batch(sock, MAX_BATCH)
-            if not self.take(batch):
+            # what came since the last wake-up, at once (a frame is a burst of datagrams)
+            if not self.take(self.read_batch(sock, MAX_BATCH)):
                 return
 
-    def receive_batch(self, sock):
-        """Return the (datagram, sender) pairs waiting in the skin's socket: one recvmmsg."""
-        try:
-            count = self.receiver.receive(sock)
-        except OSError:
-            if self.running:
-                self.get_logger().error('skin socket failed', throttle_duration_sec=5.0)
-            return []
-        # the socket is connected: every datagram in it is the skin's
-        return [(self.receiver.datagram(k), self.sender) for k in range(count)]
-
     def read_batch(self, sock, limit):
-        """Return up to limit (datagram, sender) pairs waiting in a socket, without waiting."""
+        """
+        Return up to limit (datagram, sender) pairs waiting in a socket, without waiting.
+
+        The skin's own socket is read in one system call where recvmmsg is there (up to
+        MAX_BATCH): it is connected, so every datagram in it is the skin's.
+        """
         batch = []
-        while len(batch) < limit:
-            try:
-                batch.append(sock.recvfrom(256))
-            except BlockingIOError:     # none left
-                break
-            except OSError:
-                if self.running and sock is self.skin_socket:
-                    self.get_logger().error('skin socket failed', throttle_duration_sec=5.0)
-                break
+        try:
+            if sock is self.skin_socket and self.receiver is not None:
+                count = self.receiver.receive(sock)
+                return [(self.receiver.datagram(k), self.sender) for k in range(count)]
+            while len(batch) < limit:
+                try:
+                    batch.append(sock.recvfrom(256))
+                except BlockingIOError:     # none left
+                    break
+        except OSError:
+            if self.running and sock is self.skin_socket:
+                self.get_logger().error('skin socket failed', throttle_duration_sec=5.0)
         return batch
 
     def others_loop(self):
@@ -404,15 +396,23 @@ class SkinBridge(Node):
         tells when the whole skin has gone quiet. The skin's time is the median of the
         units' last stamps: one unit whose clock is off does not make the others silent.
         """
+        oldest_us, quiet_s = self.silence_bounds()
+        return np.array([s < oldest_us or now - seen > quiet_s
+                         for s, seen in zip(self.last_stamp_us, self.last_seen_s)])
+
+    def silence_bounds(self):
+        """
+        Return the limits of a live unit: (oldest stamp, us; longest quiet, s).
+
+        The oldest stamp its last sample may have, and how long it may have been quiet:
+        what silent() and all_alive() judge by.
+        """
         # plain Python on a few dozen numbers: a tenth of numpy's cost here, once a frame,
         # and no overflow for uint64 stamps
-        stamps = self.last_stamp_us
-        heard = sorted(s for s in stamps if s != -math.inf)
+        heard = sorted(s for s in self.last_stamp_us if s != -math.inf)
         oldest_us = (heard[len(heard) // 2] if heard else -math.inf) \
             - self.silence_timeout_s * 1e6
-        quiet_s = max(self.silence_timeout_s, 0.5)
-        return np.array([s < oldest_us or now - seen > quiet_s
-                         for s, seen in zip(stamps, self.last_seen_s)])
+        return oldest_us, max(self.silence_timeout_s, 0.5)
 
     def frozen(self):
         """Return which units' raw values have not changed for freeze_samples samples."""
@@ -427,10 +427,9 @@ class SkinBridge(Node):
         """
         if max(self.same_count) >= self.freeze_samples:
             return False
-        stamps = self.last_stamp_us
-        median_us = sorted(stamps)[len(stamps) // 2]     # -inf: some unit never heard
-        return (min(stamps) >= median_us - self.silence_timeout_s * 1e6
-                and now - min(self.last_seen_s) <= max(self.silence_timeout_s, 0.5))
+        oldest_us, quiet_s = self.silence_bounds()
+        return (min(self.last_stamp_us) >= oldest_us
+                and now - min(self.last_seen_s) <= quiet_s)
 
     def publish_frame(self, now):
         if self.all_alive(now):
