@@ -133,11 +133,10 @@ class SimulatedArm:
             self.target = self.command.copy()
         # a joint at its position limit may only move back from it
         q = self.positions
-        at_limit = (q <= self.lower_limits) | (q >= self.upper_limits)
-        if np.count_nonzero(at_limit):
-            at_limit &= (q <= self.lower_limits) & (self.target < 0) | (
-                (q >= self.upper_limits) & (self.target > 0))
-            self.target = np.where(at_limit, 0.0, self.target)
+        low, high = q <= self.lower_limits, q >= self.upper_limits
+        if np.count_nonzero(low | high):
+            self.target = np.where((low & (self.target < 0)) | (high & (self.target > 0)),
+                                   0.0, self.target)
         self._apply_motors()
         pybullet.stepSimulation(physicsClientId=self.client)
         self.time_s += self.time_step_s
