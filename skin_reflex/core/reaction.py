@@ -70,7 +70,6 @@ class ImpactDetector:
         self.hold_s = hold_s
         self.previous = np.full((n_units, 3), np.nan)
         self.remaining_s = np.zeros(n_units)
-        self.holding = False        # some unit's remaining_s above 0
         self.quiet = np.zeros(n_units)
         self.quiet.setflags(write=False)
 
@@ -84,14 +83,12 @@ class ImpactDetector:
         step = accel - self.previous
         self.previous = accel
         hit = np.einsum('ij,ij->i', step, step) > self.threshold_m_s2 ** 2
-        if not (self.holding or np.count_nonzero(hit)):
-            return self.quiet       # no impact, none held: the usual frame, four operations
+        if not (np.count_nonzero(hit) or np.count_nonzero(self.remaining_s)):
+            return self.quiet       # no impact, none held: the usual frame, five operations
         remaining = np.maximum(self.remaining_s - dt_s, 0.0)
         remaining[hit] = self.hold_s
         self.remaining_s = remaining
-        rho = (remaining > 0.0).astype(np.float64)
-        self.holding = bool(np.count_nonzero(rho))
-        return rho
+        return (remaining > 0.0).astype(np.float64)
 
 
 def superpose_unit_reactions(psi, rho):
