@@ -41,31 +41,30 @@ CLOCK = '/clock'
 DIAGNOSTICS = '/diagnostics'
 
 
-def _reliable(depth, durability=DurabilityPolicy.VOLATILE):
+def _keep_last(depth, durability=DurabilityPolicy.VOLATILE,
+               reliability=ReliabilityPolicy.RELIABLE):
     return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+                      reliability=reliability, durability=durability)
 
 
 # kept for a late joiner: maps, layouts, the unit list
-LATCHED = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = _keep_last(1, DurabilityPolicy.TRANSIENT_LOCAL)
 # the unit lists of the skin's branches, one latched message from each bridge: a reader
 # keeps them all until it has taken them
-UNIT_LISTS = _reliable(64, DurabilityPolicy.TRANSIENT_LOCAL)
+UNIT_LISTS = _keep_last(64, DurabilityPolicy.TRANSIENT_LOCAL)
 # a stream: commands, joint states, skin frames
-RELIABLE = _reliable(10)
+RELIABLE = _keep_last(10)
 # only the newest message matters (pacing, touch detection): the reader drops the rest
-LATEST = _reliable(1)
+LATEST = _keep_last(1)
 # every message of a few seconds matters (recording at 1 kHz)
-RECORDING = _reliable(5000)
+RECORDING = _keep_last(5000)
 # a 1 kHz stream read for its newest messages (the map server's joint states, the
 # mixer's skin frames): best effort, as sensor data are read (rclpy's
 # qos_profile_sensor_data). It takes a reliable publisher's messages as well, and the
 # publisher then keeps no acknowledgements for this reader: the sim's and the bridge's
 # DDS event threads had woken over a thousand times a second for them
-SENSOR = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
-                    reliability=ReliabilityPolicy.BEST_EFFORT)
-SENSOR_LATEST = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                           reliability=ReliabilityPolicy.BEST_EFFORT)
+SENSOR = _keep_last(10, reliability=ReliabilityPolicy.BEST_EFFORT)
+SENSOR_LATEST = _keep_last(1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def to_multiarray(values, labels, msg_type=Float32MultiArray):

@@ -82,4 +82,5 @@ def process_scheduling(nodes):
     """Return (nice, priority) the nodes of a process ask for: the strongest of each."""
     def values(name):
         return [n.get_parameter(name).value for n in nodes if n.has_parameter(name)]
-    return min(values(NICE), default=0), max(values(PRIORITY), default=0)
+    return (min(values(NICE), default=DEFAULT_NICE),
+            max(values(PRIORITY), default=DEFAULT_PRIORITY))
