@@ -184,6 +184,23 @@ def test_impossible_weights_and_hostile_yaml_are_refused_at_once(tiles):
     bringup.check_alive()
 
 
+def call_refused_save(client, srv_type, name, tries=3):
+    """
+    Call a save that is refused (so calling it again changes nothing), up to tries times.
+
+    Two CI runs saw no answer in 30 s from a server whose service was ready: a response
+    the server sent before its side of discovery had found the client's reader is lost
+    (the module's client has seen a dozen servers come and go by then).
+    """
+    for attempt in range(1, tries + 1):
+        try:
+            return client.call(srv_type, name, timeout_s=10.0)
+        except TimeoutError:
+            print(f'{name}: no answer in 10 s (attempt {attempt} of {tries})')
+            if attempt == tries:
+                raise
+
+
 def test_a_map_file_that_cannot_be_read_is_kept_and_never_saved_over(graph, tmp_path):
     from std_srvs.srv import Trigger
     bringup, client = graph
@@ -197,7 +214,7 @@ def test_a_map_file_that_cannot_be_read_is_kept_and_never_saved_over(graph, tmp_
         name = f'map_server_{path.stem}'
         node = bringup.start('map_server', name=name, use_sim_time=False, map_file=str(path))
         client.wait(lambda n=node, r=reason: r in n.output(), 20.0, reason)
-        answer = client.call(Trigger, f'/{name}/save')
+        answer = call_refused_save(client, Trigger, f'/{name}/save')
         assert not answer.success and 'kept as it is' in answer.message, answer.message
         assert node.alive()
         bringup.nodes.pop(name).stop()
