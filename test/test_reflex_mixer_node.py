@@ -533,3 +533,41 @@ def test_the_same_tile_again_keeps_the_tile_in_command_order(domain_id):
         node.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_the_markers_timer_runs_only_while_the_markers_have_a_reader():
+    # every executor wake-up holds the GIL the reaction loop needs: a marker timer for
+    # nobody (and the watchdog at 20 Hz) had 1-2 % of the touched frames commanded over
+    # 1 ms late in bench_latency, 4 % at 1260 units (its full refresh every 2 s)
+    import rclpy
+    from conftest import next_domain_id
+    from rclpy.executors import SingleThreadedExecutor
+    from skin_reflex.bringup import wait_until
+    from skin_reflex.nodes.reflex_mixer import ReflexMixer
+    from skin_reflex.ros.client import GraphClient
+    domain = next_domain_id()      # no reader of this module's markers in it
+    rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false', '-p', f'joints:={JOINTS}',
+                     '--log-level', 'warn'], domain_id=domain)
+    client = GraphClient('marker_reader', env_domain_id=domain)
+    try:
+        node = ReflexMixer()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+
+        def spin():
+            executor.spin_once(timeout_sec=0.05)
+        spin()
+        assert node.marker_timer.is_canceled()
+        reader = client.node.create_subscription(MarkerArray, messages.MARKERS,
+                                                 lambda msg: None, 10)
+        wait_until(lambda: not node.marker_timer.is_canceled(), 30.0, spin,
+                   'the markers timer running for a reader')
+        client.node.destroy_subscription(reader)
+        wait_until(node.marker_timer.is_canceled, 30.0, spin,
+                   'the markers timer stopped without one')
+        executor.shutdown()
+        node.close()
+        node.destroy_node()
+    finally:
+        client.close()
+        rclpy.shutdown()

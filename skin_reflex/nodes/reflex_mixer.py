@@ -40,6 +40,7 @@ import traceback
 from geometry_msgs.msg import Point, Quaternion
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from skin_reflex.core import reaction
@@ -60,7 +61,12 @@ from visualization_msgs.msg import Marker, MarkerArray
 MODALITIES = ('proximity', 'temperature', 'vibration')
 SKIN_GONE_S = 0.5    # no skin frame for this long: said even while the arm stands still
 MARKER_REFRESH_S = 2.0   # every marker is sent again this often (a late RViz sees all)
+MARKER_PERIOD_S = 0.2    # markers are looked at this often, while someone reads them
 LOOP_HUNG_S = 0.5    # the reaction loop silent this long (sim time): the executor stops the arm
+# the quiet lease and the reaction loop are looked at this often: every executor wake-up
+# holds the GIL the reaction loop needs for about half a millisecond (it was 20 Hz, with
+# the keep-alive period: 1.3-2 % of the touched frames were commanded over 1 ms late)
+WATCHDOG_PERIOD_S = 0.25
 JACOBIAN_WITH_TILE_S = 0.05   # a tile's Jacobians come within this of the tile itself
 # parameters applied live: parameter name -> attribute
 LIVE_PARAMETERS = {
@@ -195,7 +201,9 @@ class ReflexMixer(Node):
         self.unit_reaction = None
         self.command_pub = self.create_publisher(Float64MultiArray, messages.COMMANDS,
                                                  messages.RELIABLE)
-        self.marker_pub = self.create_publisher(MarkerArray, messages.MARKERS, 10)
+        self.marker_pub = self.create_publisher(
+            MarkerArray, messages.MARKERS, 10,
+            event_callbacks=PublisherEventCallbacks(matched=self.on_marker_readers))
         self.create_subscription(UInt16MultiArray, messages.SKIN_UNITS, self.on_units,
                                  messages.UNIT_LISTS)
         # the 1 kHz skin frames, polled by the reaction loop; the accelerometer frames are
@@ -233,8 +241,11 @@ class ReflexMixer(Node):
                                              self.on_psi_action(m, a, resp))
                          for m in self.modalities for action in reaction.PSI_ACTIONS]
         self.time_jump = messages.on_time_jump_back(self, self.on_time_jump)
-        self.watchdog = self.create_timer(self.keepalive_period_s, self.on_watchdog)
-        self.marker_timer = self.create_timer(0.2, self.publish_markers)
+        self.watchdog = self.create_timer(WATCHDOG_PERIOD_S, self.on_watchdog)
+        # runs only while the markers have a reader (on_marker_readers): a timer that
+        # wakes the executor for nobody delays the reaction loop as any other does
+        self.marker_timer = self.create_timer(MARKER_PERIOD_S, self.publish_markers)
+        self.marker_timer.cancel()
         self.running = True
         self.loop_thread = threading.Thread(target=self.reaction_loop, daemon=True)
         self.loop_thread.start()
@@ -796,6 +807,16 @@ class ReflexMixer(Node):
 
     # --- RViz --------------------------------------------------------------------------------
 
+    def on_marker_readers(self, info):
+        """Run the markers' timer while they have readers (RViz came or went)."""
+        if info.current_count == 0:
+            self.marker_timer.cancel()
+            return
+        if info.current_count_change > 0 and self.marker_cache is not None:
+            self.marker_cache.pop('full_at', None)   # a new reader: every marker at once
+        if self.marker_timer.is_canceled():
+            self.marker_timer.reset()
+
     def publish_markers(self):
         """
         Publish the markers of the units whose reaction changed (all, every few seconds).
@@ -819,7 +840,7 @@ class ReflexMixer(Node):
         length = np.round(0.03 + 0.1 * np.minimum(rho_i, 1.0), 3)
         now = self.get_clock().now()
         cache = self.marker_cache
-        full = (cache is None or cache['su_ids'] != su_ids
+        full = (cache is None or cache['su_ids'] != su_ids or 'full_at' not in cache
                 or (now - cache['full_at']).nanoseconds * 1e-9 >= MARKER_REFRESH_S)
         if cache is None or cache['su_ids'] != su_ids:
             cache = self.marker_cache = {'su_ids': su_ids, 'markers': [
