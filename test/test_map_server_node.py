@@ -86,6 +86,17 @@ def test_tile_blending_publishes_the_inverse_distance_blend_of_the_nearest_tiles
     np.testing.assert_allclose(table, 0.25)     # the nearest tile alone, as the paper
 
 
+def test_the_graph_client_asks_a_service_again_through_the_same_client(server):
+    # a new client a call had its response reader discovered afresh every time, and a
+    # response sent before the server had found that reader was lost (two CI runs)
+    from rcl_interfaces.srv import SetParameters
+    _, client, _ = server
+    for _ in range(3):
+        assert client.set_parameters('map_server', tile_blending=False)[0].successful
+    names = [c.srv_name for c in client.node.clients if c.srv_type is SetParameters]
+    assert names == ['/map_server/set_parameters'], names
+
+
 def test_the_joint_states_are_read_best_effort_from_a_reliable_publisher(server):
     # the newest every 100 ms: a reliable sim keeps no acknowledgements for this reader
     _, client, publisher = server

@@ -29,6 +29,7 @@ class GraphClient:
         self.executor.add_node(self.node)
         self.latest = {}
         self.counts = {}
+        self.clients = {}       # (service type, name) -> its client
 
     def spin(self, timeout_s=0.01):
         self.executor.spin_once(timeout_sec=timeout_s)
@@ -59,15 +60,24 @@ class GraphClient:
         return self.latest[topic]
 
     def call(self, srv_type, name, request=None, timeout_s=30.0):
-        """Call a service and return its response, as ``ros2 service call`` does."""
-        client = self.node.create_client(srv_type, name)
+        """
+        Call a service and return its response, as ``ros2 service call`` does.
+
+        One client a service, kept for the next calls: a new client's reader of the
+        responses must first be discovered by the server, and a response the server
+        sends before that is lost (seen in CI: a ready service, no answer in 30 s).
+        """
+        client = self.clients.get((srv_type, name))
+        if client is None:
+            client = self.clients[(srv_type, name)] = self.node.create_client(srv_type, name)
+        self.wait(client.service_is_ready, min(timeout_s, 15.0), f'service {name}')
+        future = client.call_async(request if request is not None else srv_type.Request())
         try:
-            self.wait(client.service_is_ready, min(timeout_s, 15.0), f'service {name}')
-            future = client.call_async(request if request is not None else srv_type.Request())
             self.wait(future.done, timeout_s, f'the answer of {name}')
-            return future.result()
         finally:
-            self.node.destroy_client(client)
+            if not future.done():
+                client.remove_pending_request(future)
+        return future.result()
 
     def set_parameters(self, node_name, **values):
         """Set parameters of a node through its SetParameters service; return the results."""
