@@ -40,6 +40,7 @@ import traceback
 from geometry_msgs.msg import Point, Quaternion
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -243,8 +244,11 @@ class ReflexMixer(Node):
         self.time_jump = messages.on_time_jump_back(self, self.on_time_jump)
         self.watchdog = self.create_timer(WATCHDOG_PERIOD_S, self.on_watchdog)
         # runs only while the markers have a reader (on_marker_readers): a timer that
-        # wakes the executor for nobody delays the reaction loop as any other does
-        self.marker_timer = self.create_timer(MARKER_PERIOD_S, self.publish_markers)
+        # wakes the executor for nobody delays the reaction loop as any other does. On
+        # the steady clock: a cancelled timer on sim time still woke the executor at every
+        # /clock message (100 a second)
+        self.marker_timer = self.create_timer(MARKER_PERIOD_S, self.publish_markers,
+                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.marker_timer.cancel()
         self.running = True
         self.loop_thread = threading.Thread(target=self.reaction_loop, daemon=True)
