@@ -10,7 +10,7 @@ CORE_AND_NODE_TESTS := test/test_pattern.py test/test_weights.py test/test_smmap
 	test/test_reaction.py test/test_packet.py test/test_sim_skin.py test/test_polling.py \
 	test/test_cdr.py test/test_counted_log.py test/test_compare.py test/test_kinematics.py \
 	test/test_regression.py test/test_joint_names.py test/test_sim_clock.py \
-	test/test_mmsg.py test/test_blas_threads.py test/test_scheduling.py \
+	test/test_mmsg.py test/test_blas_threads.py test/test_scheduling.py test/test_node_main.py \
 	test/test_kuka_sim_node.py test/test_skin_bridge.py test/test_map_server_node.py \
 	test/test_reflex_mixer_node.py
 

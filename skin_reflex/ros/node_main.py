@@ -1,5 +1,6 @@
 """The main() every executable shares: init, spin, a clean shutdown on any number of Ctrl-C."""
 
+import faulthandler
 import signal
 import sys
 
@@ -10,6 +11,10 @@ from rclpy.parameter import Parameter
 
 from skin_reflex.ros import scheduling
 from skin_reflex.ros.sim_clock import close_clock, poll_clock
+
+
+# the middleware's teardown gets this long before the process ends anyway (exit code 1)
+TEARDOWN_TIMEOUT_S = 4.0
 
 
 class StartupError(RuntimeError):
@@ -77,9 +82,28 @@ def run(node_class, args=None, connect=None):
             if close is not None:
                 close()
             close_clock(node)
+        teardown(nodes)
+    return code
+
+
+def teardown(nodes, timeout_s=TEARDOWN_TIMEOUT_S):
+    """
+    Destroy the nodes and shut rclpy down; should that hang, end the process after timeout_s.
+
+    Fast DDS's participant deletion waits, spinning and holding the GIL, for the discovery
+    callbacks in flight to end (eProsima/Fast-DDS#6513), and one that waits for the
+    spinning thread's lock never does: a node stayed after Ctrl-C in 1 of 7 and 1 of 12
+    ``ros2 launch`` runs here, the whole system shutting down at once. No Python thread
+    can run then, and a signal handler neither: faulthandler's watchdog is a C thread.
+    It prints where every thread was, and exits with 1.
+    """
+    faulthandler.dump_traceback_later(timeout_s, exit=True)
+    try:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
-    return code
+    finally:
+        faulthandler.cancel_dump_traceback_later()
 
 
 def use_sim_time_by_default(node, clock_wait_s=5.0):
