@@ -286,6 +286,46 @@ def test_a_simultaneous_exploration_gives_the_urdfs_jacobians_in_two_seconds(sys
     assert figures['sign_agreement'] >= 0.95
 
 
+def test_an_explorer_whose_mixer_does_not_answer_moves_nothing(system):
+    # the demo once explored both key poses beside a mixer that never heard its react
+    # request, the mixer's zero commands among the patterns (a Jacobian column zeroed)
+    bringup, client = system.bringup, system.client
+    mixer, explorer = bringup.nodes['reflex_mixer'], bringup.nodes['pose_explorer']
+    start = len(explorer.output())
+    mixer.process.send_signal(signal.SIGSTOP)       # there, and deaf
+    try:
+        answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=120.0)
+    finally:
+        mixer.process.send_signal(signal.SIGCONT)
+    assert not answer.success and 'does not answer' in answer.message, answer.message
+    assert 'dof 1/' not in explorer.output()[start:]
+
+
+def test_a_mixer_that_answers_late_is_asked_again_and_then_explored_beside(system):
+    bringup, client = system.bringup, system.client
+    mixer = bringup.nodes['reflex_mixer']
+    start = len(mixer.output())
+    results = client.set_parameters('pose_explorer', weight_method='regression',
+                                    excitation='simultaneous')
+    assert all(r.successful for r in results), [r.reason for r in results]
+    explore = client.node.create_client(Trigger, '/pose_explorer/explore')
+    try:
+        client.wait(explore.service_is_ready, 30.0, 'the explorer')
+        mixer.process.send_signal(signal.SIGSTOP)
+        try:
+            future = explore.call_async(Trigger.Request())
+            client.spin_for(3.0)     # the first request goes unanswered for 2 s
+        finally:
+            mixer.process.send_signal(signal.SIGCONT)
+        client.wait(future.done, 400.0, 'the exploration')
+        assert future.result().success, future.result().message
+        assert 'quiet: not commanding' in mixer.output()[start:]
+    finally:
+        client.node.destroy_client(explore)
+        client.set_parameters('pose_explorer', excitation='sequential',
+                              weight_method='paper_eq6')
+
+
 def test_stale_skin_data_gives_zero_velocity(system):
     bringup, client = system.bringup, system.client
     bringup.nodes['skin_bridge'].stop()

@@ -117,6 +117,12 @@ PARAMETERS = (
 # how often the mixer's quiet lease is renewed while exploring (sim time; the lease is
 # the mixer's quiet_lease_s, 1 s by default)
 MIXER_RENEWAL_S = 0.2
+# a react request the mixer does not answer within MIXER_ANSWER_S is sent again, up to
+# MIXER_TRIES requests: one written before the middleware has matched the mixer's reader
+# of them is lost (the graph says "ready" a little earlier), and the demo once explored
+# both poses beside a mixer that never heard it, its zero commands among the patterns
+MIXER_TRIES = 3
+MIXER_ANSWER_S = 2.0
 # how long (wall time) skin frames that stopped mid-pattern are waited for before the
 # exploration aborts: a bridge starved of the CPU for a moment catches up well within it
 SKIN_RESUME_S = 2.0
@@ -374,13 +380,18 @@ class PoseExplorer(Node):
         self.progress_pub.publish(String(data=text))
 
     def set_mixer(self, react):
-        """Switch the mixer's reactions; return True if it answered."""
+        """Switch the mixer's reactions; return True if it answered, None if there is none."""
         if not self.react_client.wait_for_service(timeout_sec=1.0):
-            return False
-        done = threading.Event()
-        future = self.react_client.call_async(SetBool.Request(data=react))
-        future.add_done_callback(lambda _: done.set())
-        answered = done.wait(5.0) and future.result() is not None
+            return None
+        answered = False
+        for _ in range(MIXER_TRIES):
+            done = threading.Event()
+            future = self.react_client.call_async(SetBool.Request(data=react))
+            future.add_done_callback(lambda _: done.set())
+            answered = done.wait(MIXER_ANSWER_S) and future.result() is not None
+            if answered:
+                break
+            self.react_client.remove_pending_request(future)
         self.mixer_quiet = answered and not react
         self.quiet_renewed_s = messages.clock_s(self.data)
         return answered
@@ -395,9 +406,16 @@ class PoseExplorer(Node):
     def session(self, body):
         """Run body(joints) with the skin subscribed and the mixer quiet; return its text."""
         mixer_quiet = self.set_mixer(False)
-        if not mixer_quiet:
-            self.get_logger().info(f'no reflex mixer answers on {self.mixer}/react: '
-                                   'exploring without one')
+        if mixer_quiet is None:
+            self.get_logger().info(f'no reflex mixer on {self.mixer}/react: exploring '
+                                   'without one')
+        elif not mixer_quiet:
+            # it is there and may command the arm: exactly one node commands it
+            text = (f'the reflex mixer does not answer on {self.mixer}/react '
+                    f'({MIXER_TRIES} requests, {MIXER_ANSWER_S:g} s each): not moving the arm '
+                    'while it may command it')
+            self.progress(f'aborted: {text}')
+            return False, f'nothing stored: {text}'
         joints = None
         self.open_streams()
         try:
