@@ -34,6 +34,7 @@ from skin_reflex.ros.client import GraphClient
 from skin_reflex.ros.messages import to_multiarray
 from skin_reflex.ros.polling import PolledReader
 from std_msgs.msg import Float32MultiArray, Float64MultiArray, String, UInt16MultiArray
+from visualization_msgs.msg import MarkerArray
 import yaml
 
 WEIGHT = 0.1      # the touched unit's weight on the first joint: no clamping
@@ -41,12 +42,14 @@ WEIGHT = 0.1      # the touched unit's weight on the first joint: no clamping
 PROXIMITY_SPAN = PROXIMITY_FULL_SCALE_TICKS - PROXIMITY_THRESHOLD_TICKS
 
 
-def listen(domain, ready, stop, arrivals, schedule):
+def listen(domain, ready, stop, arrivals, schedule, markers=False):
     """Record when every nonzero command arrived (the middleware's stamp) until stop."""
     client = GraphClient('latency_listener', env_domain_id=domain)
     reader = PolledReader(client.node, 'commands')
     # a deep queue: the listener's own pace does not matter, the arrival stamp does
     commands = reader.subscribe(Float64MultiArray, messages.COMMANDS, messages.RECORDING)
+    # as RViz would, with the mixer's markers shown
+    marker_sub = reader.subscribe(MarkerArray, messages.MARKERS, 10) if markers else None
     # where the robot's driver would listen: scheduled as the mixer is
     scheduling.apply(*schedule, client.node.get_logger())
     times = []
@@ -57,6 +60,8 @@ def listen(domain, ready, stop, arrivals, schedule):
         if commands.wait(0.05):
             now = time.monotonic()
             times += [(now, msg.data[0]) for msg in commands.take_all() if any(msg.data)]
+        if marker_sub is not None:
+            marker_sub.take_all()
     reader.close()
     client.close()
     arrivals.put(times)
@@ -68,6 +73,8 @@ def main():
     parser.add_argument('--units', type=int, default=15)
     parser.add_argument('--joints', type=int, default=7)
     parser.add_argument('--rate', type=float, default=1000.0)
+    parser.add_argument('--markers', action='store_true',
+                        help="the listener also reads the mixer's RViz markers, as RViz would")
     scheduling.add_arguments(parser, "the nodes' and the listener's")
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -84,7 +91,7 @@ def main():
     ready, stop = multiprocessing.Event(), multiprocessing.Event()
     arrivals = multiprocessing.Queue()
     listener = multiprocessing.Process(target=listen, args=(
-        domain, ready, stop, arrivals, (args.nice, args.realtime_priority)))
+        domain, ready, stop, arrivals, (args.nice, args.realtime_priority), args.markers))
     listener.start()
     client = GraphClient('latency_skin', env_domain_id=domain)
     node = client.node

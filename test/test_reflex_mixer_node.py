@@ -571,3 +571,46 @@ def test_the_markers_timer_runs_only_while_the_markers_have_a_reader():
     finally:
         client.close()
         rclpy.shutdown()
+
+
+def test_a_new_reader_gets_a_whole_skin_of_markers_a_hundred_at_a_time():
+    # a MarkerArray is converted in one C call that holds the GIL: 1260 markers at once
+    # (every 2 s, until then) stalled the reaction loop up to 230 ms with RViz open
+    import rclpy
+    from conftest import next_domain_id
+    from rclpy.executors import SingleThreadedExecutor
+    from skin_reflex.bringup import wait_until
+    from skin_reflex.nodes.reflex_mixer import MARKER_CHUNK, ReflexMixer
+    from skin_reflex.ros.client import GraphClient
+    domain, units = next_domain_id(), list(range(1, 251))
+    rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false', '-p', f'joints:={JOINTS}',
+                     '--log-level', 'warn'], domain_id=domain)
+    client = GraphClient('marker_reader', env_domain_id=domain)
+    try:
+        node = ReflexMixer()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        node.on_units(to_multiarray(np.array(units), ('unit',), UInt16MultiArray))
+        sizes, ids = [], set()
+
+        def on_markers(msg):
+            sizes.append(len(msg.markers))
+            ids.update(m.id for m in msg.markers)
+        client.node.create_subscription(MarkerArray, messages.MARKERS, on_markers, 100)
+
+        def spin():
+            executor.spin_once(timeout_sec=0.05)
+            client.spin(0.0)
+        wait_until(lambda: ids == set(units), 60.0, spin, 'every marker')
+        assert max(sizes) <= MARKER_CHUNK and len(sizes) >= 3, sizes
+        count = len(sizes)
+        for _ in range(20):     # four ticks: nothing changed, nothing sent again
+            spin()
+        client.spin_for(0.2)
+        assert len(sizes) == count, sizes[count:]
+        executor.shutdown()
+        node.close()
+        node.destroy_node()
+    finally:
+        client.close()
+        rclpy.shutdown()

@@ -61,8 +61,11 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 MODALITIES = ('proximity', 'temperature', 'vibration')
 SKIN_GONE_S = 0.5    # no skin frame for this long: said even while the arm stands still
-MARKER_REFRESH_S = 2.0   # every marker is sent again this often (a late RViz sees all)
 MARKER_PERIOD_S = 0.2    # markers are looked at this often, while someone reads them
+# the markers a reader has not had yet (a new reader, a new unit list) go this many a
+# tick: rclpy converts a MarkerArray in one C call that holds the GIL, and a whole skin
+# of 1260 at once (every 2 s, until this) stalled the reaction loop up to 230 ms
+MARKER_CHUNK = 100
 LOOP_HUNG_S = 0.5    # the reaction loop silent this long (sim time): the executor stops the arm
 # the quiet lease and the reaction loop are looked at this often: every executor wake-up
 # holds the GIL the reaction loop needs for about half a millisecond (it was 20 Hz, with
@@ -817,18 +820,19 @@ class ReflexMixer(Node):
             self.marker_timer.cancel()
             return
         if info.current_count_change > 0 and self.marker_cache is not None:
-            self.marker_cache.pop('full_at', None)   # a new reader: every marker at once
+            self.marker_cache['unsent'][:] = True   # a new reader: every marker again
         if self.marker_timer.is_canceled():
             self.marker_timer.reset()
 
     def publish_markers(self):
         """
-        Publish the markers of the units whose reaction changed (all, every few seconds).
+        Publish the markers of the units whose reaction changed, and of those not sent yet.
 
         RViz keeps a marker until it is replaced, so an unchanged unit is not sent again:
         a full skin of 1260 markers took 150 ms to build and publish, five times a
         second, and held the lock the reaction loop needs. The reactions are copied
-        under the lock; the markers are built outside it.
+        under the lock; the markers are built outside it. Those a reader has not had
+        yet go MARKER_CHUNK a tick.
         """
         with self.lock:
             if self.su_ids is None:
@@ -842,23 +846,21 @@ class ReflexMixer(Node):
             if touched.shape != (n,):
                 touched = np.zeros(n, dtype=bool)
         length = np.round(0.03 + 0.1 * np.minimum(rho_i, 1.0), 3)
-        now = self.get_clock().now()
         cache = self.marker_cache
-        full = (cache is None or cache['su_ids'] != su_ids or 'full_at' not in cache
-                or (now - cache['full_at']).nanoseconds * 1e-9 >= MARKER_REFRESH_S)
         if cache is None or cache['su_ids'] != su_ids:
             cache = self.marker_cache = {'su_ids': su_ids, 'markers': [
-                unit_marker(unit) for unit in su_ids]}
-        if full:
-            cache['full_at'] = now
-            changed = np.arange(len(su_ids))
+                unit_marker(unit) for unit in su_ids], 'unsent': np.ones(n, dtype=bool)}
+            changed = np.zeros(n, dtype=bool)
         else:
-            changed = np.flatnonzero((length != cache['length'])
-                                     | (touched != cache['touched']))
+            changed = (length != cache['length']) | (touched != cache['touched'])
         cache['length'], cache['touched'] = length, touched
+        unsent = np.flatnonzero(cache['unsent'] & ~changed)[:MARKER_CHUNK]
+        changed[unsent] = True
+        cache['unsent'] &= ~changed
+        changed = np.flatnonzero(changed)
         if changed.size == 0:
             return
-        stamp = now.to_msg()
+        stamp = self.get_clock().now().to_msg()
         markers = []
         for k in changed.tolist():
             marker = cache['markers'][k]
