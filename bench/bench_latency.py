@@ -13,10 +13,11 @@ and max of the frames that got a command of their own, the share of touched fram
 commanded within 1 ms, and the share commanded at all (the mixer reacts to the newest
 of the frames that wait for it: an older one waiting beside it gets no command). ``--nice``
 and ``--realtime-priority`` set the mixer's ``nice`` and ``realtime_priority`` (0 and 0,
-their defaults) and this process's and the listener's alike.
+their defaults) and this process's and the listener's alike. With ``--markers`` the
+listener reads the mixer's RViz markers too, as an RViz beside the robot would.
 
     .venv/bin/python bench/bench_latency.py [--frames 20000] [--units 15] [--joints 7]
-        [--nice -10] [--realtime-priority 50]
+        [--nice -10] [--realtime-priority 50] [--markers]
 """
 
 import argparse
