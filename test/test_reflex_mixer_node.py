@@ -510,107 +510,91 @@ def test_the_mixer_reacts_to_the_union_of_skin_branches_and_a_silent_branch_stop
     bringup.nodes.pop('branched_mixer').stop()
 
 
-def test_the_same_tile_again_keeps_the_tile_in_command_order(domain_id):
-    # the map server republishes the active tile every 100 ms; made again in the mixer's
-    # order on the next reacting frame, at 1260 x 50 that frame waited milliseconds
-    # (bench_latency: 92 % of the touched frames commanded within 1 ms instead of 96 %)
-    import rclpy
-    from skin_reflex.nodes.reflex_mixer import ReflexMixer
-    rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false', '-p', f'joints:={JOINTS}',
-                     '--log-level', 'warn'], domain_id=domain_id)
-    try:
-        node = ReflexMixer()
-        node.on_units(to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
-        node.on_tile_info(String(data=yaml.safe_dump(
-            {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
-        node.on_tile(to_multiarray(TILE, ('unit', 'dof')))
-        mapped = node.mapped_tile()
-        node.on_tile(to_multiarray(TILE, ('unit', 'dof')))
-        assert node.mapped_tile() is mapped
-        node.on_tile(to_multiarray(-TILE, ('unit', 'dof')))      # a new tile: made again
-        assert np.allclose(node.mapped_tile(), -TILE, atol=1e-6)     # (float32 on the wire)
-        node.close()
-        node.destroy_node()
-    finally:
-        rclpy.shutdown()
+@pytest.fixture
+def lone_mixer():
+    """
+    Yield (mixer, spin, client): a ReflexMixer of this process and a client, alone in a domain.
 
-
-def test_the_markers_timer_runs_only_while_the_markers_have_a_reader():
-    # every executor wake-up holds the GIL the reaction loop needs: a marker timer for
-    # nobody (and the watchdog at 20 Hz) had 1-2 % of the touched frames commanded over
-    # 1 ms late in bench_latency, 4 % at 1260 units (its full refresh every 2 s)
+    ``spin()`` runs the mixer's executor once (up to 50 ms) and the client's callbacks.
+    A domain of its own: no reader of this module's markers is there.
+    """
     import rclpy
     from conftest import next_domain_id
     from rclpy.executors import SingleThreadedExecutor
-    from skin_reflex.bringup import wait_until
     from skin_reflex.nodes.reflex_mixer import ReflexMixer
     from skin_reflex.ros.client import GraphClient
-    domain = next_domain_id()      # no reader of this module's markers in it
+    domain = next_domain_id()
     rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false', '-p', f'joints:={JOINTS}',
                      '--log-level', 'warn'], domain_id=domain)
-    client = GraphClient('marker_reader', env_domain_id=domain)
+    client = GraphClient('lone_mixer_client', env_domain_id=domain)
     try:
         node = ReflexMixer()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-
-        def spin():
-            executor.spin_once(timeout_sec=0.05)
-        spin()
-        assert node.marker_timer.is_canceled()
-        reader = client.node.create_subscription(MarkerArray, messages.MARKERS,
-                                                 lambda msg: None, 10)
-        wait_until(lambda: not node.marker_timer.is_canceled(), 30.0, spin,
-                   'the markers timer running for a reader')
-        client.node.destroy_subscription(reader)
-        wait_until(node.marker_timer.is_canceled, 30.0, spin,
-                   'the markers timer stopped without one')
-        executor.shutdown()
-        node.close()
-        node.destroy_node()
-    finally:
-        client.close()
-        rclpy.shutdown()
-
-
-def test_a_new_reader_gets_a_whole_skin_of_markers_a_hundred_at_a_time():
-    # a MarkerArray is converted in one C call that holds the GIL: 1260 markers at once
-    # (every 2 s, until then) stalled the reaction loop up to 230 ms with RViz open
-    import rclpy
-    from conftest import next_domain_id
-    from rclpy.executors import SingleThreadedExecutor
-    from skin_reflex.bringup import wait_until
-    from skin_reflex.nodes.reflex_mixer import MARKER_CHUNK, ReflexMixer
-    from skin_reflex.ros.client import GraphClient
-    domain, units = next_domain_id(), list(range(1, 251))
-    rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false', '-p', f'joints:={JOINTS}',
-                     '--log-level', 'warn'], domain_id=domain)
-    client = GraphClient('marker_reader', env_domain_id=domain)
-    try:
-        node = ReflexMixer()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        node.on_units(to_multiarray(np.array(units), ('unit',), UInt16MultiArray))
-        sizes, ids = [], set()
-
-        def on_markers(msg):
-            sizes.append(len(msg.markers))
-            ids.update(m.id for m in msg.markers)
-        client.node.create_subscription(MarkerArray, messages.MARKERS, on_markers, 100)
 
         def spin():
             executor.spin_once(timeout_sec=0.05)
             client.spin(0.0)
-        wait_until(lambda: ids == set(units), 60.0, spin, 'every marker')
-        assert max(sizes) <= MARKER_CHUNK and len(sizes) >= 3, sizes
-        count = len(sizes)
-        for _ in range(20):     # four ticks: nothing changed, nothing sent again
-            spin()
-        client.spin_for(0.2)
-        assert len(sizes) == count, sizes[count:]
+        yield node, spin, client
         executor.shutdown()
         node.close()
         node.destroy_node()
     finally:
         client.close()
         rclpy.shutdown()
+
+
+def test_the_same_tile_again_keeps_the_tile_in_command_order(lone_mixer):
+    # the map server republishes the active tile every 100 ms; made again in the mixer's
+    # order on the next reacting frame, at 1260 x 50 that frame waited milliseconds
+    # (bench_latency: 92 % of the touched frames commanded within 1 ms instead of 96 %)
+    node, _, _ = lone_mixer
+    node.on_units(to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
+    node.on_tile_info(String(data=yaml.safe_dump(
+        {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
+    node.on_tile(to_multiarray(TILE, ('unit', 'dof')))
+    mapped = node.mapped_tile()
+    node.on_tile(to_multiarray(TILE, ('unit', 'dof')))
+    assert node.mapped_tile() is mapped
+    node.on_tile(to_multiarray(-TILE, ('unit', 'dof')))      # a new tile: made again
+    assert np.allclose(node.mapped_tile(), -TILE, atol=1e-6)     # (float32 on the wire)
+
+
+def test_the_markers_timer_runs_only_while_the_markers_have_a_reader(lone_mixer):
+    # every executor wake-up holds the GIL the reaction loop needs: a marker timer for
+    # nobody (and the watchdog at 20 Hz) had 1-2 % of the touched frames commanded over
+    # 1 ms late in bench_latency, 4 % at 1260 units (its full refresh every 2 s)
+    from skin_reflex.bringup import wait_until
+    node, spin, client = lone_mixer
+    spin()
+    assert node.marker_timer.is_canceled()
+    reader = client.node.create_subscription(MarkerArray, messages.MARKERS,
+                                             lambda msg: None, 10)
+    wait_until(lambda: not node.marker_timer.is_canceled(), 30.0, spin,
+               'the markers timer running for a reader')
+    client.node.destroy_subscription(reader)
+    wait_until(node.marker_timer.is_canceled, 30.0, spin,
+               'the markers timer stopped without one')
+
+
+def test_a_new_reader_gets_a_whole_skin_of_markers_a_hundred_at_a_time(lone_mixer):
+    # a MarkerArray is converted in one C call that holds the GIL: 1260 markers at once
+    # (every 2 s, until then) stalled the reaction loop up to 230 ms with RViz open
+    from skin_reflex.bringup import wait_until
+    from skin_reflex.nodes.reflex_mixer import MARKER_CHUNK
+    node, spin, client = lone_mixer
+    units = list(range(1, 251))
+    node.on_units(to_multiarray(np.array(units), ('unit',), UInt16MultiArray))
+    sizes, ids = [], set()
+
+    def on_markers(msg):
+        sizes.append(len(msg.markers))
+        ids.update(m.id for m in msg.markers)
+    client.node.create_subscription(MarkerArray, messages.MARKERS, on_markers, 100)
+    wait_until(lambda: ids == set(units), 60.0, spin, 'every marker')
+    assert max(sizes) <= MARKER_CHUNK and len(sizes) >= 3, sizes
+    count = len(sizes)
+    for _ in range(20):     # four ticks: nothing changed, nothing sent again
+        spin()
+    client.spin_for(0.2)
+    assert len(sizes) == count, sizes[count:]
