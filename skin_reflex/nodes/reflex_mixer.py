@@ -69,7 +69,7 @@ MARKER_CHUNK = 100
 LOOP_HUNG_S = 0.5    # the reaction loop silent this long (sim time): the executor stops the arm
 # the quiet lease and the reaction loop are looked at this often: every executor wake-up
 # holds the GIL the reaction loop needs for about half a millisecond (it was 20 Hz, with
-# the keep-alive period: 1.3-2 % of the touched frames were commanded over 1 ms late)
+# the keep-alive period: 0.4-2.2 % of the touched frames were commanded over 1 ms late)
 WATCHDOG_PERIOD_S = 0.25
 JACOBIAN_WITH_TILE_S = 0.05   # a tile's Jacobians come within this of the tile itself
 # parameters applied live: parameter name -> attribute
