@@ -109,10 +109,13 @@ def test_the_skin_frames_are_read_best_effort_from_a_reliable_publisher(mixer):
     # acknowledgements for it (its DDS event thread had woken 5,500 times a second)
     _, client, fake = mixer
     for topic in (messages.SKIN_PROXIMITY, messages.SKIN_ACCEL):
-        readers = [info for info in client.node.get_subscriptions_info_by_topic('/' + topic)
-                   if info.node_name == '_reflex_mixer_skin']
-        assert [info.qos_profile.reliability for info in readers] == [
-            ReliabilityPolicy.BEST_EFFORT], topic
+        def readers():
+            # a matched reader's node name comes with the node's discovery message, later
+            infos = client.node.get_subscriptions_info_by_topic('/' + topic)
+            return [info.qos_profile.reliability for info in infos
+                    if info.node_name == '_reflex_mixer_skin']
+        client.wait(readers, 30.0, f"the mixer's reader of {topic}")
+        assert readers() == [ReliabilityPolicy.BEST_EFFORT], topic
     assert fake.prox_pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
     before = len(client.seen_commands)
     fake.play(0.3, [400, 30, 30])       # and a reliable publisher's frames arrive
