@@ -563,6 +563,28 @@ def test_the_same_tile_again_keeps_the_tile_in_command_order(lone_mixer):
     assert np.allclose(node.mapped_tile(), -TILE, atol=1e-6)     # (float32 on the wire)
 
 
+def test_the_same_tile_again_keeps_its_jacobians_until_another_tile_comes(lone_mixer):
+    # the map server sends tile, Jacobians and info every 100 ms: a frame between the
+    # tile and its Jacobians took them for another tile's, and normal_dls fell back to
+    # eq. 8 (the demo's warning "the active tile has no Jacobians")
+    node, _, _ = lone_mixer
+    jacobian = np.arange(18, dtype=float).reshape(3, 3, 2) / 100.0
+    node.on_units(to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
+    node.on_tile_info(String(data=yaml.safe_dump(
+        {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS,
+         'jacobian': True})))
+    node.on_tile(to_multiarray(TILE, ('unit', 'dof')))
+    node.on_jacobian(to_multiarray(jacobian, ('unit', 'axis', 'dof')))
+    assert np.allclose(node.tile_jacobian(), jacobian, atol=1e-6)
+    time.sleep(0.2)
+    node.on_tile(to_multiarray(TILE, ('unit', 'dof')))     # the same, its Jacobians to come
+    assert np.allclose(node.tile_jacobian(), jacobian, atol=1e-6)
+    node.on_tile(to_multiarray(-TILE, ('unit', 'dof')))    # another tile: not its Jacobians
+    assert node.tile_jacobian() is None
+    node.on_jacobian(to_multiarray(-jacobian, ('unit', 'axis', 'dof')))
+    assert np.allclose(node.tile_jacobian(), -jacobian, atol=1e-6)
+
+
 def test_the_markers_timer_runs_only_while_the_markers_have_a_reader(lone_mixer):
     # every executor wake-up holds the GIL the reaction loop needs: a marker timer for
     # nobody (and the watchdog at 20 Hz) had 1-2 % of the touched frames commanded over

@@ -199,6 +199,7 @@ class ReflexMixer(Node):
         self.tile_info = None
         self.tile_info_text = None
         self.tile_rx_s = -math.inf
+        self.tile_changed_rx_s = -math.inf   # when the tile last came with other weights
         self.prox_rx_s = -math.inf
         self.last_publish_s = -math.inf
         self.last_command = None
@@ -331,6 +332,7 @@ class ReflexMixer(Node):
         self.rx_s = {}
         self.fresh_baselines()
         self.tile_rx_s = self.jacobian_rx_s = self.last_publish_s = -math.inf
+        self.tile_changed_rx_s = -math.inf
         self.loop_alive_s = now
         if self.quiet_until_s is not None:
             self.quiet_until_s = now + self.quiet_lease_s    # a lease of the new time
@@ -476,10 +478,11 @@ class ReflexMixer(Node):
         with self.lock:
             # the same tile again (the map server's 10 Hz): the tile in our order is kept,
             # not made again on the next reacting frame (at 1260 x 50, milliseconds)
+            self.tile_rx_s = messages.clock_s(self)
             if self.tile is None or not np.array_equal(self.tile, tile):
                 self.tile = tile
                 self.mapped = None
-            self.tile_rx_s = messages.clock_s(self)
+                self.tile_changed_rx_s = self.tile_rx_s
 
     def on_jacobian(self, msg):
         # as on_tile: read and checked outside the lock, kept in our order while the same
@@ -701,8 +704,10 @@ class ReflexMixer(Node):
         info, jacobian = self.tile_info, self.jacobian
         if (jacobian is None or not info.get('jacobian')
                 or jacobian.shape != (len(info['su_ids']), 3, len(info['dof_names']))
-                # published with its tile, back to back: one from another tile is older
-                or abs(self.jacobian_rx_s - self.tile_rx_s) > JACOBIAN_WITH_TILE_S):
+                # published with its tile, back to back: one of another tile came before
+                # this tile did. (The same tile again, every 100 ms, keeps its Jacobians:
+                # between the two messages they are the last publication's, the same)
+                or self.jacobian_rx_s < self.tile_changed_rx_s - JACOBIAN_WITH_TILE_S):
             return None
         if self.mapped_jacobian is None:
             self.mapped_jacobian = self.in_command_order(jacobian)
