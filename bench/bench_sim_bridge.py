@@ -2,12 +2,14 @@
 """
 Benchmark: the sim's real-time factor and the bridge's sustained datagram rate and loss.
 
-Runs the default system (kuka_sim, skin_bridge, map_server, reflex_mixer, pose_explorer)
-on an isolated ROS domain and measures it in phases: ``idle`` (``--seconds`` of wall
-time, nothing moves); with ``--busy`` also ``exploring`` (one whole ~/explore of the
-current pose), ``reacting`` (unit 11 touched for ``--seconds``: the mixer commands the
-arm at 1 kHz) and ``recording`` (``python -m skin_reflex record``'s recorder, run in this
-process, takes every session topic into an mcap bag for ``--seconds``). Per phase it
+Runs the default system (kuka_sim, reflex_path: the skin bridge and the reflex mixer in
+one process, map_server, pose_explorer; with ``--separate`` the bridge and the mixer as
+two processes, skin_bridge and reflex_mixer) on an isolated ROS domain and measures it
+in phases: ``idle`` (``--seconds`` of wall time, nothing moves); with ``--busy`` also
+``exploring`` (one whole ~/explore of the current pose), ``reacting`` (unit 11 touched
+for ``--seconds``: the mixer commands the arm at 1 kHz) and ``recording`` (``python -m
+skin_reflex record``'s recorder, run in this process, takes every session topic into an
+mcap bag for ``--seconds``). Per phase it
 prints sim seconds per wall second, datagrams sent by the sim and received by the bridge
 per wall second, the loss (samples missing from the units' sequence numbers, as the
 bridge counts them) and each process's CPU (Linux /proc).
@@ -16,7 +18,7 @@ bridge counts them) and each process's CPU (Linux /proc).
 ``--realtime-priority`` set every node's scheduling (their parameters; 0 and 0 by default).
 
     .venv/bin/python bench/bench_sim_bridge.py [--seconds 20] [--busy] [--only-sim-bridge]
-        [--reflex-path] [--busy-loop] [--nice -10] [--realtime-priority 50]
+        [--separate] [--busy-loop] [--nice -10] [--realtime-priority 50]
 """
 
 import argparse
@@ -28,7 +30,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
-from skin_reflex.bringup import Bringup
+from skin_reflex.bringup import Bringup, system_nodes
 from skin_reflex.nodes.kuka_sim import touch_yaml
 from skin_reflex.nodes.skin_bridge import BAD, datagram_counters
 from skin_reflex.ros import bag_session, scheduling
@@ -99,8 +101,9 @@ def main():
     parser.add_argument('--busy', action='store_true', help='also measure while exploring '
                         'and while reacting to a touch')
     parser.add_argument('--only-sim-bridge', action='store_true')
-    parser.add_argument('--reflex-path', action='store_true',
-                        help='the skin bridge and the mixer in one process (reflex_path)')
+    parser.add_argument('--separate', action='store_true',
+                        help='the skin bridge and the mixer as two processes (the launch '
+                        "file's reflex_path:=false)")
     parser.add_argument('--busy-loop', action='store_true',
                         help='a process spinning one core beside the system')
     scheduling.add_arguments(parser)
@@ -110,11 +113,9 @@ def main():
     work = tempfile.mkdtemp(prefix='bench_')
     bringup = Bringup(domain, work)
     schedule = {'nice': args.nice, 'realtime_priority': args.realtime_priority}
-    bringup.start('kuka_sim', **schedule)
-    bringup.start('reflex_path' if args.reflex_path else 'skin_bridge', **schedule)
-    others = [] if args.only_sim_bridge else [
-        'map_server'] + ([] if args.reflex_path else ['reflex_mixer']) + ['pose_explorer']
-    for name in others:
+    executables = (['kuka_sim', 'skin_bridge'] if args.only_sim_bridge
+                   else system_nodes(reflex_path=not args.separate))
+    for name in executables:
         # the map in the bench's own folder, not the user's $ROS_HOME one
         own = {'map_file': os.path.join(work, 'map.yaml')} if name == 'map_server' else {}
         bringup.start(name, **schedule, **own)

@@ -2,20 +2,21 @@
 """
 Benchmark: a touch on the whole running system, frame by frame, with other load beside it.
 
-Starts the default system (the five executables, or with ``--reflex-path`` the bridge
-and the mixer in one process), explores the current pose (one tile), then touches unit
-11 for ``--touch-s`` of sim time, ``--trials`` times. A listener process takes every
-proximity frame and every command as they arrive; per trial it prints the touched
-frames (unit 11 above the threshold), how many of them got a nonzero command before
-the next frame came, the zero commands that fell between the first and the last
-nonzero one (a stutter), the time from a touched frame's arrival to the next command's
-arrival (p50, p99, max) and the mixer's stale-data warnings. ``--second-system`` runs a
-complete second system in another domain beside it; ``--busy`` adds a busy loop. ``--nice``
-and ``--realtime-priority`` set the nodes' ``nice`` and ``realtime_priority`` (0 and 0,
-their defaults) and the listener's alike: it stands where the robot's driver would.
+Starts the default system (four executables, the bridge and the mixer in one process,
+``reflex_path``; with ``--separate`` in two), explores the current pose (one tile),
+then touches unit 11 for ``--touch-s`` of sim time, ``--trials`` times. A listener
+process takes every proximity frame and every command as they arrive; per trial it
+prints the touched frames (unit 11 above the threshold), how many of them got a nonzero
+command before the next frame came, the zero commands that fell between the first and
+the last nonzero one (a stutter), the time from a touched frame's arrival to the next
+command's arrival (p50, p99, max) and the mixer's stale-data warnings.
+``--second-system`` runs a complete second system (the default one) in another domain
+beside it; ``--busy`` adds a busy loop. ``--nice`` and ``--realtime-priority`` set the
+nodes' ``nice`` and ``realtime_priority`` (0 and 0, their defaults) and the listener's
+alike: it stands where the robot's driver would.
 
     .venv/bin/python bench/bench_touch.py [--trials 3] [--second-system] [--busy]
-        [--reflex-path] [--nice -10] [--realtime-priority 50]
+        [--separate] [--nice -10] [--realtime-priority 50]
 """
 
 import argparse
@@ -125,8 +126,8 @@ def main():
     parser.add_argument('--touch-s', type=float, default=0.5)
     parser.add_argument('--second-system', action='store_true')
     parser.add_argument('--busy', action='store_true', help='a busy loop beside the system')
-    parser.add_argument('--reflex-path', action='store_true',
-                        help='the skin bridge and the mixer in one process')
+    parser.add_argument('--separate', action='store_true',
+                        help='the skin bridge and the mixer as two processes')
     scheduling.add_arguments(parser, "the nodes' and the listener's")
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -134,7 +135,7 @@ def main():
     work = tempfile.mkdtemp(prefix='bench_touch_')
     bringup = start_system(Bringup(domain, os.path.join(work, 'a')), SKIN_PORT_BASE + domain,
                            map_file=os.path.join(work, 'a.yaml'),
-                           reflex_path=args.reflex_path,
+                           reflex_path=not args.separate,
                            scheduling=(args.nice, args.realtime_priority))
     others = []
     if args.second_system:
@@ -144,7 +145,7 @@ def main():
     busy = (subprocess.Popen([sys.executable, '-c', 'while True: pass'])
             if args.busy else None)
     client = GraphClient(env_domain_id=domain)
-    mixer_log = bringup.nodes['reflex_path' if args.reflex_path else 'reflex_mixer']
+    mixer_log = bringup.nodes['reflex_mixer' if args.separate else 'reflex_path']
     try:
         answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=600.0)
         print(f'explore: {answer.message}', flush=True)

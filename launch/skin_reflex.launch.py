@@ -7,8 +7,8 @@ interface takes ``velocity_controller/commands`` and publishes ``joint_states``)
 ``map_file`` (default: the map server's, ``$ROS_HOME/skin_reflex/map.yaml``),
 ``params_file`` (default: the installed ``config/skin_reflex.yaml``), ``namespace``,
 ``rviz`` (true: robot_state_publisher with the URDF, and RViz with
-``config/skin_reflex.rviz``), ``reflex_path`` (true: the skin bridge and the reflex mixer
-in one process, ``reflex_path``).
+``config/skin_reflex.rviz``), ``reflex_path`` (true, the default: the skin bridge and the
+reflex mixer in one process, ``reflex_path``; false: two processes).
 
 The node list and each node's parameters come from ``skin_reflex.bringup.launch_plan``,
 which ``make demo`` and the tests start too.
@@ -31,8 +31,8 @@ ARGUMENTS = {
     'params_file': ('', 'parameter file (empty: the installed config/skin_reflex.yaml)'),
     'namespace': ('', 'namespace of every node and topic'),
     'rviz': ('false', 'robot_state_publisher and RViz with config/skin_reflex.rviz'),
-    'reflex_path': ('false', 'the skin bridge and the reflex mixer in one process (no DDS '
-                    'hop between a skin frame and its command)'),
+    'reflex_path': ('true', 'the skin bridge and the reflex mixer in one process (no DDS '
+                    'hop between a skin frame and its command); false: two processes'),
 }
 
 

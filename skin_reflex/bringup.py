@@ -44,14 +44,14 @@ def node_names(executable):
 
 
 def launch_plan(sim=True, explorer=True, use_sim_time=None, map_file='', params_file='',
-                reflex_path=False):
+                reflex_path=True):
     """
     Return what the launch file starts: [(executable, [parameter file, overrides])].
 
     ``sim``: kuka_sim stands in for the arm (else your arm's velocity interface is on
     the graph); ``use_sim_time`` defaults to ``sim``; ``map_file`` overrides the map
-    server's; ``params_file`` replaces the shipped one; ``reflex_path`` runs the skin
-    bridge and the mixer in one process.
+    server's; ``params_file`` replaces the shipped one; ``reflex_path`` (the default)
+    runs the skin bridge and the mixer in one process, False in two.
     """
     use_sim_time = sim if use_sim_time is None else use_sim_time
     plan = []
@@ -161,11 +161,13 @@ class Bringup:
 
 
 def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace_dir='',
-                 mixer=True, initial_positions=None, lockstep=False, reflex_path=False,
+                 mixer=True, initial_positions=None, lockstep=False, reflex_path=True,
                  weight_method=None, excitation=None, scheduling=None):
     """
     Start the whole system (or all but the mixer) in a Bringup; return the Bringup.
 
+    ``reflex_path``: the skin bridge and the mixer in one process, as the launch file
+    starts them by default (False: two processes).
     ``scheduling``: (nice, realtime_priority) of every node (None: the defaults, 0 and 0).
     """
     sim = {'skin_port': port, 'lockstep': lockstep}

@@ -33,21 +33,37 @@ def test_colcon_build_installs_every_executable_where_ros2_run_looks(tmp_path, d
     site = next((prefix / 'lib').glob('python3*/site-packages'))
     env['PYTHONPATH'] = os.pathsep.join([str(site), env.get('PYTHONPATH', '')])
     env['AMENT_PREFIX_PATH'] = str(prefix)
-    logs = {n: open(tmp_path / f'{n}.log', 'w') for n in NODES}
-    processes = [subprocess.Popen([str(lib / n), '--ros-args', '-p',
-                                   f'skin_port:={47500 + domain_id}'] if n == 'kuka_sim' else
-                                  [str(lib / n), '--ros-args', '-p',
-                                   f'listen_port:={47500 + domain_id}'] if n == 'skin_bridge'
-                                  else [str(lib / n)], env=env, stdout=logs[n],
-                                  stderr=subprocess.STDOUT, cwd=tmp_path) for n in NODES]
-    client = GraphClient(env_domain_id=domain_id)
+    port = 47500 + domain_id
+    run_installed(lib, env, tmp_path, NODES, NODES, port)
+    # the launch file's default: the bridge and the mixer in one process (in a domain
+    # of its own: the nodes of the same names that just ended are not seen there)
+    from conftest import next_domain_id
+    for executable, names in COMBINED.items():
+        domain = next_domain_id()
+        run_installed(lib, dict(env, ROS_DOMAIN_ID=str(domain)), tmp_path, [executable],
+                      names, 47500 + domain)
+    # the installed kuka_sim found the installed URDF through the ament index
+    installed_urdf = share / 'skin_reflex' / 'urdf' / 'kuka_lbr_skin.urdf'
+    assert f'from {installed_urdf}' in (tmp_path / 'kuka_sim.log').read_text()
+
+
+def run_installed(lib, env, tmp_path, executables, node_names, port):
+    """Run installed executables until the graph shows node_names; then end them."""
+    logs = {n: open(tmp_path / f'{n}.log', 'w') for n in executables}
+    arguments = {'kuka_sim': ['-p', f'skin_port:={port}'],
+                 'skin_bridge': ['-p', f'listen_port:={port}'],
+                 'reflex_path': ['-p', f'listen_port:={port}']}
+    processes = [subprocess.Popen([str(lib / n), '--ros-args', *arguments.get(n, [])],
+                                  env=env, stdout=logs[n], stderr=subprocess.STDOUT,
+                                  cwd=tmp_path) for n in executables]
+    client = GraphClient(env_domain_id=int(env['ROS_DOMAIN_ID']))
     try:
         try:
-            client.wait(lambda: set(NODES) <= set(client.node.get_node_names()), 60.0,
-                        'every node in the graph')
+            client.wait(lambda: set(node_names) <= set(client.node.get_node_names()), 60.0,
+                        f'the nodes {list(node_names)} in the graph')
         except TimeoutError as err:
             raise AssertionError(f'{err}: {client.node.get_node_names()}\n' + '\n'.join(
-                (tmp_path / f'{n}.log').read_text()[-2000:] for n in NODES)) from None
+                (tmp_path / f'{n}.log').read_text()[-2000:] for n in executables)) from None
         assert all(p.poll() is None for p in processes)
     finally:
         client.close()
@@ -56,6 +72,3 @@ def test_colcon_build_installs_every_executable_where_ros2_run_looks(tmp_path, d
             p.wait(10)
         for log in logs.values():
             log.close()
-    # the installed kuka_sim found the installed URDF through the ament index
-    installed_urdf = share / 'skin_reflex' / 'urdf' / 'kuka_lbr_skin.urdf'
-    assert f'from {installed_urdf}' in (tmp_path / 'kuka_sim.log').read_text()

@@ -15,7 +15,7 @@ from skin_reflex.core import packet
 from skin_reflex.core.packet import SkinSample
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import to_multiarray
-from std_msgs.msg import Float32MultiArray, Float64MultiArray, String
+from std_msgs.msg import Float32MultiArray, Float64MultiArray, String, UInt16MultiArray
 import yaml
 
 UNITS = [3, 7, 11]
@@ -45,15 +45,16 @@ def path(graph, domain_id):
     client.wait(lambda: '3 skin units' in bringup.nodes['reflex_path'].output(), 30.0,
                 'the mixer to know the units')
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    yield Skin(client, sender, port, commands)
+    yield Skin(client, sender, port, commands, bringup.nodes['reflex_path'])
     sender.close()
 
 
 class Skin:
     """The test's side: frames of datagrams at about 1 kHz, and the commands they gave."""
 
-    def __init__(self, client, sender, port, commands):
+    def __init__(self, client, sender, port, commands, process):
         self.client, self.sender, self.port, self.commands = client, sender, port, commands
+        self.process = process
         self.sequence = 0
 
     def play(self, duration_s, proximity):
@@ -101,3 +102,20 @@ def test_frames_that_stop_stop_the_arm(path):
     # no datagram any more: the mixer's own loop finds the skin data stale
     path.client.wait(lambda: path.commands and not np.any(path.commands[-1]), 10.0,
                      'a zero command after the frames stopped')
+
+
+def test_a_second_bridge_stops_the_arm_and_says_to_run_two_processes(path):
+    # last in this module: the other branch's unit list stays known to the mixer
+    path.settle(0.4 * TILE[0], proximity=[400, 30, 30])
+    units_pub = path.client.node.create_publisher(UInt16MultiArray, messages.SKIN_UNITS,
+                                                  messages.LATCHED)
+    units_pub.publish(to_multiarray(np.array([21, 22]), ('unit:b2',), UInt16MultiArray))
+    path.commands.clear()
+    deadline = time.monotonic() + 20.0
+    # its own bridge's frames go on, still touched, but they are not the whole skin now
+    while not (path.commands and not np.any(path.commands[-1])):
+        assert time.monotonic() < deadline, f'no zero command: {path.commands[-3:]}'
+        path.play(0.05, proximity=[400, 30, 30])
+    output = path.process.output()
+    assert "the skin has the branches ['', 'b2']" in output
+    assert 'run skin_bridge and reflex_mixer as two processes' in output

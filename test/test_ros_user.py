@@ -309,11 +309,16 @@ def launched(tmp_path_factory):
     client = GraphClient('launch_user', env_domain_id=domain)
     processes = {}
     for executable, (shipped, overrides) in bringup.launch_plan():
-        name = OTHER_NAMES[executable]
+        nodes = bringup.node_names(executable)
+        name = '_'.join(OTHER_NAMES[node] for node in nodes)
         # launch_ros writes a dict of parameters into a file of its own, under /**
         override_file = tmp / f'{name}.overrides.yaml'
         override_file.write_text(yaml.safe_dump({'/**': {'ros__parameters': overrides}}))
-        ros_args = ['-r', f'__node:={name}', '-r', f'__ns:={NAMESPACE}', '--params-file',
+        # launch's name= (a process-wide __node:=) for a process of one node; in one of
+        # several (reflex_path), a rename of each node by its name
+        renames = ['-r', f'__node:={name}'] if len(nodes) == 1 else [
+            arg for node in nodes for arg in ('-r', f'{node}:__node:={OTHER_NAMES[node]}')]
+        ros_args = [*renames, '-r', f'__ns:={NAMESPACE}', '--params-file',
                     renamed_parameter_file(tmp / f'{name}.yaml', shipped),
                     '--params-file', str(override_file)]
         log = open(tmp / f'{name}.log', 'w', encoding='utf-8')
@@ -334,6 +339,8 @@ def launched(tmp_path_factory):
 
 def test_launched_nodes_have_one_name_each_and_the_files_parameters(launched):
     client, processes = launched
+    # by default the bridge and the mixer share a process (reflex_path), renamed each
+    assert sorted(processes) == ['kuka_sim', 'map_server', 'pose_explorer', 'reflex_path']
     cli = Ros2Cli(client, None, None)
     graph = client.node.get_node_names_and_namespaces()
     for executable, name in OTHER_NAMES.items():

@@ -591,13 +591,14 @@ class ReflexMixer(Node):
         try:
             with self.lock:
                 now = self.loop_alive_s = messages.clock_s(self)
-                self.frame_wall_s = time.monotonic()
                 if not self.reacting or self.su_ids is None:
+                    self.frame_wall_s = time.monotonic()
                     return
                 if len(prox) != len(self.su_ids):
-                    self.frame_warnings(f'skin frame ignored: {len(prox)} units, '
-                                        f'{len(self.su_ids)} units known')
+                    # not a frame of the skin: the staleness watch stops the arm
+                    self.frame_warnings(self.foreign_units_text(len(prox)))
                     return
+                self.frame_wall_s = time.monotonic()
                 if 'vibration' in self.rho:
                     self.update_impact([accel], now)
                 for name in self.branches.names():     # the one branch of this process
@@ -607,6 +608,16 @@ class ReflexMixer(Node):
             if self.running and self.context.ok():
                 self.get_logger().error(f'reaction failed:\n{traceback.format_exc()}',
                                         throttle_duration_sec=2.0)
+
+    def foreign_units_text(self, n_frame):
+        """Say why an in-process frame of n_frame units does not fit the known units."""
+        names = self.branches.names()
+        if len(names) > 1:
+            return (f'skin frame ignored: this process reacts to its own bridge only, and '
+                    f'the skin has the branches {names} ({len(self.su_ids)} units): for '
+                    'several bridges run skin_bridge and reflex_mixer as two processes '
+                    '(reflex_path:=false): zero velocity')
+        return f'skin frame ignored: {n_frame} units, {len(self.su_ids)} units known'
 
     def react(self, prox, now):
         """Eq. 7's proximity term of a frame, then eqs. 7-8 into a command, published."""

@@ -6,9 +6,12 @@ As a component container holds several nodes, this executable runs ``skin_bridge
 the bridge hands each complete skin frame straight to the mixer in its receive thread:
 a datagram becomes a velocity command without the two DDS hops and two Python
 processes between them. The frames are still published on ``/skin/*`` for the explorer,
-the recorder and everyone else. ``ros2 run skin_reflex reflex_path`` (or ``ros2 launch
-skin_reflex skin_reflex.launch.py reflex_path:=true``) instead of the two executables;
-do not rename it with ``__node:=``, which would give both nodes one name.
+the recorder and everyone else. ``ros2 launch skin_reflex skin_reflex.launch.py`` starts
+it (``reflex_path:=false``: the two executables instead), or ``ros2 run skin_reflex
+reflex_path``. Its mixer reacts to its own bridge's skin only: several bridges (skin
+branches) need the two executables. Rename its nodes each by its name (``-r
+skin_bridge:__node:=skin``), not with a ``__node:=`` for the process, which would give
+both nodes one name.
 """
 
 from skin_reflex.nodes.reflex_mixer import ReflexMixer
