@@ -7,9 +7,11 @@ Starts the default system (four executables, the bridge and the mixer in one pro
 then touches unit 11 for ``--touch-s`` of sim time, ``--trials`` times. A listener
 process takes every proximity frame and every command as they arrive; per trial it
 prints the touched frames (unit 11 above the threshold), how many of them got a nonzero
-command before the next frame came, the zero commands that fell between the first and
-the last nonzero one (a stutter), the time from a touched frame's arrival to the next
-command's arrival (p50, p99, max) and the mixer's stale-data warnings.
+command before the next frame came (at the listener; and by the publishers' source
+stamps, how many the system sent a command for before it sent the next frame), the
+zero commands that fell between the first and the last nonzero one (a stutter), the
+time from a touched frame's arrival to the next command's arrival (p50, p99, max) and
+the mixer's stale-data warnings.
 ``--second-system`` runs a complete second system (the default one) in another domain
 beside it; ``--busy`` adds a busy loop. ``--nice`` and ``--realtime-priority`` set the
 nodes' ``nice`` and ``realtime_priority`` (0 and 0, their defaults) and the listener's
@@ -60,11 +62,15 @@ def listen(domain, ready, stop, out, schedule):
 
     def read(sub, kind, flag):
         # each stream in a thread of its own that waits on it: the time it wakes is the
-        # message's arrival (the middleware's own stamps use another clock)
+        # message's arrival (the middleware's own stamps use another clock); the
+        # publisher's source stamp says in which order the system sent them
         while not stop.is_set():
             if sub.wait(0.05):
                 now = time.monotonic()
-                events.extend((now, kind, flag(raw)) for raw in sub.take_all())
+                taken = sub.take_with_info()
+                while taken is not None:
+                    events.append((now, kind, flag(taken[0]), taken[1]['source_timestamp']))
+                    taken = sub.take_with_info()
 
     def touched(raw):
         return bool(frames.read(raw, ('unit',))[column] > PROXIMITY_THRESHOLD_TICKS)
@@ -91,33 +97,56 @@ def listen(domain, ready, stop, out, schedule):
 
 def analyse(events):
     """Return the figures of one trial's events (arrival time, kind, flag)."""
-    touched = [k for k, (_, kind, flag) in enumerate(events) if kind == 'frame' and flag]
+    touched = [k for k, (_, kind, flag, _) in enumerate(events) if kind == 'frame' and flag]
     if not touched:
         return None
     commanded, latencies = 0, []
     for k in touched:
         # the first command after this frame, before the next frame
-        for t, kind, flag in events[k + 1:]:
+        for t, kind, flag, _ in events[k + 1:]:
             if kind == 'frame':
                 break
             if kind == 'command' and flag:
                 commanded += 1
                 latencies.append(t - events[k][0])
                 break
-    moving = [k for k, (_, kind, flag) in enumerate(events) if kind == 'command' and flag]
-    zeros = sum(1 for _, kind, flag in events[moving[0]:moving[-1] + 1]
+    moving = [k for k, (_, kind, flag, _) in enumerate(events) if kind == 'command' and flag]
+    zeros = sum(1 for _, kind, flag, _ in events[moving[0]:moving[-1] + 1]
                 if kind == 'command' and flag is False) if moving else 0
     # the time from each touched frame to the next nonzero command, whenever it came
     delays = []
     for k in touched:
-        later = [t for t, kind, flag in events[k + 1:] if kind == 'command' and flag]
+        later = [t for t, kind, flag, _ in events[k + 1:] if kind == 'command' and flag]
         if later:
             delays.append(later[0] - events[k][0])
     delays = np.array(delays) * 1e3
     return {'touched': len(touched), 'commanded': commanded, 'zeros_between': zeros,
+            'sent_own': sent_own(events),
             'p50_ms': np.percentile(delays, 50) if delays.size else np.nan,
             'p99_ms': np.percentile(delays, 99) if delays.size else np.nan,
             'max_ms': delays.max() if delays.size else np.nan}
+
+
+def sent_own(events):
+    """
+    Return how many touched frames the system answered before it sent the next frame.
+
+    By the publishers' source stamps (one clock for every process on this machine): a
+    nonzero command sent after the frame and before the next frame was sent, whenever
+    the listener got them. It tells a frame superseded by a newer one (no command of
+    its own) from one whose command only reached the listener late.
+    """
+    sent = sorted((stamp, kind, flag) for _, kind, flag, stamp in events)
+    count = 0
+    for k, (_, kind, flag) in enumerate(sent):
+        if kind == 'frame' and flag:
+            for _, later_kind, later_flag in sent[k + 1:]:
+                if later_kind == 'frame':
+                    break
+                if later_kind == 'command' and later_flag:
+                    count += 1
+                    break
+    return count
 
 
 def main():
@@ -173,7 +202,9 @@ def main():
                 continue
             print(f'trial {trial}: {figures["touched"]} touched frames, '
                   f'{figures["commanded"]} commanded before the next frame '
-                  f'({100 * figures["commanded"] / figures["touched"]:.1f} %), '
+                  f'({100 * figures["commanded"] / figures["touched"]:.1f} %; '
+                  f'{100 * figures["sent_own"] / figures["touched"]:.1f} % sent a command '
+                  'before the next frame was sent), '
                   f'{figures["zeros_between"]} zero commands between the nonzero ones, '
                   f'frame to next command p50 {figures["p50_ms"]:.2f} ms, p99 '
                   f'{figures["p99_ms"]:.2f} ms, max {figures["max_ms"]:.2f} ms; '
