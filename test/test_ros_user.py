@@ -366,6 +366,28 @@ def test_launched_nodes_have_one_name_each_and_the_files_parameters(launched):
         assert process.poll() is None, log_path.read_text()
 
 
+def test_the_launched_default_explores_and_reacts_to_a_touch(launched):
+    # the bridge and the mixer in one process, renamed each: the explorer quiets the
+    # mixer it is told of, the tile reaches it, and a touch of the sim gives commands
+    from skin_reflex.nodes.kuka_sim import touch_yaml
+    from std_msgs.msg import Float64MultiArray, String
+    from std_srvs.srv import Trigger
+    client, _ = launched
+    answer = client.call(Trigger, f'{NAMESPACE}/explorer/explore', timeout_s=400.0)
+    assert answer.success, answer.message
+    commands = []
+    client.subscribe(Float64MultiArray, f'{NAMESPACE}/velocity_controller/commands',
+                     messages.RELIABLE, on_message=lambda msg: commands.append(msg.data))
+    touch = client.node.create_publisher(String, f'{NAMESPACE}/arm_sim/touch', 10)
+    client.wait(lambda: touch.get_subscription_count() > 0, 30.0, 'the sim')
+    touch.publish(String(data=touch_yaml([11], distance_mm=1.0, duration_s=1.0)))
+    client.wait(lambda: any(np.any(c) for c in commands), 60.0, 'a command for the touch')
+    moving = [np.array(c) for c in commands if np.any(c)]
+    # within the renamed mixer's limit from the launch's parameter file
+    assert max(np.abs(c).max() for c in moving) <= CHANGED['reflex_mixer'][
+        'max_velocity_rad_s'] + 1e-9
+
+
 def test_two_sigints_at_once_end_every_node_cleanly(launched):
     client, processes = launched
     for process, _, _ in processes.values():
