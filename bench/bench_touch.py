@@ -96,20 +96,10 @@ def listen(domain, ready, stop, out, schedule):
 
 
 def analyse(events):
-    """Return the figures of one trial's events (arrival time, kind, flag)."""
+    """Return the figures of one trial's events (arrival time, kind, flag, source stamp)."""
     touched = [k for k, (_, kind, flag, _) in enumerate(events) if kind == 'frame' and flag]
     if not touched:
         return None
-    commanded, latencies = 0, []
-    for k in touched:
-        # the first command after this frame, before the next frame
-        for t, kind, flag, _ in events[k + 1:]:
-            if kind == 'frame':
-                break
-            if kind == 'command' and flag:
-                commanded += 1
-                latencies.append(t - events[k][0])
-                break
     moving = [k for k, (_, kind, flag, _) in enumerate(events) if kind == 'command' and flag]
     zeros = sum(1 for _, kind, flag, _ in events[moving[0]:moving[-1] + 1]
                 if kind == 'command' and flag is False) if moving else 0
@@ -120,27 +110,24 @@ def analyse(events):
         if later:
             delays.append(later[0] - events[k][0])
     delays = np.array(delays) * 1e3
-    return {'touched': len(touched), 'commanded': commanded, 'zeros_between': zeros,
-            'sent_own': sent_own(events),
+    # in the order the listener got them, and in the order the publishers sent them (by
+    # their source stamps, one clock for every process on this machine): the second tells
+    # a frame superseded by a newer one (no command of its own) from one whose command
+    # only reached the listener late
+    sent = sorted(events, key=lambda event: (event[3], event[1]))
+    return {'touched': len(touched), 'commanded': answered_before_next(events),
+            'zeros_between': zeros, 'sent_own': answered_before_next(sent),
             'p50_ms': np.percentile(delays, 50) if delays.size else np.nan,
             'p99_ms': np.percentile(delays, 99) if delays.size else np.nan,
             'max_ms': delays.max() if delays.size else np.nan}
 
 
-def sent_own(events):
-    """
-    Return how many touched frames the system answered before it sent the next frame.
-
-    By the publishers' source stamps (one clock for every process on this machine): a
-    nonzero command sent after the frame and before the next frame was sent, whenever
-    the listener got them. It tells a frame superseded by a newer one (no command of
-    its own) from one whose command only reached the listener late.
-    """
-    sent = sorted((stamp, kind, flag) for _, kind, flag, stamp in events)
+def answered_before_next(events):
+    """Return how many touched frames of events have a nonzero command before the next frame."""
     count = 0
-    for k, (_, kind, flag) in enumerate(sent):
+    for k, (_, kind, flag, _) in enumerate(events):
         if kind == 'frame' and flag:
-            for _, later_kind, later_flag in sent[k + 1:]:
+            for _, later_kind, later_flag, _ in events[k + 1:]:
                 if later_kind == 'frame':
                     break
                 if later_kind == 'command' and later_flag:
