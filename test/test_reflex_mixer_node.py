@@ -547,14 +547,19 @@ def lone_mixer():
         rclpy.shutdown()
 
 
+def give_units_and_tile_info(node, **info):
+    """Hand an in-process mixer the unit list and tile 0's info, as bridge and map server."""
+    node.on_units(to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
+    node.on_tile_info(String(data=yaml.safe_dump(
+        {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS, **info})))
+
+
 def test_the_same_tile_again_keeps_the_tile_in_command_order(lone_mixer):
     # the map server republishes the active tile every 100 ms; made again in the mixer's
     # order on the next reacting frame, at 1260 x 50 that frame waited milliseconds
     # (bench_latency: 92 % of the touched frames commanded within 1 ms instead of 96 %)
     node, _, _ = lone_mixer
-    node.on_units(to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
-    node.on_tile_info(String(data=yaml.safe_dump(
-        {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
+    give_units_and_tile_info(node)
     node.on_tile(to_multiarray(TILE, ('unit', 'dof')))
     mapped = node.mapped_tile()
     node.on_tile(to_multiarray(TILE, ('unit', 'dof')))
@@ -569,10 +574,7 @@ def test_the_same_tile_again_keeps_its_jacobians_until_another_tile_comes(lone_m
     # eq. 8 (the demo's warning "the active tile has no Jacobians")
     node, _, _ = lone_mixer
     jacobian = np.arange(18, dtype=float).reshape(3, 3, 2) / 100.0
-    node.on_units(to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
-    node.on_tile_info(String(data=yaml.safe_dump(
-        {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS,
-         'jacobian': True})))
+    give_units_and_tile_info(node, jacobian=True)
     node.on_tile(to_multiarray(TILE, ('unit', 'dof')))
     node.on_jacobian(to_multiarray(jacobian, ('unit', 'axis', 'dof')))
     assert np.allclose(node.tile_jacobian(), jacobian, atol=1e-6)
