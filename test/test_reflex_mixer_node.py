@@ -279,6 +279,7 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
                 and '3 skin units' in bringup.nodes['clocked_mixer'].output(), 30.0,
                 'the clocked mixer')
     touched = to_multiarray(np.array([400.0, 0.0, 0.0]), ('unit',))
+    sent_at = []        # wall time of each frame: a zero after a long gap is a stop
     for _ in range(40):
         # the clock jumps 0.25 s of sim time ahead, and the frames follow 5 ms later
         t_ns += 250_000_000
@@ -289,13 +290,18 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
         client.spin_for(0.005)
         for _ in range(8):
             publishers[messages.SKIN_PROXIMITY].publish(touched)
+            sent_at.append(time.monotonic())
             client.spin_for(0.001)
     client.spin_for(0.5)
     moving = [k for k, c in enumerate(commands) if np.any(c)]
     assert len(moving) > 40, f'only {len(moving)} reaction commands'
     between = commands[moving[0]:moving[-1] + 1]
     zeros = sum(1 for c in between if not np.any(c))
-    assert zeros == 0, f'{zeros} zero commands among {len(between)} while frames arrived'
+    said = [line for line in bringup.nodes['clocked_mixer'].output().splitlines()
+            if 'zero velocity' in line]
+    assert zeros == 0, (f'{zeros} zero commands among {len(between)} while frames arrived '
+                        f'(the longest wall gap between them {np.diff(sent_at).max():.3f} s); '
+                        f'the mixer said {said}')
     np.testing.assert_allclose(commands[moving[-1]], 0.4 * TILE[0], atol=1e-6)
 
 
