@@ -286,6 +286,28 @@ def test_a_simultaneous_exploration_gives_the_urdfs_jacobians_in_two_seconds(sys
     assert figures['sign_agreement'] >= 0.95
 
 
+def fresh_mixer(system):
+    """
+    Put a new reflex_mixer in the place of one that was SIGSTOPped for seconds.
+
+    Fast DDS's shared-memory transport takes a port whose reader does not answer within
+    its health check (1 s) for a dead process's and makes it anew (eProsima/Fast-DDS#5053,
+    #6484): a mixer stopped that long may come back deaf. Seen once in CI: after the first
+    test below it answered no request, and the tests after it failed. Returned once the
+    explorer has quieted the new mixer (a ~/return_to_pose): an explorer that does not
+    see a mixer within 1 s moves without one.
+    """
+    bringup, client = system.bringup, system.client
+    bringup.nodes['reflex_mixer'].stop()
+    mixer = bringup.start('reflex_mixer', joint_name_map=JOINT_NAME_MAP)
+    client.wait(lambda: '15 skin units' in mixer.output(), 60.0, 'the new mixer')
+    deadline = time.monotonic() + 60.0
+    while 'quiet: not commanding' not in mixer.output():
+        assert time.monotonic() < deadline, 'the explorer never quieted the new mixer'
+        back = client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
+        assert back.success, back.message
+
+
 def test_an_explorer_whose_mixer_does_not_answer_moves_nothing(system):
     # the demo once explored both key poses beside a mixer that never heard its react
     # request, the mixer's zero commands among the patterns (a Jacobian column zeroed)
@@ -297,6 +319,7 @@ def test_an_explorer_whose_mixer_does_not_answer_moves_nothing(system):
         answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=120.0)
     finally:
         mixer.process.send_signal(signal.SIGCONT)
+        fresh_mixer(system)
     assert not answer.success and 'does not answer' in answer.message, answer.message
     assert 'dof 1/' not in explorer.output()[start:]
 
@@ -311,17 +334,23 @@ def test_a_mixer_that_answers_late_is_asked_again_and_then_explored_beside(syste
     explore = client.node.create_client(Trigger, '/pose_explorer/explore')
     try:
         client.wait(explore.service_is_ready, 30.0, 'the explorer')
-        mixer.process.send_signal(signal.SIGSTOP)
+        # the bridge too: its 1 kHz frames would fill the stopped mixer's shared-memory
+        # port in half a second, which sets off the health check (fresh_mixer)
+        stopped = (mixer, bringup.nodes['skin_bridge'])
+        for node in stopped:
+            node.process.send_signal(signal.SIGSTOP)
         try:
             future = explore.call_async(Trigger.Request())
             client.spin_for(3.0)     # the first request goes unanswered for 2 s
         finally:
-            mixer.process.send_signal(signal.SIGCONT)
+            for node in stopped:
+                node.process.send_signal(signal.SIGCONT)
         client.wait(future.done, 400.0, 'the exploration')
         assert future.result().success, future.result().message
         assert 'quiet: not commanding' in mixer.output()[start:]
     finally:
         client.node.destroy_client(explore)
+        fresh_mixer(system)
         client.set_parameters('pose_explorer', excitation='sequential',
                               weight_method='paper_eq6')
 
