@@ -91,10 +91,11 @@ def main():
                           modalities=['proximity'], tile_timeout_s=60.0,
                           stale_timeout_s=max(0.25, 10.0 / args.rate_hz))
     client = GraphClient(env_domain_id=domain)
-    tile_pub = client.node.create_publisher(Float32MultiArray, messages.ACTIVE_TILE,
-                                            messages.LATCHED)
-    info_pub = client.node.create_publisher(String, messages.ACTIVE_TILE_INFO,
-                                            messages.LATCHED)
+    # the map server's part: the mixer takes tiles from a node of that name only
+    map_server = client.named_node('map_server')
+    tile_pub = map_server.create_publisher(Float32MultiArray, messages.ACTIVE_TILE,
+                                           messages.LATCHED)
+    info_pub = map_server.create_publisher(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
     rng = np.random.default_rng(0)
     all_units = [u for branch in units for u in branch]
     tile = messages.to_multiarray(rng.uniform(-0.5, 0.5, (len(all_units), JOINTS)),

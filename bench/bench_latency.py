@@ -97,8 +97,11 @@ def main():
     client = GraphClient('latency_skin', env_domain_id=domain)
     node = client.node
     units_pub = node.create_publisher(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED)
-    tile_pub = node.create_publisher(Float32MultiArray, messages.ACTIVE_TILE, messages.LATCHED)
-    info_pub = node.create_publisher(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
+    # the map server's part: the mixer takes tiles from a node of that name only
+    map_server = client.named_node('map_server')
+    tile_pub = map_server.create_publisher(Float32MultiArray, messages.ACTIVE_TILE,
+                                           messages.LATCHED)
+    info_pub = map_server.create_publisher(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
     prox_pub = node.create_publisher(Float32MultiArray, messages.SKIN_PROXIMITY,
                                      messages.RELIABLE)
     # this process stands where the bridge would: scheduled as the mixer is

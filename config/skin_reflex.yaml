@@ -100,7 +100,8 @@
 /**/map_server:
   ros__parameters:
     # map YAML to load at start and save to ('': $ROS_HOME/skin_reflex/map.yaml, ROS_HOME
-    #   defaulting to ~/.ros); set live, the next save goes to the new file [live]
+    #   defaulting to ~/.ros); set live, the next save goes to the new file ('' again: that
+    #   default) [live]
     map_file: ''
     # how often the nearest tile is selected [0.001 to 10, read-only]
     select_period_s: 0.1
@@ -112,6 +113,9 @@
     tile_blending: false
     # how many nearest tiles tile_blending blends [2 to 10, live]
     blend_tiles: 2
+    # the pose explorer whose new tiles are stored; tiles from any other node are refused
+    #   (relative: in this node's namespace) [read-only]
+    explorer_node: 'pose_explorer'
 
 /**/reflex_mixer:
   ros__parameters:
@@ -146,6 +150,15 @@
     max_tile_distance_rad: 0.6
     # zero commands are repeated this often [0.001 to 0.09, read-only]
     keepalive_period_s: 0.05
+    # the map server whose tiles count; tiles from any other node are refused (relative: in this
+    #   node's namespace) [read-only]
+    map_server_node: 'map_server'
+    # skin frames a second of sim time (the sim's 1 / time_step_s) [1 to 100000, read-only]
+    skin_rate_hz: 1000.0
+    # /clock messages a second of sim time (kuka_sim's clock_rate_hz): on sim time, far more skin
+    #   frames than skin_rate_hz / clock_rate_hz between two ticks mean the clock has stopped: zero
+    #   velocity [0.1 to 100000, read-only]
+    clock_rate_hz: 100.0
     # react at all (false: quiet until set true again; ~/react true sets it) [live]
     react: true
     # how long a ~/react false lasts unless asked again (sim time) [0.05 to 3600, live]

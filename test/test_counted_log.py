@@ -46,3 +46,20 @@ def test_each_kind_of_warning_has_its_own_period():
         warnings('skin frame ignored: shape (3, 2), 3 axes per unit expected')
     assert logger.lines == ['skin frame ignored: 2 units, 3 units known',
                             'skin frame ignored: shape (3, 2), 3 axes per unit expected']
+
+
+def test_a_state_is_said_as_it_begins_then_every_period_while_it_lasts():
+    # issue #20: a mixer resting outside every tile said so every second, for ever
+    logger, now = Lines(), [0.0]
+    warning = CountedWarning(logger, period_s=10.0, clock=lambda: now[0], gap_s=1.0)
+    for k in range(2500):             # 25 s of frames at 100 Hz, all in the state
+        now[0] = k * 0.01
+        warning('the nearest tile is 0.62 rad away: no motion')
+    assert len(logger.lines) == 3, logger.lines      # at 0, 10 and 20 s
+    assert logger.lines[1].endswith('(1000 times in 10.0 s)')
+    now[0] = 25.5                     # within the gap: the same state, not said
+    warning('the nearest tile is 0.62 rad away: no motion')
+    assert len(logger.lines) == 3
+    now[0] = 29.0                     # after 3.5 s without: it begins again, said at once
+    warning('the nearest tile is 0.62 rad away: no motion')
+    assert len(logger.lines) == 4

@@ -120,7 +120,9 @@ def test_fuzzed_tile_messages_are_each_answered_and_the_server_stays_up(graph, t
                            map_file=str(tmp_path / 'map.yaml'))
     answers = []
     client.subscribe(String, messages.TILE_RESULT, on_message=answers.append)
-    publisher = client.node.create_publisher(String, messages.NEW_TILE, messages.RELIABLE)
+    # as the explorer: the map server stores tiles from that node only
+    publisher = client.named_node('pose_explorer').create_publisher(String, messages.NEW_TILE,
+                                                                    messages.RELIABLE)
     client.wait(lambda: publisher.get_subscription_count() > 0
                 and client.node.count_publishers(messages.TILE_RESULT) > 0, 30.0,
                 'the map server')
@@ -155,15 +157,16 @@ def test_fuzzed_skin_and_tile_messages_leave_the_mixers_commands_safe(graph):
     bringup, client = graph
     mixer = bringup.start('reflex_mixer', use_sim_time=False, joints=['j1', 'j2'],
                           stale_timeout_s=0.5, max_velocity_rad_s=0.5)
-    node = client.node
+    node, map_server = client.node, client.named_node('map_server')
     pubs = {
         'prox': node.create_publisher(Float32MultiArray, messages.SKIN_PROXIMITY,
                                       messages.RELIABLE),
         'accel': node.create_publisher(Float32MultiArray, messages.SKIN_ACCEL,
                                        messages.RELIABLE),
-        'tile': node.create_publisher(Float32MultiArray, messages.ACTIVE_TILE,
-                                      messages.LATCHED),
-        'info': node.create_publisher(String, messages.ACTIVE_TILE_INFO, messages.LATCHED),
+        'tile': map_server.create_publisher(Float32MultiArray, messages.ACTIVE_TILE,
+                                            messages.LATCHED),
+        'info': map_server.create_publisher(String, messages.ACTIVE_TILE_INFO,
+                                            messages.LATCHED),
         'units': node.create_publisher(UInt16MultiArray, messages.SKIN_UNITS,
                                        messages.LATCHED)}
     commands = []

@@ -161,7 +161,9 @@ def tiles(server):
     bringup, client, _ = server
     client.results = []
     client.subscribe(String, messages.TILE_RESULT, on_message=client.results.append)
-    publisher = client.node.create_publisher(String, messages.NEW_TILE, messages.RELIABLE)
+    # as the explorer: the map server stores tiles from that node only
+    publisher = client.named_node('pose_explorer').create_publisher(String, messages.NEW_TILE,
+                                                                    messages.RELIABLE)
     client.wait(lambda: publisher.get_subscription_count() > 0
                 and client.node.count_publishers(messages.TILE_RESULT) > 0, 10.0,
                 'the map server')
@@ -247,7 +249,8 @@ def test_sigkill_while_saving_leaves_a_map_that_loads_and_no_temporary_file(tmp_
     bringup = Bringup(domain, str(tmp_path / 'logs'))
     client = GraphClient('sigkill_client', env_domain_id=domain)
     path = tmp_path / 'map.yaml'
-    publisher = client.node.create_publisher(String, messages.NEW_TILE, messages.RELIABLE)
+    publisher = client.named_node('pose_explorer').create_publisher(String, messages.NEW_TILE,
+                                                                    messages.RELIABLE)
     # UDP only: a killed process leaves no shared-memory segments of Fast DDS behind
     bringup.env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
     rng = random.Random(7)
@@ -364,3 +367,110 @@ def test_a_clock_that_jumps_back_forgets_the_joint_state_instead_of_keeping_it_f
     assert len(infos) == count, 'the tile of a joint state from before the jump'
     assert 'time jumped back' in node.output()
     bringup.nodes.pop('replayed_server').stop()
+
+
+def test_a_clock_below_zero_and_a_second_clock_leave_the_tile_info_coming(graph, tmp_path):
+    """
+    Issue #20: a /clock of -5 s killed the clock thread of every node on sim time.
+
+    The map server's timer, on that clock, never selected a tile again. It is dropped
+    with a line, and a second publisher of /clock is named with the first.
+    """
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+    from skin_reflex.bringup import NodeProcess
+    bringup, client = graph
+    ns = '/two_clocks'
+    path = str(tmp_path / 'map.yaml')
+    smmap = SensoryMotorMap()
+    smmap.add(Tile([1, 2], JOINTS, [0.0, 0.0], np.full((2, 2), 0.5)))
+    smmap.save(path)
+    node = bringup.nodes['two_clocks_server'] = NodeProcess(
+        'map_server', {'map_file': path}, bringup.env, bringup.log_dir, use_sim_time=True,
+        name='two_clocks_server', namespace=ns)
+    clock_pub = client.node.create_publisher(Clock, messages.CLOCK, 10)
+    stray = client.named_node('stray_clock').create_publisher(Clock, messages.CLOCK, 10)
+    states = client.node.create_publisher(JointState, f'{ns}/{messages.JOINT_STATES}',
+                                          messages.RELIABLE)
+    infos = []
+    client.subscribe(String, f'{ns}/{messages.ACTIVE_TILE_INFO}', messages.LATCHED,
+                     on_message=infos.append)
+    client.wait(lambda: states.get_subscription_count() > 0, 30.0, 'the server')
+    t_ns = 100 * 10**9
+
+    def play(steps, stray_every=None):
+        nonlocal t_ns
+        for k in range(steps):
+            t_ns += 5_000_000
+            clock_pub.publish(Clock(clock=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)))
+            if stray_every and k % stray_every == 0:
+                stray.publish(Clock(clock=Time(sec=-5)))
+            states.publish(JointState(name=JOINTS, position=[0.0, 0.0]))
+            client.spin_for(0.005)
+
+    play(100)
+    client.wait(lambda: infos, 10.0, 'a tile')
+    play(200, stray_every=20)            # 1 s of sim time, a clock below zero among it
+    client.wait(lambda: 'a time below zero' in node.output() and 'publishers of /clock, from '
+                '/skin_reflex_client, /stray_clock' in node.output(), 10.0, 'both said')
+    count = len(infos)
+    play(100)                            # the clock goes on, and the tile with it
+    client.wait(lambda: len(infos) >= count + 3, 10.0, 'the tile info going on')
+    assert 'Traceback' not in node.output()
+    bringup.nodes.pop('two_clocks_server').stop()
+    client.node.destroy_publisher(clock_pub)
+    client.named_node('stray_clock').destroy_publisher(stray)
+
+
+def test_a_tile_from_a_node_that_is_not_the_explorer_is_refused(tiles):
+    # issue #20: the map server stores what the explorer sends, and no one else
+    bringup, client, _ = tiles
+    stray = client.node.create_publisher(String, messages.NEW_TILE, messages.RELIABLE)
+    log = bringup.nodes['map_server'].output
+    try:
+        client.wait(lambda: stray.get_subscription_count() > 0, 10.0, 'the map server')
+        for _ in range(20):
+            stray.publish(String(data=tile_text('stray', [[0.1, 0.2], [0.3, 0.4]],
+                                                pose=(2.0, 2.0))))
+            client.spin_for(0.2)
+            if 'a new tile from /skin_reflex_client on' in log():
+                break
+        assert 'refused: only /pose_explorer sends these' in log(), log()[-2000:]
+        assert not any(yaml.safe_load(r.data)['id'] == 'stray' for r in client.results)
+    finally:
+        client.node.destroy_publisher(stray)
+
+
+def test_map_file_set_to_nothing_is_its_default_and_clear_says_what_became_of_the_file(
+        graph, tmp_path):
+    """Issue #20: '' was refused, and a clear that could not save said nothing of the file."""
+    import os
+    from std_srvs.srv import Trigger
+    bringup, client = graph
+    path = tmp_path / 'map.yaml'
+    smmap = SensoryMotorMap()
+    smmap.add(Tile([1, 2], JOINTS, [0.0, 0.0], np.full((2, 2), 0.5)))
+    smmap.save(str(path))
+    node = bringup.start('map_server', name='map_server_locked', use_sim_time=False,
+                         map_file=str(path))
+    client.wait(lambda: 'loaded 1 tile' in node.output(), 30.0, 'the server')
+    # a map_file no save can write, even as root: its folder is a file
+    (tmp_path / 'not_a_folder').write_text('')
+    unwritable = str(tmp_path / 'not_a_folder' / 'map.yaml')
+    assert client.set_parameters('map_server_locked', map_file=unwritable)[0].successful
+    cleared = client.call(Trigger, '/map_server_locked/clear')
+    assert not cleared.success and 'map cleared in memory (1 tile gone), but' in \
+        cleared.message and 'could not be saved and still holds what it held' in \
+        cleared.message, cleared.message
+    saved = client.call(Trigger, '/map_server_locked/save')
+    assert not saved.success and 'cannot save' in saved.message
+    client.wait(lambda: saved.message in node.output(), 10.0, 'the failed save logged')
+    assert SensoryMotorMap.load(str(path)).tiles, 'the first file lost its tile'
+    # '' as the parameter file says: $ROS_HOME/skin_reflex/map.yaml
+    result = client.set_parameters('map_server_locked', map_file='')[0]
+    assert result.successful, result.reason
+    default = os.path.join(os.environ['ROS_HOME'], 'skin_reflex', 'map.yaml')
+    assert client.get_parameters('map_server_locked', 'map_file') == [default]
+    cleared = client.call(Trigger, '/map_server_locked/clear')
+    assert cleared.success and f'{default} now holds the empty map' in cleared.message
+    bringup.nodes.pop('map_server_locked').stop()

@@ -28,24 +28,29 @@ GRAVITY = [0.0, 0.0, 9.81]
 
 
 class FakeSkinAndMap:
-    """Publishes what the bridge and the map server would, at 100 Hz of wall time."""
+    """
+    Publishes what the bridge and the map server would, at 100 Hz of wall time.
+
+    The bridge's part from the client's node, the map server's from a node named
+    map_server: the mixer takes tiles from that node only.
+    """
 
     def __init__(self, client):
         self.client = client
-        node = client.node
+        node, map_server = client.node, client.named_node('map_server')
         self.units_pub = node.create_publisher(UInt16MultiArray, messages.SKIN_UNITS,
                                                messages.LATCHED)
-        self.tile_pub = node.create_publisher(Float32MultiArray, messages.ACTIVE_TILE,
-                                              messages.LATCHED)
-        self.info_pub = node.create_publisher(String, messages.ACTIVE_TILE_INFO,
-                                              messages.LATCHED)
+        self.tile_pub = map_server.create_publisher(Float32MultiArray, messages.ACTIVE_TILE,
+                                                    messages.LATCHED)
+        self.info_pub = map_server.create_publisher(String, messages.ACTIVE_TILE_INFO,
+                                                    messages.LATCHED)
         self.prox_pub = node.create_publisher(Float32MultiArray, messages.SKIN_PROXIMITY,
                                               messages.RELIABLE)
         self.accel_pub = node.create_publisher(Float32MultiArray, messages.SKIN_ACCEL,
                                                messages.RELIABLE)
-        self.jacobian_pub = node.create_publisher(Float32MultiArray,
-                                                  messages.ACTIVE_TILE_JACOBIAN,
-                                                  messages.LATCHED)
+        self.jacobian_pub = map_server.create_publisher(Float32MultiArray,
+                                                        messages.ACTIVE_TILE_JACOBIAN,
+                                                        messages.LATCHED)
         self.jacobian = None
         self.units_pub.publish(to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
 
@@ -218,6 +223,144 @@ def test_nan_and_impossible_tiles_and_distances_give_no_motion_and_a_log_line(mi
     bringup.check_alive()
 
 
+def test_a_tile_from_a_node_that_is_not_the_map_server_is_refused(mixer):
+    # issue #20: a negated copy of the active tile from another publisher, while a unit is
+    # touched, gave the exact opposite command: the arm moved into the hand
+    bringup, client, fake = mixer
+    log = bringup.nodes['reflex_mixer'].output
+    stray = client.node.create_publisher(Float32MultiArray, messages.ACTIVE_TILE,
+                                         messages.LATCHED)
+    try:
+        settle(client, fake, 0.4 * TILE[0], proximity=[400, 0, 0])
+        end = time.monotonic() + 20.0
+        while 'a tile from /skin_reflex_client' not in log():
+            assert time.monotonic() < end, 'no refusal of the stray tile'
+            stray.publish(to_multiarray(-TILE, ('unit', 'dof')))
+            fake.prox_pub.publish(to_multiarray(np.array([400.0, 0.0, 0.0]), ('unit',)))
+            client.spin_for(0.01)
+        # the stray tile goes on; the commands stay the map server's tile's
+        client.seen_commands.clear()
+        for _ in range(20):
+            stray.publish(to_multiarray(-TILE, ('unit', 'dof')))
+            fake.play(0.02, proximity=[400, 0, 0])
+        moving = [c for c in client.seen_commands if np.any(c)]
+        assert moving and all(np.allclose(c, 0.4 * TILE[0], atol=1e-6) for c in moving)
+        assert 'refused: only /map_server sends these' in log()
+        client.wait(lambda: 'another publisher on /sensory_motor_map/active_tile: '
+                    '/skin_reflex_client' in log(), 10.0, 'the stray publisher named')
+    finally:
+        client.node.destroy_publisher(stray)
+    bringup.check_alive()
+
+
+def test_a_clock_that_stops_while_frames_come_stops_the_arm_within_100_frames(graph):
+    """
+    Issue #20: a clock that stops while the skin sends stops the arm.
+
+    On sim time every timeout runs on /clock; a clock that stopped kept the frames and the
+    tile fresh for ever. Frames per clock tick are counted instead.
+
+    The mixer reacts in proportion to the ticks, and frame k after the stop carries ticks
+    of its own: the last moving command before the zero tells which frame it answered.
+    """
+    bringup, client = graph
+    ns = '/stopped'
+    node = bringup.nodes['stopped_mixer'] = NodeProcess(
+        'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity'],
+                         'proximity_mode': 'proportional', 'stale_timeout_s': 0.2,
+                         'tile_timeout_s': 60.0},
+        bringup.env, bringup.log_dir, use_sim_time=True, name='stopped_mixer', namespace=ns)
+    map_server = client.named_node('map_server', ns)
+    pub = {topic: publisher.create_publisher(msg_type, f'{ns}/{topic}', qos) for
+           publisher, topic, msg_type, qos in (
+               (client.node, messages.SKIN_UNITS, UInt16MultiArray, messages.LATCHED),
+               (map_server, messages.ACTIVE_TILE, Float32MultiArray, messages.LATCHED),
+               (map_server, messages.ACTIVE_TILE_INFO, String, messages.LATCHED),
+               (client.node, messages.SKIN_PROXIMITY, Float32MultiArray, messages.RELIABLE))}
+    clock_pub = client.node.create_publisher(Clock, messages.CLOCK, 10)
+    commands = []
+    client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
+                     on_message=lambda msg: commands.append(np.array(msg.data)))
+    clock_pub.publish(Clock(clock=Time(sec=100)))
+    pub[messages.SKIN_UNITS].publish(to_multiarray(np.array(UNITS), ('unit',),
+                                                   UInt16MultiArray))
+    client.wait(lambda: pub[messages.SKIN_PROXIMITY].get_subscription_count() > 0
+                and '3 skin units' in node.output(), 30.0, 'the mixer')
+    per_tick = 0.4 / 650.0 * TILE[0]       # psi times one tick above the threshold of 350
+
+    def frame(ticks):
+        pub[messages.SKIN_PROXIMITY].publish(
+            to_multiarray(np.array([ticks, 0.0, 0.0]), ('unit',)))
+        client.spin_for(0.001)
+
+    t_ns = 100 * 10**9
+    for k in range(300):        # the clock ticks every 10 frames, as the sim's
+        if k % 10 == 0:
+            t_ns += 10_000_000
+            clock_pub.publish(Clock(clock=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)))
+        if k % 50 == 0:
+            pub[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
+            pub[messages.ACTIVE_TILE_INFO].publish(String(data=yaml.safe_dump(
+                {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
+        frame(1000.0)
+    client.wait(lambda: commands and np.allclose(commands[-1], 650 * per_tick, atol=1e-6),
+                10.0, 'the reaction while the clock ticks')
+    # the clock stops; frame k after it carries 360 + k ticks
+    count = len(commands)
+    for k in range(300):
+        frame(360.0 + k)
+    client.wait(lambda: any(not np.any(c) for c in commands[count:]), 10.0,
+                'a zero command after the clock stopped')
+    after = commands[count:]
+    first_zero = next(n for n, c in enumerate(after) if not np.any(c))
+    answered = [int(round(c[0] / per_tick[0])) - 10 for c in after[:first_zero]
+                if np.any(c) and c[0] / per_tick[0] < 650]
+    assert answered and max(answered) < 100, answered
+    assert '/clock stopped?' in node.output()
+    # the clock goes on: so does the reflex
+    for k in range(100):
+        if k % 10 == 0:
+            t_ns += 10_000_000
+            clock_pub.publish(Clock(clock=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)))
+        frame(1000.0)
+    client.wait(lambda: np.allclose(commands[-1], 650 * per_tick, atol=1e-6), 10.0,
+                'the reaction once the clock goes on')
+    bringup.nodes.pop('stopped_mixer').stop()
+
+
+def test_no_jump_of_the_clock_ends_a_quiet_lease(graph):
+    """
+    Issue #20: a quiet lease (~/react false, the explorer's) ran on sim time only.
+
+    A clock that jumped ahead by more than the lease ended it: the mixer commanded the
+    arm while the explorer explored. It lapses now only once wall time has passed too.
+    """
+    from std_srvs.srv import SetBool
+    bringup, client = graph
+    ns = '/leased'
+    node = bringup.nodes['leased_mixer'] = NodeProcess(
+        'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity'],
+                         'quiet_lease_s': 1.0},
+        bringup.env, bringup.log_dir, use_sim_time=True, name='leased_mixer', namespace=ns)
+    clock_pub = client.node.create_publisher(Clock, messages.CLOCK, 10)
+    commands = []
+    client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
+                     on_message=lambda msg: commands.append(np.array(msg.data)))
+    clock_pub.publish(Clock(clock=Time(sec=100)))
+    quiet = client.call(SetBool, f'{ns}/leased_mixer/react', SetBool.Request(data=False))
+    assert quiet.success and 'quiet' in quiet.message
+    for sec in (130, 160, 40):           # ahead by 30 s twice, then back
+        clock_pub.publish(Clock(clock=Time(sec=sec)))
+        client.spin_for(0.2)
+    assert 'quiet lease lapsed' not in node.output()
+    # without a renewal it lapses once a lease of wall time has passed as well
+    for sec in range(41, 45):
+        clock_pub.publish(Clock(clock=Time(sec=sec)))
+        client.spin_for(0.5)
+    client.wait(lambda: 'quiet lease lapsed' in node.output(), 10.0, 'the lease to lapse')
+    bringup.nodes.pop('leased_mixer').stop()
+
+
 def test_a_negative_or_infinite_proximity_is_logged_and_gives_no_reaction(mixer):
     bringup, client, fake = mixer
     settle(client, fake, 0.4 * TILE[2], proximity=[-5.0, math.inf, 400])
@@ -260,13 +403,13 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
         'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity'],
                          'stale_timeout_s': 0.2, 'tile_timeout_s': 60.0},
         bringup.env, bringup.log_dir, use_sim_time=True, name='clocked_mixer', namespace=ns)
-    node = client.node
-    publishers = {topic: node.create_publisher(msg_type, f'{ns}/{topic}', qos) for
-                  topic, msg_type, qos in (
-                      (messages.SKIN_UNITS, UInt16MultiArray, messages.LATCHED),
-                      (messages.ACTIVE_TILE, Float32MultiArray, messages.LATCHED),
-                      (messages.ACTIVE_TILE_INFO, String, messages.LATCHED),
-                      (messages.SKIN_PROXIMITY, Float32MultiArray, messages.RELIABLE))}
+    node, map_server = client.node, client.named_node('map_server', ns)
+    publishers = {topic: publisher.create_publisher(msg_type, f'{ns}/{topic}', qos) for
+                  publisher, topic, msg_type, qos in (
+                      (node, messages.SKIN_UNITS, UInt16MultiArray, messages.LATCHED),
+                      (map_server, messages.ACTIVE_TILE, Float32MultiArray, messages.LATCHED),
+                      (map_server, messages.ACTIVE_TILE_INFO, String, messages.LATCHED),
+                      (node, messages.SKIN_PROXIMITY, Float32MultiArray, messages.RELIABLE))}
     clock_pub = node.create_publisher(Clock, messages.CLOCK, 10)
     commands = []
     client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
@@ -393,12 +536,13 @@ def test_a_clock_that_jumps_back_resets_the_ages_and_stale_frames_still_stop_the
         'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity'],
                          'stale_timeout_s': 0.2, 'tile_timeout_s': 60.0},
         bringup.env, bringup.log_dir, use_sim_time=True, name='replayed_mixer', namespace=ns)
-    pub = {topic: client.node.create_publisher(msg_type, f'{ns}/{topic}', qos) for
-           topic, msg_type, qos in (
-               (messages.SKIN_UNITS, UInt16MultiArray, messages.LATCHED),
-               (messages.ACTIVE_TILE, Float32MultiArray, messages.LATCHED),
-               (messages.ACTIVE_TILE_INFO, String, messages.LATCHED),
-               (messages.SKIN_PROXIMITY, Float32MultiArray, messages.RELIABLE))}
+    map_server = client.named_node('map_server', ns)
+    pub = {topic: publisher.create_publisher(msg_type, f'{ns}/{topic}', qos) for
+           publisher, topic, msg_type, qos in (
+               (client.node, messages.SKIN_UNITS, UInt16MultiArray, messages.LATCHED),
+               (map_server, messages.ACTIVE_TILE, Float32MultiArray, messages.LATCHED),
+               (map_server, messages.ACTIVE_TILE_INFO, String, messages.LATCHED),
+               (client.node, messages.SKIN_PROXIMITY, Float32MultiArray, messages.RELIABLE))}
     clock_pub = client.node.create_publisher(Clock, messages.CLOCK, 10)
     commands = []
     client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
@@ -458,7 +602,10 @@ def test_the_mixer_reacts_to_the_union_of_skin_branches_and_a_silent_branch_stop
             ('accel', messages.SKIN_ACCEL, Float32MultiArray, messages.RELIABLE),
             ('tile', messages.ACTIVE_TILE, Float32MultiArray, messages.LATCHED),
             ('info', messages.ACTIVE_TILE_INFO, String, messages.LATCHED)):
-        pub[name] = client.node.create_publisher(msg_type, f'{ns}/{topic}', qos)
+        # the tile from a node named map_server: the mixer takes it from that node only
+        publisher = client.named_node('map_server', ns) if name in ('tile', 'info') \
+            else client.node
+        pub[name] = publisher.create_publisher(msg_type, f'{ns}/{topic}', qos)
     # units 1, 2 on branch a, 3 on branch b: the union is the tile's [1, 2, 3]
     pub['units_b'].publish(to_multiarray(np.array([3]), ('unit:b',), UInt16MultiArray))
     pub['units_a'].publish(to_multiarray(np.array([1, 2]), ('unit:a',), UInt16MultiArray))

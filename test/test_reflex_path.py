@@ -32,9 +32,11 @@ def path(graph, domain_id):
                         'modalities': ['proximity', 'vibration'], 'stale_timeout_s': 0.3,
                         'tile_timeout_s': 60.0},
         bringup.env, bringup.log_dir, use_sim_time=False)
-    node = client.node
-    tile_pub = node.create_publisher(Float32MultiArray, messages.ACTIVE_TILE, messages.LATCHED)
-    info_pub = node.create_publisher(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
+    # the map server's part from a node of that name: the mixer takes tiles from it only
+    map_server = client.named_node('map_server')
+    tile_pub = map_server.create_publisher(Float32MultiArray, messages.ACTIVE_TILE,
+                                           messages.LATCHED)
+    info_pub = map_server.create_publisher(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
     tile_pub.publish(to_multiarray(TILE, ('unit', 'dof')))
     info_pub.publish(String(data=yaml.safe_dump(
         {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
@@ -107,6 +109,9 @@ def test_frames_that_stop_stop_the_arm(path):
 def test_a_second_bridge_stops_the_arm_and_says_to_run_two_processes(path):
     # last in this module: the other branch's unit list stays known to the mixer
     path.settle(0.4 * TILE[0], proximity=[400, 30, 30])
+    # a second bridge: it publishes skin frames, and its unit list
+    path.client.node.create_publisher(Float32MultiArray, messages.SKIN_PROXIMITY,
+                                      messages.RELIABLE)
     units_pub = path.client.node.create_publisher(UInt16MultiArray, messages.SKIN_UNITS,
                                                   messages.LATCHED)
     units_pub.publish(to_multiarray(np.array([21, 22]), ('unit:b2',), UInt16MultiArray))

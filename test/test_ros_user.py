@@ -202,6 +202,39 @@ def test_the_shipped_parameter_file_is_what_the_nodes_declare():
     assert set(data['/**']['ros__parameters']) == {'use_sim_time'} | {r.name for r in SHARED}
 
 
+def test_a_p_that_the_parameter_file_shadows_is_said_at_start(tmp_path):
+    """
+    Issue #20: a file's entry for a node wins over -p, which counts for every node.
+
+    ``--params-file <the shipped file> -p listen_port:=45041`` listened on the file's port,
+    and nothing said so.
+    """
+    from conftest import next_domain_id
+    shipped = os.path.join(ROOT, 'config', 'skin_reflex.yaml')
+    log = tmp_path / 'skin_bridge.log'
+    with open(log, 'w', encoding='utf-8') as stream:
+        process = subprocess.Popen(
+            bringup.node_command('skin_bridge', ['--params-file', shipped, '-p',
+                                                 'listen_port:=45041', '-p',
+                                                 'use_sim_time:=false']),
+            env=bringup.ros_env(next_domain_id()), stdout=stream, stderr=subprocess.STDOUT)
+        try:
+            deadline = time.monotonic() + 60.0
+            while 'is shadowed by' not in log.read_text():
+                assert time.monotonic() < deadline and process.poll() is None, log.read_text()
+                time.sleep(0.05)
+        finally:
+            process.send_signal(signal.SIGINT)
+            process.wait(20.0)
+    output = log.read_text()
+    assert ('-p listen_port:=45041 is shadowed by the entry /**/skin_bridge of '
+            f'{shipped}') in output, output
+    assert 'listen_port is 0, not 45041' in output and \
+        '-p skin_bridge:listen_port:=45041 after --params-file' in output, output
+    # the -p that no entry names is not shadowed: use_sim_time is false
+    assert 'use_sim_time:=false is shadowed' not in output
+
+
 @pytest.fixture(scope='module')
 def readme_system(domain_id, tmp_path_factory):
     """Yield a Ros2Cli that runs the README's commands: plain ros2 run, no parameter file."""
@@ -280,8 +313,11 @@ def assert_the_arm_moves(client, within_s=2.0, at_least_rad=0.01):
 
 OTHER_NAMES = {'kuka_sim': 'arm_sim', 'skin_bridge': 'skin', 'map_server': 'smmap',
                'reflex_mixer': 'mixer', 'pose_explorer': 'explorer'}
+# renamed, the nodes are told each other's names: the explorer its mixer's, the mixer its
+# map server's, the map server its explorer's (each takes what it is sent from those only)
 CHANGED = {'kuka_sim': {'command_timeout_s': 0.2}, 'skin_bridge': {'freeze_samples': 400},
-           'map_server': {'select_period_s': 0.2}, 'reflex_mixer': {'max_velocity_rad_s': 0.3},
+           'map_server': {'select_period_s': 0.2, 'explorer_node': 'explorer'},
+           'reflex_mixer': {'max_velocity_rad_s': 0.3, 'map_server_node': 'smmap'},
            'pose_explorer': {'amplitude_rad_s': 0.3, 'mixer_node': 'mixer'}}
 NAMESPACE = '/robot1'
 

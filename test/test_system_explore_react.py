@@ -286,6 +286,135 @@ def test_a_simultaneous_exploration_gives_the_urdfs_jacobians_in_two_seconds(sys
     assert figures['sign_agreement'] >= 0.95
 
 
+def command_direction(client, trials, units):
+    """Return the mean command, normalised, of a touch of units from the explored pose."""
+    back = client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
+    assert back.success, back.message
+    seen = []     # the mixer's commands of the touch, not the explorer's of the way back
+    subscription = client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
+                                    on_message=lambda msg: seen.append(np.array(msg.data)))
+    try:
+        trials.touch(units, duration_s=0.15)
+    finally:
+        client.node.destroy_subscription(subscription)
+    moving = [c for c in seen if np.any(c)]
+    assert moving, 'no command for the touch'
+    mean = np.mean(moving, axis=0)
+    return mean / np.linalg.norm(mean)
+
+
+def test_unit_lists_from_another_node_leave_the_reflex_as_it_was(system):
+    """
+    Issue #20: a reversed list, or one of 100,000 ids, from a second publisher.
+
+    It gave the mixer and the explorer a new unit order: a touch of unit 11 then moved
+    other joints (cosine 0.017 against the touch before). The list counts only from the
+    node that sends the skin frames, the bridge.
+    """
+    from std_msgs.msg import UInt16MultiArray
+    bringup, client, trials = system.bringup, system.client, system.trials
+    before = command_direction(client, trials, [11])
+    stray = []
+    for name, ids in (('stray_units', list(range(15, 0, -1))),
+                      ('stray_many_units', [k % 65536 for k in range(100_000)])):
+        node = client.named_node(name)
+        publisher = node.create_publisher(UInt16MultiArray, messages.SKIN_UNITS,
+                                          messages.LATCHED)
+        publisher.publish(UInt16MultiArray(data=ids))    # no dims, as ros2 topic pub sends it
+        stray.append((node, publisher))
+    try:
+        for node in ('reflex_mixer', 'pose_explorer'):
+            log = bringup.nodes[node].output
+            client.wait(lambda: all(f'a unit list from /{name} on /skin/units refused' in log()
+                                    for name in ('stray_units', 'stray_many_units')), 30.0,
+                        f'the refusals of {node}')
+        after = command_direction(client, trials, [11])
+        assert float(before @ after) > 0.99, (before, after)
+        assert '15 skin units: [15, 14' not in bringup.nodes['reflex_mixer'].output()
+    finally:
+        for node, publisher in stray:
+            node.destroy_publisher(publisher)
+
+
+def test_clocks_below_zero_are_dropped_and_the_system_goes_on(system):
+    """
+    Issue #20: a /clock of -5 s killed the clock thread of every node on sim time.
+
+    The map server's tile info stopped, every exploration aborted. It is dropped now, and
+    the second publisher of /clock is named.
+    """
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+    bringup, client = system.bringup, system.client
+    node = client.named_node('stray_clock')
+    stray = node.create_publisher(Clock, messages.CLOCK, 10)
+    try:
+        for _ in range(5):
+            stray.publish(Clock(clock=Time(sec=-5)))
+            client.spin_for(0.05)
+        for name in ('map_server', 'reflex_mixer', 'pose_explorer', 'skin_bridge'):
+            log = bringup.nodes[name].output
+            client.wait(lambda: 'a time below zero' in log() and '2 publishers of /clock, from '
+                        '/kuka_sim, /stray_clock' in log(), 30.0, f'what {name} says')
+        count = client.counts[messages.ACTIVE_TILE_INFO]
+        client.wait(lambda: client.counts[messages.ACTIVE_TILE_INFO] > count + 10, 10.0,
+                    'the tile info going on')
+        results = client.set_parameters('pose_explorer', weight_method='regression',
+                                        excitation='simultaneous')
+        assert all(r.successful for r in results), [r.reason for r in results]
+        answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=400.0)
+        assert answer.success and 'tile' in answer.message, answer.message
+    finally:
+        client.set_parameters('pose_explorer', excitation='sequential',
+                              weight_method='paper_eq6')
+        node.destroy_publisher(stray)
+    for process in bringup.nodes.values():
+        assert 'Traceback' not in process.output(), (process.name, process.output()[-3000:])
+
+
+def test_four_explore_requests_at_once_are_answered_at_once_but_one(system):
+    """Issue #20: each request waited in a queue, to run a whole exploration in turn."""
+    client = system.client
+    results = client.set_parameters('pose_explorer', weight_method='regression',
+                                    excitation='simultaneous')
+    assert all(r.successful for r in results), [r.reason for r in results]
+    callers = [client.node.create_client(Trigger, '/pose_explorer/explore') for _ in range(4)]
+    try:
+        for caller in callers:
+            client.wait(caller.service_is_ready, 30.0, 'the explorer')
+        answered = []
+        futures = [caller.call_async(Trigger.Request()) for caller in callers]
+        for future in futures:
+            future.add_done_callback(lambda f: answered.append(f.result()))
+        client.wait(lambda: len(answered) == 4, 400.0, 'the four answers')
+    finally:
+        for caller in callers:
+            client.node.destroy_client(caller)
+        client.set_parameters('pose_explorer', excitation='sequential',
+                              weight_method='paper_eq6')
+    # three at once, while the fourth explored; then the fourth, its tile stored
+    busy, explored = answered[:3], answered[3]
+    assert all(not a.success and a.message.startswith('already exploring') for a in busy), \
+        [a.message for a in answered]
+    assert explored.success, explored.message
+
+
+def test_a_second_joint_states_publisher_is_named_and_nothing_is_explored(system):
+    from sensor_msgs.msg import JointState
+    client = system.client
+    node = client.named_node('stray_arm')
+    stray = node.create_publisher(JointState, messages.JOINT_STATES, 10)
+    try:
+        client.wait(lambda: client.node.count_publishers('/joint_states') == 2, 30.0,
+                    'the second publisher')
+        answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=120.0)
+    finally:
+        node.destroy_publisher(stray)
+    assert not answer.success
+    assert '/joint_states has 2 publishers (/kuka_sim, /stray_arm)' in answer.message, \
+        answer.message
+
+
 def fresh_mixer(system):
     """
     Put a new reflex_mixer in the place of one that was SIGSTOPped for seconds.

@@ -199,6 +199,12 @@ class SensoryMotorMap:
         """Remove every tile (the unit and joint order stay)."""
         self.tiles = []
 
+    def copy(self):
+        """Return a map of the same tiles (the tiles shared: they are not changed in place)."""
+        other = SensoryMotorMap(self.su_ids, self.dof_names, self.same_pose_tolerance_rad)
+        other.tiles = list(self.tiles)
+        return other
+
     def pose_vector(self, joint_positions):
         """Return the map's dof_names positions from a {joint name: position} mapping."""
         missing = [n for n in self.dof_names if n not in joint_positions]

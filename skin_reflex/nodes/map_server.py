@@ -5,9 +5,11 @@ Loads ``map_file`` at start (default ``$ROS_HOME/skin_reflex/map.yaml``; no file
 is an empty map, a damaged or unreadable one is refused with its reason and the server
 starts empty, never saving over it), stores tiles that arrive on
 ``/sensory_motor_map/new_tile`` (std_msgs/String, YAML: the tile with its su_ids and
-dof_names) and answers each on ``/sensory_motor_map/tile_result`` (String, YAML:
-``id``, ``stored``, ``message``), saving the map atomically after every new tile and on
-``~/save``; ``~/clear`` empties it. Every ``select_period_s`` it picks the tile nearest to
+dof_names) from ``explorer_node`` only (a tile from any other node is refused, with a
+line naming it: ``skin_reflex.ros.sources``) and answers each on
+``/sensory_motor_map/tile_result`` (String, YAML: ``id``, ``stored``, ``message``),
+saving the map atomically after every new tile and on ``~/save``; ``~/clear`` empties
+it and says what became of the file. Every ``select_period_s`` it picks the tile nearest to
 ``/joint_states`` (joints by name; ``joint_name_map`` says what a map joint is called on
 this robot, see ``skin_reflex.core.joint_names``) and publishes, transient local:
 ``/sensory_motor_map/active_tile`` (Float32MultiArray, dims ``unit`` x ``dof``) and
@@ -33,8 +35,8 @@ import os
 import threading
 
 import numpy as np
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from skin_reflex.core.smmap import MapError, SensoryMotorMap, Tile, tile_dict
 from skin_reflex.core.yaml_file import load_yaml_text
@@ -44,6 +46,7 @@ from skin_reflex.ros.node_main import run, use_sim_time_by_default
 from skin_reflex.ros.params import (declare_table, JOINT_NAME_MAP, joint_names, Param,
                                     SCHEDULING)
 from skin_reflex.ros.polling import PolledReader
+from skin_reflex.ros.sources import from_node, resolve_node, SourcedInputs
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 import yaml
@@ -90,7 +93,8 @@ def tile_from_yaml(text):
 PARAMETERS = (
     Param('map_file', '', "map YAML to load at start and save to ('': "
           '$ROS_HOME/skin_reflex/map.yaml, ROS_HOME defaulting to ~/.ros); set live, the '
-          'next save goes to the new file', resolve=lambda node: default_map_file()),
+          "next save goes to the new file ('' again: that default)",
+          resolve=lambda node: default_map_file()),
     Param('select_period_s', 0.1, 'how often the nearest tile is selected', (0.001, 10.0),
           read_only=True),
     Param('joint_state_timeout_s', 0.5, 'no new /joint_states for this long: stop publishing '
@@ -99,6 +103,9 @@ PARAMETERS = (
           'nearest tiles, weighted by inverse distance, so that the table does not jump '
           'where the nearest tile changes (false: the nearest tile, as the paper)'),
     Param('blend_tiles', 2, 'how many nearest tiles tile_blending blends', (2, 10)),
+    Param('explorer_node', 'pose_explorer', 'the pose explorer whose new tiles are stored; '
+          "tiles from any other node are refused (relative: in this node's namespace)",
+          read_only=True),
     JOINT_NAME_MAP,
     *SCHEDULING,
 )
@@ -125,10 +132,12 @@ class MapServer(Node):
         # a file that exists but could not be loaded is never saved over
         self.unreadable_file = None
         self.load(self.map_file)
-        self.add_on_set_parameters_callback(self.validate_parameters)
+        self.add_pre_set_parameters_callback(self.default_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)
-        # the joint state read, written by the timer and by a time jump (the clock thread)
+        # the joint state read and the map, written by the timer, a time jump (the clock
+        # thread) and a new tile (the inputs' thread)
         self.state_lock = threading.Lock()
+        self.save_lock = threading.Lock()     # one save at a time, of the newest map
         self.positions = None
         self.positions_s = None
         self.stale = False
@@ -144,8 +153,10 @@ class MapServer(Node):
         self.reader = PolledReader(self, 'joint_states')
         self.js_sub = self.reader.subscribe(JointState, messages.JOINT_STATES,
                                             messages.SENSOR_LATEST)
-        self.tile_sub = self.create_subscription(String, messages.NEW_TILE, self.on_new_tile,
-                                                 messages.RELIABLE)
+        self.inputs = SourcedInputs(self, 'inputs')
+        self.inputs.subscribe(String, messages.NEW_TILE, messages.RELIABLE, self.on_new_tile,
+                              from_node(resolve_node(self, p['explorer_node'])), 'a new tile')
+        self.inputs.start()
         self.save_srv = self.create_service(Trigger, '~/save', self.on_save)
         self.clear_srv = self.create_service(Trigger, '~/clear', self.on_clear)
         self.time_jump = messages.on_time_jump_back(self, self.on_time_jump)
@@ -177,11 +188,10 @@ class MapServer(Node):
             self.get_logger().error(f'{err}; starting with an empty map, and not saving over '
                                     f'{path} (set map_file to save elsewhere)')
 
-    def validate_parameters(self, parameters):
-        for p in parameters:
-            if p.name == 'map_file' and not p.value:
-                return SetParametersResult(successful=False, reason='map_file must name a file')
-        return SetParametersResult(successful=True)
+    def default_parameters(self, parameters):
+        """Return the parameters to set: map_file '' is its default path, as at start."""
+        return [Parameter('map_file', value=default_map_file())
+                if p.name == 'map_file' and p.value == '' else p for p in parameters]
 
     def apply_parameters(self, parameters):
         for p in parameters:
@@ -256,7 +266,8 @@ class MapServer(Node):
         request_id, saved = '', False
         try:
             request_id, tile = tile_from_yaml(msg.data)
-            index, replaced = self.smmap.add(tile)
+            with self.state_lock:
+                index, replaced = self.smmap.add(tile)
             stored = True
             text = (f'{"replaced" if replaced else "stored"} tile {index} '
                     f'({plural(len(self.smmap), "tile")} in the map)')
@@ -277,32 +288,48 @@ class MapServer(Node):
 
     def save(self):
         """Save the map to map_file atomically; raise OSError saying why it cannot be."""
-        if os.path.realpath(self.map_file) == self.unreadable_file:
-            raise OSError(f'{self.map_file} holds a map that could not be loaded; it is kept '
-                          'as it is (set map_file to save elsewhere)')
-        self.smmap.save(self.map_file)
+        with self.save_lock:
+            path = self.map_file
+            if os.path.realpath(path) == self.unreadable_file:
+                raise OSError(f'{path} holds a map that could not be loaded; it is kept as it '
+                              'is (set map_file to save elsewhere)')
+            with self.state_lock:
+                snapshot = self.smmap.copy()
+            snapshot.save(path)
 
     def on_save(self, request, response):
         try:
             self.save()
             response.success = True
             response.message = f'saved {plural(len(self.smmap), "tile")} to {self.map_file}'
+            self.get_logger().info(response.message)
         except OSError as err:
             response.success, response.message = False, f'cannot save: {err}'
+            self.get_logger().error(response.message)
         return response
 
     def on_clear(self, request, response):
-        self.smmap.clear()
-        self.active = None
+        with self.state_lock:
+            count = len(self.smmap)
+            self.smmap.clear()
+            self.active = None
         try:
             self.save()
         except OSError as err:
-            response.success, response.message = False, f'cleared, but cannot save: {err}'
+            response.success = False
+            response.message = (f'map cleared in memory ({plural(count, "tile")} gone), but '
+                                f'{self.map_file} could not be saved and still holds what it '
+                                f'held: {err}')
+            self.get_logger().error(response.message)
             return response
-        response.success, response.message = True, 'map cleared'
+        response.success = True
+        response.message = (f'map cleared: {plural(count, "tile")} gone, and {self.map_file} '
+                            'now holds the empty map')
+        self.get_logger().info(response.message)
         return response
 
     def close(self):
+        self.inputs.close()
         self.reader.close()
 
 

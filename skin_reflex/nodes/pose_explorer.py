@@ -16,9 +16,17 @@ Progress goes to ``~/progress`` (std_msgs/String) and the log; the answer says w
 stored, or why nothing was.
 
 While it explores, it alone commands the arm: it switches the reflex mixer off through
-the mixer's ``~/react`` service first, renews that quiet lease every 0.2 s of sim time,
-and restores the mixer afterwards; should the explorer die, the lease lapses and the
-mixer reacts again by itself.
+the mixer's ``~/react`` service first, renews that quiet lease every 0.2 s (of sim time
+or of wall time, whichever comes first, and at once when the clock went back), and
+restores the mixer afterwards; should the explorer die, the lease lapses and the mixer
+reacts again by itself.
+
+One session (an exploration, the key poses, a return to the pose) runs at a time, in an
+executor thread of its own: a request that comes meanwhile is answered at once with
+success false and what the session is doing (``already exploring (pose 2/3)``). The unit
+list is taken only from the node that publishes the skin frames
+(``skin_reflex.ros.sources``); joint states that name a joint twice are ignored, and a
+second publisher of ``/joint_states`` aborts the session, naming both.
 
 When no skin frame comes for ``skin_timeout_s`` of sim time while a pattern plays, the
 arm is stopped at once (an arm moving without its skin cannot tell a touch); should the
@@ -39,6 +47,7 @@ import uuid
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -58,6 +67,7 @@ from skin_reflex.ros.params import (declare_table, JOINT_NAME_MAP, joint_names, 
 from skin_reflex.ros.polling import (helper_arguments, helper_name, HELPER_OPTIONS,
                                      PolledReader)
 from skin_reflex.ros.skin_branches import SkinBranches
+from skin_reflex.ros.sources import from_publisher_of, SourcedInputs
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
 
@@ -132,6 +142,8 @@ UNITS_SETTLE_S = 0.5
 WEIGHT_METHODS = (METHOD_PAPER, METHOD_REGRESSION)
 # a record whose frames lagged its joint states this much says so (a busy machine)
 LAG_SAID_S = 0.01
+# the publishers of /joint_states are counted this often (wall time) while a session runs
+JOINT_STATE_PUBLISHERS_S = 0.5
 # parameter -> attribute, for the values read at start and those applied live
 ATTRIBUTES = {
     'joints': 'joints', 'amplitude_rad_s': 'amplitude', 'frequency_hz': 'frequency',
@@ -147,6 +159,9 @@ ATTRIBUTES = {
 
 class PoseExplorer(Node):
     """Plays the exploration pattern joint by joint and extracts the tile."""
+
+    # a session runs in one executor thread, requests are answered in the other
+    executor_threads = 2
 
     def __init__(self):
         super().__init__('pose_explorer')
@@ -184,17 +199,31 @@ class PoseExplorer(Node):
         self.tile_pub = self.create_publisher(String, messages.NEW_TILE, messages.RELIABLE)
         self.progress_pub = self.create_publisher(String, '~/progress', 10)
         self.results = {}
-        self.data.create_subscription(UInt16MultiArray, messages.SKIN_UNITS, self.on_units,
-                                      messages.UNIT_LISTS)
+        # the unit list only from the node that sends the skin frames
+        self.inputs = SourcedInputs(self, 'inputs')
+        self.inputs.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.UNIT_LISTS,
+                              self.on_units, from_publisher_of(messages.SKIN_PROXIMITY,
+                                                               'skin frames'), 'a unit list',
+                              with_publisher=True)
+        self.inputs.start()
         self.data.create_subscription(String, messages.TILE_RESULT, self.on_tile_result, 10)
         self.react_client = self.data.create_client(SetBool, f'{self.mixer}/react')
-        self.explore_srv = self.create_service(Trigger, '~/explore', self.on_explore)
-        self.key_srv = self.create_service(Trigger, '~/explore_key_poses', self.on_key_poses)
-        self.return_srv = self.create_service(Trigger, '~/return_to_pose', self.on_return)
+        # one session at a time; a request meanwhile is answered at once (another thread)
+        self.session_lock = threading.Lock()
+        self.activity = ''      # what the running session does, for those answers
+        requests = ReentrantCallbackGroup()
+        self.explore_srv = self.create_service(Trigger, '~/explore', self.on_explore,
+                                               callback_group=requests)
+        self.key_srv = self.create_service(Trigger, '~/explore_key_poses', self.on_key_poses,
+                                           callback_group=requests)
+        self.return_srv = self.create_service(Trigger, '~/return_to_pose', self.on_return,
+                                              callback_group=requests)
         self.explored_pose = None
         self.moves_s = 0.0      # sim time of the moves to the pose (move_to)
         self.mixer_quiet = False
         self.quiet_renewed_s = -math.inf
+        self.quiet_renewed_wall_s = -math.inf
+        self.publishers_counted_s = -math.inf
         self.data_thread = threading.Thread(target=self.spin_data, daemon=True)
         self.data_thread.start()
         try:
@@ -231,7 +260,7 @@ class PoseExplorer(Node):
 
     # --- data --------------------------------------------------------------------------------
 
-    def on_units(self, msg):
+    def on_units(self, msg, publisher):
         with self.units_lock:
             try:
                 if self.branches.on_units(msg):
@@ -241,7 +270,7 @@ class PoseExplorer(Node):
                     self.get_logger().info(f'{len(self.su_ids)} skin units' + (
                         f' (branches {names})' if names != [''] else ''))
             except ValueError as err:
-                self.get_logger().error(f'skin unit list refused: {err}')
+                self.get_logger().error(f'skin unit list from {publisher.node} refused: {err}')
 
     def on_tile_result(self, msg):
         try:
@@ -260,6 +289,7 @@ class PoseExplorer(Node):
 
     def close(self):
         self.close_streams()
+        self.inputs.close()
         self.data_executor.shutdown(timeout_sec=1.0)
         self.data.destroy_node()
 
@@ -335,10 +365,12 @@ class PoseExplorer(Node):
         while True:
             self.keep_mixer_quiet()
             self.collect_frames()
+            self.check_joint_state_publishers()
             raw = self.streams['js'].newest()
             if raw is not None:
                 try:
                     state = self.streams['state_reader'].read(raw)
+                    positions = messages.positions_by_name(state)
                     break
                 except ValueError as err:
                     self.get_logger().warn(f'joint state ignored: {err}',
@@ -351,7 +383,22 @@ class PoseExplorer(Node):
         if self.recording is not None:
             self.recording['js'].append((state.stamp_s, list(state.name),
                                          state.position.tolist()))
-        return state.stamp_s, messages.positions_by_name(state)
+        return state.stamp_s, positions
+
+    def check_joint_state_publishers(self):
+        """Abort when /joint_states has more than one publisher (which one is the arm)."""
+        now = time.monotonic()
+        if now - self.publishers_counted_s < JOINT_STATE_PUBLISHERS_S:
+            return
+        self.publishers_counted_s = now
+        topic = self.streams['js'].subscription.topic_name
+        if self.count_publishers(topic) <= 1:
+            return
+        names = sorted({f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                        for info in self.get_publishers_info_by_topic(topic)})
+        raise ExplorationAborted(f'{topic} has {len(names)} publishers ({", ".join(names)}): '
+                                 'the arm is moved by what one of them says, and the other '
+                                 'may say something else; stop the other one')
 
     def wait_for_skin(self, timeout_s):
         """Wait (wall time) until the unit list is known and skin frames arrive."""
@@ -394,17 +441,41 @@ class PoseExplorer(Node):
             self.react_client.remove_pending_request(future)
         self.mixer_quiet = answered and not react
         self.quiet_renewed_s = messages.clock_s(self.data)
+        self.quiet_renewed_wall_s = time.monotonic()
         return answered
 
     def keep_mixer_quiet(self):
-        """Renew the mixer's quiet lease (its quiet_lease_s, 1 s by default) while exploring."""
-        now = messages.clock_s(self.data)
-        if self.mixer_quiet and now - self.quiet_renewed_s >= MIXER_RENEWAL_S:
-            self.react_client.call_async(SetBool.Request(data=False))   # no need to wait
-            self.quiet_renewed_s = now
+        """
+        Renew the mixer's quiet lease (its quiet_lease_s, 1 s by default) while exploring.
 
-    def session(self, body):
-        """Run body(joints) with the skin subscribed and the mixer quiet; return its text."""
+        Every MIXER_RENEWAL_S of sim time or of wall time, whichever comes first, and at
+        once when the clock went back: no jump of the clock may let the lease lapse.
+        """
+        now, wall = messages.clock_s(self.data), time.monotonic()
+        due = (now - self.quiet_renewed_s >= MIXER_RENEWAL_S or now < self.quiet_renewed_s
+               or wall - self.quiet_renewed_wall_s >= MIXER_RENEWAL_S)
+        if self.mixer_quiet and due:
+            self.react_client.call_async(SetBool.Request(data=False))   # no need to wait
+            self.quiet_renewed_s, self.quiet_renewed_wall_s = now, wall
+
+    def session(self, body, activity):
+        """
+        Run body(joints) with the skin subscribed and the mixer quiet; return (ok, its text).
+
+        One at a time: while one runs, another is answered at once, saying what this one
+        does (``activity``, kept up to date in ``self.activity``).
+        """
+        if not self.session_lock.acquire(blocking=False):
+            return False, f'already {self.activity}: one request at a time'
+        try:
+            self.activity = activity
+            return self.quiet_session(body)
+        finally:
+            self.activity = ''
+            self.session_lock.release()
+
+    def quiet_session(self, body):
+        """Run body(joints) with the skin subscribed and the mixer quiet; return (ok, text)."""
         mixer_quiet = self.set_mixer(False)
         if mixer_quiet is None:
             self.get_logger().info(f'no reflex mixer on {self.mixer}/react: exploring '
@@ -442,7 +513,7 @@ class PoseExplorer(Node):
 
     def on_explore(self, request, response):
         response.success, response.message = self.session(
-            lambda joints: self.explore_pose(joints, 'pose'))
+            lambda joints: self.explore_pose(joints, 'pose'), 'exploring the pose')
         return response
 
     def on_return(self, request, response):
@@ -453,7 +524,7 @@ class PoseExplorer(Node):
         def body(joints):
             self.move_to(joints, self.explored_pose)
             return 'back at the last explored pose'
-        response.success, response.message = self.session(body)
+        response.success, response.message = self.session(body, 'returning to the pose')
         return response
 
     def on_key_poses(self, request, response):
@@ -466,6 +537,7 @@ class PoseExplorer(Node):
         def body(joints):
             stored = []
             for n, pose in enumerate(poses, start=1):
+                self.activity = f'exploring (pose {n}/{len(poses)})'
                 # written with the map's names or the robot's
                 pose = {self.joint_names.to_robot(j): v for j, v in pose.items()}
                 unknown = sorted(set(pose) - set(joints))
@@ -475,7 +547,8 @@ class PoseExplorer(Node):
                 self.move_to(joints, pose)
                 stored.append(self.explore_pose(joints, f'pose {n}/{len(poses)}'))
             return '; '.join(stored)
-        response.success, response.message = self.session(body)
+        response.success, response.message = self.session(
+            body, f'exploring (pose 1/{len(poses)})')
         return response
 
     def move_to(self, joints, pose, timeout_s=60.0):
@@ -518,9 +591,8 @@ class PoseExplorer(Node):
             check_excitation(excitation, method)
         except ValueError as err:
             raise ExplorationAborted(str(err)) from None
-        # the data node's clock: it keeps receiving /clock while a service runs
-        started, self.moves_s = messages.clock_s(self.data), 0.0
-        _, q0 = self.next_tick()
+        # sim time from the arm's joint states: what a stray /clock says counts for nothing
+        (started, q0), self.moves_s = self.next_tick(), 0.0
         pose = {j: q0[j] for j in joints}
         self.explored_pose = pose
         if excitation == 'simultaneous':
@@ -529,7 +601,7 @@ class PoseExplorer(Node):
             lateral, jacobian, traces = self.explore_in_turn(joints, pose, su_ids, label,
                                                              pattern, method)
         # what the pose took, the moves back to it after each pattern excluded (issue #10)
-        duration = messages.clock_s(self.data) - started - self.moves_s
+        duration = max(self.last_js.stamp_s - started - self.moves_s, 0.0)
         # the map's names: a map explored on one robot serves another (joint_name_map)
         tile = Tile(su_ids, [self.joint_names.to_map(j) for j in joints],
                     [pose[j] for j in joints], lateral, duration,

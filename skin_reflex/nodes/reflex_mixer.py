@@ -27,8 +27,15 @@ with nothing touched it sends zero commands at ``keepalive_period_s`` only.
 
 Safety: skin frames older than ``stale_timeout_s``, no tile (or one not refreshed for
 ``tile_timeout_s``), or a tile farther than ``max_tile_distance_rad`` from the pose give
-zero velocity and a throttled warning. ``/skin_reflex/markers`` shows each unit's
-normal, coloured by its reaction, in the unit's own frame ``su_<id>`` for RViz.
+zero velocity and a warning (once as the state begins, then every 10 s). On sim time, a
+clock that stops while skin frames still come (more of them than ``skin_rate_hz`` /
+``clock_rate_hz`` allow between two clock ticks, with a margin) gives zero velocity
+too: the timeouts run on that clock. The unit list is taken only from the bridge whose
+frames the mixer reads (the node that publishes them; in ``reflex_path`` the bridge of
+the process), the tile only from ``map_server_node`` (``skin_reflex.ros.sources``).
+
+``/skin_reflex/markers`` shows each unit's normal, coloured by its reaction, in the
+unit's own frame ``su_<id>`` for RViz.
 """
 
 import functools
@@ -55,6 +62,7 @@ from skin_reflex.ros.params import (declare_row, declare_table, DOUBLE_ARRAY, JO
                                     joint_names, Param, SCHEDULING, STRING_ARRAY)
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.ros.skin_branches import SkinBranches
+from skin_reflex.ros.sources import from_node, from_publisher_of, resolve_node, SourcedInputs
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import Marker, MarkerArray
@@ -72,6 +80,12 @@ LOOP_HUNG_S = 0.5    # the reaction loop silent this long (sim time): the execut
 # the keep-alive period: 0.4-2.2 % of the touched frames were commanded over 1 ms late)
 WATCHDOG_PERIOD_S = 0.25
 JACOBIAN_WITH_TILE_S = 0.05   # a tile's Jacobians come within this of the tile itself
+# a state's warning (stale data, no usable tile) is said as it begins, then this often
+STATE_PERIOD_S = 10.0
+STATE_GAP_S = 1.0      # none for this long: the state has ended
+# a clock that has not moved for this many times the skin frames it should take has
+# stopped (a frame or two of its rate come between two ticks; a busy machine delays one)
+CLOCK_STOP_MARGIN = 5
 # parameters applied live: parameter name -> attribute
 LIVE_PARAMETERS = {
     'max_velocity_rad_s': 'max_velocity', 'proximity_threshold_ticks': 'threshold_ticks',
@@ -108,6 +122,14 @@ PARAMETERS = (
           (0.0, 100.0)),
     Param('keepalive_period_s', 0.05, 'zero commands are repeated this often', (0.001, 0.09),
           read_only=True),
+    Param('map_server_node', 'map_server', 'the map server whose tiles count; tiles from any '
+          "other node are refused (relative: in this node's namespace)", read_only=True),
+    Param('skin_rate_hz', 1000.0, "skin frames a second of sim time (the sim's 1 / "
+          'time_step_s)', (1.0, 100000.0), read_only=True),
+    Param('clock_rate_hz', 100.0, "/clock messages a second of sim time (kuka_sim's "
+          'clock_rate_hz): on sim time, far more skin frames than skin_rate_hz / '
+          'clock_rate_hz between two ticks mean the clock has stopped: zero velocity',
+          (0.1, 100000.0), read_only=True),
     Param('react', True, 'react at all (false: quiet until set true again; ~/react true sets '
           'it)'),
     Param('quiet_lease_s', 1.0, 'how long a ~/react false lasts unless asked again (sim '
@@ -175,6 +197,12 @@ class ReflexMixer(Node):
         self.joints = list(p['joints'])
         self.joint_names = joint_names(self, p['joint_name_map'])
         self.keepalive_period_s = p['keepalive_period_s']
+        self.map_server = resolve_node(self, p['map_server_node'])
+        # on sim time: more frames than this without a clock tick, the clock has stopped
+        self.clock_stop_frames = int(math.ceil(
+            CLOCK_STOP_MARGIN * p['skin_rate_hz'] / p['clock_rate_hz']))
+        self.clock_frames = 0
+        self.clock_seen_s = None
         chill_k, impact = p['chill_threshold_k'], p['impact_threshold_m_s2']
         self.psi = {}
         self.psi_magnitude = {}
@@ -188,6 +216,9 @@ class ReflexMixer(Node):
 
         self.lock = threading.RLock()
         self.quiet_until_s = None     # the end of a ~/react false lease (sim time)
+        # and in wall time: a lease lapses only when both have passed, so that no jump of
+        # the clock, ahead or back, ends it
+        self.quiet_until_wall_s = None
         self.rho = {}
         self.rx_s = {}
         self.mapping = self.mapped = None
@@ -209,8 +240,15 @@ class ReflexMixer(Node):
         self.marker_pub = self.create_publisher(
             MarkerArray, messages.MARKERS, 10,
             event_callbacks=PublisherEventCallbacks(matched=self.on_marker_readers))
-        self.create_subscription(UInt16MultiArray, messages.SKIN_UNITS, self.on_units,
-                                 messages.UNIT_LISTS)
+        # the unit list from the bridge the frames come from, the tile from the map server
+        # only: the thread of these inputs takes each message with its publisher
+        self.inputs = SourcedInputs(self, 'inputs')
+        # reflex_path: the bridge of this process, which hands over its unit list itself
+        self.own_bridge = None
+        self.inputs.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.UNIT_LISTS,
+                              self.on_units_topic, from_publisher_of(messages.SKIN_PROXIMITY,
+                                                                     'skin frames'),
+                              'a unit list', with_publisher=True)
         # the 1 kHz skin frames, polled by the reaction loop; the accelerometer frames are
         # taken with each proximity frame
         self.reader = PolledReader(self, 'skin')
@@ -226,20 +264,26 @@ class ReflexMixer(Node):
                                                        messages.SKIN_ACCEL, messages.SENSOR,
                                                        raw=True)
         self.command_layouts = {}
-        self.stale_warning = CountedWarning(self.get_logger())
-        self.frame_warnings = CountedWarnings(self.get_logger())
-        self.tile_warning = CountedWarning(self.get_logger())
+        state = {'period_s': STATE_PERIOD_S, 'gap_s': STATE_GAP_S}
+        self.stale_warning = CountedWarning(self.get_logger(), **state)
+        self.frame_warnings = CountedWarnings(self.get_logger(), **state)
+        self.tile_warning = CountedWarning(self.get_logger(), **state)
+        self.clock_warning = CountedWarning(self.get_logger(), **state)
         self.loop_alive_s = -math.inf   # sim time the reaction loop last went round
         self.marker_cache = None
         if 'temperature' in self.modalities:
             self.create_subscription(messages.Float32MultiArray, messages.SKIN_TEMPERATURE,
                                      self.on_temperature, messages.RELIABLE)
-        self.create_subscription(messages.Float32MultiArray, messages.ACTIVE_TILE,
-                                 self.on_tile, messages.LATCHED)
-        self.create_subscription(String, messages.ACTIVE_TILE_INFO, self.on_tile_info,
-                                 messages.LATCHED)
-        self.create_subscription(messages.Float32MultiArray, messages.ACTIVE_TILE_JACOBIAN,
-                                 self.on_jacobian, messages.LATCHED)
+        from_map_server = from_node(self.map_server)
+        for msg_type, topic, callback, what in (
+                (messages.Float32MultiArray, messages.ACTIVE_TILE, self.on_tile, 'a tile'),
+                (String, messages.ACTIVE_TILE_INFO, self.on_tile_info, "a tile's info"),
+                (messages.Float32MultiArray, messages.ACTIVE_TILE_JACOBIAN, self.on_jacobian,
+                 "a tile's Jacobians")):
+            self.inputs.subscribe(msg_type, topic, messages.LATCHED, callback, from_map_server,
+                                  what)
+        if not in_process_skin:
+            self.inputs.start()     # in reflex_path, once the process's bridge is known
         self.react_srv = self.create_service(SetBool, '~/react', self.on_react)
         self.psi_srvs = [self.create_service(Trigger, f'~/{m}/{action}',
                                              lambda req, resp, m=m, a=action:
@@ -354,7 +398,7 @@ class ReflexMixer(Node):
         if request.data:
             if self.quiet_until_s is not None:
                 self.fresh_baselines()
-            self.quiet_until_s = None
+            self.quiet_until_s = self.quiet_until_wall_s = None
             self.set_parameters([Parameter('react', value=True)])
             response.message = 'reacting'
         else:
@@ -362,6 +406,7 @@ class ReflexMixer(Node):
             if self.reacting:
                 self.publish_command(np.zeros(self.command_size()), force=True)
             self.quiet_until_s = now + self.quiet_lease_s
+            self.quiet_until_wall_s = time.monotonic() + self.quiet_lease_s
             response.message = (f'quiet: not commanding the arm for {self.quiet_lease_s:g} s '
                                 'unless asked again')
             if renewed:
@@ -373,12 +418,19 @@ class ReflexMixer(Node):
 
     # --- inputs ----------------------------------------------------------------------------
 
+    def on_units_topic(self, msg, publisher):
+        """Take a bridge's unit list from /skin/units (in reflex_path, another bridge's)."""
+        if publisher.node != self.own_bridge:
+            self.on_units(msg, publisher.node)
+
     @holding_lock
-    def on_units(self, msg):
+    def on_units(self, msg, source=None):
+        """Take a bridge's unit list (from ``source``, a node, when it came on the topic)."""
         try:
             changed = self.branches.on_units(msg)
         except ValueError as err:
-            self.get_logger().error(f'skin unit list refused: {err}')
+            self.get_logger().error(f'skin unit list{f" from {source}" if source else ""} '
+                                    f'refused: {err}')
             return
         if not changed:
             return
@@ -578,7 +630,7 @@ class ReflexMixer(Node):
             return
         if self.accel_sub is not None:
             self.read_accel(now)
-        self.react(prox, now)
+        self.react(prox, now, len(frames))
 
     def on_skin_frame(self, accel, prox):
         """
@@ -619,8 +671,14 @@ class ReflexMixer(Node):
                     '(reflex_path:=false): zero velocity')
         return f'skin frame ignored: {n_frame} units, {len(self.su_ids)} units known'
 
-    def react(self, prox, now):
+    def react(self, prox, now, frames=1):
         """Eq. 7's proximity term of a frame, then eqs. 7-8 into a command, published."""
+        if self.clock_stopped(now, frames):
+            moving = self.last_command is not None and np.any(self.last_command)
+            self.clock_warning(f'the clock has not moved while over {self.clock_stop_frames} '
+                               'skin frames came (/clock stopped?): zero velocity')
+            self.publish_command(np.zeros(self.command_size()), now, force=moving)
+            return
         # the skin is as fresh as its stalest branch: one gone silent stops the arm, as
         # the whole skin does (its units could not sense what the arm runs into)
         self.prox_rx_s = min(self.branch_rx_s.get(name, -math.inf)
@@ -639,6 +697,21 @@ class ReflexMixer(Node):
         self.rho['proximity'][:] = reaction.proximity_reaction(
             prox, self.threshold_ticks, self.proximity_mode)
         self.publish_command(self.compute(now), now)
+
+    def clock_stopped(self, now, frames):
+        """
+        Count skin frames since the clock last moved; return True when it has stopped.
+
+        On sim time the timeouts run on /clock: a clock that stops (its publisher gone, a
+        stray one repeating a time) while the skin still sends would keep stale data and an
+        old tile fresh for ever.
+        """
+        if now != self.clock_seen_s:
+            self.clock_seen_s, self.clock_frames = now, 0
+            return False
+        self.clock_frames += frames
+        return (self.clock_frames > self.clock_stop_frames
+                and self.get_clock().ros_time_is_active)
 
     def unusable_proximity(self, prox):
         """Return a frame whose impossible rows (negative, infinite) are NaN: no reaction."""
@@ -796,11 +869,12 @@ class ReflexMixer(Node):
     @holding_lock
     def on_watchdog(self):
         now = messages.clock_s(self)
-        if self.quiet_until_s is not None and now > self.quiet_until_s:
+        if self.quiet_until_s is not None and now > self.quiet_until_s \
+                and time.monotonic() > self.quiet_until_wall_s:
             self.get_logger().warn(f'quiet lease lapsed: nobody asked for quiet in the last '
                                    f'{self.quiet_lease_s:g} s (the explorer gone?): reacting '
                                    'again')
-            self.quiet_until_s = None
+            self.quiet_until_s = self.quiet_until_wall_s = None
             self.fresh_baselines()
         if not self.reacting:
             return
@@ -889,6 +963,7 @@ class ReflexMixer(Node):
     def close(self):
         self.running = False
         self.loop_thread.join(timeout=1.0)
+        self.inputs.close()
         self.reader.close()
 
 

@@ -115,9 +115,10 @@ class SkinBridge(Node):
                                               messages.SKIN_TEMPERATURE, messages.RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, messages.DIAGNOSTICS, 10)
         self.su_ids = None
-        # called with (accel, prox) of every frame, in the receive thread: the reflex
-        # mixer when both run in one process (reflex_path)
+        # called with (accel, prox) of every frame, in the receive thread, and with the unit
+        # list when it is set: the reflex mixer when both run in one process (reflex_path)
         self.frame_listeners = []
+        self.unit_listeners = []
         self.discovered = set()
         self.discovery_start_s = None
         if su_ids:
@@ -163,8 +164,11 @@ class SkinBridge(Node):
         self.n_pending = 0
         self.n_alive = n
         self.frame_count = 0
-        self.units_pub.publish(messages.to_multiarray(np.array(self.su_ids),
-                                                      (self.unit_label,), UInt16MultiArray))
+        self.units_msg = messages.to_multiarray(np.array(self.su_ids), (self.unit_label,),
+                                                UInt16MultiArray)
+        self.units_pub.publish(self.units_msg)
+        for listener in self.unit_listeners:
+            listener(self.units_msg)
         # the frames are published as CDR bytes: their layout is fixed by the unit list
         self.accel_layout = messages.skin_frame_layout(n, (self.unit_label, 'axis'))
         self.unit_layout = messages.skin_frame_layout(n, (self.unit_label,))
@@ -173,9 +177,14 @@ class SkinBridge(Node):
 
     def open_socket(self, peer=None):
         """Return a UDP socket on the listening address, connected to peer if given."""
+        if peer is None:
+            # SO_REUSEADDR lets any socket that sets it share a UDP port, another bridge's
+            # too (which would take the skin's datagrams from this one): a plain bind
+            # first finds a port that someone holds
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+                probe.bind((self.address, self.port))
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        # the connected socket shares the port with the first: both allow it, and the
-        # kernel still refuses the port to another process
+        # the connected socket shares the port with the first: both allow it
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
         sock.bind((self.address, self.port))

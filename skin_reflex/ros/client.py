@@ -30,6 +30,20 @@ class GraphClient:
         self.latest = {}
         self.counts = {}
         self.clients = {}       # (service type, name) -> its client
+        self.others = {}        # name -> a node of this client's under that name
+
+    def named_node(self, name, namespace=None):
+        """
+        Return a node of this client's named ``name``, spun with it (made on first use).
+
+        For a test that stands in for one of the system's nodes: a unit list, a tile or a
+        new tile counts only from the node that sends it (``skin_reflex.ros.sources``).
+        """
+        key = (name, namespace)
+        if key not in self.others:
+            self.others[key] = Node(name, namespace=namespace, context=self.context)
+            self.executor.add_node(self.others[key])
+        return self.others[key]
 
     def spin(self, timeout_s=0.01):
         self.executor.spin_once(timeout_sec=timeout_s)
@@ -95,5 +109,7 @@ class GraphClient:
 
     def close(self):
         self.executor.shutdown()
+        for other in self.others.values():
+            other.destroy_node()
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)

@@ -13,11 +13,16 @@ class CountedWarning:
     rclpy's ``throttle_duration_sec`` drops the repeats unseen: 180 warnings in ten
     minutes read as a few, and the worst of them is lost. Here the line says
     ``skin data 0.021-0.140 s old: zero velocity (37 times in 1.0 s)``.
+
+    A state (no tile near, stale data) is said once as it begins and then at most once a
+    ``period_s``: with ``gap_s``, an occurrence after none for that long begins the state
+    again and is said at once.
     """
 
-    def __init__(self, logger, period_s=1.0, clock=time.monotonic):
-        self.logger, self.period_s, self.clock = logger, period_s, clock
+    def __init__(self, logger, period_s=1.0, clock=time.monotonic, gap_s=None):
+        self.logger, self.period_s, self.clock, self.gap_s = logger, period_s, clock, gap_s
         self.said_s = None
+        self.last_s = None
         self.count = 0
         self.low = self.high = None
 
@@ -33,7 +38,10 @@ class CountedWarning:
             self.low = value if self.low is None else min(self.low, value)
             self.high = value if self.high is None else max(self.high, value)
         now = self.clock()
-        if self.said_s is not None and now - self.said_s < self.period_s:
+        began = (self.gap_s is not None and self.last_s is not None
+                 and now - self.last_s > self.gap_s)
+        self.last_s = now
+        if self.said_s is not None and now - self.said_s < self.period_s and not began:
             return False
         text = template.format(_range(self.low, self.high)) if value is not None else template
         if self.said_s is not None and self.count > 1:
@@ -52,8 +60,8 @@ class CountedWarnings:
 
     MAX_KINDS = 100     # hostile input could make every text new: forget them past this
 
-    def __init__(self, logger, period_s=1.0, clock=time.monotonic):
-        self.logger, self.period_s, self.clock = logger, period_s, clock
+    def __init__(self, logger, period_s=1.0, clock=time.monotonic, gap_s=None):
+        self.logger, self.period_s, self.clock, self.gap_s = logger, period_s, clock, gap_s
         self.kinds = {}
 
     def __call__(self, text):
@@ -61,5 +69,6 @@ class CountedWarnings:
         if warning is None:
             if len(self.kinds) >= self.MAX_KINDS:
                 self.kinds.clear()
-            warning = self.kinds[text] = CountedWarning(self.logger, self.period_s, self.clock)
+            warning = self.kinds[text] = CountedWarning(self.logger, self.period_s, self.clock,
+                                                        self.gap_s)
         return warning(text)

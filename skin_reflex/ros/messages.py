@@ -194,6 +194,9 @@ def positions_by_name(joint_state):
         raise ValueError(f'JointState with {len(joint_state.name)} names and '
                          f'{len(joint_state.position)} positions')
     positions = dict(zip(joint_state.name, joint_state.position))
+    if len(positions) != len(joint_state.name):
+        twice = sorted({n for n in joint_state.name if list(joint_state.name).count(n) > 1})
+        raise ValueError(f'JointState names {twice} more than once: which position is it?')
     if not all(np.isfinite(list(positions.values()))):
         raise ValueError('JointState positions contain NaN or infinity')
     return positions

@@ -6,10 +6,12 @@ import sys
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
+                             SingleThreadedExecutor)
 from rclpy.parameter import Parameter
 
-from skin_reflex.ros import scheduling
+from skin_reflex.ros import early_signals, scheduling
+from skin_reflex.ros.arguments import say_shadowed_arguments
 from skin_reflex.ros.sim_clock import close_clock, poll_clock
 
 
@@ -46,12 +48,15 @@ def run(node_class, args=None, connect=None):
 
     ``node_class`` may be a tuple of node factories: the nodes share the process and
     one executor (as a component container holds several), and ``connect(nodes)`` is
-    called once they all exist.
+    called once they all exist. A node whose ``executor_threads`` is above 1 (work that
+    takes seconds in one callback, answers in another) gets a MultiThreadedExecutor.
     """
     factories = node_class if isinstance(node_class, tuple) else (node_class,)
     handler = _FirstSignalOnly()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, handler)
+    if early_signals.came():
+        return 0     # stopped while it was still importing: nothing to clean up
     nodes = []
     code = 0
     try:
@@ -60,9 +65,13 @@ def run(node_class, args=None, connect=None):
             nodes.append(factory())
         if connect is not None:
             connect(nodes)
+        for node in nodes:
+            say_shadowed_arguments(node, sys.argv if args is None else args)
         # every thread exists now (DDS's, the nodes' loops): nice, real-time if asked
         scheduling.apply(*scheduling.process_scheduling(nodes), nodes[0].get_logger())
-        executor = SingleThreadedExecutor()
+        threads = max(getattr(node, 'executor_threads', 1) for node in nodes)
+        executor = (MultiThreadedExecutor(num_threads=threads) if threads > 1
+                    else SingleThreadedExecutor())
         for node in nodes:
             executor.add_node(node)
         executor.spin()
@@ -83,6 +92,11 @@ def run(node_class, args=None, connect=None):
                 close()
             close_clock(node)
         teardown(nodes)
+        # from here on the interpreter ends: it puts the default action back on the signals
+        # it handles, and a SIGINT that came then (launch's, after the terminal's) killed
+        # the process (exit code -2) instead of letting it end with its own code
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, signal.SIG_IGN)
     return code
 
 

@@ -11,8 +11,16 @@ when the node wants them, with the same take that rclpy's executor does. A threa
 node's own that must run on every message (the mixer's 1 kHz loop) blocks in ``wait``,
 on a wait set of that one subscription, as ``rclpy.wait_for_message`` does: a fifth of
 the cost of an executor wake-up.
+
+A message's publisher is not in what rclpy's take gives (``source_timestamp``, sequence
+numbers), but rcl has it: ``take_sourced`` takes a message's CDR bytes with its
+publisher's gid through ``rcl_take_serialized_message`` (ctypes, the one use of rcl
+below rclpy here; ``test/test_polling.py`` checks it against the graph's endpoint gids,
+and fails should rclpy or rmw change the layout).
 """
 
+import ctypes
+import functools
 import threading
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -75,6 +83,28 @@ class PolledSubscription:
         taken = self.take_all()
         return taken[-1] if taken else None
 
+    def take_sourced(self):
+        """Return (CDR bytes, publisher gid: 16 bytes) of the oldest message, or None."""
+        handle = self.subscription.handle
+        with handle:
+            return _rcl().take_sourced(handle.pointer)
+
+
+def wait_any(subscriptions, timeout_s, context):
+    """Block (the GIL released) until one of the subscriptions has a message or time is up."""
+    wait_set = _rclpy.WaitSet(len(subscriptions), 0, 0, 0, 0, 0, context.handle)
+    handles = [s.subscription.handle for s in subscriptions]
+    for handle in handles:
+        handle.__enter__()
+    try:
+        for handle in handles:
+            wait_set.add_subscription(handle)
+        wait_set.wait(int(timeout_s * 1e9))
+        return bool(wait_set.get_ready_entities('subscription'))
+    finally:
+        for handle in handles:
+            handle.__exit__(None, None, None)
+
 
 class PolledReader:
     """
@@ -121,3 +151,72 @@ def helper_arguments(owner, role):
 
 def _never_called(msg):
     raise AssertionError('a polled subscription is never spun')
+
+
+# --- rcl_take_serialized_message, with the message info rclpy leaves out ----------------------
+# the structs of rcutils/allocator.h, rcutils/types/uint8_array.h and rmw/types.h (Jazzy:
+# RMW_GID_STORAGE_SIZE 16)
+GID_SIZE = 16
+_RCL_RET_OK = 0
+_RCL_RET_SUBSCRIPTION_TAKE_FAILED = 401
+
+
+class _Allocator(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_void_p) for name in
+                ('allocate', 'deallocate', 'reallocate', 'zero_allocate', 'state')]
+
+
+class _Uint8Array(ctypes.Structure):
+    _fields_ = [('buffer', ctypes.POINTER(ctypes.c_uint8)), ('buffer_length', ctypes.c_size_t),
+                ('buffer_capacity', ctypes.c_size_t), ('allocator', _Allocator)]
+
+
+class _Gid(ctypes.Structure):
+    _fields_ = [('implementation_identifier', ctypes.c_char_p),
+                ('data', ctypes.c_uint8 * GID_SIZE)]
+
+
+class _MessageInfo(ctypes.Structure):
+    _fields_ = [('source_timestamp', ctypes.c_int64), ('received_timestamp', ctypes.c_int64),
+                ('publication_sequence_number', ctypes.c_uint64),
+                ('reception_sequence_number', ctypes.c_uint64), ('publisher_gid', _Gid),
+                ('from_intra_process', ctypes.c_bool)]
+
+
+class _RclTake:
+    """rcl's serialized take, loaded from the librcl that rclpy has loaded already."""
+
+    def __init__(self):
+        rcl, rcutils = ctypes.CDLL('librcl.so'), ctypes.CDLL('librcutils.so')
+        self.take = rcl.rcl_take_serialized_message
+        self.take.argtypes = [ctypes.c_void_p, ctypes.POINTER(_Uint8Array),
+                              ctypes.POINTER(_MessageInfo), ctypes.c_void_p]
+        self.take.restype = ctypes.c_int
+        rcutils.rcutils_get_default_allocator.restype = _Allocator
+        self.allocator = rcutils.rcutils_get_default_allocator()
+        self.init = rcutils.rcutils_uint8_array_init
+        self.init.argtypes = [ctypes.POINTER(_Uint8Array), ctypes.c_size_t,
+                              ctypes.POINTER(_Allocator)]
+        self.fini = rcutils.rcutils_uint8_array_fini
+        self.fini.argtypes = [ctypes.POINTER(_Uint8Array)]
+
+    def take_sourced(self, subscription_pointer):
+        """Return (CDR bytes, publisher gid) of the subscription's oldest message, or None."""
+        buffer, info = _Uint8Array(), _MessageInfo()
+        if self.init(ctypes.byref(buffer), 0, ctypes.byref(self.allocator)) != _RCL_RET_OK:
+            raise MemoryError('rcutils_uint8_array_init failed')
+        try:
+            ret = self.take(subscription_pointer, ctypes.byref(buffer), ctypes.byref(info), None)
+            if ret == _RCL_RET_SUBSCRIPTION_TAKE_FAILED:
+                return None
+            if ret != _RCL_RET_OK:
+                raise RuntimeError(f'rcl_take_serialized_message failed with {ret}')
+            return (ctypes.string_at(buffer.buffer, buffer.buffer_length),
+                    bytes(info.publisher_gid.data))
+        finally:
+            self.fini(ctypes.byref(buffer))
+
+
+@functools.lru_cache(maxsize=None)
+def _rcl():
+    return _RclTake()

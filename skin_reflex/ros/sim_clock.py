@@ -12,14 +12,24 @@ message to TimeSource's own ``clock_callback``. The clock is set as rclpy sets i
 (``set_ros_time_override``), so timers, ``now()`` and jump callbacks behave as before;
 jump callbacks run in that thread. ``use_sim_time`` stays an ordinary parameter:
 set it and the thread starts or stops.
+
+Whatever comes on /clock, the thread goes on: a time below zero (which rclpy's Time
+cannot hold: its ValueError had ended the thread, and with it every timer of the node)
+is dropped with a line, once as it begins and then every 10 s; an error of a jump
+callback is logged. A second publisher of /clock (a bag played beside the sim, a stray
+one) is named in an error, both publishers with it, when the thread looks at the graph
+every ``PUBLISHERS_S``.
 """
 
 import threading
+import time
+import traceback
 
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time_source import CLOCK_TOPIC, TimeSource
 from rosgraph_msgs.msg import Clock
 
+from skin_reflex.ros.counted_log import CountedWarning
 from skin_reflex.ros.polling import PolledReader
 
 # rclpy's own TimeSource QoS: only the newest time matters
@@ -27,6 +37,8 @@ CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 # how often the thread looks whether it should stop (wall time)
 WAIT_S = 0.1
+# how often the thread counts the publishers of /clock (wall time)
+PUBLISHERS_S = 2.0
 
 
 class PolledTimeSource(TimeSource):
@@ -37,6 +49,8 @@ class PolledTimeSource(TimeSource):
         self._clock_poll = None
         self._thread = None
         self._running = False
+        self._publishers = None      # the /clock publishers said last, when more than one
+        self._negative = None
         super().__init__(node=node)
 
     @TimeSource.ros_time_is_active.setter
@@ -58,17 +72,48 @@ class PolledTimeSource(TimeSource):
 
     def _follow(self):
         poll, context = self._clock_poll, self._reader.node.context
+        logger = self._get_node().get_logger()
+        self._negative = CountedWarning(logger, period_s=10.0, gap_s=1.0)
+        looked_s = -float('inf')
         while self._running:
             try:
-                if not poll.wait(WAIT_S):
-                    continue
-                msg = poll.newest()
-            except Exception:  # noqa: B902  the context may go away while shutting down
-                if self._running and context.ok():
-                    raise
-                return
-            if msg is not None:
-                self.clock_callback(msg)
+                msg = poll.newest() if poll.wait(WAIT_S) else None
+                if msg is not None:
+                    self._set(msg)
+                if time.monotonic() - looked_s >= PUBLISHERS_S:
+                    looked_s = time.monotonic()
+                    self._look_at_publishers()
+            except Exception:  # noqa: B902  no /clock message may end the clock
+                if not (self._running and context.ok()):
+                    return     # the context went away while shutting down
+                logger.error(f'/clock message not taken:\n{traceback.format_exc()}',
+                             throttle_duration_sec=10.0)
+                time.sleep(WAIT_S)
+
+    def _set(self, msg):
+        """Set the clocks to a /clock message's time, unless it cannot be one."""
+        if msg.clock.sec < 0:
+            self._negative(f'/clock said {msg.clock.sec + msg.clock.nanosec * 1e-9:.3f} s, '
+                           'a time below zero (a bag played with an offset? a stray '
+                           'publisher?): dropped')
+            return
+        self.clock_callback(msg)
+
+    def _look_at_publishers(self):
+        """Name the publishers of /clock in an error when there are more than one."""
+        node = self._get_node()
+        infos = node.get_publishers_info_by_topic(CLOCK_TOPIC)
+        names = sorted({f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in infos})
+        if len(infos) > 1 and names != self._publishers:
+            node.get_logger().error(
+                f'{len(infos)} publishers of {CLOCK_TOPIC}, from {", ".join(names)}: the '
+                'clock takes whichever spoke last, and times from two sources jump back and '
+                'forth; stop all but the sim (or the bag player)')
+            self._publishers = names
+        elif len(infos) <= 1 and self._publishers is not None:
+            node.get_logger().info(f'one publisher of {CLOCK_TOPIC} again: '
+                                   f'{", ".join(names) or "none"}')
+            self._publishers = None
 
     def _stop(self):
         self._running = False

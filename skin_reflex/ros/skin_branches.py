@@ -16,10 +16,17 @@ latest frames of every branch is what the mixer reacts to and the explorer recor
 """
 
 from dataclasses import dataclass
+import time
 
 import numpy as np
 from skin_reflex.ros.messages import deserialize, SkinFrameReader, UNIT_LABEL
 from std_msgs.msg import Float32MultiArray
+
+
+# a unit list longer than this is no skin's (a whole body of HEX-O-SKIN: 1260 units)
+MAX_UNITS = 10_000
+# a branch's frames seen this recently (wall time) are the ones its list must fit
+FRAMES_FIT_S = 0.2
 
 
 def unit_label(branch):
@@ -44,6 +51,7 @@ class Branch:
     su_ids: list
     reader: SkinFrameReader
     rows: slice = None          # its rows in the union
+    read_s: float = -np.inf     # when a frame of it was last read (time.monotonic)
 
 
 class SkinBranches:
@@ -52,6 +60,7 @@ class SkinBranches:
     def __init__(self):
         self.branches = {}
         self.su_ids = None
+        self.unfit = {}     # branch name -> (units, time.monotonic()) of its last frame refused
 
     def __len__(self):
         return len(self.branches)
@@ -60,7 +69,8 @@ class SkinBranches:
         """
         Take a branch's unit list (a UInt16MultiArray); return True if the union changed.
 
-        Raise ValueError when the list is not a unit list, or names units another
+        Raise ValueError when the list is not a unit list (dims, ids named twice, beyond
+        MAX_UNITS), does not fit the frames its branch sends now, or names units another
         branch has: that branch's list is refused, the others stay.
         """
         dims = msg.layout.dim
@@ -69,10 +79,20 @@ class SkinBranches:
         if name is None:
             raise ValueError(f'a unit list with dims {[d.label for d in dims]}, expected '
                              f"['{UNIT_LABEL}'] or ['{UNIT_LABEL}:<branch>']")
+        if len(msg.data) > MAX_UNITS:
+            raise ValueError(f'a unit list of {len(msg.data)} ids: no skin has more than '
+                             f'{MAX_UNITS} units')
         su_ids = [int(u) for u in msg.data]
+        if len(set(su_ids)) != len(su_ids):
+            raise ValueError(f'a unit list that names ids more than once '
+                             f'({len(su_ids)} ids, {len(set(su_ids))} distinct)')
         old = self.branches.get(name)
         if old is not None and old.su_ids == su_ids:
             return False
+        frames = self.frame_units(name)
+        if frames is not None and frames != len(su_ids):
+            raise ValueError(f'a list of {len(su_ids)} units for branch {name or "(unnamed)"}, '
+                             f'whose frames have {frames}: it does not fit them')
         others = {u: b.name for b in self.branches.values() if b.name != name
                   for u in b.su_ids}
         shared = sorted(set(su_ids) & set(others))
@@ -94,6 +114,15 @@ class SkinBranches:
         """Return the branch names, in union order."""
         return sorted(self.branches)
 
+    def frame_units(self, name):
+        """Return how many units a branch's frames had in the last FRAMES_FIT_S, or None."""
+        now = time.monotonic()
+        branch = self.branches.get(name)
+        if branch is not None and now - branch.read_s <= FRAMES_FIT_S:
+            return len(branch.su_ids)
+        units, seen_s = self.unfit.get(name, (None, -np.inf))
+        return units if now - seen_s <= FRAMES_FIT_S else None
+
     def read(self, msg, labels):
         """
         Return (branch, array) of a frame (CDR bytes or a message); raise ValueError.
@@ -104,15 +133,25 @@ class SkinBranches:
             for branch in self.branches.values():     # in place: a byte compare each
                 values = branch.reader.decode(msg, labels)
                 if values is not None:
+                    branch.read_s = time.monotonic()
                     return branch, values
             msg = deserialize(msg, Float32MultiArray)
         dims = msg.layout.dim
         name = branch_of(dims[0].label) if dims else None
         branch = self.branches.get(name)
-        if branch is None:
-            raise ValueError(f'a frame of no branch known (dims {[d.label for d in dims]}; '
-                             f'branches {self.names()})')
-        return branch, branch.reader.read(msg, labels)
+        try:
+            if branch is None:
+                raise ValueError(f'a frame of no branch known (dims '
+                                 f'{[d.label for d in dims]}; branches {self.names()})')
+            values = branch.reader.read(msg, labels)
+        except ValueError:
+            if name is not None and dims:
+                if len(self.unfit) >= 100:      # hostile frames could name ever new branches
+                    self.unfit.clear()
+                self.unfit[name] = (int(dims[0].size), time.monotonic())
+            raise
+        branch.read_s = time.monotonic()
+        return branch, values
 
     def union(self, parts, values, branch, fill=np.nan):
         """Write a branch's frame into the union array parts (allocated on first use)."""
