@@ -3,18 +3,15 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.skin_reflex-installed
-# Ubuntu 24.04's own numpy 1.26 and scipy 1.11, for the core and node tests
+# Ubuntu 24.04's own numpy 1.26 and scipy 1.11, for the ROS-free unit tier
 NOBLE_VENV := .venv-noble
 NOBLE_STAMP := $(NOBLE_VENV)/.skin_reflex-installed
-CORE_AND_NODE_TESTS := test/test_pattern.py test/test_weights.py test/test_smmap.py \
-	test/test_reaction.py test/test_packet.py test/test_sim_skin.py test/test_polling.py \
-	test/test_cdr.py test/test_counted_log.py test/test_compare.py test/test_kinematics.py \
-	test/test_regression.py test/test_joint_names.py test/test_sim_clock.py \
-	test/test_mmsg.py test/test_blas_threads.py test/test_scheduling.py test/test_node_main.py \
-	test/test_kuka_sim_node.py test/test_skin_bridge.py test/test_map_server_node.py \
-	test/test_reflex_mixer_node.py
+# the tiers, by folder: unit (no ROS), node (one node over DDS), system (processes), lint
+PYTEST := ROS_PYTHON_CHECK_FIELDS=1 $(PY) -m pytest
+# node and system modules two at a time: most of their time is spent waiting on processes
+PARALLEL := -n 2 --dist loadfile
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test unit node system lint bench clean
 
 $(STAMP): requirements.txt setup.py package.xml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -27,6 +24,10 @@ $(NOBLE_STAMP): requirements-noble.txt setup.py package.xml
 	test -x $(NOBLE_VENV)/bin/python || $(PYTHON) -m venv $(NOBLE_VENV)
 	$(NOBLE_VENV)/bin/python -m pip install --quiet --upgrade pip==25.3
 	$(NOBLE_VENV)/bin/python -m pip install --quiet -r requirements-noble.txt
+	# Pinocchio's wheels, as pinned in requirements.txt, without their numpy>=2 pin: the
+	# stand-in for ros-jazzy-pinocchio, which Noble builds against its numpy 1.26
+	grep -E '^(pin|libpinocchio|eigenpy|coal|libcoal|cmeel[a-z0-9-]*)==' requirements.txt | \
+		xargs $(NOBLE_VENV)/bin/python -m pip install --quiet --no-deps
 	$(NOBLE_VENV)/bin/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $(NOBLE_STAMP)
 
@@ -34,11 +35,21 @@ demo: $(STAMP)
 	$(PY) -m skin_reflex demo --out demo_report
 
 test: $(STAMP) $(NOBLE_STAMP)
-	ROS_PYTHON_CHECK_FIELDS=1 $(PY) -m pytest test
-	ROS_PYTHON_CHECK_FIELDS=1 $(NOBLE_VENV)/bin/python -m pytest $(CORE_AND_NODE_TESTS)
+	SKIN_REFLEX_NO_ROS=1 $(PYTEST) test/unit
+	SKIN_REFLEX_NO_ROS=1 $(NOBLE_VENV)/bin/python -m pytest test/unit
+	$(PYTEST) $(PARALLEL) test/lint test/node test/system
+
+unit: $(STAMP)
+	SKIN_REFLEX_NO_ROS=1 $(PYTEST) test/unit
+
+node: $(STAMP)
+	$(PYTEST) $(PARALLEL) test/node
+
+system: $(STAMP)
+	$(PYTEST) $(PARALLEL) test/system
 
 lint: $(STAMP)
-	$(PY) -m pytest test/test_flake8.py test/test_pep257.py
+	$(PYTEST) test/lint
 
 bench: $(STAMP)
 	$(PY) bench/bench_sim_bridge.py --seconds 10 --busy

@@ -26,7 +26,6 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.rviz')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ] + data_folder('urdf'),
-    package_data={package_name: ['data/*.urdf', 'data/*.yaml']},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='skin_reflex developers',

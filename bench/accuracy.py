@@ -35,17 +35,17 @@ import time
 
 import numpy as np
 from scipy.spatial.transform import Rotation
-from skin_reflex.core import packet
 from skin_reflex.core.compare import compare_tile
 from skin_reflex.core.pattern import (ExplorationPattern, SIMULTANEOUS_EDGE_S,
                                       simultaneous_patterns, SIMULTANEOUS_S)
 from skin_reflex.core.regression import regress_jacobians, regress_simultaneous
 from skin_reflex.core.weights import lateral_weights
-from skin_reflex.nodes.pose_explorer import load_poses
-from skin_reflex.paths import share_path
+from skin_reflex.ros.paths import default_urdf, share_path
 from skin_reflex.sim.kinematics import Kinematics
-from skin_reflex.sim.robot import default_urdf, SimulatedArm
+from skin_reflex.sim.robot import SimulatedArm
 from skin_reflex.sim.skin import SimulatedSkin
+from skin_reflex.wire import datagram
+from skin_reflex.wire.poses import load_poses
 
 
 def load_urdf_maker():
@@ -120,7 +120,7 @@ class InProcessExplorer:
             self.arm.command_velocity(velocity_of(t[k]))
             self.arm.step()
             self.skin.update()
-            accel[k] = self.skin.sample().accel_counts * packet.ACCEL_M_S2_PER_COUNT
+            accel[k] = self.skin.sample().accel_counts * datagram.ACCEL_M_S2_PER_COUNT
             q[k] = self.arm.positions
         return t, q, accel
 

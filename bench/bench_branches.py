@@ -28,11 +28,11 @@ import time
 from bench_sim_bridge import cpu_seconds
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
-from skin_reflex.bringup import Bringup
-from skin_reflex.core import packet
-from skin_reflex.nodes.skin_bridge import datagram_counters
+from skin_reflex.bringup.processes import Bringup
 from skin_reflex.ros import messages
 from skin_reflex.ros.client import GraphClient
+from skin_reflex.ros.messages import datagram_counters
+from skin_reflex.wire import datagram
 from std_msgs.msg import Float32MultiArray, Float64MultiArray, String
 import yaml
 
@@ -43,7 +43,7 @@ TOUCH_S = 0.1
 def play_branch(port, units, rate_hz, seconds, touch_every_s, sent, touches):
     """Play one branch: a datagram per unit a frame; the last branch touches a unit."""
     target = ('127.0.0.1', port)
-    encode = packet.encode_fields
+    encode = datagram.encode_fields
     period = 1.0 / rate_hz
     touched_unit = None
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:

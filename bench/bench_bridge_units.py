@@ -23,17 +23,17 @@ import time
 from bench_flood import window
 from bench_sim_bridge import cpu_seconds
 from diagnostic_msgs.msg import DiagnosticArray
-from skin_reflex.bringup import Bringup
-from skin_reflex.core import packet
+from skin_reflex.bringup.processes import Bringup
 from skin_reflex.ros import messages
 from skin_reflex.ros.client import GraphClient
+from skin_reflex.wire import datagram
 from std_msgs.msg import Float32MultiArray
 
 
 def play_skin(port, units, seconds, sent, sent_s):
     """Send one datagram per unit every millisecond (wall) for seconds; count in sent."""
     target = ('127.0.0.1', port)
-    encode = packet.encode_fields
+    encode = datagram.encode_fields
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         start = time.monotonic()
         step = 0

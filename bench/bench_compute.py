@@ -21,9 +21,7 @@ import time
 
 import numpy as np
 import rclpy
-from rclpy.parameter import Parameter
-from skin_reflex.core import packet
-from std_msgs.msg import UInt16MultiArray
+from skin_reflex.wire import datagram
 
 SIZES = ((15, 7), (100, 7), (1260, 50))
 
@@ -36,14 +34,13 @@ def bench_bridge(count):
                      '-p', 'use_sim_time:=false', '--log-level', 'warn'])
     node = SkinBridge()
     node.running = False    # its receive thread stops: this process feeds it
-    datagrams = [packet.encode_fields(u, seq, seq * 1000, 10 + seq % 5, -20, 256, 400, 2512)
+    datagrams = [datagram.encode_fields(u, seq, seq * 1000, 10 + seq % 5, -20, 256, 400, 2512)
                  for seq in range(1, count // len(units) + 1) for u in units]
     frames = [datagrams[k:k + len(units)] for k in range(0, len(datagrams), len(units))]
-    sender = ('127.0.0.1', 5555)
     start = time.perf_counter()
     for k, data in enumerate(datagrams):
         with node.lock:
-            node.on_datagram(data, start + k * 1e-3 / len(units), sender)
+            node.frames.take(node.frames.decode(data), start + k * 1e-3 / len(units))
     seconds = time.perf_counter() - start
     print(f'skin_bridge: {len(datagrams) / seconds:.0f} datagrams/s on one core, one at a '
           f'time ({1e6 * seconds / len(datagrams):.1f} us each, frames published included)')
@@ -52,7 +49,7 @@ def bench_bridge(count):
     else:
         # as the receive loop takes them: a frame's datagrams waiting in the skin's
         # connected socket, read with one recvmmsg
-        node.set_units(units)
+        node.frames.set_units(units)
         rx, tx = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
         rx.bind(('127.0.0.1', 0))
         tx.bind(('127.0.0.1', 0))
@@ -77,31 +74,33 @@ def bench_bridge(count):
 
 
 def bench_mixer(frames):
-    from skin_reflex.nodes.reflex_mixer import ReflexMixer
+    """Time the mixer's computing of a frame (core.mixer, no ROS: eqs. 7, 8, mapping, clamp)."""
+    import logging
+    from skin_reflex.core.joint_names import JointNames
+    from skin_reflex.core.mixer import Mixer
+    from skin_reflex.ros.parameters import MODALITIES_PARAMETER, REFLEX_MIXER
+    from skin_reflex.ros.params import Settings
+    settings = Settings(**{row.name: row.default for row in REFLEX_MIXER})
+    settings.max_tile_distance_rad = 100.0
+    modalities = MODALITIES_PARAMETER.default
     for n_units, n_joints in SIZES:
         joints = [f'j{k}' for k in range(n_joints)]
-        rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false', '--log-level', 'warn'])
-        node = ReflexMixer()
-        node.set_parameters([Parameter('max_tile_distance_rad', value=100.0)])
+        mixer = Mixer(settings, modalities, {m: settings[f'psi.{m}'] for m in modalities},
+                      [], JointNames(), logging.getLogger('bench'))
         rng = np.random.default_rng(0)
-        node.on_units(UInt16MultiArray(data=list(range(n_units))))   # as /skin/units comes
-        with node.lock:
-            node.tile = rng.uniform(-1, 1, (n_units, n_joints))
-            node.tile_info = {'su_ids': list(range(n_units)), 'dof_names': joints,
-                              'distance': 0.0}
-            node.tile_rx_s = 1e18     # never stale here
-            times = []
-            for _ in range(frames):
-                node.rho['proximity'][:] = rng.random(n_units) > 0.9
-                t = time.perf_counter()
-                node.compute(0.0)
-                times.append(time.perf_counter() - t)
+        mixer.set_units(list(range(n_units)), [''], 0.0)    # as /skin/units comes
+        mixer.set_tile_info({'su_ids': list(range(n_units)), 'dof_names': joints,
+                             'distance': 0.0})
+        mixer.set_tile(rng.uniform(-1, 1, (n_units, n_joints)), 1e18)   # never stale here
+        times = []
+        for _ in range(frames):
+            mixer.rho['proximity'][:] = rng.random(n_units) > 0.9
+            t = time.perf_counter()
+            mixer.compute(0.0)
+            times.append(time.perf_counter() - t)
         us = np.array(times) * 1e6
         print(f'reflex_mixer compute, {n_units} x {n_joints}: p50 {np.percentile(us, 50):.1f} '
               f'us, p99 {np.percentile(us, 99):.1f} us')
-        node.close()
-        node.destroy_node()
-        rclpy.shutdown()
 
 
 def main():
@@ -120,8 +119,9 @@ def bench_tile(path, repeats=5):
     """Time a pose's tile from a trace's records, by method (the explorer's functions)."""
     from skin_reflex.core.regression import regress_jacobians
     from skin_reflex.core.weights import lateral_weights
-    from skin_reflex.nodes.pose_explorer import fill_gaps, PARAMETERS, record_motion
-    defaults = {p.name: p.default for p in PARAMETERS}
+    from skin_reflex.core.exploration import fill_gaps, record_motion
+    from skin_reflex.ros.parameters import POSE_EXPLORER
+    defaults = {p.name: p.default for p in POSE_EXPLORER}
     trace = np.load(path)
     su_ids, joints = trace['su_ids'].tolist(), trace['joints'].tolist()
     records = []

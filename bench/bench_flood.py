@@ -20,17 +20,17 @@ import time
 
 from bench_sim_bridge import bridge_counters, cpu_seconds
 from diagnostic_msgs.msg import DiagnosticArray
-from skin_reflex.bringup import Bringup
-from skin_reflex.core import packet
+from skin_reflex.bringup.processes import Bringup
 from skin_reflex.ros import messages
 from skin_reflex.ros.client import GraphClient
 from skin_reflex.ros.params import SKIN_PORT_BASE
+from skin_reflex.wire import datagram
 from std_msgs.msg import Float32MultiArray
 
 
 def flood(port, seconds, rate, sent):
     """Send corrupt datagrams to port for seconds, at most rate a second; count in sent."""
-    corrupt = bytearray(packet.encode_fields(3, 1, 0, 0, 0, 256, 30, 2500))
+    corrupt = bytearray(datagram.encode_fields(3, 1, 0, 0, 0, 256, 30, 2500))
     corrupt[-1] ^= 0xFF
     target = ('127.0.0.1', port)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:

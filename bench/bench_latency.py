@@ -27,7 +27,7 @@ import tempfile
 import time
 
 import numpy as np
-from skin_reflex.bringup import Bringup
+from skin_reflex.bringup.processes import Bringup
 from skin_reflex.core.reaction import (DEFAULT_PSI, PROXIMITY_FULL_SCALE_TICKS,
                                        PROXIMITY_THRESHOLD_TICKS)
 from skin_reflex.ros import messages, scheduling

@@ -30,13 +30,15 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
-from skin_reflex.bringup import Bringup, system_nodes
-from skin_reflex.nodes.kuka_sim import touch_yaml
-from skin_reflex.nodes.skin_bridge import BAD, datagram_counters
+from skin_reflex.bringup.plan import system_nodes
+from skin_reflex.bringup.processes import Bringup
+from skin_reflex.core.frame_assembly import BAD
+from skin_reflex.demo.trials import TOUCH
 from skin_reflex.ros import bag_session, scheduling
 from skin_reflex.ros.client import GraphClient
+from skin_reflex.ros.messages import datagram_counters
 from skin_reflex.ros.messages import stamp_to_s
-from skin_reflex.trials import TOUCH
+from skin_reflex.wire.touch import touch_yaml
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 

@@ -10,7 +10,7 @@ interface takes ``velocity_controller/commands`` and publishes ``joint_states``)
 ``config/skin_reflex.rviz``), ``reflex_path`` (true, the default: the skin bridge and the
 reflex mixer in one process, ``reflex_path``; false: two processes).
 
-The node list and each node's parameters come from ``skin_reflex.bringup.launch_plan``,
+The node list and each node's parameters come from ``skin_reflex.bringup.plan.launch_plan``,
 which ``make demo`` and the tests start too.
 """
 
@@ -21,7 +21,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from skin_reflex.bringup import COMBINED, launch_plan
+from skin_reflex.bringup.plan import COMBINED, launch_plan
 
 ARGUMENTS = {
     'sim': ('true', 'kuka_sim stands in for the arm and its skin'),

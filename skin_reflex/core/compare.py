@@ -27,7 +27,6 @@ from skin_reflex.core import reaction
 STILL_M_PER_RAD = 1e-6
 # cells whose ideal weight is at least this large count for the sign agreement
 SIGN_CELL_MIN = 0.1
-REACTIONS = ('lateral_eq8', 'normal_dls')
 
 
 def ideal_lateral(jacobian):

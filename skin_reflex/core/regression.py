@@ -22,7 +22,7 @@ relation holds through it).
 
 The skin frames carry no time stamps, and the explorer takes them as they arrive: on a
 busy machine a record's frames lag its joint states by a few to tens of milliseconds
-(1-48 ms in one demo run, different for every record), and a lag turns the tangential
+(different for every record), and a lag turns the tangential
 term into a residual as large as itself (a joint whose column came out zero). The lag
 is found from the record itself: the accelerations against the excited joint's motion
 (every joint's, for a simultaneous record) shifted by -``EARLY_LAG_S`` to
@@ -32,9 +32,8 @@ millisecond; the regression then runs on the aligned record.
 
 Under the paper's rectangular window a joint's displacement and its acceleration are
 proportional while the sine plays (q - q0 = A / w - q'' / w^2): gravity's turning is
-told apart from C only at the window's edges. The Hann window breaks the proportion
-(synthetic records, test_regression.py: column errors 2.0 % median and 3.0 % at most
-with it, 3.7 % and 4.6 % with the rectangular window).
+told apart from C only at the window's edges. The Hann window breaks the proportion,
+and the columns come out closer (``test/unit/test_regression.py``).
 """
 
 from dataclasses import dataclass
@@ -50,17 +49,13 @@ SIMULTANEOUS_SMOOTHING_S = 0.021   # simultaneous excitation: patterns up to 11 
 # strict test of the whole column keeps their crosstalk out, and within a column that
 # stands out each coefficient needs only its own error. The column's test decides
 # whether the joint moves the unit; a small axis of a joint that does (the part along
-# the normal of a unit moved mostly sideways: the sign of its weight) stays. Tested per
-# coefficient at 8 instead (the test before): sign agreement 98.3 % on the random layouts
-# of bench/accuracy.py (seed 1; 97.4 and 98.2 % with seeds 2, 3), spurious 0.0081;
-# by column at 10 and coefficient at 1: 100, 99.6, 99.1 %, spurious 0 (8 by column:
-# spurious 0.003)
+# the normal of a unit moved mostly sideways: the sign of its weight) stays, where a
+# strict test of each coefficient zeroed it (bench/accuracy.py: doc/benchmarks.md)
 SIMULTANEOUS_T_COLUMN = 10.0
 SIMULTANEOUS_T_MIN = 1.0
 # a coefficient below t_min standard errors is zero. The errors count a filter window's
-# samples as one, which makes them conservative: 2 kept the random layouts' spurious
-# weights at 0 and put their sign agreement at 99.6 % (4: 96.1 %, a weak joint's cell
-# zeroed; bench/accuracy.py)
+# samples as one, which makes them conservative: at 2 no spurious weight passes, and a
+# weak joint's cell is not zeroed as it was at 4 (bench/accuracy.py)
 T_MIN = 2.0
 STILL_RAD = 1e-4         # a joint that moved less than this in a record did not move
 COUPLED_FRACTION = 0.1   # nor did one that moved less than this share of the most moved

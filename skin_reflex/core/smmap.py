@@ -6,12 +6,15 @@ one row per sensor unit and one column per DoF. The map selects the tile whose p
 is nearest to the current joint pose (Euclidean distance, joints matched by name).
 
 A tile may also hold each unit's Jacobian in its own frame (``jacobian``, units x 3 x
-DoFs, m/rad), which the ``regression`` weight method estimates.
+DoFs, m/rad), which the ``regression`` weight method estimates, and what each unit's
+accelerometer read at rest before the pose's excitation (``gravity``, units x 3, m/s^2,
+the unit's frame: the reaction to gravity, +9.81 m/s^2 up), from which ``core.calibration``
+finds where each unit sits on the robot.
 
 The file (see the README) is YAML::
 
     format: skin_reflex/sensory_motor_map
-    version: 2                          # version 1 files (no jacobian) load too
+    version: 3                          # versions 1 (no jacobian) and 2 (no gravity) load
     su_ids: [1, 2, ...]                 # row order of every ``lateral`` table
     dof_names: [joint_a, joint_b, ...]  # column order, and order of every ``pose``
     tiles:
@@ -21,6 +24,7 @@ The file (see the README) is YAML::
         created: '2026-12-12T14:00:00+00:00'
         method: paper_eq6
         jacobian: [[[c_1xa, ...], [c_1ya, ...], [c_1za, ...]], ...]   # if the tile has one
+        gravity: [[g_1x, g_1y, g_1z], ...]                           # if the tile has it
     tile_count: 1                       # written last: a truncated file lacks it
 """
 
@@ -28,19 +32,21 @@ from dataclasses import dataclass, field, replace
 import datetime
 import math
 import os
-import tempfile
 
 import numpy as np
-from skin_reflex.core.yaml_file import read_yaml_file
+from skin_reflex.wire.atomic import write_text
+from skin_reflex.wire.yaml_text import read_yaml_file
 import yaml
 
 FILE_FORMAT = 'skin_reflex/sensory_motor_map'
-FILE_VERSION = 2
-READABLE_VERSIONS = (1, 2)       # version 1: no jacobian
+FILE_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)    # version 1: no jacobian; version 2: no gravity
 # eq. 6: |w| = Az / (Ax + Ay + Az) can be 1 at the most
 MAX_ABS_LATERAL_WEIGHT = 1.0
 # no joint of an arm moves a point of it 10 m per radian
 MAX_ABS_JACOBIAN_M_PER_RAD = 10.0
+# an accelerometer at rest reads gravity: a unit's reading beyond this is no rest
+MAX_REST_ACCEL_M_S2 = 50.0
 
 
 class MapError(ValueError):
@@ -63,6 +69,7 @@ class Tile:
     created: str = field(default_factory=_now_iso)
     method: str = 'paper_eq6'
     jacobian: np.ndarray = None   # (units, 3, dofs) m/rad in the units' frames, or None
+    gravity: np.ndarray = None    # (units, 3) m/s^2 at rest in the units' frames, or None
 
     def __post_init__(self):
         self.su_ids = tuple(int(i) for i in self.su_ids)
@@ -91,6 +98,15 @@ class Tile:
                                f'({n_units}, 3, {n_dofs}) for {n_units} su_ids x 3 axes x '
                                f'{n_dofs} dof_names')
             check_jacobian_values(self.jacobian)
+        if self.gravity is not None:
+            self.gravity = np.asarray(self.gravity, dtype=np.float64)
+            if self.gravity.shape != (n_units, 3):
+                raise MapError(f'gravity has shape {self.gravity.shape}, expected '
+                               f'({n_units}, 3) for {n_units} su_ids x 3 axes')
+            if not np.all(np.isfinite(self.gravity)) or np.any(
+                    np.abs(self.gravity) > MAX_REST_ACCEL_M_S2):
+                raise MapError(f'gravity entries must be finite and within '
+                               f'{MAX_REST_ACCEL_M_S2:g} m/s^2')
 
     def pose_by_name(self):
         """Return the pose as {joint name: position}."""
@@ -109,8 +125,9 @@ class Tile:
         cols = [self.dof_names.index(n) for n in dof_names]
         jacobian = (None if self.jacobian is None
                     else self.jacobian[rows][:, :, cols])
+        gravity = None if self.gravity is None else self.gravity[rows]
         return Tile(su_ids, dof_names, self.pose[cols], self.lateral[np.ix_(rows, cols)],
-                    self.duration_s, self.created, self.method, jacobian)
+                    self.duration_s, self.created, self.method, jacobian, gravity)
 
 
 # a pose closer than this to a tile's is on it (a blend of that tile alone)
@@ -137,12 +154,14 @@ def check_jacobian_values(jacobian):
 
 
 def tile_dict(tile):
-    """Return a tile's entry of the map file (its Jacobian only if it has one)."""
+    """Return a tile's entry of the map file (its Jacobian and gravity if it has them)."""
     entry = {'pose': tile.pose.tolist(), 'lateral': tile.lateral.tolist(),
              'duration_s': float(tile.duration_s), 'created': tile.created,
              'method': tile.method}
     if tile.jacobian is not None:
         entry['jacobian'] = tile.jacobian.tolist()
+    if tile.gravity is not None:
+        entry['gravity'] = tile.gravity.tolist()
     return entry
 
 
@@ -300,18 +319,23 @@ class SensoryMotorMap:
                         raise MapError(f'lacks {key!r}')
                 if 'jacobian' in raw and data['version'] < 2:
                     raise MapError('holds a jacobian, which a version 1 file cannot')
+                if 'gravity' in raw and data['version'] < 3:
+                    raise MapError(f'holds gravity, which a version {data["version"]} file '
+                                   'cannot')
                 try:
                     pose = np.array(raw['pose'], dtype=np.float64)
                     lateral = np.array(raw['lateral'], dtype=np.float64)
                     duration_s = float(raw['duration_s'])
                     jacobian = (np.array(raw['jacobian'], dtype=np.float64)
                                 if raw.get('jacobian') is not None else None)
+                    gravity = (np.array(raw['gravity'], dtype=np.float64)
+                               if raw.get('gravity') is not None else None)
                 except (TypeError, ValueError) as err:
                     raise MapError(f'holds a value that is not a number or a ragged table '
                                    f'({err})') from None
                 tile = Tile(smmap.su_ids, smmap.dof_names, pose, lateral, duration_s,
                             str(raw.get('created', '')), str(raw.get('method', 'unknown')),
-                            jacobian)
+                            jacobian, gravity)
             except MapError as err:
                 raise MapError(f'tile {index} {err}') from None
             smmap.tiles.append(tile)
@@ -319,25 +343,8 @@ class SensoryMotorMap:
 
     def save(self, path):
         """Write the map file atomically: a temporary file beside it, then a rename."""
-        path = os.fspath(path)
-        directory = os.path.dirname(os.path.abspath(path))
-        os.makedirs(directory, exist_ok=True)
         text = yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
-        fd, tmp = tempfile.mkstemp(prefix='.' + os.path.basename(path) + '.', dir=directory)
-        try:
-            # mkstemp makes it private (0600); a map is a file like any other (umask)
-            umask = os.umask(0)
-            os.umask(umask)
-            os.fchmod(fd, 0o666 & ~umask)
-            with os.fdopen(fd, 'w', encoding='utf-8') as stream:
-                stream.write(text)
-                stream.flush()
-                os.fsync(stream.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        write_text(path, text)
 
     @staticmethod
     def remove_temporary_files(path):

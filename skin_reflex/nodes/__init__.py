@@ -1,15 +1,12 @@
 """
-One thin module per executable.
+One module per executable: parameters, publishers, subscriptions, services, timers.
 
-Importing a node's module in its executable notes a Ctrl-C that comes before ``main``
-runs (``skin_reflex.ros.early_signals``).
-
-Importing a node (what its executable does first, before numpy loads) gives the process
-one BLAS thread unless the environment says otherwise: the nodes' matrices are small,
-and on a busy 2-core machine OpenBLAS's own threads contend with every other process
-(a simultaneous pose's regression took 30 ms a record single-threaded beside two busy
-loops, up to 475 ms with OpenBLAS's two threads; the explorer's record then waited, and
-a sim running free went on meanwhile).
+What the nodes compute is in ``core/`` (the mixer, the exploration, the bridge's frames)
+and ``sim/``. Importing a node's module in its executable notes a Ctrl-C that comes before
+``main`` runs (``skin_reflex.ros.early_signals``), and gives the process one BLAS thread
+unless the environment says otherwise: the nodes' matrices are small, and on a busy
+2-core machine OpenBLAS's own threads contend with every other process, the 1 kHz loops
+with them (doc/benchmarks.md).
 """
 
 import os

@@ -20,65 +20,19 @@ import rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from skin_reflex.core import packet
-from skin_reflex.mmsg import DatagramSender
 from skin_reflex.ros import messages
 from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.node_main import run, StartupError
-from skin_reflex.ros.params import (declare_table, DOUBLE_ARRAY, INTEGER_ARRAY, Param,
-                                    SCHEDULING, skin_port, STRING_ARRAY)
+from skin_reflex.ros.parameters import KUKA_SIM
+from skin_reflex.ros.params import declare_table
 from skin_reflex.ros.polling import PolledReader
-from skin_reflex.sim.robot import DEFAULT_POSE, default_urdf, SimError, SimulatedArm
-from skin_reflex.sim.skin import (load_touch_script, SimulatedSkin, TouchScriptError,
-                                  TouchScriptPlayer)
+from skin_reflex.sim.robot import DEFAULT_POSE, SimError, SimulatedArm
+from skin_reflex.sim.skin import SimulatedSkin, TouchScriptPlayer
+from skin_reflex.wire import datagram
+from skin_reflex.wire.touch import load_touch_script, TouchScriptError
+from skin_reflex.wire.udp import DatagramSender
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
-import yaml
-
-
-PARAMETERS = (
-    Param('urdf', '', "robot description; skin units are links named su_<id> ('': the "
-          'installed urdf/kuka_lbr_skin.urdf)', read_only=True,
-          resolve=lambda node: default_urdf()),
-    Param('joints', [], 'command order of the velocity interface (empty: every movable '
-          'joint of the URDF)', read_only=True, list_type=STRING_ARRAY),
-    Param('initial_positions', [], 'start pose in joints order, rad (empty: the default '
-          'pose of the default robot, else zeros)', read_only=True, list_type=DOUBLE_ARRAY),
-    Param('time_step_s', 0.001, 'physics and skin sample period', (1e-4, 0.01),
-          read_only=True),
-    Param('real_time_factor', 1.0, 'sim seconds per wall second to aim for; 0 runs as fast '
-          'as it can', (0.0, 100.0)),
-    Param('gui', False, 'open the pybullet GUI', read_only=True),
-    # every node on sim time wakes up for each /clock message: 100 Hz, 10 ms of
-    # resolution, is plenty for timers and timeouts; data carry their own stamps
-    Param('clock_rate_hz', 100.0, '/clock publication rate (sim time)', (1.0, 10000.0),
-          read_only=True),
-    Param('joint_state_rate_hz', 1000.0, '/joint_states rate (sim time)', (1.0, 10000.0),
-          read_only=True),
-    Param('command_timeout_s', 0.1, 'no command for this long stops the arm', (0.001, 10.0)),
-    Param('lockstep', False, 'step only once the node commanding the arm has answered the '
-          'last joint state (as simulated ros2_control hardware steps with its controllers):'
-          ' what happens in sim time cannot depend on how busy the machine is',
-          read_only=True),
-    Param('lockstep_timeout_s', 0.5, 'in lockstep, wall time to wait for an answer; none in '
-          'this long: the commander is gone and the sim runs free until the next command',
-          (0.001, 60.0), read_only=True),
-    Param('velocity_lag_s', 0.02, 'first-order velocity tracking lag of the joints',
-          (0.0, 1.0), read_only=True),
-    Param('max_force_scale', 1.0, 'joint motor force as a fraction of the URDF effort (< 1: '
-          'compliant, coupled joints)', (0.01, 10.0), read_only=True),
-    Param('skin_address', '127.0.0.1', 'where the skin datagrams go', read_only=True),
-    Param('skin_port', 0, 'UDP port of the skin bridge (0: 47800 + ROS_DOMAIN_ID, so that '
-          'systems in two domains on one machine stay apart)', (0, 65535), read_only=True,
-          resolve=skin_port),
-    Param('skin_ports', [], 'a skin of several branches: the units (in id order) dealt out '
-          'in equal blocks to these UDP ports, one skin bridge each (empty: all to '
-          'skin_port)', read_only=True, list_type=INTEGER_ARRAY),
-    Param('accel_noise_m_s2', 0.05, 'accelerometer noise (rms)', (0.0, 5.0), read_only=True),
-    Param('touch_script', '', 'YAML touch script that ~/play_touch_script plays'),
-    Param('seed', 0, 'noise seed', (0, 2**31 - 1), read_only=True),
-    *SCHEDULING,
-)
 
 
 def time_msg(t_s):
@@ -93,11 +47,8 @@ class KukaSim(Node):
 
     def __init__(self):
         super().__init__('kuka_sim')
-        p = declare_table(self, PARAMETERS)
-        self.p = p
-        # parameters that may change while running, read by the loop without a service call
-        self.live = {k: p[k] for k in ('command_timeout_s', 'real_time_factor')}
-        self.add_post_set_parameters_callback(self.on_parameters_set)
+        # live ones (command_timeout_s, real_time_factor) read by the loop as they change
+        self.p = p = declare_table(self, KUKA_SIM)
         try:
             self.arm = SimulatedArm(p['urdf'], p['time_step_s'], p['velocity_lag_s'],
                                     p['max_force_scale'], p['gui'])
@@ -146,7 +97,7 @@ class KukaSim(Node):
         skin_targets = [(p['skin_address'], ports[k * len(ports) // n_units])
                         for k in range(n_units)]
         # one datagram a unit and step, all sent in one system call
-        self.datagrams = packet.DatagramBatch(self.skin.su_ids)
+        self.datagrams = datagram.DatagramBatch(self.skin.su_ids)
         try:
             self.sender = DatagramSender(self.socket, self.datagrams, skin_targets)
         except OSError as err:
@@ -175,11 +126,6 @@ class KukaSim(Node):
         self.running = True
         self.loop_thread = threading.Thread(target=self.loop, daemon=True)
         self.loop_thread.start()
-
-    def on_parameters_set(self, parameters):
-        for parameter in parameters:
-            if parameter.name in self.live:
-                self.live[parameter.name] = parameter.value
 
     # --- inputs --------------------------------------------------------------------------
 
@@ -297,7 +243,7 @@ class KukaSim(Node):
                 if not rclpy.ok() or not self.running:
                     return
                 raise
-            rtf = self.live['real_time_factor']
+            rtf = self.p.real_time_factor
             if rtf > 0.0:
                 ahead = (self.arm.time_s - sim_start) / rtf - (time.monotonic() - wall_start)
                 if ahead > 0.0:
@@ -357,7 +303,7 @@ class KukaSim(Node):
 
     def step_once(self):
         """Apply the command (or stop on timeout), step physics, send the skin's samples."""
-        timeout = self.live['command_timeout_s']
+        timeout = self.p.command_timeout_s
         self.take_commands()
         with self.lock:
             if self.arm.time_s - self.last_command_s > timeout:
@@ -398,12 +344,6 @@ class KukaSim(Node):
         self.socket.close()
         self.reader.close()
         self.arm.close()
-
-
-def touch_yaml(units, distance_mm=1.0, duration_s=1.0, **extra):
-    """Return the ~/touch message text for a touch of some units."""
-    return yaml.safe_dump({'units': list(units), 'distance_mm': distance_mm,
-                           'duration_s': duration_s, **extra}, default_flow_style=True).strip()
 
 
 def main(args=None):

@@ -34,81 +34,20 @@ for every message.
 import os
 import threading
 
-import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from skin_reflex.core.smmap import MapError, SensoryMotorMap, Tile, tile_dict
-from skin_reflex.core.yaml_file import load_yaml_text
-from skin_reflex.paths import default_map_file
+from skin_reflex.core.smmap import MapError, SensoryMotorMap
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, use_sim_time_by_default
-from skin_reflex.ros.params import (declare_table, JOINT_NAME_MAP, joint_names, Param,
-                                    SCHEDULING)
+from skin_reflex.ros.parameters import MAP_SERVER
+from skin_reflex.ros.params import declare_table, joint_names
+from skin_reflex.ros.paths import default_map_file
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.ros.sources import from_node, resolve_node, SourcedInputs
+from skin_reflex.wire.tile_message import tile_from_yaml, tile_info_text, tile_result_text
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
-import yaml
-
-
-def tile_to_yaml(tile, request_id=''):
-    """Return the new_tile message text of a tile."""
-    return yaml.safe_dump({'id': request_id, 'su_ids': list(tile.su_ids),
-                           'dof_names': list(tile.dof_names), **tile_dict(tile)},
-                          default_flow_style=None)
-
-
-class TileRefused(MapError):
-    """A new_tile message that cannot be stored; ``request_id`` is its id, if it had one."""
-
-    def __init__(self, message, request_id=''):
-        super().__init__(message)
-        self.request_id = request_id
-
-
-def tile_from_yaml(text):
-    """Return (request id, Tile) of a new_tile message, or raise TileRefused saying why not."""
-    try:
-        data = load_yaml_text(text, 'tile message', MapError)
-    except MapError as err:
-        raise TileRefused(str(err)) from None
-    if not isinstance(data, dict):
-        raise TileRefused('tile message is not a YAML mapping')
-    request_id = str(data.get('id', ''))   # the answer names it, refused or not
-    missing = [k for k in ('su_ids', 'dof_names', 'pose', 'lateral') if k not in data]
-    if missing:
-        raise TileRefused(f'tile message lacks {missing}', request_id)
-    try:
-        jacobian = data.get('jacobian')
-        tile = Tile(data['su_ids'], data['dof_names'], np.array(data['pose'], dtype=float),
-                    np.array(data['lateral'], dtype=float), float(data.get('duration_s', 0.0)),
-                    str(data.get('created', '')), str(data.get('method', 'unknown')),
-                    None if jacobian is None else np.array(jacobian, dtype=float))
-    except (TypeError, ValueError) as err:
-        raise TileRefused(f'tile message holds a bad value: {err}', request_id) from None
-    return request_id, tile
-
-
-PARAMETERS = (
-    Param('map_file', '', "map YAML to load at start and save to ('': "
-          '$ROS_HOME/skin_reflex/map.yaml, ROS_HOME defaulting to ~/.ros); set live, the '
-          "next save goes to the new file ('' again: that default)",
-          resolve=lambda node: default_map_file()),
-    Param('select_period_s', 0.1, 'how often the nearest tile is selected', (0.001, 10.0),
-          read_only=True),
-    Param('joint_state_timeout_s', 0.5, 'no new /joint_states for this long: stop publishing '
-          'the active tile', (0.001, 60.0), read_only=True),
-    Param('tile_blending', False, 'beyond the paper: publish the blend of the blend_tiles '
-          'nearest tiles, weighted by inverse distance, so that the table does not jump '
-          'where the nearest tile changes (false: the nearest tile, as the paper)'),
-    Param('blend_tiles', 2, 'how many nearest tiles tile_blending blends', (2, 10)),
-    Param('explorer_node', 'pose_explorer', 'the pose explorer whose new tiles are stored; '
-          "tiles from any other node are refused (relative: in this node's namespace)",
-          read_only=True),
-    JOINT_NAME_MAP,
-    *SCHEDULING,
-)
 
 
 def plural(count, noun):
@@ -122,10 +61,9 @@ class MapServer(Node):
     def __init__(self):
         super().__init__('map_server')
         use_sim_time_by_default(self)
-        p = declare_table(self, PARAMETERS)
+        self.settings = p = declare_table(self, MAP_SERVER)
         self.joint_state_timeout_s = p['joint_state_timeout_s']
         self.joint_names = joint_names(self, p['joint_name_map'])
-        self.tile_blending, self.blend_tiles = p['tile_blending'], p['blend_tiles']
         self.robot_joints = None      # the names of the last /joint_states
         self.smmap = SensoryMotorMap()
         self.map_file = p['map_file']
@@ -195,8 +133,6 @@ class MapServer(Node):
 
     def apply_parameters(self, parameters):
         for p in parameters:
-            if p.name in ('tile_blending', 'blend_tiles'):
-                setattr(self, p.name, p.value)
             if p.name == 'map_file' and p.value != self.map_file:
                 self.map_file = p.value
                 self.get_logger().info(f'map_file is now {p.value}: the next save writes '
@@ -247,8 +183,8 @@ class MapServer(Node):
             self.get_logger().info(f'active tile {index} at distance {distance:.3f} rad')
             self.active = index
         lateral, jacobian, info = tile.lateral, tile.jacobian, {}
-        if self.tile_blending and len(self.smmap) > 1:
-            blend = self.smmap.blend(self.positions, self.blend_tiles)
+        if self.settings.tile_blending and len(self.smmap) > 1:
+            blend = self.smmap.blend(self.positions, self.settings.blend_tiles)
             lateral, jacobian = blend.lateral, blend.jacobian
             info['blend'] = [{'index': i, 'weight': round(w, 6)}
                              for i, w in zip(blend.indices, blend.weights)]
@@ -256,11 +192,9 @@ class MapServer(Node):
         if jacobian is not None:
             self.jacobian_pub.publish(messages.to_multiarray(jacobian,
                                                              ('unit', 'axis', 'dof')))
-        self.info_pub.publish(String(data=yaml.safe_dump({
-            'index': index, 'distance': distance, 'pose': tile.pose_by_name(),
-            'su_ids': list(self.smmap.su_ids), 'dof_names': list(self.smmap.dof_names),
-            'tiles': len(self.smmap), 'method': tile.method,
-            'jacobian': jacobian is not None, **info}, default_flow_style=None)))
+        self.info_pub.publish(String(data=tile_info_text(
+            index, distance, tile, self.smmap.su_ids, self.smmap.dof_names, len(self.smmap),
+            jacobian is not None, **info)))
 
     def on_new_tile(self, msg):
         request_id, saved = '', False
@@ -283,8 +217,7 @@ class MapServer(Node):
             self.get_logger().info(text)
         else:
             self.get_logger().error(text)
-        self.result_pub.publish(String(data=yaml.safe_dump(
-            {'id': request_id, 'stored': stored, 'message': text})))
+        self.result_pub.publish(String(data=tile_result_text(request_id, stored, text)))
 
     def save(self):
         """Save the map to map_file atomically; raise OSError saying why it cannot be."""

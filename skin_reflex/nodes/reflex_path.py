@@ -14,13 +14,56 @@ executables. Rename its nodes each by its name (``-r skin_bridge:__node:=skin``)
 with a ``__node:=`` for the process, which would give both nodes one name.
 """
 
+import time
+import traceback
+
 from skin_reflex.nodes.reflex_mixer import ReflexMixer
 from skin_reflex.nodes.skin_bridge import SkinBridge
+from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run
 
 
-def in_process_mixer():
-    return ReflexMixer(in_process_skin=True)
+class InProcessMixer(ReflexMixer):
+    """The reflex mixer of this process: its bridge hands it each frame, in its thread."""
+
+    def __init__(self):
+        super().__init__(in_process_skin=True)
+        self.frame_wall_s = -float('inf')   # time.monotonic() of the last frame
+
+    def loop_once(self, timeout_s):
+        """Look whether frames still come, every timeout_s (the bridge's thread reacts)."""
+        # not woken by each frame: a thousand wake-ups a second cost a core's share
+        time.sleep(timeout_s)
+        if time.monotonic() - self.frame_wall_s > timeout_s:
+            self.no_frame()
+
+    def on_skin_frame(self, accel, prox):
+        """
+        React to a frame of the bridge, as soon as it is complete: no DDS hop.
+
+        ``accel`` is units x 3 (m/s^2), ``prox`` the ticks, in /skin/units order, NaN for
+        a dead unit.
+        """
+        try:
+            with self.lock:
+                mixer = self.mixer
+                now = mixer.loop_alive_s = messages.clock_s(self)
+                if not mixer.reacting or mixer.su_ids is None:
+                    self.frame_wall_s = time.monotonic()
+                    return
+                if len(prox) != len(mixer.su_ids):
+                    # not a frame of the skin: the staleness watch stops the arm
+                    mixer.frame_warnings(mixer.foreign_units_text(len(prox)))
+                    return
+                self.frame_wall_s = time.monotonic()
+                mixer.update_impact([accel], now)
+                for name in self.branches.names():     # the one branch of this process
+                    mixer.heard(name, now)
+                self.publish_command(mixer.react(prox, now))
+        except Exception:  # noqa: B902  the bridge must go on whatever the mixer does
+            if self.running and self.context.ok():
+                self.get_logger().error(f'reaction failed:\n{traceback.format_exc()}',
+                                        throttle_duration_sec=2.0)
 
 
 def connect(nodes):
@@ -37,7 +80,7 @@ def connect(nodes):
 
 
 def main(args=None):
-    return run((SkinBridge, in_process_mixer), args, connect)
+    return run((SkinBridge, InProcessMixer), args, connect)
 
 
 if __name__ == '__main__':

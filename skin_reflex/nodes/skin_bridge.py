@@ -6,17 +6,11 @@ unit's frame), ``/skin/proximity`` (dims ``unit``, raw ticks) and ``/skin/temper
 (dims ``unit``, deg C, every ``temperature_decimation`` frames), rows in the order of
 the transient-local ``/skin/units`` (UInt16MultiArray of unit ids). The ids come from
 the ``su_ids`` parameter or are discovered from the first ``discovery_s`` of traffic.
-
-A frame goes out when every live unit has sent a new sample, or when a unit sends a
-second sample before the others did. Rows of dead units (silent for
-``silence_timeout_s`` or with values frozen for ``freeze_samples`` samples) are NaN.
-Short, long, corrupt, wrong-version, out-of-range, unknown-unit, out-of-order and foreign
-datagrams are counted and dropped; so is a unit's lone jump in sequence or time (a lasting
-one is followed, with a log line); samples lost on the way are counted from the gaps in
-each unit's sequence numbers; counters and unit health go out on ``/diagnostics`` at 1 Hz.
+How datagrams become frames, and which are dropped, is ``core.frame_assembly``'s; this
+node holds the sockets, the skin's sender and the publishers. Counters and unit health
+go out on ``/diagnostics`` at 1 Hz.
 """
 
-import math
 import os
 import select
 import socket
@@ -27,60 +21,21 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 import rclpy
 from rclpy.node import Node
-from skin_reflex.core import packet
-from skin_reflex.mmsg import DatagramReceiver, RECVMMSG
+from skin_reflex.core.frame_assembly import BAD, FrameAssembler, SENDER_TIMEOUT_S
 from skin_reflex.ros import messages
+from skin_reflex.ros.messages import DATAGRAMS_STATUS
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
-from skin_reflex.ros.params import (declare_table, INTEGER_ARRAY, Param, SCHEDULING,
-                                    skin_port)
+from skin_reflex.ros.parameters import SKIN_BRIDGE
+from skin_reflex.ros.params import declare_table
 from skin_reflex.ros.skin_branches import unit_label
+from skin_reflex.wire.udp import DatagramReceiver, RECVMMSG
 from std_msgs.msg import UInt16MultiArray
 
-
-# datagrams dropped as bad, each kind counted
-BAD = ('short', 'long', 'checksum', 'magic', 'version', 'out_of_range', 'unknown_unit',
-       'out_of_order', 'jump', 'foreign_sender')
-# a datagram this far from its unit's last one, in sequence (samples) or in time, beyond
-# what the time since then explains, is a jump: dropped, unless RESYNC_DATAGRAMS in a row
-# agree on it (then it is followed)
-MAX_SEQUENCE_GAP = 1000
-MAX_SAMPLE_RATE_HZ = 10_000
-MAX_STAMP_JUMP_US = 1_000_000
-RESYNC_DATAGRAMS = 3
-# the skin's sender is the one learned from its first good datagram; another sender is
-# adopted only once this one has been silent this long (kuka_sim restarted, say)
-SENDER_TIMEOUT_S = 0.5
 # the other senders' datagrams are read at this pace at the most; the rest, dropped by
 # the kernel, are counted from /proc/net/udp
 OTHERS_PER_SECOND = 10_000
 # the skin's datagrams read in one go before they are decoded (under the lock, once)
 MAX_BATCH = 256
-# missing: samples never received, from the gaps in each unit's sequence numbers
-# received = accepted + discovery + every kind of BAD: each datagram is counted once
-COUNTERS = ('received', 'accepted', 'discovery', 'frames', 'missing') + BAD
-
-
-PARAMETERS = (
-    Param('listen_address', '127.0.0.1', 'UDP address to listen on', read_only=True),
-    Param('listen_port', 0, 'UDP port to listen on (0: 47800 + ROS_DOMAIN_ID, as kuka_sim '
-          'sends to by default)', (0, 65535), read_only=True, resolve=skin_port),
-    Param('su_ids', [], 'unit ids, in row order (empty: discover them)', read_only=True,
-          list_type=INTEGER_ARRAY),
-    Param('discovery_s', 0.2, 'how long to listen before the discovered unit list is fixed',
-          (0.001, 60.0), read_only=True),
-    Param('silence_timeout_s', 0.05, 'a unit silent for this long is dead', (0.001, 10.0)),
-    Param('freeze_samples', 500, 'a unit whose raw values do not change for this many '
-          'samples is dead', (2, 1_000_000)),
-    Param('temperature_decimation', 100, 'publish temperature every N frames', (1, 100000),
-          read_only=True),
-    Param('sender_address', '', "take datagrams from this IP address only ('': from the "
-          'first sender of a good datagram; another one is adopted when it has been silent '
-          f'for {SENDER_TIMEOUT_S:g} s)', read_only=True),
-    Param('branch', '', "this bridge's skin branch, when several bridges (each its own "
-          "port) share the skin topics: its unit dimension is unit:<branch>; '': the one "
-          'bridge of the skin (see skin_reflex.ros.skin_branches)', read_only=True),
-    *SCHEDULING,
-)
 
 
 class SkinBridge(Node):
@@ -89,20 +44,12 @@ class SkinBridge(Node):
     def __init__(self):
         super().__init__('skin_bridge')
         use_sim_time_by_default(self)
-        p = declare_table(self, PARAMETERS)
-        self.address, self.port = p['listen_address'], p['listen_port']
-        su_ids = p['su_ids']
-        self.discovery_s = p['discovery_s']
-        self.silence_timeout_s = p['silence_timeout_s']
-        self.freeze_samples = p['freeze_samples']
-        self.temperature_decimation = p['temperature_decimation']
-        self.sender_address = p['sender_address']
-        self.unit_label = unit_label(p['branch'].strip())
+        self.settings = p = declare_table(self, SKIN_BRIDGE)
+        self.address, self.port = p.listen_address, p.listen_port
+        self.unit_label = unit_label(p.branch.strip())
         self.sender = None            # (address, port) of the skin
-        self.sender_seen_s = -math.inf
-        self.foreign_logged_s = -math.inf
-        self.add_post_set_parameters_callback(self.on_parameters_set)
-        self.counters = dict.fromkeys(COUNTERS, 0)
+        self.sender_seen_s = -float('inf')
+        self.foreign_logged_s = -float('inf')
         self.lock = threading.Lock()
         self.units_pub = self.create_publisher(UInt16MultiArray, messages.SKIN_UNITS,
                                                messages.LATCHED)
@@ -114,17 +61,19 @@ class SkinBridge(Node):
         self.temp_pub = self.create_publisher(messages.Float32MultiArray,
                                               messages.SKIN_TEMPERATURE, messages.RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, messages.DIAGNOSTICS, 10)
-        self.su_ids = None
         # called with (accel, prox) of every frame, in the receive thread, and with the unit
         # list when it is set: the reflex mixer when both run in one process (reflex_path)
         self.frame_listeners = []
         self.unit_listeners = []
-        self.discovered = set()
-        self.discovery_start_s = None
+        self.units_msg = None
+        self.frames = FrameAssembler(p, self.get_logger(), self.publish_units,
+                                     self.publish_frame)
+        self.counters = self.frames.counters
+        su_ids = list(p.su_ids)
         if su_ids:
             if len(set(su_ids)) != len(su_ids) or min(su_ids) < 0 or max(su_ids) > 65535:
                 raise StartupError(f'su_ids must be distinct ids 0..65535, got {su_ids}')
-            self.set_units(list(su_ids))
+            self.frames.set_units(su_ids)
         try:
             self.socket = self.open_socket()
         except OSError as err:
@@ -144,27 +93,18 @@ class SkinBridge(Node):
         self.others_thread = threading.Thread(target=self.others_loop, daemon=True)
         self.others_thread.start()
         self.get_logger().info(f'listening on {self.address}:{self.port}, units '
-                               f'{self.su_ids if self.su_ids else "to be discovered"}')
+                               f'{su_ids if su_ids else "to be discovered"}')
 
-    def set_units(self, su_ids):
+    @property
+    def su_ids(self):
+        return self.frames.su_ids
+
+    # --- what goes out -------------------------------------------------------------------
+
+    def publish_units(self, su_ids):
+        """Announce the unit list (transient local); the frames' layout follows from it."""
         n = len(su_ids)
-        self.su_ids = list(su_ids)
-        self.row = {u: i for i, u in enumerate(self.su_ids)}
-        # per unit, in plain lists: one datagram costs a few list stores, no numpy
-        self.accel = [(0, 0, 0)] * n          # raw counts
-        self.prox = [0] * n
-        self.temp = [0] * n
-        self.last_seq = [None] * n
-        self.last_seen_s = [-math.inf] * n    # time.monotonic() of the last datagram
-        self.last_stamp_us = [-math.inf] * n
-        self.candidate = [None] * n           # (sequence, stamp, count) of a jump
-        self.last_raw = [None] * n
-        self.same_count = [0] * n
-        self.pending = [False] * n
-        self.n_pending = 0
-        self.n_alive = n
-        self.frame_count = 0
-        self.units_msg = messages.to_multiarray(np.array(self.su_ids), (self.unit_label,),
+        self.units_msg = messages.to_multiarray(np.array(su_ids), (self.unit_label,),
                                                 UInt16MultiArray)
         self.units_pub.publish(self.units_msg)
         for listener in self.unit_listeners:
@@ -172,6 +112,15 @@ class SkinBridge(Node):
         # the frames are published as CDR bytes: their layout is fixed by the unit list
         self.accel_layout = messages.skin_frame_layout(n, (self.unit_label, 'axis'))
         self.unit_layout = messages.skin_frame_layout(n, (self.unit_label,))
+
+    def publish_frame(self, accel, prox, temp):
+        """Publish a complete frame, and hand it to the nodes of this process."""
+        self.accel_pub.publish(self.accel_layout.encode(data=accel.reshape(-1)))
+        self.prox_pub.publish(self.unit_layout.encode(data=prox))
+        for listener in self.frame_listeners:
+            listener(accel, prox)     # a node of this process (reflex_path): no DDS hop
+        if temp is not None:
+            self.temp_pub.publish(self.unit_layout.encode(data=temp))
 
     # --- receiving -----------------------------------------------------------------------
 
@@ -255,102 +204,31 @@ class SkinBridge(Node):
         ``batch`` is a list of (datagram, sender); returns False when shutting down.
         """
         now = time.monotonic()
+        frames = self.frames
         try:
             with self.lock:
                 for data, sender in batch:
                     if sender != self.sender and self.foreign(sender, now):
                         self.counters['received'] += 1
                         self.counters['foreign_sender'] += 1
-                    else:
-                        self.on_datagram(data, now, sender)
+                        continue
+                    fields = frames.decode(data)
+                    if fields is None:
+                        continue
+                    if sender != self.sender:
+                        self.adopt_sender(sender)
+                    self.sender_seen_s = now
+                    frames.take(fields, now)
         except Exception:  # noqa: B902  the context may go away while shutting down
             if self.running and rclpy.ok():
                 raise
             return False
         return True
 
-    def on_datagram(self, data, now, sender=None):
-        """Decode one datagram (received at monotonic time now); publish complete frames."""
-        self.counters['received'] += 1
-        try:
-            unit, sequence, stamp_us, ax, ay, az, prox, temp = packet.decode_fields(data)
-        except packet.PacketError as err:
-            self.counters[err.kind] += 1
-            return
-        if sender != self.sender:
-            self.adopt_sender(sender)
-        self.sender_seen_s = now
-        if self.su_ids is None:
-            self.counters['discovery'] += 1
-            self.discover(unit, now)
-            return
-        i = self.row.get(unit)
-        if i is None:
-            self.counters['unknown_unit'] += 1
-            return
-        last = self.last_seq[i]
-        if last is not None:
-            ahead = (sequence - last) % packet.SEQUENCE_MODULUS
-            if ahead == 0 or packet.SEQUENCE_MODULUS - ahead <= MAX_SEQUENCE_GAP:
-                self.counters['out_of_order'] += 1     # a late or repeated datagram
-                return
-            # what the unit may have done since its last datagram, by the bridge's clock
-            elapsed_s = now - self.last_seen_s[i]
-            if ahead > MAX_SEQUENCE_GAP + elapsed_s * MAX_SAMPLE_RATE_HZ or abs(
-                    stamp_us - self.last_stamp_us[i] - elapsed_s * 1e6) > MAX_STAMP_JUMP_US:
-                if not self.resynchronise(i, unit, sequence, stamp_us):
-                    return
-            else:
-                if self.candidate[i] is not None:
-                    self.candidate[i] = None
-                if ahead > 1:
-                    self.counters['missing'] += ahead - 1
-        self.last_seq[i] = sequence
-        self.counters['accepted'] += 1
-        raw = (ax, ay, az, prox)
-        self.same_count[i] = self.same_count[i] + 1 if raw == self.last_raw[i] else 0
-        self.last_raw[i] = raw
-        self.last_seen_s[i] = now
-        self.last_stamp_us[i] = stamp_us
-        if self.pending[i]:
-            # a second sample before the others sent theirs: they are late or dead
-            self.publish_frame(now)
-        self.accel[i] = (ax, ay, az)
-        self.prox[i] = prox
-        self.temp[i] = temp
-        self.pending[i] = True
-        self.n_pending += 1
-        # the live units are counted once a frame, not on every datagram
-        if self.n_pending >= self.n_alive:
-            self.publish_frame(now)
-
-    def resynchronise(self, i, unit, sequence, stamp_us):
-        """
-        Take a datagram that jumps in sequence or time: True once the jump has lasted.
-
-        A lone outlier (a corrupt counter, a clock glitch) is counted and dropped, and
-        the unit's next regular datagram goes on as before; ``RESYNC_DATAGRAMS`` in a
-        row that agree with each other (a unit restarted, its clock reset) are adopted.
-        """
-        candidate = self.candidate[i]
-        follows = candidate is not None and 0 < (sequence - candidate[0]) \
-            % packet.SEQUENCE_MODULUS <= MAX_SEQUENCE_GAP \
-            and abs(stamp_us - candidate[1]) <= MAX_STAMP_JUMP_US
-        count = candidate[2] + 1 if follows else 1
-        if count < RESYNC_DATAGRAMS:
-            self.candidate[i] = (sequence, stamp_us, count)
-            self.counters['jump'] += 1
-            return False
-        self.get_logger().warn(
-            f'unit {unit} jumped from sequence {self.last_seq[i]} at {self.last_stamp_us[i]} '
-            f'us to {sequence} at {stamp_us} us for {count} datagrams: following it')
-        self.candidate[i] = None
-        return True
-
     def foreign(self, sender, now):
         """Return True when a datagram from sender (not the skin's) is to be dropped."""
-        if self.sender_address:
-            refused = sender is not None and sender[0] != self.sender_address
+        if self.settings.sender_address:
+            refused = sender is not None and sender[0] != self.settings.sender_address
         else:
             refused = now - self.sender_seen_s < SENDER_TIMEOUT_S
         if refused and now - self.foreign_logged_s >= 10.0:
@@ -364,12 +242,12 @@ class SkinBridge(Node):
 
     def skin_sender_text(self):
         if self.sender is None:
-            return self.sender_address or 'nowhere yet'
+            return self.settings.sender_address or 'nowhere yet'
         return f'{self.sender[0]}:{self.sender[1]}'
 
     def adopt_sender(self, sender):
         """Take sender as the skin's, on a socket of its own; a new one starts afresh."""
-        if sender is not None and not self.sender_address:
+        if sender is not None and not self.settings.sender_address:
             try:
                 connected = self.open_socket(sender)
                 if self.skin_socket is not None:
@@ -381,99 +259,10 @@ class SkinBridge(Node):
             self.get_logger().warn(f'the skin now sends from {sender[0]}:{sender[1]} (was '
                                    f'{self.skin_sender_text()}, silent for '
                                    f'{SENDER_TIMEOUT_S:g} s)')
-            if self.su_ids is not None:
-                self.last_seq = [None] * len(self.su_ids)
+            self.frames.forget_sequences()
         elif sender is not None:
             self.get_logger().info(f'skin datagrams from {sender[0]}:{sender[1]}')
         self.sender = sender
-
-    def discover(self, unit_id, now):
-        if self.discovery_start_s is None:
-            self.discovery_start_s = now
-        self.discovered.add(unit_id)
-        if now - self.discovery_start_s >= self.discovery_s:
-            self.set_units(sorted(self.discovered))
-            self.get_logger().info(f'discovered {len(self.su_ids)} units: {self.su_ids}')
-
-    def silent(self, now):
-        """
-        Return a bool array: which units have gone quiet (a unit never heard has).
-
-        Silence is judged on the samples' own timestamps (a unit whose last sample is
-        older than the skin's time by the timeout), so that a bridge that falls behind
-        its input under load does not take every unit for dead; the monotonic clock only
-        tells when the whole skin has gone quiet. The skin's time is the median of the
-        units' last stamps: one unit whose clock is off does not make the others silent.
-        """
-        oldest_us, quiet_s = self.silence_bounds()
-        return np.array([s < oldest_us or now - seen > quiet_s
-                         for s, seen in zip(self.last_stamp_us, self.last_seen_s)])
-
-    def silence_bounds(self):
-        """
-        Return the limits of a live unit: (oldest stamp, us; longest quiet, s).
-
-        The oldest stamp its last sample may have, and how long it may have been quiet:
-        what silent() and all_alive() judge by.
-        """
-        # plain Python on a few dozen numbers: a tenth of numpy's cost here, once a frame,
-        # and no overflow for uint64 stamps
-        heard = sorted(s for s in self.last_stamp_us if s != -math.inf)
-        oldest_us = (heard[len(heard) // 2] if heard else -math.inf) \
-            - self.silence_timeout_s * 1e6
-        return oldest_us, max(self.silence_timeout_s, 0.5)
-
-    def frozen(self):
-        """Return which units' raw values have not changed for freeze_samples samples."""
-        return np.array(self.same_count) >= self.freeze_samples
-
-    def all_alive(self, now):
-        """
-        Return True when no unit is dead: silent() and frozen() would find none.
-
-        The usual frame's question, in a few Python operations: the arrays of both
-        are made only when some unit may be dead.
-        """
-        if max(self.same_count) >= self.freeze_samples:
-            return False
-        oldest_us, quiet_s = self.silence_bounds()
-        return (min(self.last_stamp_us) >= oldest_us
-                and now - min(self.last_seen_s) <= quiet_s)
-
-    def publish_frame(self, now):
-        if self.all_alive(now):
-            n_dead = 0
-        else:
-            silent, frozen = self.silent(now), self.frozen()
-            n_dead = int(np.count_nonzero(silent | frozen))
-        accel = np.array(self.accel, dtype=np.float32) * np.float32(packet.ACCEL_M_S2_PER_COUNT)
-        prox = np.array(self.prox, dtype=np.float32)
-        temp = None
-        self.frame_count += 1
-        if self.frame_count % self.temperature_decimation == 0:
-            temp = np.array(self.temp, dtype=np.float32) * np.float32(
-                packet.TEMPERATURE_C_PER_COUNT)
-        if n_dead:
-            # a dead unit's row is NaN, unless a silent one just sent this frame's sample
-            invalid = (silent & ~np.array(self.pending)) | frozen
-            for values in (accel, prox) if temp is None else (accel, prox, temp):
-                values[invalid] = np.nan
-        self.accel_pub.publish(self.accel_layout.encode(data=accel.reshape(-1)))
-        self.prox_pub.publish(self.unit_layout.encode(data=prox))
-        for listener in self.frame_listeners:
-            listener(accel, prox)     # a node of this process (reflex_path): no DDS hop
-        if temp is not None:
-            self.temp_pub.publish(self.unit_layout.encode(data=temp))
-        self.counters['frames'] += 1
-        self.pending = [False] * len(self.su_ids)
-        self.n_pending = 0
-        self.n_alive = max(len(self.su_ids) - n_dead, 1)
-
-    def on_parameters_set(self, parameters):
-        with self.lock:
-            for p in parameters:
-                if p.name in ('silence_timeout_s', 'freeze_samples'):
-                    setattr(self, p.name, p.value)
 
     # --- health ----------------------------------------------------------------------------
 
@@ -492,25 +281,13 @@ class SkinBridge(Node):
     def publish_diagnostics(self):
         with self.lock:
             self.count_kernel_drops()
-            now = time.monotonic()
             counters = dict(self.counters)
-            dropped = sum(counters[k] for k in BAD)
-            units = []
-            if self.su_ids is not None:
-                silent, frozen = self.silent(now), self.frozen()
-                for i, unit in enumerate(self.su_ids):
-                    if frozen[i]:
-                        level, text = DiagnosticStatus.ERROR, 'dead: values frozen'
-                    elif silent[i]:
-                        quiet_s = now - self.last_seen_s[i]
-                        level = DiagnosticStatus.ERROR
-                        text = ('dead: never heard' if not np.isfinite(quiet_s)
-                                else f'dead: silent for {quiet_s:.3f} s')
-                    else:
-                        level, text = DiagnosticStatus.OK, 'alive'
-                    units.append(DiagnosticStatus(
-                        level=level, name=f'{self.get_name()}: unit {unit}', message=text,
-                        hardware_id=f'su_{unit}'))
+            health = self.frames.unit_health(time.monotonic())
+        dropped = sum(counters[k] for k in BAD)
+        units = [DiagnosticStatus(
+            level=DiagnosticStatus.ERROR if dead else DiagnosticStatus.OK,
+            name=f'{self.get_name()}: unit {unit}', message=text, hardware_id=f'su_{unit}')
+            for unit, dead, text in health]
         summary = DiagnosticStatus(
             level=DiagnosticStatus.WARN if dropped else DiagnosticStatus.OK,
             # named after the node: several bridges (skin branches) stay apart
@@ -539,16 +316,6 @@ def udp_drops(sock):
             if len(fields) > 12 and fields[9] == inode:
                 return int(fields[-1])
     raise ValueError('socket not in /proc/net/udp')
-
-
-DATAGRAMS_STATUS = ': datagrams'   # a bridge's summary status: "<node name>: datagrams"
-
-
-def datagram_counters(msg):
-    """Return {bridge node name: {counter: value}} of a /diagnostics message."""
-    return {status.name[:-len(DATAGRAMS_STATUS)]: {kv.key: int(kv.value)
-                                                   for kv in status.values}
-            for status in msg.status if status.name.endswith(DATAGRAMS_STATUS)}
 
 
 def main(args=None):

@@ -17,9 +17,9 @@ import time
 
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from skin_reflex.bag import BagError, BagReader, BagWriter, refuse_existing
 from skin_reflex.ros import messages
 from skin_reflex.ros.polling import PolledReader
+from skin_reflex.wire.bag import BagError, BagReader, BagWriter, refuse_existing
 
 # what a skin_reflex session is: the arm, the skin, the commands, the map's choice, and
 # the explorer's progress and tiles, from which `map rebuild` computes the tiles again
@@ -190,16 +190,17 @@ def replay(client, path, topics=None, rate=1.0, progress=None, wait_for_subscrib
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
                              else DurabilityPolicy.VOLATILE)
             publishers[topic] = client.node.create_publisher(msg_class, topic, qos)
-        wait_for_matches(client.node, publishers, wait_for_subscribers, discovery_s, say)
-        if delay_s > 0.0:
-            time.sleep(delay_s)
-        say(f'playing {sum(known[t][1] for t in publishers)} messages on {sorted(publishers)} '
-            f'from {path} ({bag.duration_s():.1f} s) at rate {rate:g}')
         count = 0
         counts = dict.fromkeys(publishers, 0)
         at_first = {}
         start_wall = start_bag = None
         try:
+            # Ctrl-C while it waits for the subscribers ends it as one while it plays
+            wait_for_matches(client.node, publishers, wait_for_subscribers, discovery_s, say)
+            if delay_s > 0.0:
+                time.sleep(delay_s)
+            say(f'playing {sum(known[t][1] for t in publishers)} messages on '
+                f'{sorted(publishers)} from {path} ({bag.duration_s():.1f} s) at rate {rate:g}')
             for topic, _, stamp_ns, data in bag.messages(list(publishers)):
                 if start_bag is None:
                     start_wall, start_bag = time.monotonic(), stamp_ns

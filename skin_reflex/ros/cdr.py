@@ -1,15 +1,15 @@
 """
 Fixed-layout messages as CDR bytes: the 1 kHz topics without Python message objects.
 
-rclpy turns every message into Python objects and back: a skin frame of 45 floats costs
-about 75 us to take and read as numpy, and 34 us to publish; as CDR bytes (a raw take,
-``publish(bytes)``) 14 and 13 us. On a 1 kHz topic whose layout never changes (the
-dims of a skin frame, the names of a joint state) every byte but the numbers is the
-same in every message. A ``FixedLayout`` learns those bytes once from rclpy's own
-serializer (``serialize_message`` of a template): ``encode`` writes the numbers into
-them, ``decode`` checks them and reads the numbers with ``np.frombuffer``. A message
-whose constant bytes differ (another layout, other joint names, another byte order)
-decodes to None: the caller reads it the ordinary way, with its checks and log lines.
+rclpy turns every message into Python objects and back, which costs several times what a
+raw take and ``publish(bytes)`` of its CDR bytes do (doc/benchmarks.md). On a 1 kHz topic
+whose layout never changes (the dims of a skin frame, the names of a joint state) every
+byte but the numbers is the same in every message. A ``FixedLayout`` learns those bytes
+once from rclpy's own serializer (``serialize_message`` of a template): ``encode`` writes
+the numbers into them, ``decode`` checks them and reads the numbers with
+``np.frombuffer``. A message whose constant bytes differ (another layout, other joint
+names, another byte order) decodes to None: the caller reads it the ordinary way, with
+its checks and log lines.
 
 The serializer leaves CDR's alignment padding as it finds it in memory (garbage): the
 padding bytes are found from the message definition (``_padding``), written as zeros

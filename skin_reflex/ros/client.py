@@ -13,7 +13,20 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 
-from skin_reflex.bringup import wait_until
+
+def wait_until(condition, timeout_s, spin=None, what='condition'):
+    """Call spin() until condition() is true; raise TimeoutError after timeout_s."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        if spin is not None:
+            spin()
+        else:
+            time.sleep(0.01)
+    if condition():
+        return
+    raise TimeoutError(f'timed out after {timeout_s:g} s waiting for {what}')
 
 
 class GraphClient:

@@ -229,3 +229,15 @@ def on_time_jump_back(node, callback):
 def stamp_to_s(stamp):
     """Return a builtin_interfaces Time in seconds."""
     return stamp.sec + stamp.nanosec * 1e-9
+
+
+# a skin bridge's summary status on /diagnostics: "<node name>: datagrams", its counters as
+# values (core.frame_assembly.COUNTERS)
+DATAGRAMS_STATUS = ': datagrams'
+
+
+def datagram_counters(msg):
+    """Return {bridge node name: {counter: value}} of a /diagnostics message."""
+    return {status.name[:-len(DATAGRAMS_STATUS)]: {kv.key: int(kv.value)
+                                                   for kv in status.values}
+            for status in msg.status if status.name.endswith(DATAGRAMS_STATUS)}

@@ -1,11 +1,14 @@
 """
-Each node's parameters as one table: declared from it, written into the parameter file from it.
+Each node's parameters as one table: declared from it, checked by it, documented from it.
 
-A node lists its parameters as ``Param`` rows (name, default, description, range,
-read-only); ``declare_table`` declares them all with a ``ParameterDescriptor`` each and
-returns their values. ``config/skin_reflex.yaml`` is written from the same tables
-(``python -m skin_reflex params``), and a test checks the shipped file against them, so
-the file, the nodes and the README cannot drift apart.
+A node lists its parameters as ``Param`` rows (name, default, description, range or
+choices, read-only); ``declare_table`` declares them all with a ``ParameterDescriptor``
+each and returns a ``Settings``: the values by the parameters' own names, kept up to date
+as live ones are set (``settings.max_velocity_rad_s``). A value outside a row's choices
+is refused at start (``StartupError``) and at ``ros2 param set``, with the choices.
+``config/skin_reflex.yaml`` and ``doc/parameters.md`` are written from the same tables
+(``python -m skin_reflex params``), and tests check both against them, so the file, the
+nodes and the documentation cannot drift apart.
 
 Every parameter has a value after start-up, as ``ros2 param dump`` needs: rclpy's
 GetParameters answers nothing at all when one asked-for parameter is unset, which an
@@ -16,9 +19,11 @@ what it stands for at start, so that ``ros2 param get`` shows the value in use.
 """
 
 from dataclasses import dataclass
+import types
 import typing
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.parameter import Parameter
 from skin_reflex.core.joint_names import JointNameError, JointNames
@@ -43,6 +48,18 @@ class Param:
     # resolve(node) gives what the default stands for (an install path, a port from the
     # domain id): the value shown and used when the default is left as it is
     resolve: typing.Callable = None
+    choices: tuple = None                # the values it may take (each element, for a list)
+
+    def refusal(self, value):
+        """Return why value is not one of the choices, or None."""
+        if self.choices is None:
+            return None
+        values = value if isinstance(value, (list, tuple)) else [value]
+        wrong = [v for v in values if v not in self.choices]
+        if not wrong:
+            return None
+        return (f'unknown {self.name} {wrong[0] if len(wrong) == 1 else wrong!r}: it is not '
+                f'one of {list(self.choices)}')
 
     @property
     def type(self):  # noqa: A003  the parameter's type, as rclpy names it
@@ -67,9 +84,43 @@ class Param:
         return descriptor
 
 
+class Settings(types.SimpleNamespace):
+    """A node's parameters by their own names (``settings.x`` or ``settings['x']``)."""
+
+    def __getitem__(self, name):
+        return getattr(self, name)
+
+
 def declare_table(node, table):
-    """Declare every row of a table on a node; return {name: value}."""
-    return {row.name: declare_row(node, row) for row in table}
+    """
+    Declare every row of a table on a node; return its Settings, kept up to date.
+
+    A value outside a row's choices stops the start (StartupError) and is refused live.
+    """
+    settings = Settings()
+    rows = {row.name: row for row in table}
+    for row in table:
+        value = declare_row(node, row)
+        reason = row.refusal(value)
+        if reason is not None:
+            raise StartupError(f'parameter {row.name}: {reason}')
+        setattr(settings, row.name, value)
+
+    def check(parameters):
+        for parameter in parameters:
+            row = rows.get(parameter.name)
+            reason = row.refusal(parameter.value) if row is not None else None
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def keep(parameters):
+        for parameter in parameters:
+            if parameter.name in rows:
+                setattr(settings, parameter.name, parameter.value)
+    node.add_on_set_parameters_callback(check)
+    node.add_post_set_parameters_callback(keep)
+    return settings
 
 
 def declare_row(node, row):

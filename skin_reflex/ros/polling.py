@@ -15,7 +15,7 @@ the cost of an executor wake-up.
 A message's publisher is not in what rclpy's take gives (``source_timestamp``, sequence
 numbers), but rcl has it: ``take_sourced`` takes a message's CDR bytes with its
 publisher's gid through ``rcl_take_serialized_message`` (ctypes, the one use of rcl
-below rclpy here; ``test/test_polling.py`` checks it against the graph's endpoint gids,
+below rclpy here; ``test/node/test_polling.py`` checks it against the graph's endpoint gids,
 and fails should rclpy or rmw change the layout).
 """
 

@@ -4,9 +4,8 @@
 Under ``use_sim_time`` rclpy's TimeSource subscribes to /clock through the node's
 executor, and the executor spends most of a millisecond of Python on every message (it
 rebuilds its wait set from every entity of the node, parameter services and QoS events
-included). At kuka_sim's 100 Hz that was 6-12 % of a core in every node on sim time,
-a third of what the idle system used. ``poll_clock`` replaces a node's TimeSource with a
-``PolledTimeSource``: the same class, whose /clock subscription is polled
+included), at kuka_sim's 100 Hz, in every node on sim time. ``poll_clock`` replaces a
+node's TimeSource with a ``PolledTimeSource``: the same class, whose /clock subscription is polled
 (``skin_reflex.ros.polling``) by a thread that blocks in rcl's wait and hands each
 message to TimeSource's own ``clock_callback``. The clock is set as rclpy sets it
 (``set_ros_time_override``), so timers, ``now()`` and jump callbacks behave as before;
@@ -29,7 +28,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time_source import CLOCK_TOPIC, TimeSource
 from rosgraph_msgs.msg import Clock
 
-from skin_reflex.ros.counted_log import CountedWarning
+from skin_reflex.core.counted_log import CountedWarning
 from skin_reflex.ros.polling import PolledReader
 
 # rclpy's own TimeSource QoS: only the newest time matters

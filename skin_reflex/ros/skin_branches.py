@@ -29,6 +29,10 @@ MAX_UNITS = 10_000
 FRAMES_FIT_S = 0.2
 
 
+class UnfitUnits(ValueError):
+    """A branch's unit list of another length than the frames it sends now: held for later."""
+
+
 def unit_label(branch):
     """Return the unit dimension's label of a branch: ``unit``, or ``unit:<branch>``."""
     return f'{UNIT_LABEL}:{branch}' if branch else UNIT_LABEL
@@ -61,6 +65,7 @@ class SkinBranches:
         self.branches = {}
         self.su_ids = None
         self.unfit = {}     # branch name -> (units, time.monotonic()) of its last frame refused
+        self.held = {}      # branch name -> a unit list that did not fit its frames yet
 
     def __len__(self):
         return len(self.branches)
@@ -70,8 +75,9 @@ class SkinBranches:
         Take a branch's unit list (a UInt16MultiArray); return True if the union changed.
 
         Raise ValueError when the list is not a unit list (dims, ids named twice, beyond
-        MAX_UNITS), does not fit the frames its branch sends now, or names units another
-        branch has: that branch's list is refused, the others stay.
+        MAX_UNITS) or names units another branch has: that branch's list is refused, the
+        others stay. A list of another length than the frames its branch sends now is held
+        (UnfitUnits) until those frames stop: ``take_held``.
         """
         dims = msg.layout.dim
         # a list without dims (a hand-typed `ros2 topic pub`) is the one bridge's, as before
@@ -91,8 +97,11 @@ class SkinBranches:
             return False
         frames = self.frame_units(name)
         if frames is not None and frames != len(su_ids):
-            raise ValueError(f'a list of {len(su_ids)} units for branch {name or "(unnamed)"}, '
-                             f'whose frames have {frames}: it does not fit them')
+            self.held[name] = msg
+            raise UnfitUnits(f'a list of {len(su_ids)} units for branch '
+                             f'{name or "(unnamed)"}, whose frames have {frames}: it does '
+                             'not fit them, and waits until they stop')
+        self.held.pop(name, None)
         others = {u: b.name for b in self.branches.values() if b.name != name
                   for u in b.su_ids}
         shared = sorted(set(su_ids) & set(others))
@@ -113,6 +122,19 @@ class SkinBranches:
     def names(self):
         """Return the branch names, in union order."""
         return sorted(self.branches)
+
+    def take_held(self):
+        """Take the held unit lists that fit now; return True if the union changed."""
+        changed = False
+        for name, msg in list(self.held.items()):
+            frames = self.frame_units(name)
+            if frames is None or frames == len(msg.data):
+                del self.held[name]
+                try:
+                    changed = self.on_units(msg) or changed
+                except ValueError:
+                    pass      # unfit again, or another branch's units: it was said
+        return changed
 
     def frame_units(self, name):
         """Return how many units a branch's frames had in the last FRAMES_FIT_S, or None."""
@@ -152,6 +174,16 @@ class SkinBranches:
             raise
         branch.read_s = time.monotonic()
         return branch, values
+
+    def read_each(self, msgs, labels, warn):
+        """Return [(branch, array)] of the frames that fit; warn(text) of each other one."""
+        read = []
+        for msg in msgs:
+            try:
+                read.append(self.read(msg, labels))
+            except ValueError as err:
+                warn(f'skin frame ignored: {err}')
+        return read
 
     def union(self, parts, values, branch, fill=np.nan):
         """Write a branch's frame into the union array parts (allocated on first use)."""

@@ -9,7 +9,9 @@ the graph (``get_publishers_info_by_topic``: node, namespace and gid of each end
 and hands the message on only when the topic's rule accepts that node
 (``from_node``, ``from_publisher_of``); otherwise it is refused with a line naming the
 publisher and why. A message whose publisher the graph does not name yet (its node's
-discovery comes a moment after its endpoint's) waits for it up to ``PENDING_S``. Every
+discovery comes a moment after its endpoint's) waits for it up to ``PENDING_S``, and up
+to ``UNNAMED_S`` while the graph has the endpoint but not its node yet (a busy machine:
+a latched tile refused too early would leave the mixer without a map). Every
 ``AUDIT_PERIOD_S`` the graph is looked at for publishers a rule refuses: each is named
 in an error once, whether it has sent anything or not.
 
@@ -24,12 +26,13 @@ import threading
 import time
 import traceback
 
-from skin_reflex.ros.counted_log import CountedWarnings
+from skin_reflex.core.counted_log import CountedWarnings
 from skin_reflex.ros.messages import deserialize
 from skin_reflex.ros.polling import PolledReader, wait_any
 
 WAIT_S = 0.1            # the thread looks at its pending messages and at shutdown this often
 PENDING_S = 5.0         # a message whose publisher the graph does not name is kept this long
+UNNAMED_S = 30.0        # ... or this long while the graph has its endpoint, still unnamed
 AUDIT_PERIOD_S = 2.0    # the graph is looked at for refused publishers this often
 MAX_PENDING = 100       # a topic's messages kept waiting at the most (a flood: the oldest go)
 UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'   # what the graph says before a node's discovery
@@ -63,6 +66,12 @@ def publishers(node, topic):
     return {bytes(info.endpoint_gid): Publisher(info.node_name, info.node_namespace)
             for info in node.get_publishers_info_by_topic(topic)
             if info.node_name != UNKNOWN_NODE}
+
+
+def unnamed_endpoint(node, topic, gid):
+    """Return True when the graph has a publisher of gid on topic whose node it cannot name."""
+    return any(bytes(info.endpoint_gid) == gid and info.node_name == UNKNOWN_NODE
+               for info in node.get_publishers_info_by_topic(topic))
 
 
 def from_node(fqn):
@@ -186,7 +195,8 @@ class SourcedInputs:
             waited = time.monotonic() - since >= PENDING_S
             publisher = self._publisher(entry, gid)
             if publisher is None:
-                if not waited:
+                if not waited or (time.monotonic() - since < UNNAMED_S and unnamed_endpoint(
+                        self.reader.node, entry.topic, gid)):
                     return
                 entry.pending.pop(0)
                 self.refusals(f'{entry.what} on {entry.topic} refused: its publisher is not '

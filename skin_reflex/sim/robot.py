@@ -14,21 +14,13 @@ import re
 import numpy as np
 import pybullet
 import pybullet_data  # noqa: F401  (pybullet_data ships the assets pybullet may look for)
-from skin_reflex.paths import share_path
 
 SU_LINK = re.compile(r'^su_(\d+)$')
 ROBOT_COLLISION_GROUP = 1
 HAND_COLLISION_GROUP = 2
 
-
-DEFAULT_URDF_NAME = 'kuka_lbr_skin.urdf'
 # the default robot's pose for the demo and the tests: elbow bent, gripper frame level
 DEFAULT_POSE = (0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0)
-
-
-def default_urdf():
-    """Return the path of the package's KUKA LBR with 15 skin units."""
-    return share_path('urdf', DEFAULT_URDF_NAME)
 
 
 class SimError(RuntimeError):

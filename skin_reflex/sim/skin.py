@@ -28,9 +28,8 @@ import math
 
 import numpy as np
 import pybullet
-from skin_reflex.core import packet
-from skin_reflex.core.yaml_file import load_yaml_text, read_yaml_file
 from skin_reflex.sim.robot import HAND_COLLISION_GROUP
+from skin_reflex.wire import datagram
 
 
 PROXIMITY_BASE_TICKS = 30.0
@@ -123,12 +122,12 @@ class SimulatedSkin:
         self._channels = np.zeros((len(self.su_ids), 5))
         self._channel_noise = np.array([accel_noise_m_s2] * 3 + [proximity_noise_ticks,
                                                                  temperature_noise_c])
-        self._channel_counts = np.array([1.0 / packet.ACCEL_M_S2_PER_COUNT] * 3 + [
-            1.0, 1.0 / packet.TEMPERATURE_C_PER_COUNT])
+        self._channel_counts = np.array([1.0 / datagram.ACCEL_M_S2_PER_COUNT] * 3 + [
+            1.0, 1.0 / datagram.TEMPERATURE_C_PER_COUNT])
         self._channel_range = (
-            np.array([packet.ACCEL_COUNT_MIN] * 3 + [0, packet.TEMPERATURE_MIN_COUNTS]),
-            np.array([packet.ACCEL_COUNT_MAX] * 3 + [packet.PROXIMITY_MAX_TICKS,
-                                                     packet.TEMPERATURE_MAX_COUNTS]))
+            np.array([datagram.ACCEL_COUNT_MIN] * 3 + [0, datagram.TEMPERATURE_MIN_COUNTS]),
+            np.array([datagram.ACCEL_COUNT_MAX] * 3 + [datagram.PROXIMITY_MAX_TICKS,
+                                                       datagram.TEMPERATURE_MAX_COUNTS]))
         self._update_kinematics()
 
     # --- kinematics and the accelerometer ----------------------------------------------
@@ -292,59 +291,6 @@ def _quaternion_from_matrix(m):
     z = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2.0,
                       m[1, 0] - m[0, 1])
     return (x, y, z, w)
-
-
-class TouchScriptError(ValueError):
-    """A touch script that cannot be played; the message says which event and why."""
-
-
-@dataclass
-class TouchEvent:
-    """One scripted touch: hands on units at a time, for a while (or a tap)."""
-
-    units: tuple
-    at_s: float = 0.0       # after the script starts (for a ~/touch message: now)
-    distance_mm: float = 1.0
-    duration_s: float = 1.0
-    follow: bool = True
-    temperature_c: float = 31.0
-    tap: bool = False
-
-
-def load_touch_script(path_or_text, known_units=None):
-    """Return the TouchEvents of a YAML touch script (a file path or the YAML text)."""
-    if '\n' in str(path_or_text) or str(path_or_text).lstrip().startswith(('[', '{')):
-        data = load_yaml_text(path_or_text, 'touch script', TouchScriptError)
-    else:
-        data = read_yaml_file(path_or_text, 'touch script', TouchScriptError)
-    events_raw = data.get('touches') if isinstance(data, dict) else data
-    if not isinstance(events_raw, list):
-        raise TouchScriptError('a touch script is a list of touches (or {touches: [...]})')
-    events = []
-    for n, raw in enumerate(events_raw):
-        try:
-            if not isinstance(raw, dict):
-                raise TypeError('is not a mapping')
-            raw = dict(raw)
-            units = raw.pop('units', raw.pop('unit', None))
-            unknown = set(raw) - set(TouchEvent.__dataclass_fields__)
-            if unknown:
-                raise TypeError(f'has unknown keys {sorted(map(str, unknown))}')
-            if units is None or units == []:
-                raise ValueError('names no units (units: [11])')
-            units = tuple(int(u) for u in (units if isinstance(units, list) else [units]))
-            event = TouchEvent(units, **raw)
-            event.at_s, event.distance_mm = float(event.at_s), float(event.distance_mm)
-            event.duration_s = float(event.duration_s)
-            if event.at_s < 0 or event.duration_s <= 0 or not 0 <= event.distance_mm <= 30:
-                raise ValueError('needs at_s >= 0, duration_s > 0 and 0 <= distance_mm <= 30')
-            if known_units is not None and not set(units) <= set(known_units):
-                raise ValueError(f'names units {sorted(set(units) - set(known_units))} '
-                                 'the robot does not have')
-        except (TypeError, ValueError) as err:
-            raise TouchScriptError(f'touch {n}: {err}') from None
-        events.append(event)
-    return sorted(events, key=lambda e: e.at_s)
 
 
 class TouchScriptPlayer:

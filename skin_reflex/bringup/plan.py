@@ -1,0 +1,58 @@
+"""
+What the system is: its executables, the nodes each holds, and their parameters.
+
+``launch/skin_reflex.launch.py``, ``make demo`` and the tests start the same node list
+(``system_nodes``) with the same shipped parameter file (``config/skin_reflex.yaml``):
+``launch_plan`` is what the launch file starts.
+"""
+
+from skin_reflex.ros.paths import share_path
+
+NODES = ('kuka_sim', 'skin_bridge', 'map_server', 'reflex_mixer', 'pose_explorer')
+# executables that hold several of the nodes in one process
+COMBINED = {'reflex_path': ('skin_bridge', 'reflex_mixer')}
+
+
+def system_nodes(sim=True, explorer=True, mixer=True, reflex_path=False):
+    """
+    Return the executables of the system, in start order: what the launch file starts.
+
+    ``reflex_path``: the skin bridge and the mixer in one process (``reflex_path``).
+    """
+    names = [name for name in NODES
+             if (sim or name != 'kuka_sim') and (explorer or name != 'pose_explorer')
+             and (mixer or name != 'reflex_mixer')]
+    if reflex_path and mixer:
+        names = [name for name in names if name != 'reflex_mixer']
+        names[names.index('skin_bridge')] = 'reflex_path'
+    return names
+
+
+def node_names(executable):
+    """Return the names of the nodes an executable holds."""
+    return COMBINED.get(executable, (executable,))
+
+
+def launch_plan(sim=True, explorer=True, use_sim_time=None, map_file='', params_file='',
+                reflex_path=True):
+    """
+    Return what the launch file starts: [(executable, [parameter file, overrides])].
+
+    ``sim``: kuka_sim stands in for the arm (else your arm's velocity interface is on
+    the graph); ``use_sim_time`` defaults to ``sim``; ``map_file`` overrides the map
+    server's; ``params_file`` replaces the shipped one; ``reflex_path`` (the default)
+    runs the skin bridge and the mixer in one process, False in two.
+    """
+    use_sim_time = sim if use_sim_time is None else use_sim_time
+    plan = []
+    for executable in system_nodes(sim, explorer, reflex_path=reflex_path):
+        overrides = {} if executable == 'kuka_sim' else {'use_sim_time': bool(use_sim_time)}
+        if executable == 'map_server' and map_file:
+            overrides['map_file'] = map_file
+        plan.append((executable, [params_file or parameter_file(), overrides]))
+    return plan
+
+
+def parameter_file():
+    """Return the shipped parameter file: every node's parameters with their defaults."""
+    return share_path('config', 'skin_reflex.yaml')

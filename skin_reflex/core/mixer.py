@@ -1,0 +1,521 @@
+"""
+The reflex mixer's procedure, free of ROS: skin frames, a tile and psi in, a command out.
+
+Every unit runs the paper's controller per modality (rho_im, ``core.reaction``), eq. 7
+superposes them with psi, and eq. 8 (``lateral_eq8``) maps them through the active tile
+into joint velocities, or each touched unit is moved along its normal on the tile's
+Jacobians (``normal_dls``); the command is scaled as a whole into the velocity limit.
+``Mixer`` keeps what that needs between frames and the safety rules around it:
+
+- no tile, a tile not refreshed for ``tile_timeout_s`` or farther than
+  ``max_tile_distance_rad`` from the pose: zero velocity;
+- skin data older than ``stale_timeout_s`` (of any branch of the skin): zero velocity;
+- on sim time, a clock that has not moved while more skin frames came than
+  ``skin_rate_hz`` / ``clock_rate_hz`` allow, times ``CLOCK_STOP_MARGIN``: zero velocity;
+- a quiet lease (``~/react false``) that lapses only once it has passed in sim time and in
+  wall time, so that no jump of the clock ends it;
+- with nothing touched, zero commands at ``keepalive_period_s`` only.
+
+Each method that may command returns the command to publish, or None. The node (``nodes/
+reflex_mixer.py``) holds one lock around every call; ``settings`` is read live, by the
+parameters' own names (``skin_reflex.ros.params``). States are said once as they begin,
+then every ``STATE_PERIOD_S`` (``core.counted_log``).
+"""
+
+import math
+import time
+
+import numpy as np
+from skin_reflex.core import reaction
+from skin_reflex.core.counted_log import CountedWarning, CountedWarnings
+from skin_reflex.core.smmap import check_jacobian_values, MAX_ABS_LATERAL_WEIGHT
+
+MODALITIES = ('proximity', 'temperature', 'vibration')
+SKIN_GONE_S = 0.5    # no skin frame for this long: said even while the arm stands still
+JACOBIAN_WITH_TILE_S = 0.05   # a tile's Jacobians come within this of the tile itself
+# a state's warning (stale data, no usable tile) is said as it begins, then this often
+STATE_PERIOD_S = 10.0
+STATE_GAP_S = 1.0      # none for this long: the state has ended
+# a clock that has not moved for this many times the skin frames it should take has
+# stopped (a frame or two of its rate come between two ticks; a busy machine delays one)
+CLOCK_STOP_MARGIN = 5
+PSI_LIMIT = 10.0       # |psi| at the most
+
+
+def check_psi(name, values, n_units):
+    """Return why psi values cannot be used for n_units (None: unknown yet), or None."""
+    values = np.asarray(values, dtype=float)
+    if (n_units is not None and values.size not in (1, n_units)) or \
+            not np.all(np.isfinite(values)):
+        return f'{name} needs 1 or {n_units or "n_units"} finite values, got {values.tolist()}'
+    if np.any(np.abs(values) > PSI_LIMIT):
+        return f'{name} values must lie in -{PSI_LIMIT:g}..{PSI_LIMIT:g}'
+    return None
+
+
+def check_tile(table):
+    """Raise ValueError unless a tile's table holds finite weights within eq. 6's bound."""
+    if not np.all(np.isfinite(table)):
+        raise ValueError(f'{int(np.sum(~np.isfinite(table)))} of its weights are NaN or '
+                         'infinite')
+    if np.any(np.abs(table) > MAX_ABS_LATERAL_WEIGHT):
+        raise ValueError(f'a weight of {np.max(np.abs(table)):.3g} is beyond the '
+                         f'{MAX_ABS_LATERAL_WEIGHT:g} that eq. 6 allows')
+
+
+class Mixer:
+    """Eqs. 7 and 8 for a whole skin, with the rules that keep the arm safe."""
+
+    def __init__(self, settings, modalities, psi, joints, joint_names, logger,
+                 name='reflex_mixer'):
+        """
+        Start with no units and no tile.
+
+        ``settings``: the node's parameters by name (read live); ``psi``: {modality: gains};
+        ``joints``: the command order (robot names; empty: the tile's order);
+        ``joint_names``: ``core.joint_names.JointNames``; ``name``: the node's, for hints.
+        """
+        self.settings, self.modalities, self.name = settings, list(modalities), name
+        self.sim_time = False     # on sim time a clock that stops is looked for
+        self.joints, self.joint_names, self.logger = list(joints), joint_names, logger
+        self.psi = {m: np.array(psi[m], dtype=float) for m in self.modalities}
+        self.psi_magnitude = {m: np.where(np.abs(v) > 0, np.abs(v), reaction.DEFAULT_PSI)
+                              for m, v in self.psi.items()}
+        self.clock_stop_frames = int(math.ceil(
+            CLOCK_STOP_MARGIN * settings.skin_rate_hz / settings.clock_rate_hz))
+        self.clock_frames = 0
+        self.clock_seen_s = None
+        self.quiet_until_s = None        # the end of a ~/react false lease (sim time)
+        self.quiet_until_wall_s = None   # and in wall time: a lease lapses once both passed
+        self.su_ids = None
+        self.branch_names = ['']
+        self.branch_rx_s = {}
+        self.rho = {}
+        self.rho_matrix = None
+        self.rx_s = {}
+        self.chill = self.impact = None
+        self.mapping = self.mapped = self.psi_cache = None
+        self.tile = self.tile_info = None
+        self.jacobian = self.mapped_jacobian = None
+        self.jacobian_rx_s = self.tile_rx_s = -math.inf
+        self.tile_changed_rx_s = -math.inf   # when the tile last came with other weights
+        self.fallback_said = False
+        self.prox_rx_s = -math.inf
+        self.last_publish_s = -math.inf
+        self.last_command = None
+        self.unit_reaction = None
+        self.loop_alive_s = -math.inf   # sim time the reaction loop last went round
+        state = {'period_s': STATE_PERIOD_S, 'gap_s': STATE_GAP_S}
+        self.stale_warning = CountedWarning(logger, **state)
+        self.frame_warnings = CountedWarnings(logger, **state)
+        self.tile_warnings = {}     # one state a kind of problem: its template -> warning
+        self.clock_warning = CountedWarning(logger, **state)
+
+    # --- the skin ------------------------------------------------------------------------
+
+    def set_units(self, su_ids, branch_names, now):
+        """Take the skin's unit list (the union of its branches, in branch_names order)."""
+        self.su_ids, self.branch_names = list(su_ids), list(branch_names)
+        self.branch_grace(now)
+        n = len(self.su_ids)
+        self.chill = reaction.ChillDetector(n, self.settings.chill_threshold_k)
+        self.impact = reaction.ImpactDetector(n, self.settings.impact_threshold_m_s2)
+        # rho per unit and modality (eq. 7's rho_im); self.rho[m] are its columns, written
+        # in place, so that eq. 7 needs no stacking on every frame
+        self.rho_matrix = np.zeros((n, len(self.modalities)))
+        self.rho = {m: self.rho_matrix[:, k] for k, m in enumerate(self.modalities)}
+        self.rx_s = {}
+        self.mapping = self.mapped = self.psi_cache = None
+        self.unit_reaction = None
+        for m in self.modalities:
+            if self.psi[m].size not in (1, n):
+                self.logger.error(
+                    f'psi.{m} has {self.psi[m].size} values for {n} skin units: the {m} '
+                    f'reaction is off until it has 1 or {n} (ros2 param set {self.name} '
+                    f'psi.{m} "[0.4]")')
+
+    def branch_grace(self, now):
+        """Give every skin branch stale_timeout_s from now to send a frame, as if it had."""
+        self.branch_rx_s = {name: now for name in self.branch_names}
+
+    def heard(self, branch, now):
+        """Note a frame of a branch at now."""
+        self.branch_rx_s[branch] = now
+
+    def elapsed_s(self, stream, first_s, now):
+        """Return the time since the last frame of a stream (first_s for its first frame)."""
+        last = self.rx_s.get(stream)
+        self.rx_s[stream] = now
+        return first_s if last is None else max(now - last, 0.0)
+
+    def update_impact(self, frames, now):
+        """Update the impact reaction with the accelerometer frames since the last ones."""
+        if not frames or 'vibration' not in self.rho:
+            return
+        dt = self.elapsed_s('accel', 0.001 * len(frames), now) / len(frames)
+        for accel in frames:
+            self.rho['vibration'][:] = self.impact.update(accel, dt)
+
+    def update_chill(self, temperature, now):
+        """Update the chill reaction with a temperature frame (the union's, deg C)."""
+        if 'temperature' in self.rho:
+            dt = self.elapsed_s('temp', 0.0, now)
+            self.rho['temperature'][:] = self.chill.update(temperature, dt)
+
+    def react(self, prox, now, frames=1):
+        """Eq. 7's proximity term of a frame, then eqs. 7-8; return the command or None."""
+        if self.clock_stopped(now, frames):
+            self.clock_warning(f'the clock has not moved while over {self.clock_stop_frames} '
+                               'skin frames came (/clock stopped?): zero velocity')
+            return self.output(self.zeros(), now, force=self.moving())
+        # the skin is as fresh as its stalest branch: one gone silent stops the arm, as
+        # the whole skin does (its units could not sense what the arm runs into)
+        stale_timeout_s = self.settings.stale_timeout_s
+        self.prox_rx_s = min(self.branch_rx_s.get(name, -math.inf)
+                             for name in self.branch_names)
+        if now - self.prox_rx_s > stale_timeout_s:
+            silent = [name for name in self.branch_names if now - self.branch_rx_s.get(
+                name, -math.inf) > stale_timeout_s]
+            self.frame_warnings(f'skin branches {silent} sent no frame for over '
+                                f'{stale_timeout_s:g} s: zero velocity')
+            return self.output(self.zeros(), now, force=self.moving())
+        # NaN >= 0 is False: one comparison finds both
+        if np.count_nonzero(prox >= 0.0) != prox.size:
+            prox = self.unusable_proximity(prox)
+        self.rho['proximity'][:] = reaction.proximity_reaction(
+            prox, self.settings.proximity_threshold_ticks, self.settings.proximity_mode)
+        return self.output(self.compute(now), now)
+
+    def clock_stopped(self, now, frames):
+        """
+        Count skin frames since the clock last moved; return True when it has stopped.
+
+        On sim time the timeouts run on /clock: a clock that stops (its publisher gone, a
+        stray one repeating a time) while the skin still sends would keep stale data and an
+        old tile fresh for ever. (On wall time the clock always moves.)
+        """
+        if now != self.clock_seen_s:
+            self.clock_seen_s, self.clock_frames = now, 0
+            return False
+        self.clock_frames += frames
+        return self.clock_frames > self.clock_stop_frames and self.sim_time
+
+    def foreign_units_text(self, n_frame):
+        """Say why a frame of n_frame units from the bridge of this process does not fit."""
+        if len(self.branch_names) > 1:
+            return (f'skin frame ignored: this process reacts to its own bridge only, and '
+                    f'the skin has the branches {self.branch_names} ({len(self.su_ids)} '
+                    'units): for several bridges run skin_bridge and reflex_mixer as two '
+                    'processes (reflex_path:=false): zero velocity')
+        return f'skin frame ignored: {n_frame} units, {len(self.su_ids)} units known'
+
+    def unusable_proximity(self, prox):
+        """Return a frame whose impossible rows (negative, infinite) are NaN: no reaction."""
+        impossible = (prox < 0.0) | np.isinf(prox)
+        if impossible.any():
+            self.frame_warnings(
+                f'proximity of units {np.asarray(self.su_ids)[impossible].tolist()} is '
+                f'{prox[impossible].tolist()}, not a proximity: no reaction from them')
+            prox = np.where(impossible, np.nan, prox)
+        dead = np.isnan(prox) & ~impossible
+        if dead.any():
+            self.frame_warnings(
+                f'units {np.asarray(self.su_ids)[dead].tolist()} send no proximity (dead, '
+                'see /diagnostics): no reaction from them')
+        return prox
+
+    def no_frame(self, now):
+        """No proximity frame for a while (the reaction loop): the command, or None."""
+        self.loop_alive_s = now
+        if not self.reacting:
+            return None
+        age = now - self.prox_rx_s
+        if age <= self.settings.stale_timeout_s:
+            return None
+        # a late frame while the arm stands still changes nothing: said only when the arm
+        # was moving, or when the skin has been gone for SKIN_GONE_S
+        moving = self.moving()
+        if self.su_ids is not None and np.isfinite(age) and (moving or age > SKIN_GONE_S):
+            self.stale_warning('skin data {} s old: zero velocity', age)
+        # at once when the arm moved, else at the keep-alive pace
+        return self.output(self.zeros(), now, force=moving)
+
+    # --- psi (eq. 7's gains) -------------------------------------------------------------
+
+    def set_psi(self, modality, values):
+        """Take a modality's gains (1 or one per unit); remember their strength."""
+        self.psi[modality] = np.array(values, dtype=float)
+        self.psi_cache = None
+        strength = np.abs(self.psi[modality])
+        if np.any(strength > 0):
+            self.psi_magnitude[modality] = np.where(strength > 0, strength, np.max(strength))
+
+    def psi_for(self, modality, action):
+        """Return the gains an action (activate, inhibit, invert) gives a modality."""
+        return reaction.psi_for(action, self.psi_magnitude[modality])
+
+    def psi_matrix(self):
+        """Return psi, units x modalities; made again only when psi or the units change."""
+        if self.psi_cache is None:
+            n = len(self.su_ids)
+            self.psi_cache = np.stack([
+                np.broadcast_to(self.psi[m], (n,)) if self.psi[m].size in (1, n)
+                else np.zeros(n) for m in self.modalities], axis=1)
+        return self.psi_cache
+
+    # --- the tile ------------------------------------------------------------------------
+
+    def set_tile(self, table, now):
+        """Take the active tile's table (checked: see check_tile), or None: no tile."""
+        if table is None:
+            self.tile = self.mapped = None
+            return
+        # the same tile again (the map server's 10 Hz): the tile in our order is kept,
+        # not made again on the next reacting frame (at 1260 x 50, milliseconds)
+        self.tile_rx_s = now
+        if self.tile is None or not np.array_equal(self.tile, table):
+            self.tile, self.mapped = table, None
+            self.tile_changed_rx_s = now
+
+    def set_jacobian(self, jacobian, now):
+        """Take the active tile's Jacobians (units x 3 x dofs), or None: none."""
+        if jacobian is None:
+            self.jacobian = self.mapped_jacobian = None
+            return
+        check_jacobian_values(jacobian)
+        if self.jacobian is None or not np.array_equal(self.jacobian, jacobian):
+            self.jacobian, self.mapped_jacobian = jacobian, None
+        self.jacobian_rx_s = now
+
+    def set_tile_info(self, info):
+        """Take the active tile's info (wire.tile_message.parse_tile_info), or None."""
+        labels = None if info is None else (info['su_ids'], info['dof_names'])
+        old = None if self.tile_info is None else (self.tile_info['su_ids'],
+                                                   self.tile_info['dof_names'])
+        if labels is not None and labels != old:
+            self.mapping = self.mapped = self.mapped_jacobian = None
+        if info is not None and (self.tile_info is None
+                                 or info.get('index') != self.tile_info.get('index')):
+            self.fallback_said = False
+        self.tile_info = info
+
+    def tile_problem(self, now):
+        """Return why no tile may be used now, (a template, its value), or None."""
+        if self.tile is None or self.tile_info is None:
+            return 'no tile: no motion', None
+        if now - self.tile_rx_s > self.settings.tile_timeout_s:
+            return 'the active tile is {} s old: no motion', now - self.tile_rx_s
+        if self.tile.shape != (len(self.tile_info['su_ids']), len(self.tile_info['dof_names'])):
+            return 'the active tile does not match its labels: no motion', None
+        limit = self.settings.max_tile_distance_rad
+        if self.tile_info['distance'] > limit:
+            return (f'the nearest tile is {{}} rad away (limit {limit:.2f}): no motion',
+                    self.tile_info['distance'])
+        return None
+
+    def say_tile_problem(self, template, value):
+        """Say a problem with the tile: once as it begins, then every STATE_PERIOD_S."""
+        warning = self.tile_warnings.get(template)
+        if warning is None:
+            warning = self.tile_warnings[template] = CountedWarning(
+                self.logger, period_s=STATE_PERIOD_S, gap_s=STATE_GAP_S, digits=2)
+        warning(template, value)
+
+    # --- eqs. 7 and 8 --------------------------------------------------------------------
+
+    def compute(self, now):
+        """Return the joint velocity command of the current reactions (command order)."""
+        self.unit_reaction = reaction.superpose_unit_reactions(self.psi_matrix(),
+                                                               self.rho_matrix)  # eq. 7
+        if not np.count_nonzero(self.unit_reaction):    # (a third of .any()'s cost)
+            return self.zeros()    # no unit reacts: eq. 8 gives zero
+        problem = self.tile_problem(now)
+        if problem is not None:
+            self.say_tile_problem(*problem)
+            return self.zeros()
+        return self.command_for(self.unit_reaction)
+
+    def command_for(self, unit_reaction):
+        """Return the command of unit reactions rho_i (/skin/units order) through the tile."""
+        limit = self.settings.max_velocity_rad_s
+        if self.settings.reaction == 'normal_dls':
+            jacobian = self.tile_jacobian()
+            if jacobian is not None:
+                omega = np.zeros(jacobian.shape[2])
+                for i in np.flatnonzero(unit_reaction):
+                    omega += reaction.normal_velocities(jacobian[i], unit_reaction[i])
+                return reaction.clamp_velocities(omega, limit)
+            if not self.fallback_said:
+                self.fallback_said = True
+                self.logger.warn('normal_dls: the active tile has no Jacobians (a map '
+                                 'explored before tiles kept them: explore it again): eq. 8 '
+                                 'instead')
+        omega = reaction.map_to_joint_velocities(self.mapped_tile(), unit_reaction)  # eq. 8
+        return reaction.clamp_velocities(omega, limit)
+
+    def tile_jacobian(self):
+        """
+        Return the active tile's Jacobians (units x 3 x joints), or None if it has none.
+
+        Units in /skin/units order, joints in command order; None too for Jacobians that
+        are not this tile's.
+        """
+        info, jacobian = self.tile_info, self.jacobian
+        if (jacobian is None or not info.get('jacobian')
+                or jacobian.shape != (len(info['su_ids']), 3, len(info['dof_names']))
+                # published with its tile, back to back: one of another tile came before
+                # this tile did. (The same tile again, every 100 ms, keeps its Jacobians:
+                # between the two messages they are the last publication's, the same)
+                or self.jacobian_rx_s < self.tile_changed_rx_s - JACOBIAN_WITH_TILE_S):
+            return None
+        if self.mapped_jacobian is None:
+            self.mapped_jacobian = self.in_command_order(jacobian)
+        return self.mapped_jacobian
+
+    def mapped_tile(self):
+        """
+        Return the tile with its rows in /skin/units order and its columns in command order.
+
+        Units the tile does not know and joints it does not have get zero weights; made
+        again when a tile or the labels come (10 Hz), not on every frame.
+        """
+        if self.mapped is None:
+            self.mapped = self.in_command_order(self.tile)
+        return self.mapped
+
+    def in_command_order(self, table):
+        """
+        Return a tile's table (tile units x ... x tile joints) in our order.
+
+        Rows in /skin/units order, the last axis in command order; units the tile does
+        not know and joints it lacks are zeros.
+        """
+        rows, columns = self.tile_mapping()
+        tile_rows, tile_columns = np.flatnonzero(rows >= 0), np.flatnonzero(columns >= 0)
+        by_column = np.zeros(table.shape[:-1] + (len(columns),))
+        by_column[..., tile_columns] = table[..., columns[tile_columns]]
+        mapped = np.zeros((len(self.su_ids),) + by_column.shape[1:])
+        # add.at: a unit named twice in hostile labels sums, as eq. 8 would
+        np.add.at(mapped, rows[tile_rows], by_column[tile_rows])
+        return mapped
+
+    def tile_mapping(self):
+        """
+        Return (skin row of each tile row, tile column of each command joint), -1: none.
+
+        Computed when the unit list or the tile's labels change, not on every frame.
+        """
+        if self.mapping is None:
+            row_of = {u: i for i, u in enumerate(self.su_ids)}
+            names = self.tile_info['dof_names']
+            column = {n: i for i, n in enumerate(names)}
+            commanded = [self.joint_names.to_map(j) for j in self.joints] or names
+            self.mapping = (
+                np.array([row_of.get(u, -1) for u in self.tile_info['su_ids']], dtype=int),
+                np.array([column.get(j, -1) for j in commanded], dtype=int))
+            lacking = [j for j, c in zip(self.joints, self.mapping[1]) if c < 0]
+            if lacking:
+                # said once a tile's labels, not once a frame
+                self.logger.warn(f'joints {lacking} are not in the tile, which has {names}: '
+                                 f'they get zero velocity ({self.joint_names.describe()})')
+        return self.mapping
+
+    # --- what goes out --------------------------------------------------------------------
+
+    def command_size(self):
+        """Return how many joints a command has (command order, else the tile's)."""
+        if self.joints:
+            return len(self.joints)
+        return len(self.tile_info['dof_names']) if self.tile_info else 0
+
+    def zeros(self):
+        """Return a zero command."""
+        return np.zeros(self.command_size())
+
+    def moving(self):
+        """Return True when the last command sent moved the arm."""
+        return self.last_command is not None and bool(np.count_nonzero(self.last_command))
+
+    def output(self, command, now, force=False):
+        """
+        Return the command to publish now, or None.
+
+        A zero command goes out at keepalive_period_s only (``force``: at once); one of no
+        joint (no joints and no tile yet) never.
+        """
+        if command.size == 0:
+            return None
+        idle = not np.count_nonzero(command)     # a third of .any()'s cost
+        if idle and not force and now - self.last_publish_s < self.settings.keepalive_period_s:
+            return None
+        self.last_publish_s, self.last_command = now, command
+        return command
+
+    # --- quiet and reacting ----------------------------------------------------------------
+
+    @property
+    def reacting(self):
+        """Return True when the mixer commands the arm: react is on and no quiet lease runs."""
+        return self.settings.react and self.quiet_until_s is None
+
+    def fresh_baselines(self, now):
+        """Forget what came before a quiet spell: no baseline for a jump or an age."""
+        if self.su_ids:
+            self.impact = reaction.ImpactDetector(len(self.su_ids),
+                                                  self.settings.impact_threshold_m_s2)
+        self.rx_s.pop('accel', None)
+        self.prox_rx_s = -math.inf
+        self.branch_grace(now)
+
+    def quiet(self, now, wall=None):
+        """
+        Begin or renew a quiet lease; return (the command to publish or None, renewed).
+
+        The lease lasts quiet_lease_s of sim time and of wall time.
+        """
+        wall = time.monotonic() if wall is None else wall
+        renewed = self.quiet_until_s is not None
+        command = self.output(self.zeros(), now, force=True) if self.reacting else None
+        self.quiet_until_s = now + self.settings.quiet_lease_s
+        self.quiet_until_wall_s = wall + self.settings.quiet_lease_s
+        return command, renewed
+
+    def react_again(self, now):
+        """End a quiet lease, if one runs: react from now on."""
+        if self.quiet_until_s is not None:
+            self.fresh_baselines(now)
+        self.quiet_until_s = self.quiet_until_wall_s = None
+
+    def watchdog(self, now, hung_s, wall=None):
+        """
+        Look at the quiet lease and the reaction loop; return the command to publish or None.
+
+        The lease lapses once it has passed in sim time and in wall time; a loop silent for
+        ``hung_s`` while the arm moves stops it.
+        """
+        wall = time.monotonic() if wall is None else wall
+        if self.quiet_until_s is not None and now > self.quiet_until_s \
+                and wall > self.quiet_until_wall_s:
+            self.logger.warn(f'quiet lease lapsed: nobody asked for quiet in the last '
+                             f'{self.settings.quiet_lease_s:g} s (the explorer gone?): '
+                             'reacting again')
+            self.quiet_until_s = self.quiet_until_wall_s = None
+            self.fresh_baselines(now)
+        if not self.reacting:
+            return None
+        if self.moving() and now - self.loop_alive_s > hung_s:
+            # the last resort: the reaction loop itself has stopped going round
+            self.logger.error(f'the reaction loop has not run for {now - self.loop_alive_s:.2f}'
+                              ' s: zero velocity')
+            return self.output(self.zeros(), now, force=True)
+        return None
+
+    def time_jumped(self, now):
+        """Start every age afresh: the clock went back (a bag played again)."""
+        self.rx_s = {}
+        self.fresh_baselines(now)
+        self.tile_rx_s = self.jacobian_rx_s = self.last_publish_s = -math.inf
+        self.tile_changed_rx_s = -math.inf
+        self.loop_alive_s = now
+        if self.quiet_until_s is not None:
+            self.quiet_until_s = now + self.settings.quiet_lease_s    # a lease of the new time

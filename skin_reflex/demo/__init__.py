@@ -1,0 +1,1 @@
+"""The demo (``make demo``): its session, its touch trials and its report."""

@@ -1,0 +1,208 @@
+"""
+The exploration's port to the arm and the skin over DDS: what ``core.exploration`` asks.
+
+For one session (an exploration, the key poses, a return to the pose) it subscribes the
+1 kHz streams, polled (``skin_reflex.ros.polling``): every ``/skin/accel`` frame (a deep
+queue: none is lost between two polls), every ``/skin/proximity`` frame (touch
+detection) and the newest ``/joint_states``. ``next_tick`` waits for the next joint state
+and takes the frames that came meanwhile; while a record runs it keeps them, per skin
+branch, and the record's joint states. A joint state that names a joint twice is
+ignored; a second publisher of ``/joint_states`` aborts the session, naming both.
+Commands go out on ``velocity_controller/commands``.
+"""
+
+import time
+
+import numpy as np
+from sensor_msgs.msg import JointState
+from skin_reflex.core.exploration import ExplorationAborted
+from skin_reflex.ros import messages
+from skin_reflex.ros.polling import PolledReader
+from std_msgs.msg import Float64MultiArray
+
+# the publishers of /joint_states are counted this often (wall time) while a session runs
+JOINT_STATE_PUBLISHERS_S = 0.5
+# a session begins once no skin branch's unit list has come for this long (wall time):
+# the bridges' latched lists arrive as each is discovered, a moment apart
+UNITS_SETTLE_S = 0.5
+IDLE_S = 0.005          # a wait for frames still on their way looks this often
+
+
+class ExplorationPort:
+    """One session's streams of an explorer node; ``close`` it when the session ends."""
+
+    def __init__(self, node, branches, units_lock, keep_alive):
+        """
+        Subscribe the streams on a helper node of ``node``'s.
+
+        ``branches``: the node's SkinBranches (its units, read under ``units_lock``);
+        ``keep_alive()`` is called on every wait (the mixer's quiet lease).
+        """
+        self.node, self.branches, self.units_lock = node, branches, units_lock
+        self.keep_alive = keep_alive
+        self.reader = PolledReader(node, 'streams')
+        self.js = self.reader.subscribe(JointState, messages.JOINT_STATES, messages.LATEST,
+                                        raw=True)
+        self.accel = self.reader.subscribe(messages.Float32MultiArray, messages.SKIN_ACCEL,
+                                           messages.RECORDING, raw=True)
+        self.prox = self.reader.subscribe(messages.Float32MultiArray, messages.SKIN_PROXIMITY,
+                                          messages.RECORDING, raw=True)
+        self.state_reader = messages.JointStateReader()
+        self.counts = {}                 # accelerometer frames a branch sent this session
+        self.recording = None
+        self.highest = None              # the record's highest proximity of each unit
+        self.last_js = None
+        self.publishers_counted_s = -float('inf')
+        self.command_pub = node.command_pub
+
+    def close(self):
+        self.recording = None
+        self.reader.close()
+
+    # --- the skin ------------------------------------------------------------------------
+
+    def su_ids(self):
+        with self.units_lock:
+            return list(self.branches.su_ids) if self.branches.su_ids else None
+
+    def frame_count(self):
+        """Return how many accelerometer frames the stalest skin branch sent this session."""
+        return min((self.counts.get(name, 0) for name in self.branches.names()), default=0)
+
+    def collect_frames(self):
+        """Take the skin frames that arrived; keep them if a record is running."""
+        accel_msgs, prox_msgs = self.accel.take_all(), self.prox.take_all()
+        with self.units_lock:
+            if not len(self.branches):
+                return
+            recording = self.recording
+            for msg in accel_msgs:
+                try:
+                    branch, values = self.branches.read(msg, ('unit', 'axis'))
+                except ValueError as err:
+                    self.node.get_logger().warn(f'skin frame ignored: {err}',
+                                                throttle_duration_sec=2.0)
+                    continue
+                self.counts[branch.name] = self.counts.get(branch.name, 0) + 1
+                if recording is not None:
+                    recording['accel'].setdefault(branch.name, []).append(values)
+            if recording is None:
+                return
+            n = len(self.branches.su_ids)
+            for msg in prox_msgs:
+                try:
+                    branch, prox = self.branches.read(msg, ('unit',))
+                except ValueError:
+                    continue
+                if self.highest is None or len(self.highest) != n:
+                    self.highest = np.full(n, np.nan)
+                self.highest[branch.rows] = np.fmax(self.highest[branch.rows], prox)
+
+    def max_proximity(self):
+        """Return the record's highest proximity of each unit so far, or None."""
+        return self.highest
+
+    def wait_for_skin(self, timeout_s):
+        """Wait (wall time) until the unit list is known and skin frames arrive."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.keep_alive()
+            self.collect_frames()
+            with self.units_lock:
+                if self.branches.held and self.branches.take_held():
+                    self.node.units_changed_s = time.monotonic()
+            # and no branch's unit list came for a moment: the others' are in too
+            if self.su_ids() and self.frame_count() and \
+                    time.monotonic() - self.node.units_changed_s >= UNITS_SETTLE_S:
+                return
+            time.sleep(0.01)
+        raise ExplorationAborted('no skin frames (/skin/units, /skin/accel): is the skin '
+                                 'bridge running?')
+
+    # --- records -------------------------------------------------------------------------
+
+    def begin_record(self):
+        """Begin a record: the frames and joint states from now on are kept."""
+        self.collect_frames()   # older frames are not part of the record
+        self.recording = {'accel': {}, 'js': []}
+        self.highest = None
+
+    def recorded_frames(self):
+        """Return how many frames the running record holds of its stalest branch."""
+        per_branch = self.recording['accel']
+        return min((len(per_branch.get(name, ())) for name in self.branches.names()),
+                   default=0)
+
+    def end_record(self, frames):
+        """End the record; return it with its first ``frames`` frames of every branch."""
+        record, self.recording = self.recording, None
+        if not frames:
+            return record
+        # frame k of every branch, side by side in the union's unit order
+        per_branch = record['accel']
+        record['accel'] = np.concatenate([np.stack(per_branch[name][:frames])
+                                          for name in self.branches.names()], axis=1)
+        return record
+
+    def idle(self):
+        """Wait a moment for frames on their way, keeping the mixer quiet."""
+        self.keep_alive()
+        time.sleep(IDLE_S)
+        self.collect_frames()
+
+    # --- the arm -------------------------------------------------------------------------
+
+    def next_tick(self, timeout_s=2.0):
+        """
+        Wait for the next /joint_states; return (sim time, {name: position}).
+
+        The skin frames that arrived meanwhile are collected on the way.
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self.keep_alive()
+            self.collect_frames()
+            self.check_joint_state_publishers()
+            raw = self.js.newest()
+            if raw is not None:
+                try:
+                    state = self.state_reader.read(raw)
+                    positions = messages.positions_by_name(state)
+                    break
+                except ValueError as err:
+                    self.node.get_logger().warn(f'joint state ignored: {err}',
+                                                throttle_duration_sec=2.0)
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                raise ExplorationAborted('no /joint_states: is the arm running?')
+            self.js.wait(min(left, 0.1))
+        self.last_js = state
+        if self.recording is not None:
+            self.recording['js'].append((state.stamp_s, list(state.name),
+                                         state.position.tolist()))
+        return state.stamp_s, positions
+
+    def last_stamp_s(self):
+        """Return the stamp of the last joint state taken (sim time)."""
+        return self.last_js.stamp_s
+
+    def check_joint_state_publishers(self):
+        """Abort when /joint_states has more than one publisher (which one is the arm)."""
+        now = time.monotonic()
+        if now - self.publishers_counted_s < JOINT_STATE_PUBLISHERS_S:
+            return
+        self.publishers_counted_s = now
+        topic = self.js.subscription.topic_name
+        if self.node.count_publishers(topic) <= 1:
+            return
+        names = sorted({f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                        for info in self.node.get_publishers_info_by_topic(topic)})
+        raise ExplorationAborted(f'{topic} has {len(names)} publishers ({", ".join(names)}): '
+                                 'the arm is moved by what one of them says, and the other '
+                                 'may say something else; stop the other one')
+
+    def command(self, velocities):
+        self.command_pub.publish(Float64MultiArray(data=[float(v) for v in velocities]))
+
+    def progress(self, text):
+        self.node.progress(text)

@@ -1,0 +1,102 @@
+"""The shutdown every executable shares (skin_reflex.ros.node_main), in a process of its own."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+STUCK = """
+import re
+from skin_reflex.ros.node_main import teardown
+
+class Node:
+    def destroy_node(self):
+        # C code that holds the GIL and does not end, as Fast DDS's participant deletion
+        # did (a spinning wait for a callback that waits for it)
+        re.match(r'(a+)+$', 'a' * 64 + 'b')
+
+teardown([Node()], timeout_s={timeout})
+"""
+
+QUICK = """
+import time
+from skin_reflex.ros.node_main import teardown
+
+class Node:
+    def destroy_node(self):
+        pass
+
+teardown([Node()], timeout_s={timeout})
+time.sleep({timeout} + 1.0)     # the watchdog, had it stayed, would end the process here
+print('after the teardown')
+"""
+
+
+def run(script, timeout_s=1.0):
+    return subprocess.run([sys.executable, '-c', script.format(timeout=timeout_s)],
+                          capture_output=True, text=True, timeout=120.0)
+
+
+def test_a_teardown_that_hangs_holding_the_gil_still_ends_the_process():
+    done = run(STUCK)
+    assert done.returncode == 1, (done.returncode, done.stderr)
+    # where every thread was: what a user can report
+    assert 'Timeout' in done.stderr and 'destroy_node' in done.stderr, done.stderr
+
+
+def test_a_teardown_that_ends_leaves_the_process_to_end_by_itself():
+    done = run(QUICK)
+    assert done.returncode == 0, (done.returncode, done.stderr)
+    assert 'after the teardown' in done.stdout
+
+
+# --- Ctrl-C at any moment of a node's life ---------------------------------------------------
+
+EARLY = """
+import os, signal, sys
+sys.argv[0] = 'map_server'        # as ros2 run runs it: the console script
+import skin_reflex.nodes          # what the console script imports first
+os.kill(os.getpid(), signal.SIGINT)     # Ctrl-C while the node's module is still importing
+from skin_reflex.nodes.map_server import main
+sys.exit(main(['map_server', '--ros-args', '-p', 'use_sim_time:=false']))
+"""
+
+
+def test_a_ctrl_c_before_main_runs_ends_the_node_cleanly(tmp_path):
+    # it raised a KeyboardInterrupt inside an import: a traceback, and exit code -2
+    env = dict(os.environ, ROS_HOME=str(tmp_path))
+    done = subprocess.run([sys.executable, '-c', EARLY], capture_output=True, text=True,
+                          timeout=120.0, env=env)
+    assert done.returncode == 0, (done.returncode, done.stderr[-2000:])
+    assert 'Traceback' not in done.stderr, done.stderr[-2000:]
+
+
+def test_sigints_that_keep_coming_while_a_node_ends_leave_its_exit_code_0(tmp_path):
+    """
+    Under ros2 launch the terminal's SIGINT and launch's come a moment apart.
+
+    One that came once the interpreter was ending, after it had put the signals' default
+    action back, killed the process: exit code -2, "process has died" (issue #20, kuka_sim
+    once in 8 launches). SIGINTs every half millisecond, until it has ended, find that
+    moment every time.
+    """
+    from skin_reflex.bringup.domains import next_domain_id
+    from skin_reflex.bringup.processes import node_command, ros_env
+    env = dict(ros_env(next_domain_id()), ROS_HOME=str(tmp_path))
+    for _ in range(3):
+        process = subprocess.Popen(node_command('map_server', ['-p', 'use_sim_time:=false']),
+                                   env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   text=True)
+        # started once it says where its map is
+        assert 'no map yet' in process.stdout.readline()
+        process.send_signal(signal.SIGINT)
+        while process.poll() is None:
+            try:
+                process.send_signal(signal.SIGINT)
+            except ProcessLookupError:
+                break
+            time.sleep(0.0005)
+        output = process.stdout.read()
+        assert process.returncode == 0, (process.returncode, output[-2000:])
+        assert 'Traceback' not in output, output[-2000:]

@@ -1,0 +1,142 @@
+"""
+The exploration procedure (core/exploration.py), without ROS, over a port of the test's.
+
+The port is an ideal arm of two joints (each joint's position the integral of its
+commanded velocity) and a skin of three units whose accelerometers read what a known
+Jacobian C says the joints' accelerations give, plus gravity and noise: the tile the
+procedure hands back has C's Jacobians and w*'s signs. The rules around it: frames that
+stop abort the exploration, a touch aborts it.
+"""
+
+import logging
+
+import numpy as np
+import pytest
+from skin_reflex.core.compare import ideal_lateral
+from skin_reflex.core.exploration import Exploration, ExplorationAborted
+from skin_reflex.core.joint_names import JointNames
+
+JOINTS = ['j1', 'j2']
+UNITS = [1, 2, 3]
+# each unit's Jacobian in its own frame (3 x 2, m/rad)
+C = np.array([[[0.2, 0.0], [0.0, 0.1], [-0.3, 0.0]],
+              [[0.0, 0.3], [0.1, 0.0], [0.0, 0.25]],
+              [[0.15, 0.1], [0.0, 0.0], [0.2, -0.3]]])
+# what each unit's accelerometer reads at rest (m/s^2, its frame): gravity's reaction
+GRAVITY = np.array([[0.0, 0.0, 9.81], [9.81, 0.0, 0.0], [0.0, -6.94, 6.94]])
+DT = 0.001
+# the pose_explorer's defaults (ros/parameters.py), those the procedure reads
+DEFAULTS = {'amplitude_rad_s': 0.4, 'frequency_hz': 2.0, 'duration_s': 0.5,
+            'window': 'rectangular', 'weight_method': 'paper_eq6', 'excitation': 'sequential',
+            'pre_s': 0.5, 'post_s': 0.5, 'max_velocity_rad_s': 1.0,
+            'max_acceleration_rad_s2': 10.0, 'noise_floor_m_s2': 0.5,
+            'return_tolerance_rad': 0.02, 'max_retries': 1, 'move_speed_rad_s': 0.4,
+            'move_tolerance_rad': 0.003, 'touch_threshold_ticks': 350.0,
+            'skin_rate_hz': 1000.0, 'skin_timeout_s': 0.25}
+
+
+class IdealArm:
+    """The procedure's port: an arm that does what it is told, and a skin that feels it."""
+
+    def __init__(self, seed=0):
+        self.rng = np.random.default_rng(seed)
+        self.t, self.q = 0.0, np.array([0.3, -0.5])
+        self.velocity = self.previous = np.zeros(2)
+        self.recording, self.frames, self.touched = None, 0, None
+        self.frames_stop_at = None
+        self.lines = []
+
+    def su_ids(self):
+        return list(UNITS)
+
+    def command(self, velocities):
+        self.velocity = np.array(velocities, dtype=float)
+
+    def next_tick(self, timeout_s=2.0):
+        self.t += DT
+        self.q = self.q + self.velocity * DT
+        qdd = (self.velocity - self.previous) / DT
+        self.previous = self.velocity
+        if self.frames_stop_at is None or self.t < self.frames_stop_at:
+            accel = C @ qdd + GRAVITY + self.rng.normal(0, 0.05, (3, 3))
+            self.frames += 1
+            if self.recording is not None:
+                self.recording['accel'].append(accel)
+        if self.recording is not None:
+            self.recording['js'].append((self.t, list(JOINTS), self.q.tolist()))
+        return self.t, dict(zip(JOINTS, self.q.tolist()))
+
+    def frame_count(self):
+        return self.frames
+
+    def begin_record(self):
+        self.recording = {'accel': [], 'js': []}
+
+    def recorded_frames(self):
+        return len(self.recording['accel'])
+
+    def end_record(self, frames):
+        record, self.recording = self.recording, None
+        if frames:
+            record['accel'] = np.stack(record['accel'][:frames])
+        return record
+
+    def max_proximity(self):
+        return self.touched
+
+    def idle(self):
+        pass
+
+    def last_stamp_s(self):
+        return self.t
+
+    def progress(self, text):
+        self.lines.append(text)
+
+
+def explore(arm, **changes):
+    settings = dict(DEFAULTS, **changes)
+    exploration = Exploration(arm, settings, JointNames(), logging.getLogger('test'))
+    return exploration.explore_pose(JOINTS, 'pose')
+
+
+@pytest.mark.parametrize('method', ['paper_eq6', 'regression'])
+def test_an_exploration_gives_the_jacobians_and_the_signs_of_the_weights(method):
+    arm = IdealArm()
+    tile, records = explore(arm, weight_method=method)
+    assert tile.dof_names == tuple(JOINTS) and tile.su_ids == tuple(UNITS)
+    assert tile.method == method and list(records) == JOINTS
+    np.testing.assert_allclose(tile.pose, [0.3, -0.5], atol=0.003)
+    # the regression's Jacobians, whatever the weights' method
+    np.testing.assert_allclose(tile.jacobian, C, atol=0.02)
+    ideal = np.array([ideal_lateral(c) for c in C])
+    strong = np.abs(ideal) >= 0.1
+    assert np.all(np.sign(tile.lateral[strong]) == np.sign(ideal[strong])), tile.lateral
+    assert arm.lines == ['pose: dof 1/2 j1', 'pose: dof 2/2 j2']
+    # the rest before each pattern: what the units read of gravity
+    np.testing.assert_allclose(tile.gravity, GRAVITY, atol=0.01)
+    # a pattern's sim time, the moves back to the pose left out: 2 x 1.5 s, and a little
+    assert 3.0 <= tile.duration_s < 3.2
+
+
+def test_simultaneous_excitation_gives_every_column_from_one_record():
+    arm = IdealArm()
+    tile, records = explore(arm, weight_method='regression', excitation='simultaneous')
+    assert records == {} and arm.lines == ['pose: all 2 dofs at once']
+    np.testing.assert_allclose(tile.jacobian, C, atol=0.03)
+    # from the 0.1 s at rest before the patterns: noise of 0.05 m/s^2 / sqrt(90)
+    np.testing.assert_allclose(tile.gravity, GRAVITY, atol=0.03)
+
+
+def test_frames_that_stop_for_good_abort_the_exploration():
+    arm = IdealArm()
+    arm.frames_stop_at = 0.8          # mid-pattern of the first joint
+    with pytest.raises(ExplorationAborted, match='skin frames stopped: none for'):
+        explore(arm)
+
+
+def test_a_touched_unit_aborts_the_exploration():
+    arm = IdealArm()
+    arm.touched = np.array([30.0, 400.0, 30.0])
+    with pytest.raises(ExplorationAborted, match=r'units \[2\] were touched'):
+        explore(arm)

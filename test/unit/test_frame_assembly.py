@@ -1,0 +1,117 @@
+"""
+The skin bridge's procedure (core/frame_assembly.py), without ROS: datagrams into frames.
+
+The same rules the skin_bridge node is tested for over UDP and DDS (test/node), here with
+the clock in the test's hand.
+"""
+
+import types
+
+import numpy as np
+from skin_reflex.core.frame_assembly import DISCOVERY_ROUNDS, FrameAssembler
+from skin_reflex.wire import datagram
+
+UNITS = [3, 7, 11]
+SETTINGS = types.SimpleNamespace(discovery_s=0.2, silence_timeout_s=0.05, freeze_samples=500,
+                                 temperature_decimation=100)
+
+
+class Quiet:
+    def __init__(self):
+        self.lines = []
+
+    def warn(self, text):
+        self.lines.append(text)
+
+    info = warn
+
+
+def assembler(su_ids=UNITS):
+    frames, units = [], []
+    frames_of = FrameAssembler(SETTINGS, Quiet(), units.append,
+                               lambda a, p, t: frames.append((a, p, t)))
+    if su_ids:
+        frames_of.set_units(su_ids)
+    return frames_of, frames, units
+
+
+def send(assembly, unit, sequence, now, prox=30, accel=(0, 0, 256), stamp_us=None):
+    data = datagram.encode_fields(unit, sequence, int(now * 1e6) if stamp_us is None
+                                  else stamp_us, *accel, prox, 2500)
+    fields = assembly.decode(data)
+    if fields is not None:
+        assembly.take(fields, now)
+    return fields
+
+
+def test_a_frame_goes_out_once_every_unit_has_sent_its_sample():
+    assembly, frames, units = assembler()
+    assert units == [UNITS]
+    for k, unit in enumerate(UNITS):
+        send(assembly, unit, 1, 1.0, prox=400 if unit == 7 else 30)
+        assert len(frames) == (1 if k == 2 else 0)
+    accel, prox, temp = frames[0]
+    np.testing.assert_allclose(prox, [30, 400, 30])
+    np.testing.assert_allclose(accel[:, 2], 256 * datagram.ACCEL_M_S2_PER_COUNT, rtol=1e-6)
+    assert temp is None and assembly.counters['accepted'] == 3
+
+
+def test_bad_late_and_unknown_datagrams_are_each_counted_once():
+    assembly, frames, _ = assembler()
+    for unit in UNITS:
+        send(assembly, unit, 5, 1.0)
+    assert assembly.decode(b'HS\x01garbage') is None               # short
+    send(assembly, 99, 6, 1.001)                                    # unknown unit
+    send(assembly, 3, 4, 1.001)                                     # late
+    send(assembly, 7, 8, 1.001)                                     # 2 samples lost
+    c = assembly.counters
+    assert (c['short'], c['unknown_unit'], c['out_of_order'], c['missing']) == (1, 1, 1, 2)
+    assert c['received'] == 7
+
+
+def test_a_lone_jump_is_dropped_and_a_lasting_one_followed():
+    assembly, frames, _ = assembler()
+    for unit in UNITS:
+        send(assembly, unit, 1, 1.0)
+    send(assembly, 3, 100000, 1.001)                    # a corrupt counter, once
+    assert assembly.counters['jump'] == 1
+    for k in range(3):                                  # a restarted unit: it lasts
+        send(assembly, 3, 500000 + k, 1.002 + k * 0.001)
+    assert assembly.counters['jump'] == 3
+    assert any('jumped' in line for line in assembly.logger.lines)
+
+
+def test_a_silent_unit_is_dead_and_its_row_nan():
+    assembly, frames, _ = assembler()
+    for k in range(1, 100):
+        for unit in UNITS[:2]:                          # unit 11 never speaks again
+            send(assembly, unit, k, 1.0 + k * 0.001)
+    _, prox, _ = frames[-1]
+    assert np.isnan(prox[2]) and not np.isnan(prox[:2]).any()
+    health = {unit: dead for unit, dead, _ in assembly.unit_health(1.1)}
+    assert health == {3: False, 7: False, 11: True}
+
+
+def test_units_are_discovered_from_the_first_datagrams():
+    assembly, frames, units = assembler(su_ids=None)
+    for k, unit in enumerate([11, 3, 7, 3]):
+        send(assembly, unit, k + 1, 1.0 + 0.1 * k)
+    assert units == []          # 0.3 s, but only one round of the three units
+    rounds = DISCOVERY_ROUNDS * 3
+    for k in range(rounds):
+        send(assembly, UNITS[k % 3], 10 + k, 1.3 + 0.001 * k)
+    assert units == [[3, 7, 11]]
+    # every datagram counted once: as discovery until the list was fixed, then taken
+    assert assembly.counters['discovery'] + assembly.counters['accepted'] == 4 + rounds
+
+
+def test_a_backlog_read_late_is_discovered_whole_not_from_its_first_datagrams():
+    # a busy machine: the bridge reads two datagrams, then nothing for longer than
+    # discovery_s, then the backlog of every unit
+    assembly, frames, units = assembler(su_ids=None)
+    all_units = list(range(1, 16))
+    send(assembly, 1, 1, 1.0)
+    send(assembly, 2, 1, 1.0)
+    for k in range(10 * len(all_units)):
+        send(assembly, all_units[k % 15], 2 + k // 15, 1.5)
+    assert units == [all_units]

@@ -1,0 +1,168 @@
+"""
+The reflex mixer's procedure (core/mixer.py), without ROS: frames, tile and psi in, commands out.
+
+The same rules the reflex_mixer node is tested for over DDS (test/node), here with the
+clock in the test's hand: eqs. 7 and 8, the clamp, the safety rules (no tile, a tile too
+far or too old, stale frames, a clock that stopped) and the quiet lease.
+"""
+
+import numpy as np
+import pytest
+from skin_reflex.core.joint_names import JointNames
+from skin_reflex.core.mixer import check_psi, check_tile, Mixer, MODALITIES
+
+UNITS = [1, 2, 3]
+JOINTS = ['j1', 'j2']
+TILE = np.array([[0.5, -0.25], [-1.0, 0.75], [0.0, 0.1]])
+INFO = {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS}
+
+
+class Settings(dict):
+    """The mixer's parameters by name, as the node's Settings gives them."""
+
+    __getattr__ = dict.__getitem__
+
+    def __setattr__(self, name, value):
+        self[name] = value
+
+
+# the reflex_mixer's defaults (ros/parameters.py), those the procedure reads
+DEFAULTS = {'max_velocity_rad_s': 0.5, 'proximity_threshold_ticks': 350.0,
+            'proximity_mode': 'switch', 'reaction': 'lateral_eq8', 'stale_timeout_s': 0.02,
+            'tile_timeout_s': 0.5, 'max_tile_distance_rad': 0.6, 'keepalive_period_s': 0.05,
+            'skin_rate_hz': 1000.0, 'clock_rate_hz': 100.0, 'react': True,
+            'quiet_lease_s': 1.0, 'chill_threshold_k': 1.0, 'impact_threshold_m_s2': 40.0}
+
+
+class Lines:
+    """A logger that keeps its lines."""
+
+    def __init__(self):
+        self.lines = []
+
+    def warn(self, text):
+        self.lines.append(text)
+
+    info = error = warning = warn
+
+
+def make_mixer(**changes):
+    """Return (mixer, logger) with the node's defaults, a tile of TILE, sim time 10 s."""
+    settings = Settings(DEFAULTS, stale_timeout_s=0.5, **changes)
+    logger = Lines()
+    mixer = Mixer(settings, MODALITIES, {m: [0.4] for m in MODALITIES}, JOINTS, JointNames(),
+                  logger)
+    mixer.set_units(UNITS, [''], 10.0)
+    mixer.set_tile_info(dict(INFO))
+    mixer.set_tile(TILE, 10.0)
+    return mixer, logger
+
+
+def frame(mixer, prox, now):
+    """Return the command of a proximity frame at now (the only branch heard then)."""
+    mixer.heard('', now)
+    return mixer.react(np.array(prox, dtype=float), now)
+
+
+def test_a_touched_unit_gives_psi_times_its_tile_row_and_two_sum():
+    mixer, _ = make_mixer()
+    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.0), 0.4 * TILE[0])   # eqs. 7, 8
+    np.testing.assert_allclose(frame(mixer, [400, 0, 1000], 10.001),
+                               0.4 * (TILE[0] + TILE[2]))
+
+
+def test_a_command_is_scaled_as_a_whole_into_the_velocity_limit():
+    mixer, _ = make_mixer()
+    mixer.set_psi('proximity', [0.4, 1.0, 0.4])
+    # TILE[1] + 0.4 TILE[2] = [-1.0, 0.79]: into 0.5 rad/s, its direction kept
+    np.testing.assert_allclose(frame(mixer, [0, 400, 400], 10.0), [-0.5, 0.395])
+
+
+def test_inhibit_and_invert_keep_the_gain_for_activate():
+    mixer, _ = make_mixer()
+    mixer.set_psi('proximity', mixer.psi_for('proximity', 'invert'))
+    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.0), -0.4 * TILE[0])
+    mixer.set_psi('proximity', mixer.psi_for('proximity', 'inhibit'))
+    assert not np.any(frame(mixer, [400, 0, 0], 10.1))
+    mixer.set_psi('proximity', mixer.psi_for('proximity', 'activate'))
+    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.2), 0.4 * TILE[0])
+
+
+def test_no_tile_a_far_tile_and_an_old_tile_give_no_motion_and_say_why():
+    mixer, logger = make_mixer()
+    mixer.set_tile_info(dict(INFO, distance=0.7))
+    assert not np.any(frame(mixer, [400, 0, 0], 10.0))
+    assert 'the nearest tile is 0.70 rad away (limit 0.60): no motion' in logger.lines
+    mixer.set_tile_info(dict(INFO))
+    assert not np.any(frame(mixer, [400, 0, 0], 11.0))          # 1 s old, timeout 0.5 s
+    assert any('the active tile is 1.00 s old' in line for line in logger.lines)
+    mixer.set_tile(None, 11.0)
+    assert not np.any(frame(mixer, [400, 0, 0], 11.0))
+
+
+def test_stale_frames_stop_the_arm_and_the_keepalive_repeats_zero():
+    mixer, _ = make_mixer()
+    assert np.any(frame(mixer, [400, 0, 0], 10.0))
+    assert not np.any(mixer.no_frame(10.6))         # the frames stopped: zero at once
+    assert mixer.no_frame(10.61) is None            # then at the keep-alive pace only
+    assert not np.any(mixer.no_frame(10.7))
+
+
+def test_a_clock_that_stops_while_frames_come_gives_zero_within_its_margin():
+    mixer, logger = make_mixer()
+    mixer.sim_time = True
+    limit = mixer.clock_stop_frames                   # 5 x 1000 / 100
+    assert limit == 50
+    # the frame of the tick, then limit more, then the one that is too many
+    commands = [frame(mixer, [400, 0, 0], 10.0) for _ in range(limit + 2)]
+    assert all(np.any(c) for c in commands[:limit] if c is not None)
+    assert not np.any(commands[-1])
+    assert any('/clock stopped?' in line for line in logger.lines)
+    assert np.any(frame(mixer, [400, 0, 0], 10.01))    # the clock moves on: so does the arm
+    # on wall time the clock never stops
+    mixer.sim_time = False
+    assert all(np.any(frame(mixer, [400, 0, 0], 10.02)) for _ in range(2 * limit))
+
+
+def test_a_quiet_lease_lapses_only_when_sim_time_and_wall_time_have_both_passed():
+    mixer, logger = make_mixer()
+    command, renewed = mixer.quiet(10.0, wall=100.0)
+    assert not np.any(command) and not renewed and not mixer.reacting
+    mixer.watchdog(50.0, 0.5, wall=100.5)            # the clock jumped 40 s ahead
+    assert not mixer.reacting
+    mixer.watchdog(10.5, 0.5, wall=102.0)            # wall time passed, sim time not
+    assert not mixer.reacting
+    mixer.watchdog(11.5, 0.5, wall=102.0)
+    assert mixer.reacting and any('quiet lease lapsed' in line for line in logger.lines)
+
+
+def test_a_unit_the_tile_does_not_know_and_a_joint_it_lacks_get_no_weight():
+    mixer, logger = make_mixer()
+    mixer.joints = ['j2', 'j3', 'j1']
+    mixer.set_units([3, 9, 1], [''], 10.0)
+    np.testing.assert_allclose(frame(mixer, [0, 400, 400], 10.0),
+                               0.4 * np.array([TILE[0, 1], 0.0, TILE[0, 0]]))
+    assert any("joints ['j3'] are not in the tile" in line for line in logger.lines)
+
+
+def test_psi_and_tiles_that_cannot_be_used_are_refused_with_the_reason():
+    assert check_psi('psi.proximity', [0.4, 0.4], 3) == \
+        'psi.proximity needs 1 or 3 finite values, got [0.4, 0.4]'
+    assert 'must lie in -10..10' in check_psi('psi.proximity', [11.0], None)
+    assert check_psi('psi.proximity', [0.4], 3) is None
+    for bad, reason in ((np.where(TILE > 0.6, np.nan, TILE), 'NaN or infinite'),
+                        (TILE * 3.0, 'beyond the 1 that eq. 6 allows')):
+        with pytest.raises(ValueError, match=reason):
+            check_tile(bad)
+
+
+def test_normal_dls_moves_a_unit_along_its_normal_on_the_tiles_jacobians():
+    from skin_reflex.core import reaction
+    mixer, logger = make_mixer(reaction='normal_dls')
+    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.0), 0.4 * TILE[0])   # no Jacobians
+    assert any('has no Jacobians' in line for line in logger.lines)
+    jacobian = np.array([[[0.25, -0.125], [0.0, 0.5], [-0.5, 0.25]]] * 3)
+    mixer.set_tile_info(dict(INFO, jacobian=True))
+    mixer.set_jacobian(jacobian, 10.0)
+    expected = reaction.clamp_velocities(reaction.normal_velocities(jacobian[0], 0.4), 0.5)
+    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.0), expected)
