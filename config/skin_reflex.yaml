@@ -116,6 +116,19 @@
     # the pose explorer whose new tiles are stored; tiles from any other node are refused
     #   (relative: in this node's namespace) [read-only]
     explorer_node: 'pose_explorer'
+    # explored: the nearest explored tile (the paper's); skin_model: the calibrated skin model's
+    #   tile at the current pose; auto: the explored tile within model_distance_rad, the model
+    #   elsewhere [live]
+    tile_source: 'explored'
+    # under tile_source auto, the model is used where the nearest explored tile is farther than
+    #   this [0 to 100, live]
+    model_distance_rad: 0.6
+    # the robot with its calibrated skin, a URDF (map calibrate's or ~/calibrate's output), loaded
+    #   at start ('': <map_file>_skin.urdf beside the map file); ~/calibrate writes it [read-only]
+    skin_model_file: ''
+    # the robot's URDF that ~/calibrate puts the skin on, its su_ links ignored ('': the installed
+    #   urdf/kuka_lbr_skin.urdf) [read-only]
+    robot_urdf: ''
 
 /**/reflex_mixer:
   ros__parameters:

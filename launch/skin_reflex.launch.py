@@ -6,8 +6,10 @@ interface takes ``velocity_controller/commands`` and publishes ``joint_states``)
 ``explorer`` (true: start the pose explorer), ``use_sim_time`` (default: as ``sim``),
 ``map_file`` (default: the map server's, ``$ROS_HOME/skin_reflex/map.yaml``),
 ``params_file`` (default: the installed ``config/skin_reflex.yaml``), ``namespace``,
-``rviz`` (true: robot_state_publisher with the URDF, and RViz with
-``config/skin_reflex.rviz``), ``reflex_path`` (true, the default: the skin bridge and the
+``rviz`` (true: robot_state_publisher with the robot and its calibrated skin, the map
+server's skin model beside the map file, or the shipped URDF before any calibration, and
+RViz with ``config/skin_reflex.rviz``), ``tile_source`` (the map server's: explored,
+skin_model, auto), ``reflex_path`` (true, the default: the skin bridge and the
 reflex mixer in one process, ``reflex_path``; false: two processes).
 
 The node list and each node's parameters come from ``skin_reflex.bringup.plan.launch_plan``,
@@ -21,7 +23,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from skin_reflex.bringup.plan import COMBINED, launch_plan
+from skin_reflex.bringup.plan import COMBINED, launch_plan, rviz_description
 
 ARGUMENTS = {
     'sim': ('true', 'kuka_sim stands in for the arm and its skin'),
@@ -31,6 +33,8 @@ ARGUMENTS = {
     'params_file': ('', 'parameter file (empty: the installed config/skin_reflex.yaml)'),
     'namespace': ('', 'namespace of every node and topic'),
     'rviz': ('false', 'robot_state_publisher and RViz with config/skin_reflex.rviz'),
+    'tile_source': ('', "the map server's tile_source: explored, skin_model or auto "
+                    '(empty: the parameter file\'s)'),
     'reflex_path': ('true', 'the skin bridge and the reflex mixer in one process (no DDS '
                     'hop between a skin frame and its command); false: two processes'),
 }
@@ -53,10 +57,10 @@ def nodes(context):
         for executable, parameters in launch_plan(
             sim=sim, explorer=flag(value['explorer']), use_sim_time=use_sim_time,
             map_file=value['map_file'], params_file=value['params_file'],
-            reflex_path=flag(value['reflex_path']))]
+            reflex_path=flag(value['reflex_path']), tile_source=value['tile_source'])]
     if flag(value['rviz']):
         share = get_package_share_directory('skin_reflex')
-        with open(os.path.join(share, 'urdf', 'kuka_lbr_skin.urdf'), encoding='utf-8') as f:
+        with open(rviz_description(value['map_file']), encoding='utf-8') as f:
             description = f.read()
         actions += [
             Node(package='robot_state_publisher', executable='robot_state_publisher',

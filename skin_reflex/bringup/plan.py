@@ -6,6 +6,8 @@ What the system is: its executables, the nodes each holds, and their parameters.
 ``launch_plan`` is what the launch file starts.
 """
 
+import os
+
 from skin_reflex.ros.paths import share_path
 
 NODES = ('kuka_sim', 'skin_bridge', 'map_server', 'reflex_mixer', 'pose_explorer')
@@ -34,14 +36,15 @@ def node_names(executable):
 
 
 def launch_plan(sim=True, explorer=True, use_sim_time=None, map_file='', params_file='',
-                reflex_path=True):
+                reflex_path=True, tile_source=''):
     """
     Return what the launch file starts: [(executable, [parameter file, overrides])].
 
     ``sim``: kuka_sim stands in for the arm (else your arm's velocity interface is on
     the graph); ``use_sim_time`` defaults to ``sim``; ``map_file`` overrides the map
     server's; ``params_file`` replaces the shipped one; ``reflex_path`` (the default)
-    runs the skin bridge and the mixer in one process, False in two.
+    runs the skin bridge and the mixer in one process, False in two; ``tile_source``
+    overrides the map server's (explored, skin_model, auto).
     """
     use_sim_time = sim if use_sim_time is None else use_sim_time
     plan = []
@@ -49,6 +52,8 @@ def launch_plan(sim=True, explorer=True, use_sim_time=None, map_file='', params_
         overrides = {} if executable == 'kuka_sim' else {'use_sim_time': bool(use_sim_time)}
         if executable == 'map_server' and map_file:
             overrides['map_file'] = map_file
+        if executable == 'map_server' and tile_source:
+            overrides['tile_source'] = tile_source
         plan.append((executable, [params_file or parameter_file(), overrides]))
     return plan
 
@@ -56,3 +61,16 @@ def launch_plan(sim=True, explorer=True, use_sim_time=None, map_file='', params_
 def parameter_file():
     """Return the shipped parameter file: every node's parameters with their defaults."""
     return share_path('config', 'skin_reflex.yaml')
+
+
+def rviz_description(map_file=''):
+    """
+    Return the path of the URDF RViz shows: the calibrated skin model, else the shipped one.
+
+    The calibrated model is the map server's default ``skin_model_file``, beside the map
+    file (``python -m skin_reflex map calibrate`` or ``~/calibrate`` writes it).
+    """
+    from skin_reflex.ros.paths import default_map_file, default_urdf
+    from skin_reflex.ros.skin_model_port import beside_map
+    model = beside_map(map_file or default_map_file())
+    return model if os.path.exists(model) else default_urdf()

@@ -143,7 +143,7 @@ class Fit:
     def residual_vector(self, rotation, t, c=None, g=None):
         c = self.c if c is None else c
         g = self.g if g is None else g
-        rows = c @ rotation.T - self.a - np.cross(self.b, t)
+        rows = c @ rotation.T - self.a + self.b @ skew(t).T      # b x t = -(t x b)
         grav = self.w * (g @ rotation.T - self.up)
         return np.concatenate([rows.ravel(), grav.ravel()])
 
@@ -190,7 +190,7 @@ class Fit:
             new_t = t + step[3:]
             new_cost = np.sum(self.residual_vector(new_rotation, new_t) ** 2)
             if new_cost < cost:
-                converged = cost - new_cost < 1e-12 * max(cost, 1e-30) + 1e-24
+                converged = cost - new_cost < 1e-9 * cost + 1e-24
                 rotation, t, cost = new_rotation, new_t, new_cost
                 damping = max(damping / 10.0, 1e-9)
                 if converged or np.linalg.norm(step) < 1e-10:

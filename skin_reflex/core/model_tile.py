@@ -13,9 +13,9 @@ import numpy as np
 
 from skin_reflex.core.compare import ideal_lateral
 from skin_reflex.core.robot_model import RobotModel
-from skin_reflex.core.smmap import Tile
+from skin_reflex.core.smmap import AUTO, EXPLORED, SKIN_MODEL, Tile
 
-METHOD = 'skin_model'
+METHOD = SKIN_MODEL
 
 
 class SkinModel:
@@ -47,3 +47,22 @@ class SkinModel:
         lateral = np.array([ideal_lateral(c) for c in jacobian]).reshape(len(self.su_ids), n)
         return Tile(self.su_ids, self.dof_names, pose, lateral, method=METHOD,
                     jacobian=jacobian)
+
+
+def choose_tile(smmap, model, positions, tile_source, model_distance_rad):
+    """
+    Return (index, tile, distance, source) for a pose, or None when there is no tile.
+
+    ``explored``: the nearest tile of the map, as the paper (index, its distance);
+    ``skin_model``: the model's tile at the pose (index -1, distance 0); ``auto``: the
+    nearest explored tile within ``model_distance_rad``, else the model's. ``model``:
+    a SkinModel of the map's units and joints, or None (then only explored tiles).
+    ``positions``: {map joint name: rad}; MapError when a map joint is not among them.
+    """
+    nearest = smmap.nearest(positions) if len(smmap) else None
+    if model is not None and (tile_source == SKIN_MODEL or (
+            tile_source == AUTO and (nearest is None or nearest[2] > model_distance_rad))):
+        return -1, model.tile(smmap.pose_vector(positions)), 0.0, SKIN_MODEL
+    if tile_source == SKIN_MODEL or nearest is None:
+        return None
+    return (*nearest, EXPLORED)

@@ -146,3 +146,22 @@ class RobotModel:
             mounts[u] = (frame.parentJoint, frame.placement.translation.copy(),
                          frame.placement.rotation.copy())
         return mounts
+
+    def unit_readings(self, dof_names, pose, su_ids=None):
+        """
+        Return (Jacobians units x 3 x n, rest readings units x 3) of the skin at a pose.
+
+        What an ideal exploration of the pose measures: each unit's Jacobian and what its
+        accelerometer reads at rest, both in the unit's frame.
+        """
+        self.set_pose(dict(zip(dof_names, pose)))
+        frames = self.unit_frames_in_world(su_ids)
+        ids = self.su_ids if su_ids is None else su_ids
+        return (self.unit_jacobians(dof_names, ids),
+                np.array([frames[u][1].T @ REST_READING_M_S2 for u in ids]))
+
+    def limits(self, dof_names):
+        """Return (lower, upper) position limits of joints by name, rad."""
+        ids = [self.model.joints[self.model.getJointId(n)].idx_q for n in dof_names]
+        return (self.model.lowerPositionLimit[ids].copy(),
+                self.model.upperPositionLimit[ids].copy())

@@ -49,6 +49,12 @@ MAX_ABS_JACOBIAN_M_PER_RAD = 10.0
 MAX_REST_ACCEL_M_S2 = 50.0
 
 
+# where the map server's active tile comes from (its tile_source): the nearest explored
+# tile, the calibrated skin model's tile of the pose (core.model_tile), or either
+EXPLORED, SKIN_MODEL, AUTO = 'explored', 'skin_model', 'auto'
+TILE_SOURCES = (EXPLORED, SKIN_MODEL, AUTO)
+
+
 class MapError(ValueError):
     """A tile, map or map file that is inconsistent; the message says what is wrong."""
 

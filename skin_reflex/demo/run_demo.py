@@ -4,9 +4,10 @@ The demo: the whole system on the simulated arm, and its report (``make demo``).
 Every node as a process, in a ROS domain of its own; the key poses of
 ``config/key_poses.yaml`` explored, the touches of ``config/demo_touches.yaml`` played
 from the last explored pose, under eq. 8 and under ``normal_dls``, measured in the sim;
-the report written: the map, the tile tables (like the paper's Fig. 8), the exploration
-traces (Figs. 3 and 4), the touch table, the map against the URDF, summary.json and the
-nodes' logs.
+the skin calibrated onto the robot (``~/calibrate``) and a unit touched at a pose far
+from every tile (``demo.far_touch``); the report written: the map, the tile tables (like
+the paper's Fig. 8), the exploration traces (Figs. 3 and 4), the touch table, the map
+against the URDF, the calibration's table and picture, summary.json and the nodes' logs.
 """
 
 import os
@@ -53,6 +54,11 @@ def play_demo(bringup, client, scenarios):
                   f'{1000.0 * moved:+.1f} mm along its normal', flush=True)
     client.set_parameters('reflex_mixer', **{'psi.proximity': [0.4]},
                           reaction=REACTIONS[0])
+    print('calibrating the skin onto the robot from the tiles', flush=True)
+    answer = client.call(Trigger, '/map_server/calibrate', timeout_s=120.0)
+    if not answer.success:
+        raise RuntimeError(answer.message)
+    print(f'  {answer.message.splitlines()[0]}', flush=True)
     bringup.check_alive()
     return results
 
@@ -62,6 +68,7 @@ def run(out):
     from skin_reflex.cli.system import running_system
     from skin_reflex.core.smmap import MapError, SensoryMotorMap
     from skin_reflex.demo import report
+    from skin_reflex.demo.far_touch import calibration_report, far_touches, STILL_MM
     from skin_reflex.ros.paths import default_urdf, share_path
     from skin_reflex.sim.map_compare import compare_map, table
     from skin_reflex.wire.yaml_text import read_yaml_file
@@ -76,6 +83,7 @@ def run(out):
         with running_system(out, map_file=map_file, trace_dir=traces, key_poses_file=share_path(
                 'config', 'key_poses.yaml')) as (bringup, client):
             results = play_demo(bringup, client, scenarios)
+        far = far_touches(map_file, os.path.join(out, 'far_pose'), running_system)
     except (RuntimeError, TimeoutError) as err:
         print(f'demo failed: {err} (logs in {out}/logs)', file=sys.stderr)
         return 1
@@ -85,6 +93,8 @@ def run(out):
         print(f'demo failed: {err}', file=sys.stderr)
         return 1
     pictures = report.tile_pictures(smmap, out) + report.exploration_traces(traces, out)
+    mounts, picture = calibration_report(map_file, default_urdf(), out)
+    pictures.append(picture)
     report.touch_table(results, out)
     # both methods against the sim's URDF, from the one exploration: the stored weights
     # (eq. 6) and those of the stored Jacobians (what weight_method regression stores)
@@ -109,7 +119,15 @@ def run(out):
                 abs(cancel) < 0.5 * abs(alone),
             'unit 4 inverted follows the hand': follow > 0,
             'normal_dls: unit 11 alone evades': moved['normal_dls', scenarios[0]['name']] < 0,
+            'far from every tile, tile_source explored: no motion':
+                abs(far['explored']['displacement_mm']) < STILL_MM,
+            'far from every tile, tile_source auto: unit 11 evades along its normal '
+            '(fraction >= 0.9)': far['auto']['displacement_mm'] < 0
+                and far['auto']['normal_fraction'] >= 0.9,
+            'the calibration puts every unit on its link': all(m['link_right'] for m in mounts),
         },
+        'far_touch': far,
+        'calibration': mounts,
         'pictures': [os.path.basename(p) for p in pictures],
         'wall_time_s': round(time.monotonic() - started, 1),
     }
@@ -117,5 +135,5 @@ def run(out):
     print(yaml.safe_dump({'checks': summary['checks'], 'wall_time_s': summary['wall_time_s']},
                          sort_keys=False).rstrip())
     print(f'report in {out}: map.yaml, {len(pictures)} pictures, touch_table.md, accuracy.md, '
-          'summary.json')
+          'calibration.md, summary.json')
     return 0 if all(summary['checks'].values()) else 1

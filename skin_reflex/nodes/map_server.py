@@ -26,6 +26,17 @@ blend of the ``blend_tiles`` nearest tiles (``SensoryMotorMap.blend``: inverse d
 continuous in the pose), and the info lists them with their weights under ``blend``;
 ``index`` and ``distance`` stay the nearest tile's.
 
+``tile_source`` (``explored`` by default, ``skin_model``, ``auto``) says where the
+active tile comes from: with a calibrated skin model (``skin_model_file``, or what
+``~/calibrate`` makes from the map's tiles and ``robot_urdf``, written beside the map
+file) the server computes the model's tile at the newest joint state every period
+(``core.model_tile``) and publishes it on the same topics, ``source: skin_model``,
+index -1 and distance 0 in the info; ``auto`` does so only where no explored tile is
+within ``model_distance_rad``. The model never comes from ``robot_description``: under
+RViz that topic carries the sim's URDF, whose skin is the sim's ground truth.
+``~/calibrate`` runs in an executor thread of its own, beside the selection; a call
+while it runs is answered at once.
+
 ``/joint_states`` comes at 1 kHz and only the newest matters every 100 ms: it is read
 with a polled subscription (``skin_reflex.ros.polling``), so the executor does not wake
 for every message.
@@ -34,11 +45,12 @@ for every message.
 import os
 import threading
 
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from skin_reflex.core.smmap import MapError, SensoryMotorMap
-from skin_reflex.ros import messages
+from skin_reflex.core.smmap import EXPLORED, MapError, SensoryMotorMap
+from skin_reflex.ros import messages, skin_model_port
 from skin_reflex.ros.node_main import run, use_sim_time_by_default
 from skin_reflex.ros.parameters import MAP_SERVER
 from skin_reflex.ros.params import declare_table, joint_names
@@ -57,6 +69,8 @@ def plural(count, noun):
 
 class MapServer(Node):
     """The sensory-motor map as a ROS node."""
+
+    executor_threads = 2     # ~/calibrate in one, the selection and the rest in the other
 
     def __init__(self):
         super().__init__('map_server')
@@ -98,6 +112,10 @@ class MapServer(Node):
         self.save_srv = self.create_service(Trigger, '~/save', self.on_save)
         self.clear_srv = self.create_service(Trigger, '~/clear', self.on_clear)
         self.time_jump = messages.on_time_jump_back(self, self.on_time_jump)
+        self.skin_model = skin_model_port.SkinModelPort(self)
+        self.calibrate_srv = self.create_service(
+            Trigger, '~/calibrate', self.skin_model.on_calibrate,
+            callback_group=MutuallyExclusiveCallbackGroup())
         self.timer = self.create_timer(p['select_period_s'], self.select)
 
     def on_time_jump(self, back_s):
@@ -171,7 +189,7 @@ class MapServer(Node):
         if not self.read_joint_states() or not len(self.smmap):
             return
         try:
-            index, tile, distance = self.smmap.nearest(self.positions)
+            chosen = self.skin_model.choose(self.positions)
         except MapError as err:
             self.get_logger().warn(
                 f'cannot select a tile: {err}; /joint_states names {self.robot_joints}, the map '
@@ -179,11 +197,16 @@ class MapServer(Node):
                 "map's joints: python -m skin_reflex map rename-joints)",
                 throttle_duration_sec=5.0)
             return
+        if chosen is None:
+            return
+        index, tile, distance, source = chosen
         if self.active != index:
-            self.get_logger().info(f'active tile {index} at distance {distance:.3f} rad')
+            self.get_logger().info(f'active tile {index} at distance {distance:.3f} rad'
+                                   if source == EXPLORED else
+                                   "active tile: the skin model's at the current pose")
             self.active = index
-        lateral, jacobian, info = tile.lateral, tile.jacobian, {}
-        if self.settings.tile_blending and len(self.smmap) > 1:
+        lateral, jacobian, info = tile.lateral, tile.jacobian, {'source': source}
+        if self.settings.tile_blending and len(self.smmap) > 1 and source == EXPLORED:
             blend = self.smmap.blend(self.positions, self.settings.blend_tiles)
             lateral, jacobian = blend.lateral, blend.jacobian
             info['blend'] = [{'index': i, 'weight': round(w, 6)}

@@ -13,6 +13,7 @@ from skin_reflex.core.frame_assembly import SENDER_TIMEOUT_S
 from skin_reflex.core.mixer import MODALITIES
 from skin_reflex.core.pattern import WINDOWS
 from skin_reflex.core.regression import METHOD_REGRESSION
+from skin_reflex.core.smmap import TILE_SOURCES
 from skin_reflex.core.weights import METHOD_PAPER
 from skin_reflex.ros.params import (DOUBLE_ARRAY, INTEGER_ARRAY, JOINT_NAME_MAP, Param,
                                     SCHEDULING, skin_port, STRING_ARRAY)
@@ -100,6 +101,18 @@ MAP_SERVER = (
     Param('explorer_node', 'pose_explorer', 'the pose explorer whose new tiles are stored; '
           "tiles from any other node are refused (relative: in this node's namespace)",
           read_only=True),
+    Param('tile_source', 'explored', "explored: the nearest explored tile (the paper's); "
+          "skin_model: the calibrated skin model's tile at the current pose; auto: the "
+          'explored tile within model_distance_rad, the model elsewhere',
+          choices=TILE_SOURCES),
+    Param('model_distance_rad', 0.6, 'under tile_source auto, the model is used where the '
+          'nearest explored tile is farther than this', (0.0, 100.0)),
+    Param('skin_model_file', '', 'the robot with its calibrated skin, a URDF (map '
+          "calibrate's or ~/calibrate's output), loaded at start ('': <map_file>_skin.urdf "
+          'beside the map file); ~/calibrate writes it', read_only=True),
+    Param('robot_urdf', '', "the robot's URDF that ~/calibrate puts the skin on, its su_ "
+          "links ignored ('': the installed urdf/kuka_lbr_skin.urdf)", read_only=True,
+          resolve=lambda node: default_urdf()),
     JOINT_NAME_MAP,
     *SCHEDULING,
 )

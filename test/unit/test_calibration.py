@@ -27,11 +27,8 @@ def tiles_of(truth, poses, noise=0.0, seed=0):
     rng = np.random.default_rng(seed)
     tiles = []
     for pose in poses:
-        truth.set_pose(dict(zip(NAMES, pose)))
-        jacobian = truth.unit_jacobians(NAMES)
+        jacobian, gravity = truth.unit_readings(NAMES, pose)
         jacobian = jacobian * (1.0 + noise * rng.standard_normal(jacobian.shape))
-        frames = truth.unit_frames_in_world()
-        gravity = np.array([frames[u][1].T @ [0.0, 0.0, 9.81] for u in truth.su_ids])
         tiles.append(Tile(truth.su_ids, NAMES, pose, np.zeros((len(truth.su_ids), 7)),
                           method='regression', jacobian=jacobian, gravity=gravity))
     return tiles
@@ -171,3 +168,27 @@ def test_the_cli_never_writes_over_its_inputs_and_says_what_is_wrong(map_file, c
                  str(map_file.with_name('o.urdf'))]) == 2
     assert 'error:' in capsys.readouterr().err
     assert not map_file.with_name('o.urdf').exists()
+
+
+def test_an_exploration_in_the_sim_calibrates_within_the_targets():
+    """Three poses explored on the sim with its noise (simultaneous), the shipped skin."""
+    from skin_reflex.sim.in_process import InProcessExplorer
+    lower, upper = TRUTH.limits(NAMES)
+    poses = 0.5 * np.random.default_rng(4).uniform(lower, upper, (3, 7))
+    explorer = InProcessExplorer(str(URDF))
+    try:
+        tiles = [explorer.simultaneous_tile(pose) for pose in poses]
+    finally:
+        explorer.close()
+    assert list(tiles[0].su_ids) == TRUTH.su_ids and tiles[0].gravity is not None
+    mounts = calibration.calibrate(RobotModel(strip_skin(TEXT)[0]), tiles)
+    errors = calibration.mount_errors(TRUTH, mounts)
+    assert all(e['link_right'] for e in errors), errors
+    beyond_first = [e for e in errors if e['true_link'] != FIRST_LINK]
+    assert max(e['normal_deg'] for e in beyond_first) < 2.0, errors
+    assert max(e['position_mm'] for e in beyond_first) < 15.0, errors
+    # far from the explored poses the model's tile is the URDF's within a few percent
+    skin = with_skin(strip_skin(TEXT)[0], calibration.mounts_for_urdf(mounts))
+    tile = SkinModel(skin, TRUTH.su_ids, NAMES).tile(FAR_POSE)
+    truth = unit_truth(TRUTH, FAR_POSE)
+    assert np.linalg.norm(tile.jacobian - truth) / np.linalg.norm(truth) < 0.05
