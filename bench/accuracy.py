@@ -34,12 +34,12 @@ import tempfile
 import time
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 from skin_reflex.core.compare import compare_tile
 from skin_reflex.core.pattern import SIMULTANEOUS_EDGE_S, SIMULTANEOUS_S
 from skin_reflex.ros.paths import default_urdf, share_path
 from skin_reflex.sim.in_process import InProcessExplorer, SEQUENTIAL
 from skin_reflex.sim.kinematics import Kinematics
+from skin_reflex.sim.random_skin import tilted_frame_rpy
 from skin_reflex.sim.robot import SimulatedArm
 from skin_reflex.wire.poses import load_poses
 
@@ -76,14 +76,7 @@ def random_layout_urdf(path, n_units, rng):
         xyz = urdf_maker.RADIUS * radial
         xyz[2 if axis == 'z' else 1] += along
         # the normal: the radial direction tilted by up to MAX_TILT_RAD
-        tilt_axis = np.cross(radial, rng.standard_normal(3))
-        tilt = Rotation.from_rotvec(tilt_axis / np.linalg.norm(tilt_axis)
-                                    * rng.uniform(0.0, MAX_TILT_RAD))
-        normal = tilt.apply(radial)
-        x = np.cross(normal, [0.0, 0.0, 1.0] if abs(normal[2]) < 0.9 else [1.0, 0.0, 0.0])
-        x /= np.linalg.norm(x)
-        frame = np.column_stack([x, np.cross(normal, x), normal])
-        rpy = Rotation.from_matrix(frame).as_euler('xyz')
+        rpy = tilted_frame_rpy(radial, rng, MAX_TILT_RAD)
         units.append(urdf_maker.unit_link(unit, parent, xyz, rpy))
     with open(path, 'w', encoding='utf-8') as stream:
         stream.write(arm + ''.join(units) + '</robot>\n')

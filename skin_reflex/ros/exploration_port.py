@@ -18,6 +18,7 @@ from sensor_msgs.msg import JointState
 from skin_reflex.core.exploration import ExplorationAborted
 from skin_reflex.ros import messages
 from skin_reflex.ros.polling import PolledReader
+from skin_reflex.ros.sources import join_name, UNKNOWN_NODE
 from std_msgs.msg import Float64MultiArray
 
 # the publishers of /joint_states are counted this often (wall time) while a session runs
@@ -193,10 +194,14 @@ class ExplorationPort:
             return
         self.publishers_counted_s = now
         topic = self.js.subscription.topic_name
-        if self.node.count_publishers(topic) <= 1:
+        # by node, from one look at the graph: a count of endpoints can see one node's
+        # publisher twice while the graph settles, and an endpoint whose node the graph
+        # does not name yet is judged at the next look
+        infos = self.node.get_publishers_info_by_topic(topic)
+        names = sorted({join_name(info.node_namespace, info.node_name) for info in infos
+                        if info.node_name != UNKNOWN_NODE})
+        if len(names) <= 1:
             return
-        names = sorted({f'{info.node_namespace.rstrip("/")}/{info.node_name}'
-                        for info in self.node.get_publishers_info_by_topic(topic)})
         raise ExplorationAborted(f'{topic} has {len(names)} publishers ({", ".join(names)}): '
                                  'the arm is moved by what one of them says, and the other '
                                  'may say something else; stop the other one')

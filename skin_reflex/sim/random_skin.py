@@ -39,13 +39,18 @@ def random_skin(robot_text, n_units, rng):
         radial = np.cross(axis, rng.standard_normal(3))
         radial /= np.linalg.norm(radial)
         xyz = rng.uniform(0.2, 0.8) * segment + OUT_M * radial
-        tilt_axis = np.cross(radial, rng.standard_normal(3))
-        tilt = Rotation.from_rotvec(tilt_axis / np.linalg.norm(tilt_axis)
-                                    * rng.uniform(0.0, MAX_TILT_RAD))
-        normal = tilt.apply(radial)
-        x = np.cross(normal, [0.0, 0.0, 1.0] if abs(normal[2]) < 0.9 else [1.0, 0.0, 0.0])
-        x /= np.linalg.norm(x)
-        frame = np.column_stack([x, np.cross(normal, x), normal])
         mounts.append((unit, model.link_of(body), xyz.tolist(),
-                       Rotation.from_matrix(frame).as_euler('xyz').tolist()))
+                       tilted_frame_rpy(radial, rng).tolist()))
     return with_skin(bare, mounts), mounts
+
+
+def tilted_frame_rpy(radial, rng, max_tilt_rad=MAX_TILT_RAD):
+    """Return the rpy of a unit frame whose normal (z) is radial tilted at random."""
+    tilt_axis = np.cross(radial, rng.standard_normal(3))
+    tilt = Rotation.from_rotvec(tilt_axis / np.linalg.norm(tilt_axis)
+                                * rng.uniform(0.0, max_tilt_rad))
+    normal = tilt.apply(radial)
+    x = np.cross(normal, [0.0, 0.0, 1.0] if abs(normal[2]) < 0.9 else [1.0, 0.0, 0.0])
+    x /= np.linalg.norm(x)
+    frame = np.column_stack([x, np.cross(normal, x), normal])
+    return Rotation.from_matrix(frame).as_euler('xyz')

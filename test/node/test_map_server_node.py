@@ -335,18 +335,19 @@ def one_tile_map(tmp_path):
     return path
 
 
-def test_a_clock_that_jumps_back_forgets_the_joint_state_instead_of_keeping_it_fresh(
-        graph, tmp_path):
-    """Issue #12: a bag played twice; before, the old joint state was fresh for 90 s."""
-    from builtin_interfaces.msg import Time
+def sim_time_server(graph, tmp_path, name, ns, **params):
+    """
+    Start a map server on sim time in a namespace, with a map of one tile.
+
+    Return (its NodeProcess, a /clock publisher, a joint state publisher, the tile infos
+    it publishes as they come).
+    """
     from rosgraph_msgs.msg import Clock
     from skin_reflex.bringup.processes import NodeProcess
     bringup, client = graph
-    ns = '/replayed'
-    path = one_tile_map(tmp_path)
-    node = bringup.nodes['replayed_server'] = NodeProcess(
-        'map_server', {'map_file': path, 'joint_state_timeout_s': 0.3}, bringup.env,
-        bringup.log_dir, use_sim_time=True, name='replayed_server', namespace=ns)
+    node = bringup.nodes[name] = NodeProcess(
+        'map_server', {'map_file': one_tile_map(tmp_path), **params}, bringup.env,
+        bringup.log_dir, use_sim_time=True, name=name, namespace=ns)
     clock_pub = client.node.create_publisher(Clock, messages.CLOCK, 10)
     states = client.node.create_publisher(JointState, f'{ns}/{messages.JOINT_STATES}',
                                           messages.RELIABLE)
@@ -354,6 +355,18 @@ def test_a_clock_that_jumps_back_forgets_the_joint_state_instead_of_keeping_it_f
     client.subscribe(String, f'{ns}/{messages.ACTIVE_TILE_INFO}', messages.LATCHED,
                      on_message=infos.append)
     client.wait(lambda: states.get_subscription_count() > 0, 30.0, 'the server')
+    return node, clock_pub, states, infos
+
+
+def test_a_clock_that_jumps_back_forgets_the_joint_state_instead_of_keeping_it_fresh(
+        graph, tmp_path):
+    """Issue #12: a bag played twice; before, the old joint state was fresh for 90 s."""
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+    bringup, client = graph
+    ns = '/replayed'
+    node, clock_pub, states, infos = sim_time_server(graph, tmp_path, 'replayed_server', ns,
+                                                     joint_state_timeout_s=0.3)
 
     def play(t_ns, steps, with_states):
         for _ in range(steps):
@@ -384,21 +397,10 @@ def test_a_clock_below_zero_and_a_second_clock_leave_the_tile_info_coming(graph,
     """
     from builtin_interfaces.msg import Time
     from rosgraph_msgs.msg import Clock
-    from skin_reflex.bringup.processes import NodeProcess
     bringup, client = graph
     ns = '/two_clocks'
-    path = one_tile_map(tmp_path)
-    node = bringup.nodes['two_clocks_server'] = NodeProcess(
-        'map_server', {'map_file': path}, bringup.env, bringup.log_dir, use_sim_time=True,
-        name='two_clocks_server', namespace=ns)
-    clock_pub = client.node.create_publisher(Clock, messages.CLOCK, 10)
+    node, clock_pub, states, infos = sim_time_server(graph, tmp_path, 'two_clocks_server', ns)
     stray = client.named_node('stray_clock').create_publisher(Clock, messages.CLOCK, 10)
-    states = client.node.create_publisher(JointState, f'{ns}/{messages.JOINT_STATES}',
-                                          messages.RELIABLE)
-    infos = []
-    client.subscribe(String, f'{ns}/{messages.ACTIVE_TILE_INFO}', messages.LATCHED,
-                     on_message=infos.append)
-    client.wait(lambda: states.get_subscription_count() > 0, 30.0, 'the server')
     t_ns = 100 * 10**9
 
     def play(steps, stray_every=None):

@@ -103,8 +103,9 @@ def settle(client, fake, expected, **frames):
     deadline = time.monotonic() + 20.0
     while time.monotonic() < deadline:
         fake.play(0.1, **frames)
-        if messages.COMMANDS in client.latest and np.allclose(command(client), expected,
-                                                              atol=1e-6):
+        # (a command of another length: the mixer before, on other joints)
+        if messages.COMMANDS in client.latest and command(client).shape == np.shape(
+                expected) and np.allclose(command(client), expected, atol=1e-6):
             return
     raise AssertionError(f'command {command(client)} never became {expected}')
 
