@@ -22,7 +22,8 @@ the skin onto the robot without it; the model tile (``core.model_tile``) is then
 - coverage: the share of (pose, unit the arm can move there) whose touch gets a nonzero
   command, with the explored tiles (only within 0.6 rad of a tile) and with the model;
 - time: ``calibrate`` for 15 units and 3 tiles, and for 1260 units (ideal tiles with 3 %
-  noise on the Jacobians) and 3 tiles.
+  noise on the Jacobians) and 3 tiles; the model tile of one pose (what the map server
+  computes every 100 ms under ``skin_model``).
 
     .venv/bin/python bench/calibration.py [--skins 3] [--poses 200] [--seed 1]
 """
@@ -108,14 +109,19 @@ def skin_run(name, path, seed, n_poses):
     seconds = time.perf_counter() - started
     model = SkinModel(with_skin(bare, calibration.mounts_for_urdf(mounts)), truth.su_ids,
                       names)
-    figures = judge(truth, model, tiles,
-                    random_poses(lower, upper, JUDGED_SHARE, n_poses, rng))
+    judged = random_poses(lower, upper, JUDGED_SHARE, n_poses, rng)
+    started = time.perf_counter()
+    for pose in judged:
+        model.tile(pose)
+    tile_ms = 1000.0 * (time.perf_counter() - started) / len(judged)
+    figures = judge(truth, model, tiles, judged)
     errors = calibration.mount_errors(truth, mounts)
     first = truth.link_of(truth.bodies[1])
     later = [e for e in errors if e['true_link'] != first and e['link_right']]
     figures.update(links=sum(bool(e['link_right']) for e in errors), units=len(errors),
                    normal_deg=[e['normal_deg'] for e in later],
-                   position_mm=[e['position_mm'] for e in later], seconds=seconds)
+                   position_mm=[e['position_mm'] for e in later], seconds=seconds,
+                   tile_ms=tile_ms)
     return figures
 
 
@@ -151,8 +157,9 @@ def main():
     print('| robot | skins | links right | mean abs(w - w*) | sign right | Jacobian error: '
           'mean / worst pose | normal_dls >= 0.95 of reach: model / true Jacobians | '
           'normal error from link 2: median / max | position error from link 2: '
-          'median / max | coverage: tiles / model | calibrate, 15 units x 3 tiles |')
-    print('|---|---|---|---|---|---|---|---|---|---|---|')
+          'median / max | coverage: tiles / model | calibrate, 15 units x 3 tiles | '
+          'model tile of a pose |')
+    print('|---|---|---|---|---|---|---|---|---|---|---|---|')
     for name, path in ROBOTS.items():
         runs = [skin_run(name, path, args.seed + k, args.poses)
                 for k in range(args.skins)]
@@ -170,7 +177,8 @@ def main():
               f"{np.median(pooled('position_mm')):.1f} / {pooled('position_mm').max():.1f} mm | "
               f"{100 * pooled('cover_tiles').mean():.1f} / "
               f"{100 * pooled('cover_model').mean():.1f} % | "
-              f"{max(r['seconds'] for r in runs):.2f} s |", flush=True)
+              f"{max(r['seconds'] for r in runs):.2f} s | "
+              f"{np.mean([r['tile_ms'] for r in runs]):.2f} ms |", flush=True)
     if not args.no_1260:
         seconds, right = timing_1260(np.random.default_rng(args.seed))
         print(f'\ncalibrate, 1260 units x 3 ideal tiles (3 % noise) on the default robot: '

@@ -11,7 +11,9 @@ per candidate body, over all tiles:
 
 1. a closed-form first guess: both relations are linear in (M = R, t); least squares,
    then M projected onto the rotations (SVD);
-2. Gauss-Newton with Levenberg's damping on (a turn of R, t), the analytic Jacobian;
+2. Gauss-Newton with Levenberg's damping on (a turn of R, t, the unit's gain), the
+   analytic Jacobian; the gain scales the measured C (a sensitivity or a bias of the
+   regression), within ``MAX_GAIN_ERROR`` of 1 and held near 1 by a prior;
 3. should the fit still be poor, again from 24 starting orientations (the cube's).
 
 The body whose fit leaves the smallest relative residual (``sqrt(sum |r|^2 / sum
@@ -43,6 +45,8 @@ SHIFT_SCALE_M = 0.1          # a shift of this much weighs as a turn of 1 rad in
 NULL_TOLERANCE = 1e-6        # relative singular value below which a direction is unseen
 ITERATIONS = 40
 GRAVITY_MIN_M_S2 = 1.0       # a rest reading weaker than this tells no direction
+GAIN_PRIOR = 0.2             # a gain off 1 by x costs as much as residuals of 0.2 x
+MAX_GAIN_ERROR = 0.1         # and it stays within 10 % of 1
 
 
 class CalibrationError(ValueError):
@@ -61,6 +65,7 @@ class Mount:
     rpy: list = None         # rad, the unit's frame in the parent link's frame
     residual: float = None   # relative, of the best fit
     gravity_error_deg: float = None
+    gain: float = None       # the scale of its measured Jacobians against the model's
     unobservable: list = field(default_factory=list)
     note: str = ''
 
@@ -139,29 +144,32 @@ class Fit:
         self.w = max(data.scale, STILL_M_RAD)              # gravity rows at the unit's scale
         self.skew_b = skew(self.b)
         self.norm = np.sqrt(np.sum(self.c ** 2) + self.w ** 2 * len(self.g))
+        # the unit's gain (its Jacobians' scale: an accelerometer's sensitivity, the
+        # regression's bias) is fitted too, held near 1 where the data cannot tell it
+        self.prior = GAIN_PRIOR * np.sqrt(np.sum(self.c ** 2))
 
-    def residual_vector(self, rotation, t, c=None, g=None):
+    def residual_vector(self, rotation, t, gain=1.0, c=None, g=None):
         c = self.c if c is None else c
         g = self.g if g is None else g
-        rows = c @ rotation.T - self.a + self.b @ skew(t).T      # b x t = -(t x b)
+        rows = gain * c @ rotation.T - self.a + self.b @ skew(t).T      # b x t = -(t x b)
         grav = self.w * (g @ rotation.T - self.up)
-        return np.concatenate([rows.ravel(), grav.ravel()])
+        return np.concatenate([rows.ravel(), grav.ravel(), [self.prior * (gain - 1.0)]])
 
-    def jacobian(self, rotation, c=None, g=None):
-        """Return the residual's derivative by (a turn of R on the left, t): rows x 6."""
+    def jacobian(self, rotation, gain=1.0, c=None, g=None):
+        """Return the residual's derivative by (a turn of R on the left, t, gain): rows x 7."""
         c = self.c if c is None else c
         g = self.g if g is None else g
         rc = c @ rotation.T
         rg = g @ rotation.T
-        jc = np.zeros((len(c), 3, 6))
-        jc[:, :, :3] = -skew(rc)
-        jc[:, :, 3:] = -self.skew_b        # d(-b x t)/dt
-        jg = np.zeros((len(g), 3, 6))
+        jc = np.zeros((len(c), 3, 7))
+        jc[:, :, :3] = -gain * skew(rc)
+        jc[:, :, 3:6] = -self.skew_b        # d(-b x t)/dt
+        jc[:, :, 6] = rc
+        jg = np.zeros((len(g), 3, 7))
         jg[:, :, :3] = -self.w * skew(rg)
-        return np.concatenate([jc.reshape(-1, 6), jg.reshape(-1, 6)])
-
-    def relative(self, rotation, t):
-        return float(np.linalg.norm(self.residual_vector(rotation, t)) / self.norm)
+        prior = np.zeros((1, 7))
+        prior[0, 6] = self.prior
+        return np.concatenate([jc.reshape(-1, 7), jg.reshape(-1, 7), prior])
 
     def first_guess(self):
         """Least squares of M c - b x t = a, M g = up in (M, t); M projected onto rotations."""
@@ -178,20 +186,22 @@ class Fit:
 
     def refine(self, rotation, t):
         """Gauss-Newton with Levenberg's damping from (rotation, t); return (R, t, relative)."""
+        gain = 1.0
         cost = np.sum(self.residual_vector(rotation, t) ** 2)
         damping = 1e-3
         for _ in range(ITERATIONS):
-            r = self.residual_vector(rotation, t)
-            j = self.jacobian(rotation)
+            r = self.residual_vector(rotation, t, gain)
+            j = self.jacobian(rotation, gain)
             jtj, jtr = j.T @ j, j.T @ r
-            step = -np.linalg.solve(jtj + damping * (np.diag(np.diag(jtj)) + 1e-9 * np.eye(6)),
+            step = -np.linalg.solve(jtj + damping * (np.diag(np.diag(jtj)) + 1e-9 * np.eye(7)),
                                     jtr)
             new_rotation = Rotation.from_rotvec(step[:3]).as_matrix() @ rotation
-            new_t = t + step[3:]
-            new_cost = np.sum(self.residual_vector(new_rotation, new_t) ** 2)
+            new_t = t + step[3:6]
+            new_gain = float(np.clip(gain + step[6], 1.0 - MAX_GAIN_ERROR, 1.0 + MAX_GAIN_ERROR))
+            new_cost = np.sum(self.residual_vector(new_rotation, new_t, new_gain) ** 2)
             if new_cost < cost:
                 converged = cost - new_cost < 1e-9 * cost + 1e-24
-                rotation, t, cost = new_rotation, new_t, new_cost
+                rotation, t, gain, cost = new_rotation, new_t, new_gain, new_cost
                 damping = max(damping / 10.0, 1e-9)
                 if converged or np.linalg.norm(step) < 1e-10:
                     break
@@ -199,7 +209,7 @@ class Fit:
                 damping *= 10.0
                 if damping > 1e8:
                     break
-        return rotation, t, float(np.sqrt(cost) / self.norm)
+        return rotation, t, float(np.sqrt(cost) / self.norm), gain
 
     def solve(self, restart=False):
         """Return (R, t, relative residual): the first guess refined, or the best of 24 starts."""
@@ -210,13 +220,15 @@ class Fit:
                 found = self.refine(start, guess[1])
                 if found[2] < best[2]:
                     best = found
-        return best
+        self.gain = best[3]
+        return best[:3]
 
     def unobservable(self, rotation, t):
         """Return the null space (6 x k) of the fit at (R, t) on the model's own readings."""
         c = (self.a + np.cross(self.b, t)) @ rotation     # R^T (a + b x t), row-wise
         g = self.up @ rotation
-        j = self.jacobian(rotation, c, g)
+        # (the gain's own column left out: where the data cannot tell it, the prior does)
+        j = self.jacobian(rotation, 1.0, c, g)[:-1, :6]
         j[:, 3:] *= SHIFT_SCALE_M
         _, s, vt = np.linalg.svd(j)       # vt: 6 x 6
         s = np.concatenate([s, np.zeros(6 - s.size)])
@@ -318,7 +330,7 @@ def calibrate_unit(model, su_id, data, bodies):
                           f'{residual:.2f} (more than {MAX_RESIDUAL}); left out of the model')
     return Mount(su_id, 'fitted', link, body, t.tolist(),
                  Rotation.from_matrix(rotation).as_euler('xyz').tolist(), residual,
-                 gravity_error_deg(rotation, fit),
+                 gravity_error_deg(rotation, fit), fit.gain,
                  describe_null(fit.unobservable(rotation, t), link))
 
 
@@ -342,8 +354,8 @@ def base_mount(model, su_id, data, up):
     return Mount(su_id, 'base', link, 0, [0.0, 0.0, 0.0],
                  Rotation.from_matrix(rotation).as_euler('xyz').tolist(), 0.0,
                  float(np.degrees(np.arccos(np.clip(up[0] @ rotation @ g, -1.0, 1.0)))),
-                 [f'a turn about [0.000 0.000 1.000] of {link}',
-                  f'its position on {link}'],
+                 unobservable=[f'a turn about [0.000 0.000 1.000] of {link}',
+                               f'its position on {link}'],
                  note=f'no joint moves it: put on {link} with its normal from gravity; '
                       'its position and its turn about the vertical are unknown')
 
