@@ -30,15 +30,26 @@ class _FirstSignalOnly:
     Under ``ros2 launch`` a Ctrl-C reaches a node twice at once (the terminal's SIGINT to
     the process group, and launch's own); the second must not interrupt the clean-up.
     It is installed before ``rclpy.init``, whose signal handler wakes the executor and
-    then calls this one.
+    then calls this one. While the nodes are being made (``deferring``) a signal is only
+    noted, and ``interrupt_if_signalled`` raises it once they are: a KeyboardInterrupt
+    inside a constructor left half-made objects (rclpy's RcutilsLogger) whose ``__del__``
+    printed a traceback as the process ended.
     """
 
     def __init__(self):
         self.signalled = False
+        self.deferring = True
 
     def __call__(self, signum, frame):
         if not self.signalled:
             self.signalled = True
+            if not self.deferring:
+                raise KeyboardInterrupt
+
+    def interrupt_if_signalled(self):
+        """End deferring; raise the KeyboardInterrupt of a signal that came meanwhile."""
+        self.deferring = False
+        if self.signalled:
             raise KeyboardInterrupt
 
 
@@ -74,6 +85,7 @@ def run(node_class, args=None, connect=None):
                     else SingleThreadedExecutor())
         for node in nodes:
             executor.add_node(node)
+        handler.interrupt_if_signalled()
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

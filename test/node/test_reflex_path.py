@@ -63,10 +63,14 @@ class Skin:
         end = time.monotonic() + duration_s
         while time.monotonic() < end:
             self.sequence += 1
+            # the accelerometer's last bit moves, as a real one's noise does: values that
+            # stay the same for freeze_samples samples are a dead unit's, and under load
+            # the tile came after 500 samples of a skin frozen so (every command zero)
+            accel = (self.sequence % 2, 0, 256)
             for unit, prox in zip(UNITS, proximity):
                 self.sender.sendto(datagram.encode(SkinSample(
-                    unit, self.sequence, int(time.monotonic() * 1e6), (0, 0, 256), prox,
-                    2500)), ('127.0.0.1', self.port))
+                    unit, self.sequence, int(time.monotonic() * 1e6), accel, prox, 2500)),
+                    ('127.0.0.1', self.port))
             self.client.spin_for(0.001)
 
     def settle(self, expected, proximity):
