@@ -30,12 +30,16 @@ def bridge(graph, domain_id):
         'skin_bridge', {'listen_port': port, 'su_ids': UNITS, 'freeze_samples': 30,
                         'temperature_decimation': 1, 'silence_timeout_s': 0.05},
         bringup.env, bringup.log_dir, use_sim_time=False)
-    for topic in (messages.SKIN_ACCEL, messages.SKIN_PROXIMITY, messages.SKIN_TEMPERATURE):
-        client.subscribe(Float32MultiArray, topic, messages.RELIABLE)
+    frames = [client.subscribe(Float32MultiArray, topic, messages.RELIABLE) for topic in (
+        messages.SKIN_ACCEL, messages.SKIN_PROXIMITY, messages.SKIN_TEMPERATURE)]
     client.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED)
     client.subscribe(DiagnosticArray, '/diagnostics')
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     client.wait_for_message(messages.SKIN_UNITS, 30.0)
+    # a frame published before its reader is matched is lost, and a test sends one: under
+    # load the unit list's reader was matched and the frames' not yet (a 10 s timeout)
+    client.wait(lambda: all(s.get_publisher_count() > 0 for s in frames), 30.0,
+                "the bridge's frame publishers")
     yield Skin(bringup, client, sender, port)
     sender.close()
 
