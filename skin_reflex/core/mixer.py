@@ -105,6 +105,7 @@ class Mixer:
         self.last_command = None
         self.unit_reaction = None
         self.loop_alive_s = -math.inf   # sim time the reaction loop last went round
+        self.loop_alive_wall_s = -math.inf   # ... and wall time (a clock jump is no hang)
         state = {'period_s': STATE_PERIOD_S, 'gap_s': STATE_GAP_S}
         self.stale_warning = CountedWarning(logger, **state)
         self.frame_warnings = CountedWarnings(logger, **state)
@@ -224,9 +225,14 @@ class Mixer:
                 'see /diagnostics): no reaction from them')
         return prox
 
+    def went_round(self, now, wall=None):
+        """Note that the reaction loop went round at now (sim time) and now (wall time)."""
+        self.loop_alive_s = now
+        self.loop_alive_wall_s = time.monotonic() if wall is None else wall
+
     def no_frame(self, now):
         """No proximity frame for a while (the reaction loop): the command, or None."""
-        self.loop_alive_s = now
+        self.went_round(now)
         if not self.reacting:
             return None
         age = now - self.prox_rx_s
@@ -503,8 +509,10 @@ class Mixer:
             self.fresh_baselines(now)
         if not self.reacting:
             return None
-        if self.moving() and now - self.loop_alive_s > hung_s:
-            # the last resort: the reaction loop itself has stopped going round
+        if self.moving() and now - self.loop_alive_s > hung_s \
+                and wall - self.loop_alive_wall_s > hung_s:
+            # the last resort: the reaction loop itself has stopped going round (in sim
+            # time and in wall time: a clock that jumps ahead is no hang)
             self.logger.error(f'the reaction loop has not run for {now - self.loop_alive_s:.2f}'
                               ' s: zero velocity')
             return self.output(self.zeros(), now, force=True)
@@ -516,6 +524,6 @@ class Mixer:
         self.fresh_baselines(now)
         self.tile_rx_s = self.jacobian_rx_s = self.last_publish_s = -math.inf
         self.tile_changed_rx_s = -math.inf
-        self.loop_alive_s = now
+        self.went_round(now)
         if self.quiet_until_s is not None:
             self.quiet_until_s = now + self.settings.quiet_lease_s    # a lease of the new time

@@ -318,7 +318,8 @@ class ReflexMixer(Node):
 
     def on_proximity_frames(self, frames):
         """React to the newest good frame of those that came (each bad one is logged)."""
-        now = self.mixer.loop_alive_s = messages.clock_s(self)
+        now = messages.clock_s(self)
+        self.mixer.went_round(now)
         if not self.mixer.reacting:
             # quiet (the explorer has the arm): the frames are dropped unread
             if self.accel_sub is not None:

@@ -47,7 +47,8 @@ class InProcessMixer(ReflexMixer):
         try:
             with self.lock:
                 mixer = self.mixer
-                now = mixer.loop_alive_s = messages.clock_s(self)
+                now = messages.clock_s(self)
+                mixer.went_round(now)
                 if not mixer.reacting or mixer.su_ids is None:
                     self.frame_wall_s = time.monotonic()
                     return

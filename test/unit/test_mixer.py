@@ -136,6 +136,24 @@ def test_a_quiet_lease_lapses_only_when_sim_time_and_wall_time_have_both_passed(
     assert mixer.reacting and any('quiet lease lapsed' in line for line in logger.lines)
 
 
+def test_a_clock_that_jumps_ahead_is_no_hung_reaction_loop_but_a_silent_loop_is():
+    """
+    The watchdog stops the arm when the reaction loop stops going round.
+
+    A /clock that jumped 100 s ahead made it say "the reaction loop has not run for
+    100.25 s" and send a zero between two reactions (CI); a hang is silence in sim time
+    and in wall time both.
+    """
+    mixer, logger = make_mixer()
+    assert np.any(frame(mixer, [400, 0, 0], 10.0))
+    mixer.went_round(10.0, wall=100.0)
+    assert mixer.watchdog(110.25, 0.5, wall=100.1) is None      # the clock jumped ahead
+    assert mixer.watchdog(10.2, 0.5, wall=101.0) is None         # wall time passed, sim not
+    command = mixer.watchdog(110.25, 0.5, wall=101.0)            # both: the loop is silent
+    assert command is not None and not np.any(command)
+    assert any('the reaction loop has not run' in line for line in logger.lines)
+
+
 def test_a_unit_the_tile_does_not_know_and_a_joint_it_lacks_get_no_weight():
     mixer, logger = make_mixer()
     mixer.joints = ['j2', 'j3', 'j1']
