@@ -88,15 +88,25 @@ def test_sigints_that_keep_coming_while_a_node_ends_leave_its_exit_code_0(tmp_pa
         process = subprocess.Popen(node_command('map_server', ['-p', 'use_sim_time:=false']),
                                    env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                    text=True)
-        # started once it says where its map is
-        assert 'no map yet' in process.stdout.readline()
-        process.send_signal(signal.SIGINT)
-        while process.poll() is None:
-            try:
-                process.send_signal(signal.SIGINT)
-            except ProcessLookupError:
-                break
-            time.sleep(0.0005)
-        output = process.stdout.read()
+        try:
+            # started once it says where its map is (a line of the middleware may come
+            # first); a node this test leaves behind answers in its domain for good: a
+            # later run's tests in that domain met it (a map of other joints, wall time)
+            first = [process.stdout.readline()]
+            while 'no map yet' not in first[-1] and first[-1] and len(first) < 20:
+                first.append(process.stdout.readline())
+            assert 'no map yet' in first[-1], first
+            process.send_signal(signal.SIGINT)
+            while process.poll() is None:
+                try:
+                    process.send_signal(signal.SIGINT)
+                except ProcessLookupError:
+                    break
+                time.sleep(0.0005)
+            output = process.stdout.read()
+        finally:
+            if process.poll() is None:
+                process.kill()
+                process.wait()
         assert process.returncode == 0, (process.returncode, output[-2000:])
         assert 'Traceback' not in output, output[-2000:]
