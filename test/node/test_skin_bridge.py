@@ -74,6 +74,14 @@ class Skin:
         return (from_multiarray(self.client.latest[messages.SKIN_ACCEL], ('unit', 'axis')),
                 from_multiarray(self.client.latest[messages.SKIN_PROXIMITY], ('unit',)))
 
+    def goes_on_working(self):
+        """Assert the bridge is alive and its next frames are whole again."""
+        self.bringup.check_alive()
+        # the first frame may still show the pause as NaN rows
+        self.frame()
+        _, prox = self.frame()
+        assert np.all(np.isfinite(prox)), prox
+
     def diagnostics(self):
         """Return ({counter: value}, {unit status name: message}) of the next diagnostics."""
         msg = self.client.wait_for_message('/diagnostics', 5.0)
@@ -120,11 +128,7 @@ def test_each_kind_of_bad_datagram_is_counted_and_dropped(bridge):
             ('short', 1), ('long', 1), ('checksum', 2), ('unknown_unit', 1),
             ('out_of_order', 1)))
     bridge.client.wait(counted, 10.0, 'the bad datagrams to be counted')
-    bridge.bringup.check_alive()
-    # and it goes on working (the first frame may still show the pause as NaN rows)
-    bridge.frame()
-    accel, prox = bridge.frame()
-    assert np.all(np.isfinite(prox)), prox
+    bridge.goes_on_working()
 
 
 def test_samples_lost_on_the_way_are_counted_from_sequence_gaps(bridge):
@@ -204,10 +208,7 @@ def test_a_timestamp_beyond_2_to_the_63_is_dropped_as_a_jump_and_crashes_nothing
     bridge.frame()
     bridge.client.wait(lambda: bridge.diagnostics()[0]['jump'] - before['jump'] >= 1, 5.0,
                        'the jump counted')
-    bridge.bringup.check_alive()
-    bridge.frame()
-    _, prox = bridge.frame()
-    assert np.all(np.isfinite(prox)), prox
+    bridge.goes_on_working()
 
 
 def test_a_lone_jump_in_time_or_sequence_is_dropped_and_blinds_nobody(bridge):
