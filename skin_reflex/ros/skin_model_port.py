@@ -31,7 +31,6 @@ class SkinModelPort:
         self.node = node
         self.text = None            # the URDF of the robot with its calibrated skin
         self.model, self.key = None, None
-        self.said = None            # the last problem said, said once
         self.busy = threading.Lock()
         path = self.path()
         if os.path.exists(path):
