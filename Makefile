@@ -11,7 +11,7 @@ PYTEST := ROS_PYTHON_CHECK_FIELDS=1 $(PY) -m pytest
 # node and system modules two at a time: most of their time is spent waiting on processes
 PARALLEL := -n 2 --dist loadfile
 
-.PHONY: demo test unit node system lint bench clean
+.PHONY: demo test unit unit-noble node system lint bench clean
 
 $(STAMP): requirements.txt setup.py package.xml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -34,13 +34,18 @@ $(NOBLE_STAMP): requirements-noble.txt setup.py package.xml
 demo: $(STAMP)
 	$(PY) -m skin_reflex demo --out demo_report
 
-test: $(STAMP) $(NOBLE_STAMP)
-	SKIN_REFLEX_NO_ROS=1 $(PYTEST) test/unit
-	SKIN_REFLEX_NO_ROS=1 $(NOBLE_VENV)/bin/python -m pytest test/unit
+# the two environments are made side by side, then the unit tier runs in both side by side
+# (each one's output printed whole when it ends), then the other tiers
+test:
+	$(MAKE) --no-print-directory -j2 $(STAMP) $(NOBLE_STAMP)
+	$(MAKE) --no-print-directory -j2 --output-sync=target unit unit-noble
 	$(PYTEST) $(PARALLEL) test/lint test/node test/system
 
 unit: $(STAMP)
 	SKIN_REFLEX_NO_ROS=1 $(PYTEST) test/unit
+
+unit-noble: $(NOBLE_STAMP)
+	SKIN_REFLEX_NO_ROS=1 $(NOBLE_VENV)/bin/python -m pytest test/unit
 
 node: $(STAMP)
 	$(PYTEST) $(PARALLEL) test/node

@@ -14,6 +14,8 @@ import shutil
 import sys
 import tempfile
 
+from skin_reflex.core.names import EXCITATIONS, METHOD_PAPER, SEQUENTIAL, WEIGHT_METHODS
+
 
 def add_parser(commands):
     """Add the explore verb."""
@@ -21,13 +23,12 @@ def add_parser(commands):
     e.add_argument('--urdf', required=True)
     e.add_argument('--poses', required=True)
     e.add_argument('--map-out', required=True)
-    e.add_argument('--weight-method', choices=['paper_eq6', 'regression'],
-                   default='paper_eq6', help="paper_eq6 (the paper's eq. 6) or regression "
-                   "(least squares on the joint motion; the tiles hold each unit's Jacobian)")
-    e.add_argument('--excitation', choices=['sequential', 'simultaneous'],
-                   default='sequential', help="sequential (each joint in turn, the paper's) or "
-                   'simultaneous (every joint at once, 2 s a pose; needs --weight-method '
-                   'regression)')
+    e.add_argument('--weight-method', choices=WEIGHT_METHODS, default=METHOD_PAPER,
+                   help="paper_eq6 (the paper's eq. 6) or regression (least squares on the "
+                   "joint motion; the tiles hold each unit's Jacobian)")
+    e.add_argument('--excitation', choices=EXCITATIONS, default=SEQUENTIAL,
+                   help="sequential (each joint in turn, the paper's) or simultaneous (every "
+                   'joint at once, 2 s a pose; needs --weight-method regression)')
     e.add_argument('--no-lockstep', dest='lockstep', action='store_false',
                    help='let the sim run at its own pace (default: it steps only once the '
                    'explorer has answered each joint state, whatever the load)')

@@ -15,6 +15,8 @@ A missing, damaged or unfit file: one ``error:`` line and exit code 2.
 
 import sys
 
+from skin_reflex.core.names import METHOD_PAPER, WEIGHT_METHODS
+
 
 def add_parser(commands):
     """Add the map verbs."""
@@ -29,8 +31,7 @@ def add_parser(commands):
                      'again, offline (with the method used online, or another)')
     b.add_argument('bag')
     b.add_argument('--out', required=True, help='the new map file (never written over)')
-    b.add_argument('--weight-method', choices=['paper_eq6', 'regression'],
-                   default='paper_eq6')
+    b.add_argument('--weight-method', choices=WEIGHT_METHODS, default=METHOD_PAPER)
     b.set_defaults(verb=rebuild)
     n = m.add_parser('rename-joints', help="rename a map's joints, e.g. those of the sim to "
                      "those of a real arm's driver (the file is replaced atomically)")

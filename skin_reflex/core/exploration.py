@@ -32,15 +32,13 @@ by their names, read when an exploration begins.
 import time
 
 import numpy as np
-from skin_reflex.core.pattern import (EXCITATIONS, ExplorationPattern, SIMULTANEOUS_EDGE_S,
-                                      simultaneous_patterns)
-from skin_reflex.core.regression import (METHOD_REGRESSION, regress_jacobians,
-                                         regress_simultaneous)
+from skin_reflex.core.names import EXCITATIONS, METHOD_REGRESSION, SIMULTANEOUS, WEIGHT_METHODS
+from skin_reflex.core.pattern import ExplorationPattern, SIMULTANEOUS_EDGE_S, simultaneous_patterns
+from skin_reflex.core.regression import regress_jacobians, regress_simultaneous
 from skin_reflex.core.smmap import Tile
-from skin_reflex.core.weights import lateral_weights, METHOD_PAPER
+from skin_reflex.core.weights import lateral_weights
 from skin_reflex.wire.progress import all_dofs_line, dof_line, moving_line
 
-WEIGHT_METHODS = (METHOD_PAPER, METHOD_REGRESSION)
 # a record needs this share of its frames; a unit missing from more of them is dead
 MIN_FRAME_SHARE = 0.98
 # how long (wall time) skin frames that stopped mid-pattern are waited for before the
@@ -75,7 +73,7 @@ def check_excitation(excitation, method):
     """Raise ValueError for an excitation the explorer cannot explore with."""
     if excitation not in EXCITATIONS:
         raise ValueError(f'excitation {excitation!r} is not one of {list(EXCITATIONS)}')
-    if excitation == 'simultaneous' and method != METHOD_REGRESSION:
+    if excitation == SIMULTANEOUS and method != METHOD_REGRESSION:
         raise ValueError(f'excitation simultaneous needs weight_method {METHOD_REGRESSION} '
                          f'(eq. 6 takes one joint at a time), not {method!r}')
 
@@ -196,7 +194,7 @@ class Exploration:
         (started, q0), self.moves_s = self.port.next_tick(), 0.0
         pose = {j: q0[j] for j in joints}
         self.explored_pose = pose
-        if excitation == 'simultaneous':
+        if excitation == SIMULTANEOUS:
             lateral, jacobian, gravity, records = self.explore_at_once(joints, pose, su_ids,
                                                                        label)
         else:

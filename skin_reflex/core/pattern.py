@@ -117,7 +117,6 @@ class ExplorationPattern:
 
 
 # simultaneous excitation (beyond the paper, issue #10): every joint at once
-EXCITATIONS = ('sequential', 'simultaneous')
 SIMULTANEOUS_S = 1.6          # the patterns' duration
 SIMULTANEOUS_EDGE_S = 0.1     # recorded at rest before and after
 

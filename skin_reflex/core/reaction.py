@@ -18,8 +18,6 @@ PROXIMITY_THRESHOLD_TICKS = 350.0
 PROXIMITY_FULL_SCALE_TICKS = 1000.0
 DEFAULT_PSI = 0.4
 PROXIMITY_MODES = ('switch', 'proportional')
-# how the mixer maps reactions into joint velocities: eq. 8, or each unit along its normal
-REACTIONS = ('lateral_eq8', 'normal_dls')
 
 
 def proximity_reaction(ticks, threshold_ticks=PROXIMITY_THRESHOLD_TICKS, mode='switch',

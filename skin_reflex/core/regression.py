@@ -42,7 +42,6 @@ import numpy as np
 from scipy.signal import savgol_filter
 from skin_reflex.core.compare import ideal_lateral
 
-METHOD_REGRESSION = 'regression'     # a tile's method, beside weights.METHOD_PAPER
 SMOOTHING_S = 0.051      # the filter's window: a tenth of the pattern's 2 Hz period
 SIMULTANEOUS_SMOOTHING_S = 0.021   # simultaneous excitation: patterns up to 11 Hz
 # every joint moves every unit's record there, also those that cannot move the unit: a

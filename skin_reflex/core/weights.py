@@ -28,7 +28,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-METHOD_PAPER = 'paper_eq6'
 DEFAULT_BANDWIDTH_FACTOR = 12.5  # B = 12.5 f = 25 Hz for the paper's f = 2 Hz
 
 

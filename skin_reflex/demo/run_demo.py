@@ -21,7 +21,7 @@ import yaml
 def play_demo(bringup, client, scenarios):
     """Explore the key poses, play the touch scenarios under each reaction; return them."""
     from skin_reflex.cli.system import explore_poses
-    from skin_reflex.core.reaction import REACTIONS
+    from skin_reflex.core.names import REACTIONS
     from skin_reflex.demo.trials import TouchTrials
     from std_srvs.srv import Trigger
     results = []

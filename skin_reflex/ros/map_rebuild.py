@@ -26,9 +26,8 @@ import numpy as np
 from rclpy.serialization import deserialize_message
 from skin_reflex.core.exploration import (check_weight_method, ExplorationAborted, fill_gaps,
                                           joint_column, MIN_FRAME_SHARE, rest_gravity)
-from skin_reflex.core.regression import METHOD_REGRESSION
+from skin_reflex.core.names import METHOD_PAPER, METHOD_REGRESSION
 from skin_reflex.core.smmap import MapError, SensoryMotorMap, Tile
-from skin_reflex.core.weights import METHOD_PAPER
 from skin_reflex.ros import messages
 from skin_reflex.ros.parameters import POSE_EXPLORER
 from skin_reflex.wire.bag import BagError, BagReader

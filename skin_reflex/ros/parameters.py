@@ -8,13 +8,12 @@ this module loads no node and no simulator.
 """
 
 from skin_reflex.core import reaction
-from skin_reflex.core.exploration import EXCITATIONS, WEIGHT_METHODS
 from skin_reflex.core.frame_assembly import SENDER_TIMEOUT_S
 from skin_reflex.core.mixer import MODALITIES
+from skin_reflex.core.names import (EXCITATIONS, METHOD_PAPER, METHOD_REGRESSION, REACTIONS,
+                                    SEQUENTIAL, WEIGHT_METHODS)
 from skin_reflex.core.pattern import WINDOWS
-from skin_reflex.core.regression import METHOD_REGRESSION
 from skin_reflex.core.smmap import TILE_SOURCES
-from skin_reflex.core.weights import METHOD_PAPER
 from skin_reflex.ros.params import (DOUBLE_ARRAY, INTEGER_ARRAY, JOINT_NAME_MAP, Param,
                                     SCHEDULING, skin_port, STRING_ARRAY)
 from skin_reflex.ros.paths import default_map_file, default_urdf, share_path
@@ -138,7 +137,7 @@ REFLEX_MIXER = (
     Param('reaction', 'lateral_eq8', "lateral_eq8 (the paper's eq. 8 on the lateral weights) "
           'or normal_dls (each touched unit moved straight along its normal, by damped least '
           "squares on the tile's Jacobians; eq. 8 for a tile without them)",
-          choices=reaction.REACTIONS),
+          choices=REACTIONS),
     Param('stale_timeout_s', 0.02, 'older skin data stops the arm', (0.001, 1.0)),
     Param('tile_timeout_s', 0.5, 'a tile not refreshed for this long counts as none',
           (0.01, 60.0)),
@@ -178,7 +177,7 @@ POSE_EXPLORER = (
           f"{METHOD_REGRESSION} (least squares on the measured joint motion: each unit's "
           'Jacobian too, stored in the tile; best with window hann)',
           choices=WEIGHT_METHODS),
-    Param('excitation', 'sequential', "sequential (each joint in turn, the paper's) or "
+    Param('excitation', SEQUENTIAL, "sequential (each joint in turn, the paper's) or "
           'simultaneous (every joint at once, each at a frequency of its own, 2 s a pose; '
           'needs weight_method regression)', choices=EXCITATIONS),
     Param('pre_s', 0.5, 'recording before the pattern', (0.0, 5.0)),

@@ -13,8 +13,7 @@ import json
 
 import numpy as np
 from skin_reflex.core.compare import compare_tile, ideal_lateral
-from skin_reflex.core.reaction import REACTIONS
-from skin_reflex.core.regression import METHOD_REGRESSION
+from skin_reflex.core.names import METHOD_REGRESSION, REACTIONS
 from skin_reflex.core.smmap import SensoryMotorMap
 
 
