@@ -36,11 +36,15 @@ def bridge(graph, domain_id):
     client.subscribe(DiagnosticArray, '/diagnostics')
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     client.wait_for_message(messages.SKIN_UNITS, 30.0)
-    # a frame published before its reader is matched is lost, and a test sends one: under
-    # load the unit list's reader was matched and the frames' not yet (a 10 s timeout)
     client.wait(lambda: all(s.get_publisher_count() > 0 for s in frames), 30.0,
                 "the bridge's frame publishers")
-    yield Skin(bringup, client, sender, port)
+    skin = Skin(bringup, client, sender, port)
+    # a frame the bridge publishes before its writer has matched this test's reader is
+    # lost, and a test sends one. Our readers seeing its writers (above) does not say its
+    # writers see our readers: under load they did not yet (CI, twice: a 10 s timeout).
+    # Only frames arriving say it: the skin sends until every frame topic has one
+    skin.send_until_frames_arrive(30.0)
+    yield skin
     sender.close()
 
 
@@ -62,17 +66,32 @@ class Skin:
     def send(self, data):
         self.sender.sendto(data, ('127.0.0.1', self.port))
 
-    def frame(self, units=UNITS, **fields):
-        """Send one sample of each unit (varying values) and return the next frame."""
-        count = self.client.counts[messages.SKIN_PROXIMITY]
+    def send_samples(self, units=UNITS, **fields):
+        """Send one sample of each unit, its values varying from one sample to the next."""
         for unit in units:
             jitter = self.sequence[unit] % 5
             values = {'accel': (10 + jitter, -20, 256), 'prox': 400 + unit, **fields}
             self.send(self.sample(unit, **values))
+
+    def frame(self, units=UNITS, **fields):
+        """Send one sample of each unit (varying values) and return the next frame."""
+        count = self.client.counts[messages.SKIN_PROXIMITY]
+        self.send_samples(units, **fields)
         self.client.wait_for_message(messages.SKIN_PROXIMITY, 10.0, after=count)
         self.client.spin_for(0.05)   # frames still on their way
         return (from_multiarray(self.client.latest[messages.SKIN_ACCEL], ('unit', 'axis')),
                 from_multiarray(self.client.latest[messages.SKIN_PROXIMITY], ('unit',)))
+
+    def send_until_frames_arrive(self, timeout_s):
+        """Send samples until a frame has come on every frame topic since the first."""
+        topics = (messages.SKIN_ACCEL, messages.SKIN_PROXIMITY, messages.SKIN_TEMPERATURE)
+        start = {topic: self.client.counts[topic] for topic in topics}
+        deadline = time.monotonic() + timeout_s
+        while not all(self.client.counts[topic] > start[topic] for topic in topics):
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'no frame on every one of {topics} in {timeout_s:g} s')
+            self.send_samples()
+            self.client.spin_for(0.2)
 
     def goes_on_working(self):
         """Assert the bridge is alive and its next frames are whole again."""
