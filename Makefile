@@ -18,6 +18,9 @@ $(STAMP): requirements.txt setup.py package.xml
 	$(PY) -m pip install --quiet --upgrade pip==25.3
 	$(PY) -m pip install --quiet -r requirements.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	# compiled once, as pip compiles what it installs: where PYTHONDONTWRITEBYTECODE is set,
+	# every node process would otherwise compile the editable install's modules again
+	$(PY) -m compileall -q skin_reflex
 	touch $(STAMP)
 
 $(NOBLE_STAMP): requirements-noble.txt setup.py package.xml
