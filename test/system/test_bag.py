@@ -153,6 +153,11 @@ def recorded(graph, domain_id, tmp_path_factory):
     topics = (messages.JOINT_STATES, messages.SKIN_PROXIMITY, messages.SKIN_UNITS)
     client.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED)
     client.wait_for_message(messages.SKIN_UNITS, 60.0)
+    # the recorder subscribes what the graph shows a publisher of: the bridge's unit list
+    # does not say that the sim's /joint_states is shown yet (beside a busy loop it was
+    # not, for the whole second: the bag had no /joint_states)
+    client.wait(lambda: all(client.node.count_publishers(t) > 0 for t in topics), 60.0,
+                f'publishers of {topics}')
     counts = bag_session.record(client, path, topics, duration_s=1.0)
     bringup.nodes.pop('kuka_sim').stop()
     bringup.nodes.pop('skin_bridge').stop()
