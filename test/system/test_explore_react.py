@@ -163,6 +163,22 @@ def explore_until_second_joint(system):
     return future, start
 
 
+def pause_skin(system, wall_s=1.0, sim_s=0.4):
+    """
+    Let wall_s of wall time and sim_s of sim time pass (the skin bridge held stopped).
+
+    The explorer takes frames for stopped after skin_timeout_s (0.25 s) of sim time: 1 s
+    of wall time alone was 0.25 s of it beside a busy loop (the sim at a quarter of real
+    time), and none of three pauses was seen. More than SKIN_RESUME_S (2 s) of wall time
+    after that, and the explorer aborts instead of playing the joint again.
+    """
+    client, trials = system.client, system.trials
+    client.spin_for(0.05)       # the newest /clock, not one that waited in the queue
+    sim_end, wall_end = trials.sim_time() + sim_s, time.monotonic() + wall_s
+    client.wait(lambda: trials.sim_time() >= sim_end and time.monotonic() >= wall_end,
+                10.0, f'{sim_s:g} s of sim time')
+
+
 def wait_for_log(node, start, text, timeout_s=120.0):
     """Wait for text (or one of a tuple) in a node's log after start; fail on an abort."""
     texts = (text,) if isinstance(text, str) else text
@@ -503,11 +519,10 @@ def test_skin_frames_pausing_replay_the_pattern_and_stopping_abort_and_stop_the_
     for attempt in range(3):
         future, start = explore_until_second_joint(system)
         # frozen at once, well before the 1.5 s record of the joint ends (SIGSTOP, not
-        # SIGKILL: a killed process leaves its DDS shared memory behind): for 1 s, a bridge
-        # starved of the CPU, whose datagrams wait in its socket; the explorer plays the
-        # joint again
+        # SIGKILL: a killed process leaves its DDS shared memory behind): a bridge starved
+        # of the CPU, whose datagrams wait in its socket; the explorer plays the joint again
         bridge.process.send_signal(signal.SIGSTOP)
-        time.sleep(1.0)
+        pause_skin(system)
         bridge.process.send_signal(signal.SIGCONT)
         replayed = 'dof 2/7 lbr_iiwa_joint_2 (retry 1)'
         wait_for_log(explorer, start, (replayed, 'dof 3/7'))
