@@ -26,9 +26,12 @@ from skin_reflex.ros.node_main import run
 class InProcessMixer(ReflexMixer):
     """The reflex mixer of this process: its bridge hands it each frame, in its thread."""
 
+    # time.monotonic() of the last frame. A class attribute, not one set after
+    # ReflexMixer.__init__: that starts the reaction loop, which reads it at once
+    frame_wall_s = -float('inf')
+
     def __init__(self):
         super().__init__(in_process_skin=True)
-        self.frame_wall_s = -float('inf')   # time.monotonic() of the last frame
 
     def loop_once(self, timeout_s):
         """Look whether frames still come, every timeout_s (the bridge's thread reacts)."""

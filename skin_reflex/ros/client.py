@@ -5,6 +5,7 @@ It has its own Context and executor, so that tests and the demo
 talk to the real nodes over DDS.
 """
 
+import contextlib
 import time
 
 import rclpy
@@ -12,6 +13,9 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
+
+# a parameter request without an answer this long is sent again (GraphClient.call)
+RESEND_S = 5.0
 
 
 def wait_until(condition, timeout_s, spin=None, what='condition'):
@@ -86,38 +90,51 @@ class GraphClient:
         self.wait(lambda: self.counts[topic] > start, timeout_s, f'a message on {topic}')
         return self.latest[topic]
 
-    def call(self, srv_type, name, request=None, timeout_s=30.0):
+    def call(self, srv_type, name, request=None, timeout_s=30.0, resend_s=None):
         """
         Call a service and return its response, as ``ros2 service call`` does.
 
         One client a service, kept for the next calls: a new client's reader of the
         responses must first be discovered by the server, and a response the server
-        sends before that is lost (seen in CI: a ready service, no answer in 30 s).
+        sends before that is lost (seen in CI: a ready service, no answer in 30 s; the
+        server said "failed to send response (timeout): client will not receive
+        response"). A request that may be made twice (``resend_s``) is sent again after
+        that long without an answer.
         """
         client = self.clients.get((srv_type, name))
         if client is None:
             client = self.clients[(srv_type, name)] = self.node.create_client(srv_type, name)
         self.wait(client.service_is_ready, min(timeout_s, 15.0), f'service {name}')
-        future = client.call_async(request if request is not None else srv_type.Request())
-        try:
-            self.wait(future.done, timeout_s, f'the answer of {name}')
-        finally:
-            if not future.done():
-                client.remove_pending_request(future)
-        return future.result()
+        request = request if request is not None else srv_type.Request()
+        deadline = time.monotonic() + timeout_s
+        while True:
+            future = client.call_async(request)
+            left = deadline - time.monotonic()
+            try:
+                if resend_s is None or left <= resend_s:
+                    self.wait(future.done, max(left, 0.0), f'the answer of {name}')
+                    return future.result()
+                with contextlib.suppress(TimeoutError):
+                    self.wait(future.done, resend_s, f'the answer of {name}')
+                if future.done():
+                    return future.result()
+            finally:
+                if not future.done():
+                    client.remove_pending_request(future)
 
     def set_parameters(self, node_name, **values):
         """Set parameters of a node through its SetParameters service; return the results."""
         from rcl_interfaces.srv import SetParameters
         request = SetParameters.Request(
             parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
-        return self.call(SetParameters, f'/{node_name}/set_parameters', request).results
+        return self.call(SetParameters, f'/{node_name}/set_parameters', request,
+                         resend_s=RESEND_S).results
 
     def get_parameters(self, node_name, *names):
         """Return the values of a node's parameters through its GetParameters service."""
         from rcl_interfaces.srv import GetParameters
         response = self.call(GetParameters, f'/{node_name}/get_parameters',
-                             GetParameters.Request(names=list(names)))
+                             GetParameters.Request(names=list(names)), resend_s=RESEND_S)
         return [parameter_value_to_python(v) for v in response.values]
 
     def close(self):
