@@ -110,17 +110,14 @@ class GraphClient:
         while True:
             future = client.call_async(request)
             left = deadline - time.monotonic()
-            try:
-                if resend_s is None or left <= resend_s:
-                    self.wait(future.done, max(left, 0.0), f'the answer of {name}')
-                    return future.result()
-                with contextlib.suppress(TimeoutError):
-                    self.wait(future.done, resend_s, f'the answer of {name}')
-                if future.done():
-                    return future.result()
-            finally:
-                if not future.done():
-                    client.remove_pending_request(future)
+            with contextlib.suppress(TimeoutError):
+                self.wait(future.done, max(min(left, resend_s or left), 0.0), 'an answer')
+            if future.done():
+                return future.result()
+            client.remove_pending_request(future)
+            if time.monotonic() >= deadline:
+                raise TimeoutError(f'timed out after {timeout_s:g} s waiting for the answer '
+                                   f'of {name}')
 
     def set_parameters(self, node_name, **values):
         """Set parameters of a node through its SetParameters service; return the results."""

@@ -30,19 +30,17 @@ def bridge(graph, domain_id):
         'skin_bridge', {'listen_port': port, 'su_ids': UNITS, 'freeze_samples': 30,
                         'temperature_decimation': 1, 'silence_timeout_s': 0.05},
         bringup.env, bringup.log_dir, use_sim_time=False)
-    frames = [client.subscribe(Float32MultiArray, topic, messages.RELIABLE) for topic in (
-        messages.SKIN_ACCEL, messages.SKIN_PROXIMITY, messages.SKIN_TEMPERATURE)]
+    for topic in (messages.SKIN_ACCEL, messages.SKIN_PROXIMITY, messages.SKIN_TEMPERATURE):
+        client.subscribe(Float32MultiArray, topic, messages.RELIABLE)
     client.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED)
     client.subscribe(DiagnosticArray, '/diagnostics')
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     client.wait_for_message(messages.SKIN_UNITS, 30.0)
-    client.wait(lambda: all(s.get_publisher_count() > 0 for s in frames), 30.0,
-                "the bridge's frame publishers")
     skin = Skin(bringup, client, sender, port)
     # a frame the bridge publishes before its writer has matched this test's reader is
-    # lost, and a test sends one. Our readers seeing its writers (above) does not say its
-    # writers see our readers: under load they did not yet (CI, twice: a 10 s timeout).
-    # Only frames arriving say it: the skin sends until every frame topic has one
+    # lost, and a test sends one. Our readers seeing its writers does not say its writers
+    # see our readers: under load they did not yet (CI, twice: a 10 s timeout). Only
+    # frames arriving say it: the skin sends until every frame topic has one
     skin.send_until_frames_arrive(30.0)
     yield skin
     sender.close()
