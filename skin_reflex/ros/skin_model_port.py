@@ -11,7 +11,6 @@ units and joints when first needed, and again when they change.
 import os
 import threading
 
-from skin_reflex.core.calibration import calibrate_robot, CalibrationError, summary
 from skin_reflex.core.model_tile import choose_tile, SkinModel
 from skin_reflex.core.robot_model import RobotModelError
 from skin_reflex.core.smmap import EXPLORED, MapError
@@ -76,6 +75,9 @@ class SkinModelPort:
 
     def on_calibrate(self, request, response):
         """~/calibrate: the skin onto robot_urdf from the map's tiles; answer with the summary."""
+        # imported when first asked: it brings scipy.spatial, which every start of a server
+        # that never calibrates would load for nothing
+        from skin_reflex.core.calibration import calibrate_robot, CalibrationError, summary
         if not self.busy.acquire(blocking=False):
             response.success, response.message = False, 'already calibrating'
             return response
