@@ -84,6 +84,20 @@ class GraphClient:
                 on_message(msg)
         return self.node.create_subscription(msg_type, topic, callback, qos)
 
+    @contextlib.contextmanager
+    def subscribed(self, msg_type, topic, qos=10, on_message=None):
+        """
+        subscribe() for the length of a with block.
+
+        Every message the executor hands to a callback costs tens of microseconds of
+        Python: a 1 kHz topic subscribed for good keeps a core busy while the client spins.
+        """
+        subscription = self.subscribe(msg_type, topic, qos, on_message)
+        try:
+            yield subscription
+        finally:
+            self.node.destroy_subscription(subscription)
+
     def wait_for_message(self, topic, timeout_s=10.0, after=None):
         """Return the next message on a subscribed topic (after ``after`` messages)."""
         start = self.counts[topic] if after is None else after

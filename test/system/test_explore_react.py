@@ -39,7 +39,6 @@ def system(graph, domain_id, tmp_path_factory):
     bringup.start('pose_explorer', joint_name_map=JOINT_NAME_MAP)
     trials = TouchTrials(client, list(range(1, 16)))
     client.subscribe(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
-    client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RELIABLE)
     trials.wait_ready()
     answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=400.0)
     assert answer.success, answer.message
@@ -116,20 +115,26 @@ def test_psi_set_through_set_parameters(system):
     assert abs(alone) < 0.1 * abs(evade), (alone, evade)
 
 
+def commands(client):
+    """Subscribe to the mixer's commands for a with block (1 kHz while it reacts)."""
+    return client.subscribed(Float64MultiArray, messages.COMMANDS, messages.RELIABLE)
+
+
 def test_react_switches_the_mixer_between_quiet_and_commanding(system):
     client = system.client
-    client.wait_for_message(messages.COMMANDS, 10.0)       # keepalive zeros while reacting
-    off = client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=False))
-    assert off.success and 'quiet' in off.message
-    client.spin_for(0.3)                                     # the last zero command arrives
-    count = client.counts[messages.COMMANDS]
-    for _ in range(5):                                       # renewed, as the explorer does
-        client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=False))
-        client.spin_for(0.2)
-    assert client.counts[messages.COMMANDS] == count         # quiet: nothing at all
-    on = client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=True))
-    assert on.success
-    client.wait_for_message(messages.COMMANDS, 10.0, after=count)
+    with commands(client):
+        client.wait_for_message(messages.COMMANDS, 10.0)   # keepalive zeros while reacting
+        off = client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=False))
+        assert off.success and 'quiet' in off.message
+        client.spin_for(0.3)                                 # the last zero command arrives
+        count = client.counts[messages.COMMANDS]
+        for _ in range(5):                                   # renewed, as the explorer does
+            client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=False))
+            client.spin_for(0.2)
+        assert client.counts[messages.COMMANDS] == count     # quiet: nothing at all
+        on = client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=True))
+        assert on.success
+        client.wait_for_message(messages.COMMANDS, 10.0, after=count)
 
 
 def test_a_restarted_map_server_reloads_the_map_and_selects_the_same_tile(system):
@@ -214,9 +219,9 @@ def test_ctrl_c_while_exploring_stops_cleanly_and_the_arm_stops(system):
     # nobody renews the mixer's quiet lease: it reacts again by itself
     client.wait(lambda: 'quiet lease lapsed' in bringup.nodes['reflex_mixer'].output(), 30.0,
                 'the mixer to react again')
-    count = client.counts[messages.COMMANDS]
-    client.wait(lambda: client.counts[messages.COMMANDS] > count, 10.0, 'its zero commands')
-    assert not any(client.latest[messages.COMMANDS].data)
+    with commands(client):
+        client.wait(lambda: client.counts[messages.COMMANDS] > 0, 10.0, 'its zero commands')
+        assert not any(client.latest[messages.COMMANDS].data)
     bringup.start('pose_explorer', joint_name_map=JOINT_NAME_MAP)
 
 
@@ -307,12 +312,9 @@ def command_direction(client, trials, units):
     back = client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
     assert back.success, back.message
     seen = []     # the mixer's commands of the touch, not the explorer's of the way back
-    subscription = client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
-                                    on_message=lambda msg: seen.append(np.array(msg.data)))
-    try:
+    with client.subscribed(Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
+                           on_message=lambda msg: seen.append(np.array(msg.data))):
         trials.touch(units, duration_s=0.15)
-    finally:
-        client.node.destroy_subscription(subscription)
     moving = [c for c in seen if np.any(c)]
     assert moving, 'no command for the touch'
     mean = np.mean(moving, axis=0)
@@ -431,19 +433,23 @@ def test_a_second_joint_states_publisher_is_named_and_nothing_is_explored(system
         answer.message
 
 
-def fresh_mixer(system):
+def fresh_reflex_path(system):
     """
-    Put a new reflex_mixer in the place of one that was SIGSTOPped for seconds.
+    Put a new skin bridge and reflex_mixer in the place of a mixer SIGSTOPped for seconds.
 
     Fast DDS's shared-memory transport takes a port whose reader does not answer within
-    its health check (1 s) for a dead process's and makes it anew (eProsima/Fast-DDS#5053,
-    #6484): a mixer stopped that long may come back deaf. Seen once in CI: after the first
-    test below it answered no request, and the tests after it failed. Returned once the
+    its health check (1 s) for a dead process's and makes it anew (eProsima/Fast-DDS#5053),
+    and that recovery can leave the writer sending to it stuck (#6484): a mixer stopped
+    that long may come back deaf, and the bridge that sent it frames may send no more.
+    Seen in CI (after the first test below the mixer answered no request) and beside a
+    busy loop (a new mixer alone heard no unit list in 60 s). Returned once the
     explorer has quieted the new mixer (a ~/return_to_pose): an explorer that does not
     see a mixer within 1 s moves without one.
     """
     bringup, client = system.bringup, system.client
     bringup.nodes['reflex_mixer'].stop()
+    bringup.nodes['skin_bridge'].stop()
+    bringup.start('skin_bridge', listen_port=system.port)
     mixer = bringup.start('reflex_mixer', joint_name_map=JOINT_NAME_MAP)
     client.wait(lambda: '15 skin units' in mixer.output(), 60.0, 'the new mixer')
     deadline = time.monotonic() + 60.0
@@ -459,12 +465,17 @@ def test_an_explorer_whose_mixer_does_not_answer_moves_nothing(system):
     bringup, client = system.bringup, system.client
     mixer, explorer = bringup.nodes['reflex_mixer'], bringup.nodes['pose_explorer']
     start = len(explorer.output())
-    mixer.process.send_signal(signal.SIGSTOP)       # there, and deaf
+    # there, and deaf; the bridge too, whose 1 kHz frames would fill the stopped mixer's
+    # shared-memory port in half a second (fresh_reflex_path)
+    stopped = (mixer, bringup.nodes['skin_bridge'])
+    for node in stopped:
+        node.process.send_signal(signal.SIGSTOP)
     try:
         answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=120.0)
     finally:
-        mixer.process.send_signal(signal.SIGCONT)
-        fresh_mixer(system)
+        for node in stopped:
+            node.process.send_signal(signal.SIGCONT)
+        fresh_reflex_path(system)
     assert not answer.success and 'does not answer' in answer.message, answer.message
     assert 'dof 1/' not in explorer.output()[start:]
 
@@ -480,7 +491,7 @@ def test_a_mixer_that_answers_late_is_asked_again_and_then_explored_beside(syste
     try:
         client.wait(explore.service_is_ready, 30.0, 'the explorer')
         # the bridge too: its 1 kHz frames would fill the stopped mixer's shared-memory
-        # port in half a second, which sets off the health check (fresh_mixer)
+        # port in half a second, which sets off the health check (fresh_reflex_path)
         stopped = (mixer, bringup.nodes['skin_bridge'])
         for node in stopped:
             node.process.send_signal(signal.SIGSTOP)
@@ -495,7 +506,7 @@ def test_a_mixer_that_answers_late_is_asked_again_and_then_explored_beside(syste
         assert 'quiet: not commanding' in mixer.output()[start:]
     finally:
         client.node.destroy_client(explore)
-        fresh_mixer(system)
+        fresh_reflex_path(system)
         client.set_parameters('pose_explorer', excitation='sequential',
                               weight_method='paper_eq6')
 
@@ -503,10 +514,10 @@ def test_a_mixer_that_answers_late_is_asked_again_and_then_explored_beside(syste
 def test_stale_skin_data_gives_zero_velocity(system):
     bringup, client = system.bringup, system.client
     bringup.nodes['skin_bridge'].stop()
-    count = client.counts[messages.COMMANDS]
-    client.wait(lambda: client.counts[messages.COMMANDS] > count + 3, 30.0,
-                'the mixer to command after the skin stopped')
-    assert list(client.latest[messages.COMMANDS].data) == [0.0] * 7
+    with commands(client):
+        client.wait(lambda: client.counts[messages.COMMANDS] > 3, 30.0,
+                    'the mixer to command after the skin stopped')
+        assert list(client.latest[messages.COMMANDS].data) == [0.0] * 7
     client.wait(lambda: 'zero velocity' in bringup.nodes['reflex_mixer'].output(), 10.0,
                 'the stale-data warning')
 

@@ -242,7 +242,6 @@ def readme_system(domain_id, tmp_path_factory):
     env = bringup.ros_env(domain_id)
     client = GraphClient('readme_user', env_domain_id=domain_id)
     cli = Ros2Cli(client, env, log_dir)
-    client.subscribe(JointState, messages.JOINT_STATES, messages.RELIABLE)
     try:
         yield cli
     finally:
@@ -299,13 +298,14 @@ def sim_positions(client):
 
 def assert_the_arm_moves(client, within_s=2.0, at_least_rad=0.01):
     """Assert that the arm moves by at_least_rad (norm over joints) within within_s, sim time."""
-    t0, q0 = sim_positions(client)
-    moved = 0.0
-    deadline = time.monotonic() + 60.0
-    t = t0
-    while t - t0 < within_s and time.monotonic() < deadline:
-        t, q = sim_positions(client)
-        moved = max(moved, float(np.linalg.norm(q - q0)))
+    with client.subscribed(JointState, messages.JOINT_STATES, messages.RELIABLE):
+        t0, q0 = sim_positions(client)
+        moved = 0.0
+        deadline = time.monotonic() + 60.0
+        t = t0
+        while t - t0 < within_s and time.monotonic() < deadline:
+            t, q = sim_positions(client)
+            moved = max(moved, float(np.linalg.norm(q - q0)))
     assert moved >= at_least_rad, f'the arm moved {moved:.4f} rad in {t - t0:.2f} s'
 
 
