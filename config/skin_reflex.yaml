@@ -169,8 +169,8 @@
     # skin frames a second of sim time (the sim's 1 / time_step_s) [1 to 100000, read-only]
     skin_rate_hz: 1000.0
     # /clock messages a second of sim time (kuka_sim's clock_rate_hz): on sim time, far more skin
-    #   frames than skin_rate_hz / clock_rate_hz between two ticks mean the clock has stopped: zero
-    #   velocity [0.1 to 100000, read-only]
+    #   frames than skin_rate_hz / clock_rate_hz between two ticks, and a tenth of a second of wall
+    #   time, mean the clock has stopped: zero velocity [0.1 to 100000, read-only]
     clock_rate_hz: 100.0
     # react at all (false: quiet until set true again; ~/react true sets it) [live]
     react: true

@@ -11,7 +11,8 @@ Jacobians (``normal_dls``); the command is scaled as a whole into the velocity l
   ``max_tile_distance_rad`` from the pose: zero velocity;
 - skin data older than ``stale_timeout_s`` (of any branch of the skin): zero velocity;
 - on sim time, a clock that has not moved while more skin frames came than
-  ``skin_rate_hz`` / ``clock_rate_hz`` allow, times ``CLOCK_STOP_MARGIN``: zero velocity;
+  ``skin_rate_hz`` / ``clock_rate_hz`` allow, times ``CLOCK_STOP_MARGIN``, and for
+  ``CLOCK_STOP_WALL_S`` of wall time: zero velocity;
 - a quiet lease (``~/react false``) that lapses only once it has passed in sim time and in
   wall time, so that no jump of the clock ends it;
 - with nothing touched, zero commands at ``keepalive_period_s`` only.
@@ -39,6 +40,9 @@ STATE_GAP_S = 1.0      # none for this long: the state has ended
 # a clock that has not moved for this many times the skin frames it should take has
 # stopped (a frame or two of its rate come between two ticks; a busy machine delays one)
 CLOCK_STOP_MARGIN = 5
+# ... and for this long in wall time: a bridge that was starved of the CPU sends the
+# frames waiting in its socket in a burst, many more than come between two ticks
+CLOCK_STOP_WALL_S = 0.1
 PSI_LIMIT = 10.0       # |psi| at the most
 
 
@@ -84,7 +88,7 @@ class Mixer:
         self.clock_stop_frames = int(math.ceil(
             CLOCK_STOP_MARGIN * settings.skin_rate_hz / settings.clock_rate_hz))
         self.clock_frames = 0
-        self.clock_seen_s = None
+        self.clock_seen_s = self.clock_seen_wall_s = None
         self.quiet_until_s = None        # the end of a ~/react false lease (sim time)
         self.quiet_until_wall_s = None   # and in wall time: a lease lapses once both passed
         self.su_ids = None
@@ -163,9 +167,14 @@ class Mixer:
             dt = self.elapsed_s('temp', 0.0, now)
             self.rho['temperature'][:] = self.chill.update(temperature, dt)
 
-    def react(self, prox, now, frames=1):
-        """Eq. 7's proximity term of a frame, then eqs. 7-8; return the command or None."""
-        if self.clock_stopped(now, frames):
+    def react(self, prox, now, frames=1, wall=None):
+        """
+        Eq. 7's proximity term of a frame, then eqs. 7-8; return the command or None.
+
+        ``frames``: how many frames came since the last call (this one the newest);
+        ``wall``: the wall time (default: now's monotonic time).
+        """
+        if self.clock_stopped(now, frames, time.monotonic() if wall is None else wall):
             self.clock_warning(f'the clock has not moved while over {self.clock_stop_frames} '
                                'skin frames came (/clock stopped?): zero velocity')
             return self.output(self.zeros(), now, force=self.moving())
@@ -187,19 +196,22 @@ class Mixer:
             prox, self.settings.proximity_threshold_ticks, self.settings.proximity_mode)
         return self.output(self.compute(now), now)
 
-    def clock_stopped(self, now, frames):
+    def clock_stopped(self, now, frames, wall):
         """
         Count skin frames since the clock last moved; return True when it has stopped.
 
         On sim time the timeouts run on /clock: a clock that stops (its publisher gone, a
         stray one repeating a time) while the skin still sends would keep stale data and an
-        old tile fresh for ever. (On wall time the clock always moves.)
+        old tile fresh for ever. It has stopped once too many frames came since it last
+        moved and ``CLOCK_STOP_WALL_S`` of wall time passed as well. (On wall time the
+        clock always moves.)
         """
         if now != self.clock_seen_s:
-            self.clock_seen_s, self.clock_frames = now, 0
+            self.clock_seen_s, self.clock_seen_wall_s, self.clock_frames = now, wall, 0
             return False
         self.clock_frames += frames
-        return self.clock_frames > self.clock_stop_frames and self.sim_time
+        return (self.sim_time and self.clock_frames > self.clock_stop_frames
+                and wall - self.clock_seen_wall_s > CLOCK_STOP_WALL_S)
 
     def foreign_units_text(self, n_frame):
         """Say why a frame of n_frame units from the bridge of this process does not fit."""

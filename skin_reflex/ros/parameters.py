@@ -151,7 +151,8 @@ REFLEX_MIXER = (
           'time_step_s)', (1.0, 100000.0), read_only=True),
     Param('clock_rate_hz', 100.0, "/clock messages a second of sim time (kuka_sim's "
           'clock_rate_hz): on sim time, far more skin frames than skin_rate_hz / '
-          'clock_rate_hz between two ticks mean the clock has stopped: zero velocity',
+          'clock_rate_hz between two ticks, and a tenth of a second of wall time, mean '
+          'the clock has stopped: zero velocity',
           (0.1, 100000.0), read_only=True),
     Param('react', True, 'react at all (false: quiet until set true again; ~/react true sets '
           'it)'),

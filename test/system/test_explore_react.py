@@ -137,6 +137,24 @@ def test_react_switches_the_mixer_between_quiet_and_commanding(system):
         client.wait_for_message(messages.COMMANDS, 10.0, after=count)
 
 
+def test_a_bridge_starved_for_a_moment_is_no_stopped_clock(system):
+    # a bridge starved of the CPU sends the frames waiting in its socket in a burst: the
+    # mixer counted them against the clock's ticks, said the clock had stopped and did not
+    # react to a touch (beside a busy loop, test_reflex_everywhere)
+    bringup, client = system.bringup, system.client
+    bridge, mixer = bringup.nodes['skin_bridge'], bringup.nodes['reflex_mixer']
+    start = len(mixer.output())
+    with commands(client):
+        client.wait_for_message(messages.COMMANDS, 10.0)   # reacting: every frame counted
+        for _ in range(3):
+            bridge.process.send_signal(signal.SIGSTOP)
+            time.sleep(0.2)
+            bridge.process.send_signal(signal.SIGCONT)
+            client.spin_for(0.5)
+        client.wait_for_message(messages.COMMANDS, 10.0)
+    assert 'clock has not moved' not in mixer.output()[start:], mixer.output()[start:]
+
+
 def test_a_restarted_map_server_reloads_the_map_and_selects_the_same_tile(system):
     bringup, client = system.bringup, system.client
     client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)

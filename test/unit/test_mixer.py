@@ -9,7 +9,7 @@ far or too old, stale frames, a clock that stopped) and the quiet lease.
 import numpy as np
 import pytest
 from skin_reflex.core.joint_names import JointNames
-from skin_reflex.core.mixer import check_psi, check_tile, Mixer, MODALITIES
+from skin_reflex.core.mixer import check_psi, check_tile, CLOCK_STOP_WALL_S, Mixer, MODALITIES
 
 UNITS = [1, 2, 3]
 JOINTS = ['j1', 'j2']
@@ -58,10 +58,10 @@ def make_mixer(**changes):
     return mixer, logger
 
 
-def frame(mixer, prox, now):
+def frame(mixer, prox, now, wall=None):
     """Return the command of a proximity frame at now (the only branch heard then)."""
     mixer.heard('', now)
-    return mixer.react(np.array(prox, dtype=float), now)
+    return mixer.react(np.array(prox, dtype=float), now, wall=wall)
 
 
 def test_a_touched_unit_gives_psi_times_its_tile_row_and_two_sum():
@@ -113,15 +113,37 @@ def test_a_clock_that_stops_while_frames_come_gives_zero_within_its_margin():
     mixer.sim_time = True
     limit = mixer.clock_stop_frames                   # 5 x 1000 / 100
     assert limit == 50
-    # the frame of the tick, then limit more, then the one that is too many
-    commands = [frame(mixer, [400, 0, 0], 10.0) for _ in range(limit + 2)]
+    # the frame of the tick, then limit more, then the one that is too many, 2 ms of wall
+    # time apart: over CLOCK_STOP_WALL_S by then
+    commands = [frame(mixer, [400, 0, 0], 10.0, wall=100.0 + 0.002 * k)
+                for k in range(limit + 2)]
+    assert 0.002 * (limit + 1) > CLOCK_STOP_WALL_S
     assert all(np.any(c) for c in commands[:limit] if c is not None)
     assert not np.any(commands[-1])
     assert any('/clock stopped?' in line for line in logger.lines)
     assert np.any(frame(mixer, [400, 0, 0], 10.01))    # the clock moves on: so does the arm
     # on wall time the clock never stops
     mixer.sim_time = False
-    assert all(np.any(frame(mixer, [400, 0, 0], 10.02)) for _ in range(2 * limit))
+    assert all(np.any(frame(mixer, [400, 0, 0], 10.02, wall=200.0 + 0.002 * k))
+               for k in range(2 * limit))
+
+
+def test_a_burst_of_frames_between_two_ticks_is_no_stopped_clock():
+    """
+    A bridge starved of the CPU sends the frames waiting in its socket at once.
+
+    Beside a busy loop the mixer counted more than 50 frames between two ticks, said "the
+    clock has not moved" and did not react to a touch (test_reflex_everywhere).
+    """
+    mixer, logger = make_mixer()
+    mixer.sim_time = True
+    burst = 4 * mixer.clock_stop_frames
+    commands = [frame(mixer, [400, 0, 0], 10.0, wall=100.0 + 0.0001 * k) for k in range(burst)]
+    assert all(np.any(c) for c in commands if c is not None)
+    assert not any('/clock stopped?' in line for line in logger.lines)
+    # still no tick once the wall time has passed too: the clock has stopped
+    assert not np.any(frame(mixer, [400, 0, 0], 10.0, wall=100.0 + CLOCK_STOP_WALL_S + 0.01))
+    assert any('/clock stopped?' in line for line in logger.lines)
 
 
 def test_a_quiet_lease_lapses_only_when_sim_time_and_wall_time_have_both_passed():
