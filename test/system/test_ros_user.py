@@ -23,7 +23,7 @@ from skin_reflex.bringup import plan, processes as bringup
 from skin_reflex.ros import messages
 from skin_reflex.ros.client import GraphClient
 from skin_reflex.ros.messages import datagram_counters
-from skin_reflex.ros.parameter_file import parameter_file_text
+from skin_reflex.ros.parameter_file import markdown_text, parameter_file_text
 from skin_reflex.ros.parameters import TABLES
 from skin_reflex.ros.params import SHARED
 import yaml
@@ -200,6 +200,13 @@ def test_the_shipped_parameter_file_is_what_the_nodes_declare():
         shared = {row.name for row in SHARED if row in TABLES[executable]}
         assert names | shared | RCLPY_PARAMETERS == table_names(executable), executable
     assert set(data['/**']['ros__parameters']) == {'use_sim_time'} | {r.name for r in SHARED}
+
+
+def test_the_parameters_doc_is_what_the_nodes_declare():
+    with open(os.path.join(ROOT, 'doc', 'parameters.md'), encoding='utf-8') as stream:
+        doc = stream.read()
+    assert doc == markdown_text(), \
+        'doc/parameters.md is out of date: python -m skin_reflex params --markdown > it'
 
 
 def test_a_p_that_the_parameter_file_shadows_is_said_at_start(tmp_path):
