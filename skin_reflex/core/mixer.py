@@ -172,7 +172,7 @@ class Mixer:
         Eq. 7's proximity term of a frame, then eqs. 7-8; return the command or None.
 
         ``frames``: how many frames came since the last call (this one the newest);
-        ``wall``: the wall time (default: now's monotonic time).
+        ``wall``: the wall time of the call (default: ``time.monotonic()``).
         """
         if self.clock_stopped(now, frames, time.monotonic() if wall is None else wall):
             self.clock_warning(f'the clock has not moved while over {self.clock_stop_frames} '

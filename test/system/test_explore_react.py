@@ -115,9 +115,10 @@ def test_psi_set_through_set_parameters(system):
     assert abs(alone) < 0.1 * abs(evade), (alone, evade)
 
 
-def commands(client):
+def commands(client, on_message=None):
     """Subscribe to the mixer's commands for a with block (1 kHz while it reacts)."""
-    return client.subscribed(Float64MultiArray, messages.COMMANDS, messages.RELIABLE)
+    return client.subscribed(Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
+                             on_message)
 
 
 def test_react_switches_the_mixer_between_quiet_and_commanding(system):
@@ -330,8 +331,7 @@ def command_direction(client, trials, units):
     back = client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
     assert back.success, back.message
     seen = []     # the mixer's commands of the touch, not the explorer's of the way back
-    with client.subscribed(Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
-                           on_message=lambda msg: seen.append(np.array(msg.data))):
+    with commands(client, on_message=lambda msg: seen.append(np.array(msg.data))):
         trials.touch(units, duration_s=0.15)
     moving = [c for c in seen if np.any(c)]
     assert moving, 'no command for the touch'
