@@ -2,12 +2,15 @@
 The exploration's port to the arm and the skin over DDS: what ``core.exploration`` asks.
 
 For one session (an exploration, the key poses, a return to the pose) it subscribes the
-1 kHz streams, polled (``skin_reflex.ros.polling``): every ``/skin/accel`` frame (a deep
-queue: none is lost between two polls), every ``/skin/proximity`` frame (touch
-detection) and the newest ``/joint_states``. ``next_tick`` waits for the next joint state
-and takes the frames that came meanwhile; while a record runs it keeps them, per skin
-branch, and the record's joint states. A joint state that names a joint twice is
-ignored; a second publisher of ``/joint_states`` aborts the session, naming both.
+1 kHz streams, polled (``skin_reflex.ros.polling``): every ``/skin/accel`` frame and every
+``/joint_states`` message (deep queues: none is lost between two polls), and every
+``/skin/proximity`` frame (touch detection). ``next_tick`` waits for the next joint
+state and takes the frames that came meanwhile; while a record runs it keeps them, per
+skin branch, and every joint state that came, not only the newest: the regression
+differentiates the joint motion twice, and a hole of a few tens of milliseconds in it
+(a starved explorer) while the joints move at up to 11 Hz spoils the accelerations
+across the hole. A joint state that names a joint twice is ignored; a second publisher
+of ``/joint_states`` aborts the session, naming both.
 Commands go out on ``velocity_controller/commands``.
 """
 
@@ -42,7 +45,7 @@ class ExplorationPort:
         self.node, self.branches, self.units_lock = node, branches, units_lock
         self.keep_alive = keep_alive
         self.reader = PolledReader(node, 'streams')
-        self.js = self.reader.subscribe(JointState, messages.JOINT_STATES, messages.LATEST,
+        self.js = self.reader.subscribe(JointState, messages.JOINT_STATES, messages.RECORDING,
                                         raw=True)
         self.accel = self.reader.subscribe(messages.Float32MultiArray, messages.SKIN_ACCEL,
                                            messages.RECORDING, raw=True)
@@ -124,7 +127,8 @@ class ExplorationPort:
 
     def begin_record(self):
         """Begin a record: the frames and joint states from now on are kept."""
-        self.collect_frames()   # older frames are not part of the record
+        self.collect_frames()   # older frames and joint states are not part of the record
+        self.js.take_all()
         self.recording = {'accel': {}, 'js': []}
         self.highest = None
 
@@ -164,24 +168,40 @@ class ExplorationPort:
             self.keep_alive()
             self.collect_frames()
             self.check_joint_state_publishers()
-            raw = self.js.newest()
-            if raw is not None:
-                try:
-                    state = self.state_reader.read(raw)
-                    positions = messages.positions_by_name(state)
-                    break
-                except ValueError as err:
-                    self.node.get_logger().warn(f'joint state ignored: {err}',
-                                                throttle_duration_sec=2.0)
+            newest = self.take_joint_states()
+            if newest is not None:
+                break
             left = deadline - time.monotonic()
             if left <= 0.0:
                 raise ExplorationAborted('no /joint_states: is the arm running?')
             self.js.wait(min(left, 0.1))
-        self.last_js = state
-        if self.recording is not None:
+        self.last_js, positions = newest
+        return self.last_js.stamp_s, positions
+
+    def take_joint_states(self):
+        """
+        Take the joint states that came; return (the newest good one, its positions) or None.
+
+        While a record runs, each good one is kept in it; otherwise only the newest is read.
+        """
+        raws = self.js.take_all()
+        if self.recording is None:
+            raws = raws[::-1]       # newest first: the first good one is the tick
+        newest = None
+        for raw in raws:
+            try:
+                state = self.state_reader.read(raw)
+                positions = messages.positions_by_name(state)
+            except ValueError as err:
+                self.node.get_logger().warn(f'joint state ignored: {err}',
+                                            throttle_duration_sec=2.0)
+                continue
+            newest = state, positions
+            if self.recording is None:
+                break
             self.recording['js'].append((state.stamp_s, list(state.name),
                                          state.position.tolist()))
-        return state.stamp_s, positions
+        return newest
 
     def last_stamp_s(self):
         """Return the stamp of the last joint state taken (sim time)."""

@@ -172,10 +172,15 @@ class JointStateReader:
             self.learned_s = time.monotonic()
             template = JointState(name=list(msg.name))
             template.header.frame_id = msg.header.frame_id
-            self.layout = FixedLayout(template, {
-                field: ('<f8', len(getattr(msg, field)))
-                for field in ('position', 'velocity', 'effort')}, stamped=True)
-            self.names = list(msg.name)
+            try:
+                self.layout = FixedLayout(template, {
+                    field: ('<f8', len(getattr(msg, field)))
+                    for field in ('position', 'velocity', 'effort')}, stamped=True)
+                self.names = list(msg.name)
+            except RuntimeError:
+                # a layout the serializer pads past its end (no velocities or efforts,
+                # as many drivers send): every message is deserialized
+                self.layout = None
         return State(stamp_to_s(msg.header.stamp), list(msg.name),
                      np.asarray(msg.position, dtype=float))
 

@@ -90,3 +90,17 @@ def test_a_command_of_the_wrong_length_is_refused_on_encode():
         layout.encode(data=np.zeros(6))
     assert deserialize_message(layout.encode(data=np.ones(7)), Float64MultiArray).data.tolist() \
         == [1.0] * 7
+
+
+@pytest.mark.parametrize('velocity, effort', [([], []), ([0.5] * 7, []), ([], [0.5] * 7)])
+def test_a_joint_state_reader_reads_the_states_of_a_driver_that_sends_positions_only(
+        velocity, effort):
+    """Empty arrays: a layout the serializer pads past its end is read the ordinary way."""
+    reader = messages.JointStateReader()
+    for k in range(3):      # the first message teaches the layout; the next use it
+        msg = JointState(name=JOINTS, position=[0.1 * k] * 7, velocity=velocity,
+                         effort=effort)
+        msg.header.stamp.sec = k
+        state = reader.read(serialize_message(msg))
+        assert state.name == JOINTS and state.stamp_s == k
+        np.testing.assert_array_equal(state.position, [0.1 * k] * 7)
