@@ -14,8 +14,14 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 
-# a parameter request without an answer this long is sent again (GraphClient.call)
+# a request that sets or reads a state, without an answer this long, is sent again
+# (GraphClient.call)
 RESEND_S = 5.0
+# the service types whose requests do so, (package, type): the same request twice leaves
+# the node as once. An action (a Trigger: explore, save) is sent once
+IDEMPOTENT = {('std_srvs', 'SetBool')} | {
+    ('rcl_interfaces', name) for name in ('SetParameters', 'GetParameters', 'ListParameters',
+                                          'DescribeParameters', 'GetParameterTypes')}
 
 
 def wait_until(condition, timeout_s, spin=None, what='condition'):
@@ -112,9 +118,12 @@ class GraphClient:
         responses must first be discovered by the server, and a response the server
         sends before that is lost (seen in CI: a ready service, no answer in 30 s; the
         server said "failed to send response (timeout): client will not receive
-        response"). A request that may be made twice (``resend_s``) is sent again after
-        that long without an answer.
+        response"). A request that may be made twice (``resend_s``; by default RESEND_S
+        for the IDEMPOTENT types) is sent again after that long without an answer.
         """
+        if resend_s is None and (srv_type.__module__.split('.')[0],
+                                 srv_type.__name__) in IDEMPOTENT:
+            resend_s = RESEND_S
         client = self.clients.get((srv_type, name))
         if client is None:
             client = self.clients[(srv_type, name)] = self.node.create_client(srv_type, name)
@@ -138,14 +147,13 @@ class GraphClient:
         from rcl_interfaces.srv import SetParameters
         request = SetParameters.Request(
             parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
-        return self.call(SetParameters, f'/{node_name}/set_parameters', request,
-                         resend_s=RESEND_S).results
+        return self.call(SetParameters, f'/{node_name}/set_parameters', request).results
 
     def get_parameters(self, node_name, *names):
         """Return the values of a node's parameters through its GetParameters service."""
         from rcl_interfaces.srv import GetParameters
         response = self.call(GetParameters, f'/{node_name}/get_parameters',
-                             GetParameters.Request(names=list(names)), resend_s=RESEND_S)
+                             GetParameters.Request(names=list(names)))
         return [parameter_value_to_python(v) for v in response.values]
 
     def close(self):
