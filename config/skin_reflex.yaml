@@ -212,9 +212,12 @@
     noise_floor_m_s2: 0.5
     # a joint must come back this close to the pose [0.0001 to 1, live]
     return_tolerance_rad: 0.02
-    # retries of a joint that did not come back or whose pattern the skin interrupted [0 to 10,
-    #   live]
-    max_retries: 1
+    # retries of a joint that did not come back or whose pattern was interrupted (the skin, a
+    #   command gap) [0 to 10, live]
+    max_retries: 2
+    # the arm may run this long (sim time) on one command while a pattern plays; longer (the
+    #   explorer fell behind the arm): the pattern is played again [0.001 to 1, live]
+    max_command_gap_s: 0.03
     # speed of moves between poses [0.01 to 2, live]
     move_speed_rad_s: 0.4
     # a move ends this close to its target [0.0001 to 0.1, live]

@@ -22,8 +22,15 @@ keeps the rules:
 - a unit touched (proximity above ``touch_threshold_ticks``), a unit dead in over
   ``1 - MIN_FRAME_SHARE`` of a record's frames, fewer than ``MIN_FRAME_SHARE`` of a
   record's frames in the end: abort;
+- the arm left on one command for over ``max_command_gap_s`` of sim time while a pattern
+  plays (the explorer fell behind it: a busy machine): the arm stops and the pattern is
+  played again. The arm keeps the old velocity meanwhile, or stops on its command
+  timeout, and the jump back onto the pattern is an acceleration that eq. 6 can take
+  for the pattern's own: every sign of the joint's column flipped, and a touch moved the
+  unit towards the hand (CI; a hold of 60 ms near the pattern's end did it on the sim,
+  none of 50 ms or less);
 - a joint that does not come back to the pose within ``return_tolerance_rad`` is played
-  again, up to ``max_retries`` times.
+  again; either is played up to ``max_retries`` times more.
 
 It hands back the tile (``explore_pose``). ``settings`` holds the explorer's parameters
 by their names, read when an exploration begins.
@@ -259,7 +266,7 @@ class Exploration:
                 record = self.play(joints, patterns, pre_s, post_s)
             except PatternInterrupted as err:
                 failure = str(err)
-                self.logger.warn(failure)
+                self.logger.warning(failure)
                 self.move_to(joints, pose)
                 continue
             back = {joints[d]: abs(record['q_end'][joints[d]] - pose[joints[d]])
@@ -268,7 +275,7 @@ class Exploration:
             if back[worst] <= tolerance:
                 return record
             failure = f'{worst} did not come back to the pose within {tolerance:g} rad'
-            self.logger.warn(f'{worst} ended {back[worst]:.4f} rad from the pose')
+            self.logger.warning(f'{worst} ended {back[worst]:.4f} rad from the pose')
             self.move_to(joints, pose)
         raise ExplorationAborted(f'{failure} ({retries + 1} tries)')
 
@@ -303,13 +310,25 @@ class Exploration:
         moving = ', '.join(joints[d] for d in patterns)
         last_frame_t, frames = t0, port.frame_count()
         threshold = settings['touch_threshold_ticks']
+        playing = (pre_s, pre_s + max(p.duration_s for p in patterns.values()))
         while t - t0 < total:
             velocity[:] = 0.0
             for d, pattern in patterns.items():
                 velocity[d] = pattern.velocity(t - t0 - pre_s)
             port.command(velocity)
             commands.append((t, *velocity[list(patterns)].tolist()))
+            commanded_t = t
             t, q = port.next_tick()
+            # the arm ran on that command until this one: too long while a pattern plays?
+            if t - commanded_t > settings['max_command_gap_s'] and \
+                    commanded_t - t0 < playing[1] and t - t0 > playing[0]:
+                self.stop_arm(joints)
+                port.end_record(0)
+                raise PatternInterrupted(
+                    f'the arm ran {1000 * (t - commanded_t):.0f} ms of sim time on one command '
+                    f'while {moving} moved (max_command_gap_s '
+                    f'{settings["max_command_gap_s"]:g}: the explorer fell behind the arm, a '
+                    'busy machine?): the pattern is played again')
             if port.frame_count() > frames:
                 last_frame_t, frames = t, port.frame_count()
             elif t - last_frame_t > settings['skin_timeout_s']:

@@ -5,7 +5,8 @@ The port is an ideal arm of two joints (each joint's position the integral of it
 commanded velocity) and a skin of three units whose accelerometers read what a known
 Jacobian C says the joints' accelerations give, plus gravity and noise: the tile the
 procedure hands back has C's Jacobians and w*'s signs. The rules around it: frames that
-stop abort the exploration, a touch aborts it.
+stop abort the exploration, a touch aborts it, an arm left on one command while a pattern
+plays (a starved explorer) plays the pattern again.
 """
 
 import logging
@@ -30,9 +31,9 @@ DEFAULTS = {'amplitude_rad_s': 0.4, 'frequency_hz': 2.0, 'duration_s': 0.5,
             'window': 'rectangular', 'weight_method': 'paper_eq6', 'excitation': 'sequential',
             'pre_s': 0.5, 'post_s': 0.5, 'max_velocity_rad_s': 1.0,
             'max_acceleration_rad_s2': 10.0, 'noise_floor_m_s2': 0.5,
-            'return_tolerance_rad': 0.02, 'max_retries': 1, 'move_speed_rad_s': 0.4,
+            'return_tolerance_rad': 0.02, 'max_retries': 2, 'move_speed_rad_s': 0.4,
             'move_tolerance_rad': 0.003, 'touch_threshold_ticks': 350.0,
-            'skin_rate_hz': 1000.0, 'skin_timeout_s': 0.25}
+            'skin_rate_hz': 1000.0, 'skin_timeout_s': 0.25, 'max_command_gap_s': 0.03}
 
 
 class IdealArm:
@@ -44,6 +45,7 @@ class IdealArm:
         self.velocity = self.previous = np.zeros(2)
         self.recording, self.frames, self.touched = None, 0, None
         self.frames_stop_at = None
+        self.stalls = []     # (sim time, how long): the explorer hears nothing meanwhile
         self.lines = []
 
     def su_ids(self):
@@ -53,6 +55,14 @@ class IdealArm:
         self.velocity = np.array(velocities, dtype=float)
 
     def next_tick(self, timeout_s=2.0):
+        if self.stalls and self.t >= self.stalls[0][0]:
+            # the explorer starved: the arm goes on with the last command
+            for _ in range(int(round(self.stalls.pop(0)[1] / DT))):
+                self.step()
+        self.step()
+        return self.t, dict(zip(JOINTS, self.q.tolist()))
+
+    def step(self):
         self.t += DT
         self.q = self.q + self.velocity * DT
         qdd = (self.velocity - self.previous) / DT
@@ -64,7 +74,6 @@ class IdealArm:
                 self.recording['accel'].append(accel)
         if self.recording is not None:
             self.recording['js'].append((self.t, list(JOINTS), self.q.tolist()))
-        return self.t, dict(zip(JOINTS, self.q.tolist()))
 
     def frame_count(self):
         return self.frames
@@ -126,6 +135,28 @@ def test_simultaneous_excitation_gives_every_column_from_one_record():
     np.testing.assert_allclose(tile.jacobian, C, atol=0.03)
     # from the 0.1 s at rest before the patterns: noise of 0.05 m/s^2 / sqrt(90)
     np.testing.assert_allclose(tile.gravity, GRAVITY, atol=0.03)
+
+
+def test_an_arm_left_on_one_command_while_a_pattern_plays_plays_it_again():
+    """
+    A starved explorer: the arm held the command 80 ms near the end of j1's pattern.
+
+    The jump back onto the pattern is what eq. 6 read as the pattern's own motion (CI:
+    a joint's column of signs flipped, and a touch moved the unit towards the hand).
+    """
+    arm = IdealArm()
+    arm.stalls = [(0.5 + 0.42, 0.08)]   # j1's record begins at once, its pattern 0.5 s in
+    tile, _ = explore(arm)
+    ideal = np.array([ideal_lateral(c) for c in C])
+    strong = np.abs(ideal) >= 0.1
+    # (kept, j1's column came out with every sign flipped)
+    assert np.all(np.sign(tile.lateral[strong]) == np.sign(ideal[strong])), tile.lateral
+    assert arm.lines == ['pose: dof 1/2 j1', 'pose: dof 1/2 j1 (retry 1)', 'pose: dof 2/2 j2']
+    # a hold within max_command_gap_s is no gap; nor is one before the pattern plays
+    arm = IdealArm()
+    arm.stalls = [(0.2, 0.2), (0.5 + 0.3, 0.02)]
+    explore(arm)
+    assert arm.lines == ['pose: dof 1/2 j1', 'pose: dof 2/2 j2']
 
 
 def test_frames_that_stop_for_good_abort_the_exploration():
