@@ -214,7 +214,7 @@
     return_tolerance_rad: 0.02
     # retries of a joint that did not come back or whose pattern was interrupted (the skin, a
     #   command gap) [0 to 10, live]
-    max_retries: 2
+    max_retries: 4
     # the arm may run this long (sim time) on one command while a pattern plays; longer (the
     #   explorer fell behind the arm): the pattern is played again [0.001 to 1, live]
     max_command_gap_s: 0.03

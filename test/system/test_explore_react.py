@@ -553,7 +553,8 @@ def test_skin_frames_pausing_replay_the_pattern_and_stopping_abort_and_stop_the_
         bridge.process.send_signal(signal.SIGSTOP)
         pause_skin(system)
         bridge.process.send_signal(signal.SIGCONT)
-        replayed = 'dof 2/7 lbr_iiwa_joint_2 (retry 1)'
+        # (retry k): a retry for a command gap may have come first (a busy machine)
+        replayed = 'dof 2/7 lbr_iiwa_joint_2 (retry '
         wait_for_log(explorer, start, (replayed, 'dof 3/7'))
         if replayed in explorer.output()[start:]:
             break

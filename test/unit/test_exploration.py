@@ -31,7 +31,7 @@ DEFAULTS = {'amplitude_rad_s': 0.4, 'frequency_hz': 2.0, 'duration_s': 0.5,
             'window': 'rectangular', 'weight_method': 'paper_eq6', 'excitation': 'sequential',
             'pre_s': 0.5, 'post_s': 0.5, 'max_velocity_rad_s': 1.0,
             'max_acceleration_rad_s2': 10.0, 'noise_floor_m_s2': 0.5,
-            'return_tolerance_rad': 0.02, 'max_retries': 2, 'move_speed_rad_s': 0.4,
+            'return_tolerance_rad': 0.02, 'max_retries': 4, 'move_speed_rad_s': 0.4,
             'move_tolerance_rad': 0.003, 'touch_threshold_ticks': 350.0,
             'skin_rate_hz': 1000.0, 'skin_timeout_s': 0.25, 'max_command_gap_s': 0.03}
 
