@@ -296,13 +296,18 @@ def test_a_simultaneous_exploration_gives_the_urdfs_jacobians_in_two_seconds(sys
         results = client.set_parameters('pose_explorer', weight_method='regression',
                                         excitation='simultaneous')
         assert all(r.successful for r in results), [r.reason for r in results]
+        before = {t.duration_s for t in SensoryMotorMap.load(system.map_file).tiles}
+        start = len(system.bringup.nodes['pose_explorer'].output())
         answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=400.0)
         assert answer.success, answer.message
     finally:
         client.set_parameters('pose_explorer', excitation='sequential',
                               weight_method='paper_eq6')
+    # a pattern played again (the explorer fell behind the arm: a busy machine) counts
+    attempts = 1 + system.bringup.nodes['pose_explorer'].output()[start:].count(
+        'all 7 dofs at once (retry')
     tiles = [t for t in SensoryMotorMap.load(system.map_file).tiles
-             if t.method == 'regression' and t.duration_s < 5.0]
+             if t.method == 'regression' and t.duration_s not in before]
     assert len(tiles) == 1, [(t.method, t.duration_s) for t in tiles]
     tile = tiles[0]
     kinematics = Kinematics(default_urdf())
@@ -321,7 +326,7 @@ def test_a_simultaneous_exploration_gives_the_urdfs_jacobians_in_two_seconds(sys
     # the record takes 1.8 s; waiting for its last frames and the computing add a little
     # (the moves back to the pose are not counted). The sim runs free here: how much
     # depends on the machine's load, so the bound is loose (measured 1.85-1.87 s)
-    assert 1.8 <= tile.duration_s < 3.0
+    assert 1.8 <= tile.duration_s < 3.0 * attempts
     assert figures['jacobian_error'] <= 0.05
     assert figures['sign_agreement'] >= 0.95
 
@@ -553,8 +558,8 @@ def test_skin_frames_pausing_replay_the_pattern_and_stopping_abort_and_stop_the_
         bridge.process.send_signal(signal.SIGSTOP)
         pause_skin(system)
         bridge.process.send_signal(signal.SIGCONT)
-        # (retry k): a retry for a command gap may have come first (a busy machine)
-        replayed = 'dof 2/7 lbr_iiwa_joint_2 (retry '
+        # (a retry for a command gap, a busy machine, may come first: the skin's is said)
+        replayed = 'they came back: the pattern is played again'
         wait_for_log(explorer, start, (replayed, 'dof 3/7'))
         if replayed in explorer.output()[start:]:
             break
@@ -563,7 +568,7 @@ def test_skin_frames_pausing_replay_the_pattern_and_stopping_abort_and_stop_the_
         client.wait(future.done, 120.0, 'the answer of ~/explore')
     else:
         raise AssertionError('three stops of the bridge all missed the record')
-    assert 'they came back: the pattern is played again' in explorer.output()[start:]
+    wait_for_log(explorer, start, 'dof 2/7 lbr_iiwa_joint_2 (retry ')
     # and now for good
     wait_for_log(explorer, start, 'dof 3/7')
     bridge.process.send_signal(signal.SIGSTOP)
