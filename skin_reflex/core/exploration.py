@@ -305,12 +305,12 @@ class Exploration:
         commands = []
         t0, _ = port.next_tick()
         t = t0
-        total = pre_s + max(p.duration_s for p in patterns.values()) + post_s
+        playing = (pre_s, pre_s + max(p.duration_s for p in patterns.values()))
+        total = playing[1] + post_s
         velocity = np.zeros(len(joints))
         moving = ', '.join(joints[d] for d in patterns)
         last_frame_t, frames = t0, port.frame_count()
         threshold = settings['touch_threshold_ticks']
-        playing = (pre_s, pre_s + max(p.duration_s for p in patterns.values()))
         while t - t0 < total:
             velocity[:] = 0.0
             for d, pattern in patterns.items():
