@@ -242,23 +242,26 @@ def test_sigkill_while_saving_leaves_a_map_that_loads_and_no_temporary_file(tmp_
     from skin_reflex.bringup.domains import next_domain_id
     from skin_reflex.bringup.processes import Bringup
     from skin_reflex.ros.client import GraphClient
-    # a domain and a client of its own: twenty killed participants linger in a client's
-    # view until their leases end, and the module's client, after them, once saw no
+    # a domain of its own, and a client of its own for each server: a killed participant
+    # lingers in the view of a client that knew it until its lease ends, its reader still
+    # matched. One client for all twenty servers took 3 s a server to see the next one
+    # and have its tile stored, and the module's client, after them, once saw no
     # publication of the next restarted server for 30 s (two tests of a CI run)
     domain = next_domain_id()
     bringup = Bringup(domain, str(tmp_path / 'logs'))
-    client = GraphClient('sigkill_client', env_domain_id=domain)
     path = tmp_path / 'map.yaml'
-    publisher = client.named_node('pose_explorer').create_publisher(String, messages.NEW_TILE,
-                                                                    messages.RELIABLE)
     # UDP only: a killed process leaves no shared-memory segments of Fast DDS behind
     bringup.env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
     rng = random.Random(7)
     saved = 0
+    client = None
     try:
         for kill in range(20):
             node = bringup.start('map_server', name='map_server_killed', use_sim_time=False,
                                  map_file=str(path))
+            client = GraphClient('sigkill_client', env_domain_id=domain)
+            publisher = client.named_node('pose_explorer').create_publisher(
+                String, messages.NEW_TILE, messages.RELIABLE)
             client.wait(lambda: publisher.get_subscription_count() > 0, 30.0, 'the server')
             if kill:
                 # what the last kill left: a map that loads, and no temporary file once
@@ -277,9 +280,12 @@ def test_sigkill_while_saving_leaves_a_map_that_loads_and_no_temporary_file(tmp_
                 client.spin_for(0.002)
             node.process.kill()
             bringup.nodes.pop('map_server_killed').stop()     # reaps it, closes its log
+            client.close()
+            client = None
             assert len(SensoryMotorMap.load(path)) > 0, kill
     finally:
-        client.close()
+        if client is not None:
+            client.close()
         bringup.stop()
 
 
