@@ -277,6 +277,14 @@ def feed_sim_time_mixer(client, ns, node):
                                                    UInt16MultiArray))
     client.wait(lambda: pub[messages.SKIN_PROXIMITY].get_subscription_count() > 0
                 and '3 skin units' in node.output(), 30.0, 'the mixer')
+    # and its commands reach this client: untouched frames until a (zero) command comes.
+    # A client sees the mixer's reader before the mixer has matched the client's; a
+    # reaction sent meanwhile is lost (seen in a fresh-clone run: no reaction in 10 s,
+    # and not one warning in the mixer's log)
+    untouched = to_multiarray(np.zeros(len(UNITS)), ('unit',))
+    client.wait(lambda: pub[messages.SKIN_PROXIMITY].publish(untouched) or commands, 30.0,
+                "the mixer's first command")
+    commands.clear()
     return pub, clock_pub, commands
 
 

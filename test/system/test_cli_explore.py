@@ -92,8 +92,10 @@ def test_regression_explores_the_default_robot_to_its_urdfs_jacobians(tmp_path):
     """
     weight_method regression, in the sim over DDS: the tile holds each unit's Jacobian.
 
-    Measured against the URDF's kinematics (map compare): within 5 % (issue #10's
-    target; 1.8 % when measured), and eq. 6's signs right wherever |w*| >= 0.1.
+    Every joint at once (``--excitation simultaneous``, 2 s a pose), measured against the
+    URDF's kinematics (map compare): within 5 % (issue #10's target), and eq. 6's signs
+    right wherever abs(w*) >= 0.1. Each joint in turn is measured alike in
+    test_explore_react's regression test.
     """
     from skin_reflex.sim.map_compare import compare_map
     from skin_reflex.ros.paths import default_urdf
@@ -103,7 +105,7 @@ def test_regression_explores_the_default_robot_to_its_urdfs_jacobians(tmp_path):
                      'lbr_iiwa_joint_7: 0.0}\n')
     out = tmp_path / 'map.yaml'
     result = run_explore('--urdf', default_urdf(), '--poses', str(poses), '--map-out', str(out),
-                         '--weight-method', 'regression')
+                         '--weight-method', 'regression', '--excitation', 'simultaneous')
     assert result.returncode == 0, result.stdout + result.stderr
     tile = SensoryMotorMap.load(out).tiles[0]
     assert tile.method == 'regression' and tile.jacobian.shape == (15, 3, 7)

@@ -259,8 +259,31 @@ def test_a_pattern_or_method_it_could_not_explore_with_is_refused_at_set_time(sy
         assert client.set_parameters('pose_explorer', **{name: value})[0].successful
 
 
+def urdf_figures(tile):
+    """Return a tile's figures against the URDF's kinematics at its pose (core.compare)."""
+    from skin_reflex.core.compare import compare_tile
+    from skin_reflex.sim.kinematics import Kinematics
+    from skin_reflex.ros.paths import default_urdf
+    kinematics = Kinematics(default_urdf())
+    try:
+        pose = {name.replace('arm_', 'lbr_iiwa_joint_'): q
+                for name, q in tile.pose_by_name().items()}
+        columns = [kinematics.joint_names.index(name) for name in pose]
+        jacobians = kinematics.unit_jacobians(pose)
+        truth = np.array([jacobians[u][:, columns] for u in tile.su_ids])
+    finally:
+        kinematics.close()
+    return compare_tile(tile.lateral, truth, tile.jacobian)
+
+
 def test_a_regression_tile_and_normal_dls_move_the_touched_unit_straight_away(system):
-    """Issue #10: a regression tile holds Jacobians; normal_dls moves a unit away on them."""
+    """
+    Issue #10: a regression tile holds Jacobians; normal_dls moves a unit away on them.
+
+    The tile of each joint in turn, over DDS on the free-running sim, measured against the
+    URDF's kinematics: within 5 % (issue #10's target), and eq. 6's signs right wherever
+    abs(w*) >= 0.1.
+    """
     client, trials = system.client, system.trials
     assert client.set_parameters('pose_explorer', weight_method='regression')[0].successful
     try:
@@ -270,6 +293,13 @@ def test_a_regression_tile_and_normal_dls_move_the_touched_unit_straight_away(sy
         tiles = [t for t in SensoryMotorMap.load(system.map_file).tiles
                  if t.method == 'regression']
         assert len(tiles) == 1 and tiles[0].jacobian is not None
+        figures = urdf_figures(tiles[0])
+        print(f'sequential regression: Jacobian error {figures["jacobian_error"]:.1%}, sign '
+              f'{figures["sign_agreement"]:.1%}, mean abs(w - w*) '
+              f'{figures["mean_abs_err"]:.4f}')
+        assert figures['jacobian_error'] <= 0.05, figures['jacobian_error']
+        assert figures['sign_agreement'] >= 0.99, figures['sign_agreement']
+        assert figures['mean_abs_err'] <= 0.02, figures['mean_abs_err']
         eq8 = touch(client, trials, [11]), trials.normal_fraction(11)
         assert client.set_parameters('reflex_mixer', reaction='normal_dls')[0].successful
         moved = touch(client, trials, [11])
@@ -285,9 +315,6 @@ def test_a_regression_tile_and_normal_dls_move_the_touched_unit_straight_away(sy
 
 def test_a_simultaneous_exploration_gives_the_urdfs_jacobians_in_two_seconds(system):
     """Issue #10: every joint at once, over DDS, on the sim: Jacobians within 5 %."""
-    from skin_reflex.core.compare import compare_tile
-    from skin_reflex.sim.kinematics import Kinematics
-    from skin_reflex.ros.paths import default_urdf
     client = system.client
     refused = client.set_parameters('pose_explorer', excitation='simultaneous')[0]
     assert not refused.successful and 'needs weight_method regression' in refused.reason
@@ -310,16 +337,7 @@ def test_a_simultaneous_exploration_gives_the_urdfs_jacobians_in_two_seconds(sys
              if t.method == 'regression' and t.duration_s not in before]
     assert len(tiles) == 1, [(t.method, t.duration_s) for t in tiles]
     tile = tiles[0]
-    kinematics = Kinematics(default_urdf())
-    try:
-        pose = {name.replace('arm_', 'lbr_iiwa_joint_'): q
-                for name, q in tile.pose_by_name().items()}
-        columns = [kinematics.joint_names.index(name) for name in pose]
-        jacobians = kinematics.unit_jacobians(pose)
-        truth = np.array([jacobians[u][:, columns] for u in tile.su_ids])
-    finally:
-        kinematics.close()
-    figures = compare_tile(tile.lateral, truth, tile.jacobian)
+    figures = urdf_figures(tile)
     print(f'simultaneous: {tile.duration_s:.2f} s of sim time, Jacobian error '
           f'{figures["jacobian_error"]:.1%}, sign {figures["sign_agreement"]:.1%}, spurious '
           f'{figures["spurious"]:.4f}')
