@@ -259,7 +259,7 @@ def feed_sim_time_mixer(client, ns, node):
     Stand in for the skin, the map server and the sim's clock of a mixer on sim time.
 
     Return (publishers by topic, the /clock publisher, the commands that come), once the
-    mixer in ns has the units at sim time 100 s.
+    mixer in ns has the units, and its commands come, at a sim time just below 100 s.
     """
     map_server = client.named_node('map_server', ns)
     pub = {topic: publisher.create_publisher(msg_type, f'{ns}/{topic}', qos) for
@@ -272,7 +272,6 @@ def feed_sim_time_mixer(client, ns, node):
     commands = []
     client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
                      on_message=lambda msg: commands.append(np.array(msg.data)))
-    clock_pub.publish(Clock(clock=Time(sec=100)))
     pub[messages.SKIN_UNITS].publish(to_multiarray(np.array(UNITS), ('unit',),
                                                    UInt16MultiArray))
     client.wait(lambda: pub[messages.SKIN_PROXIMITY].get_subscription_count() > 0
@@ -280,10 +279,17 @@ def feed_sim_time_mixer(client, ns, node):
     # and its commands reach this client: untouched frames until a (zero) command comes.
     # A client sees the mixer's reader before the mixer has matched the client's; a
     # reaction sent meanwhile is lost (seen in a fresh-clone run: no reaction in 10 s,
-    # and not one warning in the mixer's log)
+    # and not one warning in the mixer's log). A clock tick with each frame, from 99 s on
+    # and never up to the 100 s the tests start at: no stopped clock, no jump back
     untouched = to_multiarray(np.zeros(len(UNITS)), ('unit',))
-    client.wait(lambda: pub[messages.SKIN_PROXIMITY].publish(untouched) or commands, 30.0,
-                "the mixer's first command")
+    for k in range(1000):
+        clock_pub.publish(Clock(clock=Time(sec=99, nanosec=k * 1_000_000)))
+        pub[messages.SKIN_PROXIMITY].publish(untouched)
+        client.spin_for(0.03)
+        if commands:
+            break
+    else:
+        raise AssertionError(f"no command of the mixer's for 1000 frames:\n{node.output()}")
     commands.clear()
     return pub, clock_pub, commands
 
@@ -375,7 +381,6 @@ def test_no_jump_of_the_clock_ends_a_quiet_lease(graph):
     commands = []
     client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
                      on_message=lambda msg: commands.append(np.array(msg.data)))
-    clock_pub.publish(Clock(clock=Time(sec=100)))
     quiet = client.call(SetBool, f'{ns}/leased_mixer/react', SetBool.Request(data=False))
     assert quiet.success and 'quiet' in quiet.message
     for sec in (130, 160, 40):           # ahead by 30 s twice, then back
