@@ -7,9 +7,18 @@ PROGRESS = '/pose_explorer/progress'
 
 
 def isolated_domain():
-    """Return a ROS domain id and a UDP port for a graph of our own on this machine."""
-    domain = 100 + os.getpid() % 90
-    return domain, 45000 + domain
+    """
+    Return a ROS domain id and a UDP port for a graph of our own on this machine.
+
+    The domain is held (``bringup.domains``) while this process lives, against every other
+    run of the command line, of the tests and of the benches; the port is the nodes'
+    default for it. A domain from the process id alone once met a test's domain: the
+    explorer saw the test's joint states beside the sim's and explored nothing.
+    """
+    from skin_reflex.bringup.domains import next_domain_id
+    from skin_reflex.ros.params import SKIN_PORT_BASE
+    domain = next_domain_id()
+    return domain, SKIN_PORT_BASE + domain
 
 
 @contextlib.contextmanager

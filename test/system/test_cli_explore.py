@@ -113,3 +113,26 @@ def test_regression_explores_the_default_robot_to_its_urdfs_jacobians(tmp_path):
     assert figures['jacobian_error'] <= 0.05, figures['jacobian_error']
     assert figures['sign_agreement'] >= 0.99, figures['sign_agreement']
     assert figures['mean_abs_err'] <= 0.02, figures['mean_abs_err']
+
+
+def test_the_command_lines_domain_is_one_no_other_run_holds():
+    """
+    The explore and demo verbs run their nodes in a domain held against every other run.
+
+    Taken from the process id alone (100 + pid % 90), it once was a test's domain of
+    the same run: the explorer saw that test's /joint_states beside the sim's and
+    explored nothing. Here the domain of that rule is held as another run holds it.
+    """
+    import fcntl
+    import tempfile
+    from skin_reflex.cli.system import isolated_domain
+    from skin_reflex.ros.params import SKIN_PORT_BASE
+    taken = 100 + os.getpid() % 90
+    with open(os.path.join(tempfile.gettempdir(),
+                           f'skin_reflex_test_domain_{taken}.lock'), 'w') as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            pytest.skip(f'domain {taken} is held by another run already')
+        domain, port = isolated_domain()
+    assert domain != taken and port == SKIN_PORT_BASE + domain
