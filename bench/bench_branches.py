@@ -28,6 +28,7 @@ import time
 from bench_sim_bridge import cpu_seconds
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
+from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.processes import Bringup
 from skin_reflex.ros import messages
 from skin_reflex.ros.client import GraphClient
@@ -77,7 +78,7 @@ def main():
     parser.add_argument('--touch-every', type=float, default=0.5)
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    domain = 150 + os.getpid() % 50
+    domain = next_domain_id()   # held against every other run, as the tests' are
     bringup = Bringup(domain, tempfile.mkdtemp(prefix='bench_branches_'))
     units = [list(range(1 + b * UNITS_PER_BRANCH, 1 + (b + 1) * UNITS_PER_BRANCH))
              for b in range(BRANCHES)]

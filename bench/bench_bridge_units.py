@@ -23,6 +23,7 @@ import time
 from bench_flood import window
 from bench_sim_bridge import cpu_seconds
 from diagnostic_msgs.msg import DiagnosticArray
+from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.processes import Bringup
 from skin_reflex.ros import messages
 from skin_reflex.ros.client import GraphClient
@@ -94,7 +95,7 @@ def main():
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     for k, n in enumerate(args.units):
-        measure(n, args.seconds, 150 + (os.getpid() + k) % 50)
+        measure(n, args.seconds, next_domain_id())
 
 
 if __name__ == '__main__':

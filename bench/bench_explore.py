@@ -22,6 +22,7 @@ import sys
 import tempfile
 
 import numpy as np
+from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.processes import Bringup, start_system
 from skin_reflex.core.compare import compare_tile
 from skin_reflex.core.smmap import SensoryMotorMap
@@ -82,14 +83,14 @@ def main():
     parser.add_argument('--busy', action='store_true', help='a busy loop beside the systems')
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    domain = 100 + os.getpid() % 40
+    domain = next_domain_id()   # held against every other run, as the tests' are
     work = tempfile.mkdtemp(prefix='bench_explore_')
     busy = (subprocess.Popen([sys.executable, '-c', 'while True: pass'])
             if args.busy else None)
     second = None
     if args.second_system:
         second = multiprocessing.get_context('spawn').Process(
-            target=explore_many, args=('b', domain + 50, work, args.tries, args.simultaneous))
+            target=explore_many, args=('b', next_domain_id(), work, args.tries, args.simultaneous))
         second.start()
     try:
         explore_many('a', domain, work, args.tries, args.simultaneous)

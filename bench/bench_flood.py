@@ -20,6 +20,7 @@ import time
 
 from bench_sim_bridge import bridge_counters, cpu_seconds
 from diagnostic_msgs.msg import DiagnosticArray
+from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.processes import Bringup
 from skin_reflex.ros import messages
 from skin_reflex.ros.client import GraphClient
@@ -75,7 +76,7 @@ def main():
     parser.add_argument('--rate', type=float, default=200000.0)
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    domain = 100 + os.getpid() % 50
+    domain = next_domain_id()   # held against every other run, as the tests' are
     bringup = Bringup(domain, tempfile.mkdtemp(prefix='bench_flood_'))
     bringup.start('kuka_sim')
     bridge = bringup.start('skin_bridge')

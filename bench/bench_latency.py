@@ -27,6 +27,7 @@ import tempfile
 import time
 
 import numpy as np
+from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.processes import Bringup
 from skin_reflex.core.reaction import (DEFAULT_PSI, PROXIMITY_FULL_SCALE_TICKS,
                                        PROXIMITY_THRESHOLD_TICKS)
@@ -79,7 +80,7 @@ def main():
     scheduling.add_arguments(parser, "the nodes' and the listener's")
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    domain = 50 + os.getpid() % 50
+    domain = next_domain_id()   # held against every other run, as the tests' are
     joints = [f'j{k}' for k in range(1, args.joints + 1)]
     units = list(range(1, args.units + 1))
     bringup = Bringup(domain, tempfile.mkdtemp(prefix='bench_latency_'))

@@ -30,6 +30,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
+from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.plan import system_nodes
 from skin_reflex.bringup.processes import Bringup
 from skin_reflex.core.frame_assembly import BAD
@@ -111,7 +112,7 @@ def main():
     scheduling.add_arguments(parser)
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    domain = 150 + os.getpid() % 50
+    domain = next_domain_id()   # held against every other run, as the tests' are
     work = tempfile.mkdtemp(prefix='bench_')
     bringup = Bringup(domain, work)
     schedule = {'nice': args.nice, 'realtime_priority': args.realtime_priority}

@@ -31,6 +31,7 @@ import threading
 import time
 
 import numpy as np
+from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.processes import Bringup, start_system
 from skin_reflex.core.reaction import PROXIMITY_THRESHOLD_TICKS
 from skin_reflex.ros import messages, scheduling
@@ -147,7 +148,7 @@ def main():
     scheduling.add_arguments(parser, "the nodes' and the listener's")
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    domain = 100 + os.getpid() % 40
+    domain = next_domain_id()   # held against every other run, as the tests' are
     work = tempfile.mkdtemp(prefix='bench_touch_')
     bringup = start_system(Bringup(domain, os.path.join(work, 'a')), SKIN_PORT_BASE + domain,
                            map_file=os.path.join(work, 'a.yaml'),
