@@ -39,6 +39,7 @@ and the columns come out closer (``test/unit/test_regression.py``).
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.signal import savgol_filter
 from skin_reflex.core.compare import ideal_lateral
 
 SMOOTHING_S = 0.051      # the filter's window: a tenth of the pattern's 2 Hz period
@@ -144,7 +145,6 @@ class Record:
         self.y = self.smooth(a.reshape(n_samples, -1))
 
     def smooth(self, x, deriv=0):
-        from scipy.signal import savgol_filter   # here: see weights.lowpass
         return savgol_filter(x, self.window, 3, deriv=deriv, delta=self.dt, axis=0)
 
     def find_lag(self, regressors, max_lag_s):

@@ -26,6 +26,7 @@ accelerometer's noise.
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import signal
 
 DEFAULT_BANDWIDTH_FACTOR = 12.5  # B = 12.5 f = 25 Hz for the paper's f = 2 Hz
 
@@ -45,9 +46,6 @@ def lowpass(record, sample_rate_hz, bandwidth_hz, order=2):
     if not 0.0 < bandwidth_hz < sample_rate_hz / 2.0:
         raise ValueError(f'bandwidth {bandwidth_hz:g} Hz must lie between 0 and the Nyquist '
                          f'frequency {sample_rate_hz / 2.0:g} Hz')
-    # here, not at the top: scipy.signal takes a second of CPU to import, which every
-    # start of the explorer and of the command line would pay before its first tile
-    from scipy import signal
     sos = signal.butter(order, bandwidth_hz, fs=sample_rate_hz, output='sos')
     # the record starts and ends at rest: padded with its mirror image ('even'), the
     # filter starts on more rest; the default point reflection ('odd') extrapolates a

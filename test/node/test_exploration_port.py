@@ -1,5 +1,7 @@
 """The explorer's ExplorationPort over real DDS: what a record keeps of /joint_states."""
 
+import subprocess
+import sys
 import threading
 import time
 
@@ -77,3 +79,18 @@ def test_outside_a_record_a_tick_takes_the_newest_good_joint_state(arm):
     time.sleep(0.5)
     t, positions = port.next_tick()
     assert t == pytest.approx(2.001) and positions == {'j1': 2.001, 'j2': -2.001}
+
+
+def test_the_explorer_has_the_mathematics_of_its_tiles_loaded_before_it_explores():
+    """
+    scipy.signal (eq. 6's filter, the regression's smoothing) comes with the explorer.
+
+    Imported at the first tile instead (41fd261), it held the exploration for a second of
+    CPU and more while the arm waited at the pose: the mixer's quiet lease ran out, and
+    the mixer reacted again in the middle of the exploration (seen in test_skin_branches:
+    "quiet lease lapsed", once a run).
+    """
+    code = 'import sys, skin_reflex.nodes.pose_explorer; print("scipy.signal" in sys.modules)'
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=120)
+    assert result.stdout.strip().splitlines()[-1] == 'True', result.stdout + result.stderr
