@@ -381,6 +381,7 @@ def test_no_jump_of_the_clock_ends_a_quiet_lease(graph):
     commands = []
     client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
                      on_message=lambda msg: commands.append(np.array(msg.data)))
+    clock_pub.publish(Clock(clock=Time(sec=100)))
     quiet = client.call(SetBool, f'{ns}/leased_mixer/react', SetBool.Request(data=False))
     assert quiet.success and 'quiet' in quiet.message
     for sec in (130, 160, 40):           # ahead by 30 s twice, then back
