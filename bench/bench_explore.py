@@ -56,9 +56,7 @@ def explore_many(name, domain, work, tries, simultaneous):
                 continue
             tile = SensoryMotorMap.load(map_file).tiles[-1]
             pose = tile.pose_by_name()
-            columns = [kinematics.joint_names.index(joint) for joint in pose]
-            jacobians = kinematics.unit_jacobians(pose)
-            truth = np.array([jacobians[u][:, columns] for u in tile.su_ids])
+            truth = kinematics.tile_truth(pose, tile.su_ids, list(pose))
             figures = compare_tile(tile.lateral, truth, tile.jacobian)
             errors.append(figures['jacobian_error'])
             print(f'{name} {k}: {tile.method}, {tile.duration_s:.2f} s of sim time, Jacobian '

@@ -45,6 +45,12 @@ class Kinematics:
             jacobians[unit] = r_unit.T @ np.array(linear)
         return jacobians
 
+    def tile_truth(self, positions, su_ids, dof_names):
+        """Return the units' Jacobians at positions as a tile holds them: units x 3 x dofs."""
+        jacobians = self.unit_jacobians(positions)
+        columns = [self.joint_names.index(name) for name in dof_names]
+        return np.array([jacobians[unit][:, columns] for unit in su_ids])
+
     def unit_frames(self, positions):
         """Return {unit id: (origin, rotation)} in the world frame at joint positions."""
         arm = self.arm

@@ -41,11 +41,9 @@ def compare_map(urdf_path, map_path, psi=0.4, max_velocity_rad_s=0.5, from_jacob
         if unknown_units:
             raise CompareError(f'the map units {unknown_units} are no su_<id> links of '
                                f'{urdf_path} (it has {kinematics.su_ids})')
-        columns = [kinematics.joint_names.index(name) for name in smmap.dof_names]
         results = []
         for index, tile in enumerate(smmap.tiles):
-            jacobians = kinematics.unit_jacobians(tile.pose_by_name())
-            truth = np.array([jacobians[unit][:, columns] for unit in smmap.su_ids])
+            truth = kinematics.tile_truth(tile.pose_by_name(), smmap.su_ids, smmap.dof_names)
             stored = getattr(tile, 'jacobian', None)
             lateral, method = tile.lateral, tile.method
             if from_jacobian:

@@ -268,9 +268,7 @@ def urdf_figures(tile):
     try:
         pose = {name.replace('arm_', 'lbr_iiwa_joint_'): q
                 for name, q in tile.pose_by_name().items()}
-        columns = [kinematics.joint_names.index(name) for name in pose]
-        jacobians = kinematics.unit_jacobians(pose)
-        truth = np.array([jacobians[u][:, columns] for u in tile.su_ids])
+        truth = kinematics.tile_truth(pose, tile.su_ids, list(pose))
     finally:
         kinematics.close()
     return compare_tile(tile.lateral, truth, tile.jacobian)

@@ -106,9 +106,7 @@ def urdf_jacobians(tile):
     from skin_reflex.sim.kinematics import Kinematics
     kinematics = Kinematics(default_urdf())
     try:
-        jacobians = kinematics.unit_jacobians(tile.pose_by_name())
-        columns = [kinematics.joint_names.index(name) for name in tile.dof_names]
-        return np.array([jacobians[u][:, columns] for u in tile.su_ids])
+        return kinematics.tile_truth(tile.pose_by_name(), tile.su_ids, tile.dof_names)
     finally:
         kinematics.close()
 
