@@ -29,8 +29,12 @@ keeps the rules:
   for the pattern's own: every sign of the joint's column flipped, and a touch moved the
   unit towards the hand (CI; a hold of 60 ms near the pattern's end did it on the sim,
   none of 50 ms or less);
+- a record that its joint motion does not explain (the regression leaves over
+  ``MAX_UNEXPLAINED`` of what the motion should explain: frames that lagged the joint
+  states beyond the regression's search, ``core.regression``) is played again,
+  whichever the weight method: the eq. 6 weights of such a record may miss the pattern;
 - a joint that does not come back to the pose within ``return_tolerance_rad`` is played
-  again; either is played up to ``max_retries`` times more.
+  again; each of these is played up to ``max_retries`` times more.
 
 It hands back the tile (``explore_pose``). ``settings`` holds the explorer's parameters
 by their names, read when an exploration begins.
@@ -41,7 +45,7 @@ import time
 import numpy as np
 from skin_reflex.core.names import EXCITATIONS, METHOD_REGRESSION, SIMULTANEOUS, WEIGHT_METHODS
 from skin_reflex.core.pattern import ExplorationPattern, SIMULTANEOUS_EDGE_S, simultaneous_patterns
-from skin_reflex.core.regression import regress_jacobians, regress_simultaneous
+from skin_reflex.core.regression import MAX_LAG_S, regress_jacobians, regress_simultaneous
 from skin_reflex.core.smmap import Tile
 from skin_reflex.core.weights import lateral_weights
 from skin_reflex.wire.progress import all_dofs_line, dof_line, moving_line
@@ -55,6 +59,11 @@ SKIN_RESUME_S = 2.0
 LAST_FRAMES_S = 10.0
 # a record whose frames lagged its joint states this much says so (a busy machine)
 LAG_SAID_S = 0.01
+# the share of a record's variance beyond its noise that the regression leaves: nearly
+# none of a record aligned to its motion, most of one whose frames lagged beyond the
+# search (bench/bench_lag.py, doc/benchmarks.md)
+MAX_UNEXPLAINED = 0.25
+UNEXPLAINED_SAID = 0.05   # a record aligned less well than this says so
 HOLD_S = 0.2              # at the pose after each move, before the next pattern
 MOVE_GAIN = 3.0           # the moves' P-controller, rad/s per rad
 MOVE_TIMEOUT_S = 60.0     # sim time a move may take
@@ -167,6 +176,16 @@ def joint_column(record, joints, d, accel, method, rate_hz, frequency_hz, noise_
     return lateral, None if result is None else result.jacobian[:, :, d], result
 
 
+def check_explained(result, what):
+    """Raise PatternInterrupted for a record its motion does not explain (a lag too long)."""
+    if result is not None and result.unexplained > MAX_UNEXPLAINED:
+        raise PatternInterrupted(
+            f'{what}: the joint motion does not explain the skin frames (the fit leaves '
+            f'{result.unexplained:.0%} of what it should explain, over '
+            f'{MAX_UNEXPLAINED:.0%}): frames that lagged the joint states by over '
+            f'{1000 * MAX_LAG_S:.0f} ms (a busy machine?): the pattern is played again')
+
+
 class Exploration:
     """Explores poses over a port to the arm and the skin; hands back each pose's tile."""
 
@@ -220,12 +239,16 @@ class Exploration:
         settings = self.settings
         patterns = simultaneous_patterns(len(joints), settings['amplitude_rad_s'],
                                          settings['max_acceleration_rad_s2'])
-        record = self.play_until_back(
-            joints, pose, dict(enumerate(patterns)), SIMULTANEOUS_EDGE_S, SIMULTANEOUS_EDGE_S,
-            lambda attempt: all_dofs_line(label, len(joints), attempt))
-        accel = fill_gaps(self.union_record(record, su_ids), su_ids, 'every joint')
         rate = settings['skin_rate_hz']
-        result = regress_simultaneous(*record_motion(record, joints, accel, rate))
+
+        def regress(record):
+            accel = fill_gaps(self.union_record(record, su_ids), su_ids, 'every joint')
+            result = regress_simultaneous(*record_motion(record, joints, accel, rate))
+            check_explained(result, 'every joint')
+            return accel, result
+        accel, result = self.play_until_back(
+            joints, pose, dict(enumerate(patterns)), SIMULTANEOUS_EDGE_S, SIMULTANEOUS_EDGE_S,
+            lambda attempt: all_dofs_line(label, len(joints), attempt), regress)
         self.say_lag(result, 'every joint')
         self.move_to(joints, pose)
         gravity = rest_gravity([accel], int(SIMULTANEOUS_EDGE_S * rate))
@@ -238,13 +261,16 @@ class Exploration:
         jacobian = np.zeros((len(su_ids), 3, len(joints)))
         records, rest = {}, []
         for d, joint in enumerate(joints):
-            record = self.play_until_back(
+            def column(record, d=d, joint=joint):
+                accel = fill_gaps(self.union_record(record, su_ids), su_ids, joint)
+                weights, jacobians, result = joint_column(
+                    record, joints, d, accel, method, settings['skin_rate_hz'],
+                    pattern.frequency_hz, settings['noise_floor_m_s2'])
+                check_explained(result, joint)
+                return record, accel, weights, jacobians, result
+            record, accel, lateral[:, d], jacobian[:, :, d], result = self.play_until_back(
                 joints, pose, {d: pattern}, settings['pre_s'], settings['post_s'],
-                lambda attempt: dof_line(label, d, len(joints), joint, attempt))
-            accel = fill_gaps(self.union_record(record, su_ids), su_ids, joint)
-            lateral[:, d], jacobian[:, :, d], result = joint_column(
-                record, joints, d, accel, method, settings['skin_rate_hz'],
-                pattern.frequency_hz, settings['noise_floor_m_s2'])
+                lambda attempt: dof_line(label, d, len(joints), joint, attempt), column)
             self.say_lag(result, joint)
             records[joint] = record
             rest.append(accel)
@@ -252,31 +278,33 @@ class Exploration:
         gravity = rest_gravity(rest, int(settings['pre_s'] * settings['skin_rate_hz']))
         return lateral, jacobian, gravity, records
 
-    def play_until_back(self, joints, pose, patterns, pre_s, post_s, line_of):
+    def play_until_back(self, joints, pose, patterns, pre_s, post_s, line_of, evaluate):
         """
-        Play patterns {joint index: pattern} once line_of(attempt) is out; return the record.
+        Play patterns {joint index: pattern} once line_of(attempt) is out; return evaluate's.
 
-        A pattern the skin interrupted, or one after which a joint did not come back to
-        the pose, is played again (max_retries times), then the exploration aborts.
+        ``evaluate(record)`` turns the record into what the caller keeps, or raises
+        PatternInterrupted for a record that cannot be used. A pattern the skin
+        interrupted, one after which a joint did not come back to the pose, and one that
+        evaluate refused are played again (max_retries times), then the exploration
+        aborts.
         """
         retries, tolerance = self.settings['max_retries'], self.settings['return_tolerance_rad']
         for attempt in range(retries + 1):
             self.port.progress(line_of(attempt))
             try:
                 record = self.play(joints, patterns, pre_s, post_s)
+                back = {joints[d]: abs(record['q_end'][joints[d]] - pose[joints[d]])
+                        for d in patterns}
+                worst = max(back, key=back.get)
+                if back[worst] > tolerance:
+                    raise PatternInterrupted(
+                        f'{worst} did not come back to the pose within {tolerance:g} rad '
+                        f'(ended {back[worst]:.4f} rad from it)')
+                return evaluate(record)
             except PatternInterrupted as err:
                 failure = str(err)
                 self.logger.warning(failure)
                 self.move_to(joints, pose)
-                continue
-            back = {joints[d]: abs(record['q_end'][joints[d]] - pose[joints[d]])
-                    for d in patterns}
-            worst = max(back, key=back.get)
-            if back[worst] <= tolerance:
-                return record
-            failure = f'{worst} did not come back to the pose within {tolerance:g} rad'
-            self.logger.warning(f'{worst} ended {back[worst]:.4f} rad from the pose')
-            self.move_to(joints, pose)
         raise ExplorationAborted(f'{failure} ({retries + 1} tries)')
 
     def union_record(self, record, su_ids):
@@ -288,9 +316,11 @@ class Exploration:
         return record['accel']
 
     def say_lag(self, result, what):
-        if result.lag_s >= LAG_SAID_S:
+        if result is not None and (result.lag_s >= LAG_SAID_S
+                                   or result.unexplained > UNEXPLAINED_SAID):
             self.logger.info(f'{what}: the skin frames were {1000 * result.lag_s:.0f} ms '
-                             'behind the joint states (aligned)')
+                             'behind the joint states (aligned; the fit leaves '
+                             f'{result.unexplained:.1%} unexplained)')
 
     def play(self, joints, patterns, pre_s, post_s):
         """

@@ -21,14 +21,20 @@ Savitzky-Golay filter (the same on both sides of the equation, so that the linea
 relation holds through it).
 
 The skin frames carry no time stamps, and the explorer takes them as they arrive: on a
-busy machine a record's frames lag its joint states by a few to tens of milliseconds
-(different for every record), and a lag turns the tangential
-term into a residual as large as itself (a joint whose column came out zero). The lag
-is found from the record itself: the accelerations against the excited joint's motion
-(every joint's, for a simultaneous record) shifted by -``EARLY_LAG_S`` to
-``MAX_LAG_S``, the shift of least residual (all units and axes
-together: they share the one stream), first in steps of ``LAG_STEP_S``, then to the
-millisecond; the regression then runs on the aligned record.
+busy machine a record's frames lag its joint states by a few to over a hundred
+milliseconds (different for every record: the skin bridge's backlog when the record
+began), and a lag turns the tangential term into a residual as large as itself (a joint
+whose column came out zero, or the wrong signs). The lag is found from the record
+itself: the accelerations against the excited joint's motion (every joint's, for a
+simultaneous record) shifted by -``EARLY_LAG_S`` to ``MAX_LAG_S``, the shift of least
+residual (all units and axes together: they share the one stream), first in steps of
+``LAG_STEP_S``, then to the millisecond; the regression then runs on the aligned record.
+
+A record whose frames lagged more than that is not explained by its motion at any
+shift: the fit leaves a large share of what the motion should explain, the frames'
+variance beyond their noise at rest before the motion began (``unexplained``), where an
+aligned record leaves nearly none. The explorer plays such a record again
+(``core.exploration``).
 
 Under the paper's rectangular window a joint's displacement and its acceleration are
 proportional while the sine plays (q - q0 = A / w - q'' / w^2): gravity's turning is
@@ -58,9 +64,10 @@ SIMULTANEOUS_T_MIN = 1.0
 T_MIN = 2.0
 STILL_RAD = 1e-4         # a joint that moved less than this in a record did not move
 COUPLED_FRACTION = 0.1   # nor did one that moved less than this share of the most moved
-MAX_LAG_S = 0.1          # the frames may lag the joint states by up to this
+MAX_LAG_S = 0.4          # the frames may lag the joint states by up to this
 EARLY_LAG_S = 0.01       # or, should the clocks disagree a little, lead them by this
 LAG_STEP_S = 0.004       # the coarse search's step, refined to one sample
+FELT = 4.0               # a record's variance this many times its noise's: motion felt
 
 
 @dataclass
@@ -71,6 +78,10 @@ class RegressionResult:
     stderr: np.ndarray       # (units, 3, dofs)
     lateral: np.ndarray      # (units, dofs)
     lag_s: float = 0.0       # how far the frames lagged the joint states
+    # the share of the frames' variance beyond their noise (at rest before the motion
+    # began) that the fit leaves unexplained: 0 for a record its motion explains, NaN
+    # where there is no rest to tell the noise or the motion is not felt above it
+    unexplained: float = float('nan')
 
 
 def regress_jacobians(t_s, positions, accel, t_min=T_MIN, smoothing_s=SMOOTHING_S,
@@ -164,12 +175,14 @@ class Record:
         window = self.window
         # the first and last half window are the filter's guesses: left out
         keep = slice(window // 2, len(y) - window // 2)
+        noise = self.rest_noise(y, keep.start, max(-lag, 0))
         x, y = regressors[keep], y[keep]
         # columns scaled to unit norm: a joint that barely moved does not spoil the others
         scale = np.linalg.norm(x, axis=0)
         scale[scale == 0.0] = 1.0
         beta, _, rank, _ = np.linalg.lstsq(x / scale, y, rcond=None)
         residual = y - (x / scale) @ beta
+        unexplained = unexplained_share(residual, y, noise)
         dof = max(x.shape[0] - rank, 1)
         sigma2 = np.sum(residual ** 2, axis=0) / dof
         # samples of a smoothed signal are not independent: the errors count the window's
@@ -189,7 +202,36 @@ class Record:
         column = (moved_joint & (size >= t_column * error)).any(axis=1, keepdims=True)
         jacobian = np.where(column & (size >= t_min * error), jacobian, 0.0)
         return RegressionResult(jacobian, stderr,
-                                np.array([ideal_lateral(j) for j in jacobian]), lag * self.dt)
+                                np.array([ideal_lateral(j) for j in jacobian]), lag * self.dt,
+                                unexplained)
+
+    def rest_noise(self, y, first, shift):
+        """
+        Return the variance of the aligned frames ``y`` before the motion began (noise).
+
+        Sample i of ``y`` goes with sample i + ``shift`` of the motion; ``first`` is the
+        first sample the fit keeps (the filter's edge left out); the rest ends half a
+        filter window before the first joint moved. NaN without two windows of rest.
+        """
+        moving = np.flatnonzero(np.any(np.abs(self.q - self.q[0]) > STILL_RAD, axis=1))
+        end = (moving[0] if len(moving) else len(self.q)) - shift - self.window // 2
+        if end - first < 2 * self.window:
+            return np.nan
+        rest = y[first:end]
+        return float(np.mean((rest - rest.mean(axis=0)) ** 2))
+
+
+def unexplained_share(residual, y, noise):
+    """
+    Return the share of y's variance beyond ``noise`` (a variance) the residual leaves.
+
+    NaN where the motion is not felt above the noise (a variance below FELT times it) or
+    the noise is unknown (NaN): nothing to tell an aligned record from another by.
+    """
+    spread = float(np.mean((y - y.mean(axis=0)) ** 2))
+    if not spread > FELT * noise:
+        return float('nan')
+    return float(np.clip((np.mean(residual ** 2) - noise) / (spread - noise), 0.0, 1.0))
 
 
 def find_lag(x, y, dt, max_lag_s, window):

@@ -45,6 +45,11 @@ class IdealArm:
         self.velocity = self.previous = np.zeros(2)
         self.recording, self.frames, self.touched = None, 0, None
         self.frames_stop_at = None
+        # every frame the skin sent, a second at rest before the first: a record's frames
+        # begin record_lags.pop(0) frames before its first joint state (the bridge's
+        # backlog when it began), none if the list is empty
+        self.sent = [GRAVITY + self.rng.normal(0, 0.05, (3, 3)) for _ in range(1000)]
+        self.record_lags = []
         self.stalls = []     # (sim time, how long): the explorer hears nothing meanwhile
         self.lines = []
 
@@ -68,10 +73,8 @@ class IdealArm:
         qdd = (self.velocity - self.previous) / DT
         self.previous = self.velocity
         if self.frames_stop_at is None or self.t < self.frames_stop_at:
-            accel = C @ qdd + GRAVITY + self.rng.normal(0, 0.05, (3, 3))
+            self.sent.append(C @ qdd + GRAVITY + self.rng.normal(0, 0.05, (3, 3)))
             self.frames += 1
-            if self.recording is not None:
-                self.recording['accel'].append(accel)
         if self.recording is not None:
             self.recording['js'].append((self.t, list(JOINTS), self.q.tolist()))
 
@@ -79,15 +82,17 @@ class IdealArm:
         return self.frames
 
     def begin_record(self):
-        self.recording = {'accel': [], 'js': []}
+        lag = self.record_lags.pop(0) if self.record_lags else 0
+        self.recording = {'first': len(self.sent) - lag, 'js': []}
 
     def recorded_frames(self):
-        return len(self.recording['accel'])
+        return len(self.sent) - self.recording['first']
 
     def end_record(self, frames):
         record, self.recording = self.recording, None
         if frames:
-            record['accel'] = np.stack(record['accel'][:frames])
+            first = record.pop('first')
+            record['accel'] = np.stack(self.sent[first:first + frames])
         return record
 
     def max_proximity(self):
@@ -171,3 +176,37 @@ def test_a_touched_unit_aborts_the_exploration():
     arm.touched = np.array([30.0, 400.0, 30.0])
     with pytest.raises(ExplorationAborted, match=r'units \[2\] were touched'):
         explore(arm)
+
+
+@pytest.mark.parametrize('method', ['paper_eq6', 'regression'])
+def test_frames_that_lag_the_joint_states_are_aligned_or_the_pattern_played_again(method):
+    """
+    The skin bridge's backlog: a record's frames begin before its first joint state.
+
+    CI: frames over 100 ms late (the regression's search went that far) gave a tile
+    103 % off the URDF's Jacobians. Up to MAX_LAG_S they are aligned; beyond it the
+    motion explains nothing of them, and the pattern is played again.
+    """
+    ideal = np.array([ideal_lateral(c) for c in C])
+    strong = np.abs(ideal) >= 0.1
+    arm = IdealArm()
+    arm.record_lags = [250, 380]
+    tile, _ = explore(arm, weight_method=method)
+    assert arm.lines == ['pose: dof 1/2 j1', 'pose: dof 2/2 j2']
+    np.testing.assert_allclose(tile.jacobian, C, atol=0.02)
+    assert np.all(np.sign(tile.lateral[strong]) == np.sign(ideal[strong])), tile.lateral
+    arm = IdealArm()
+    arm.record_lags = [600, 0, 450]
+    tile, _ = explore(arm, weight_method=method)
+    assert arm.lines == ['pose: dof 1/2 j1', 'pose: dof 1/2 j1 (retry 1)', 'pose: dof 2/2 j2',
+                         'pose: dof 2/2 j2 (retry 1)']
+    np.testing.assert_allclose(tile.jacobian, C, atol=0.02)
+    assert np.all(np.sign(tile.lateral[strong]) == np.sign(ideal[strong])), tile.lateral
+
+
+def test_a_record_lagging_beyond_the_search_every_time_aborts_the_exploration():
+    arm = IdealArm()
+    arm.record_lags = [700] * 5
+    with pytest.raises(ExplorationAborted, match=r'j1: the joint motion does not explain '
+                                                 r'the skin frames .* \(5 tries\)'):
+        explore(arm, weight_method='regression')

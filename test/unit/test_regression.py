@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 from skin_reflex.core.compare import ideal_lateral
 from skin_reflex.core.pattern import simultaneous_patterns
-from skin_reflex.core.regression import regress_jacobians, regress_simultaneous
+from skin_reflex.core.regression import MAX_LAG_S, regress_jacobians, regress_simultaneous
 
 DT = 0.001
 
 
-def record(c, excited, coupled=None, noise=0.05, seed=1, window='hann'):
+def record(c, excited, coupled=None, noise=0.05, seed=1, window='hann', pre_s=0.5):
     """
-    Return a 1.5 s record: rest, 0.5 s of the paper's pattern on one joint, rest.
+    Return a record: pre_s at rest, 0.5 s of the paper's pattern on one joint, 0.5 s rest.
 
     The units' accelerations (units x 3) are the tangential C q'' of the true Jacobians
     ``c`` (units x 3 x dofs), a centripetal term in q'^2, gravity turning with the
@@ -20,10 +20,10 @@ def record(c, excited, coupled=None, noise=0.05, seed=1, window='hann'):
     """
     rng = np.random.default_rng(seed)
     n_units, _, n_dofs = c.shape
-    t = np.arange(0.0, 1.5, DT)
+    t = np.arange(0.0, pre_s + 1.0, DT)
     omega = np.zeros((len(t), n_dofs))
-    during = (t >= 0.5) & (t < 1.0)
-    t_pattern = t[during] - 0.5
+    during = (t >= pre_s) & (t < pre_s + 0.5)
+    t_pattern = t[during] - pre_s
     envelope = np.sin(np.pi * t_pattern / 0.5) ** 2 if window == 'hann' else 1.0
     omega[during, excited] = 0.4 * np.sin(2 * np.pi * 2.0 * t_pattern) * envelope
     if coupled is not None:
@@ -74,9 +74,9 @@ def test_a_coupled_second_joint_is_told_apart_from_the_excited_one():
         assert np.linalg.norm(result.jacobian[unit, :, 2] - true) <= 0.05 * np.linalg.norm(true)
 
 
-@pytest.mark.parametrize('lag_ms', [0, 7, 48, 95])
+@pytest.mark.parametrize('lag_ms', [0, 7, 48, 95, 250, 390])
 def test_frames_that_lag_the_joint_states_are_aligned_first(lag_ms):
-    """The explorer's frames arrive late on a busy machine: 2-48 ms, seen in the demo."""
+    """The explorer's frames arrive late on a busy machine: 2-48 ms in the demo, 400 ms."""
     c = jacobians(seed=5)
     t, q, accel = record(c, excited=2, seed=6, window='rectangular')
     # frame i holds the sample of lag_ms earlier (the first ones repeat the rest before)
@@ -91,6 +91,27 @@ def test_frames_that_lag_the_joint_states_are_aligned_first(lag_ms):
         aligned = regress_jacobians(t, q, late, max_lag_s=0.0)
         assert max(np.linalg.norm(aligned.jacobian[u, :, 2] - c[u, :, 2])
                    / np.linalg.norm(c[u, :, 2]) for u in (0, 2, 3)) > 0.05
+
+
+@pytest.mark.parametrize('lag_ms', [0, 200, 500, 700])
+def test_a_record_lagging_beyond_the_search_is_left_unexplained(lag_ms):
+    """Frames lagged by over MAX_LAG_S: no shift explains them, and the result says so."""
+    c = jacobians(seed=5)
+    # a second more at rest before: frame i of the record is the sample lag_ms earlier
+    t, q, accel = record(c, excited=2, seed=6, pre_s=1.5)
+    first = 1000
+    result = regress_jacobians(t[first:] - t[first], q[first:],
+                               accel[first - lag_ms:len(t) - lag_ms])
+    if lag_ms <= 1000 * MAX_LAG_S:
+        assert result.lag_s == pytest.approx(lag_ms / 1000.0, abs=0.0015)
+        assert result.unexplained < 0.02
+    else:
+        assert result.unexplained > 0.5
+
+
+def test_a_record_whose_motion_is_not_felt_has_no_share_to_judge():
+    t, q, accel = record(np.zeros((3, 3, 4)), excited=1, noise=0.2, seed=7)
+    assert np.isnan(regress_jacobians(t, q, accel).unexplained)
 
 
 def test_noise_alone_gives_no_weight():
