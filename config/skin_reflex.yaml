@@ -212,8 +212,9 @@
     noise_floor_m_s2: 0.5
     # a joint must come back this close to the pose [0.0001 to 1, live]
     return_tolerance_rad: 0.02
-    # retries of a joint that did not come back or whose pattern was interrupted (the skin, a
-    #   command gap) [0 to 10, live]
+    # retries of a joint that did not come back, whose pattern was interrupted (the skin, a command
+    #   gap) or whose record its motion does not explain (skin frames late beyond the search) [0 to
+    #   10, live]
     max_retries: 4
     # the arm may run this long (sim time) on one command while a pattern plays; longer (the
     #   explorer fell behind the arm): the pattern is played again [0.001 to 1, live]

@@ -191,8 +191,9 @@ POSE_EXPLORER = (
           'unit, weight 0', (0.0, 100.0)),
     Param('return_tolerance_rad', 0.02, 'a joint must come back this close to the pose',
           (1e-4, 1.0)),
-    Param('max_retries', 4, 'retries of a joint that did not come back or whose pattern '
-          'was interrupted (the skin, a command gap)', (0, 10)),
+    Param('max_retries', 4, 'retries of a joint that did not come back, whose pattern '
+          'was interrupted (the skin, a command gap) or whose record its motion does not '
+          'explain (skin frames late beyond the search)', (0, 10)),
     Param('max_command_gap_s', 0.03, 'the arm may run this long (sim time) on one command '
           'while a pattern plays; longer (the explorer fell behind the arm): the pattern is '
           'played again', (0.001, 1.0)),
