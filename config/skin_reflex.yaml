@@ -217,7 +217,8 @@
     #   10, live]
     max_retries: 4
     # the arm may run this long (sim time) on one command while a pattern plays; longer (the
-    #   explorer fell behind the arm): the pattern is played again [0.001 to 1, live]
+    #   explorer fell behind the arm): the pattern is played again once the explorer keeps up
+    #   [0.001 to 1, live]
     max_command_gap_s: 0.03
     # speed of moves between poses [0.01 to 2, live]
     move_speed_rad_s: 0.4

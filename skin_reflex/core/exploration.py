@@ -24,11 +24,12 @@ keeps the rules:
   record's frames in the end: abort;
 - the arm left on one command for over ``max_command_gap_s`` of sim time while a pattern
   plays (the explorer fell behind it: a busy machine): the arm stops and the pattern is
-  played again. The arm keeps the old velocity meanwhile, or stops on its command
-  timeout, and the jump back onto the pattern is an acceleration that eq. 6 can take
-  for the pattern's own: every sign of the joint's column flipped, and a touch moved the
-  unit towards the hand (CI; a hold of 60 ms near the pattern's end did it on the sim,
-  none of 50 ms or less);
+  played again once the explorer has kept up with the arm for ``ON_TIME_S`` (a busy
+  spell outlasts a try or two). The arm keeps the old velocity meanwhile, or stops on
+  its command timeout, and the jump back onto the pattern is an acceleration that eq. 6
+  can take for the pattern's own: every sign of the joint's column flipped, and a touch
+  moved the unit towards the hand (CI; a hold of 60 ms near the pattern's end did it on
+  the sim, none of 50 ms or less);
 - a record that its joint motion does not explain (the regression leaves over
   ``MAX_UNEXPLAINED`` of what the motion should explain: frames that lagged the joint
   states beyond the regression's search, ``core.regression``) is played again,
@@ -65,6 +66,10 @@ LAG_SAID_S = 0.01
 MAX_UNEXPLAINED = 0.25
 UNEXPLAINED_SAID = 0.05   # a record aligned less well than this says so
 HOLD_S = 0.2              # at the pose after each move, before the next pattern
+# after the explorer fell behind the arm, the pattern is played again once it has kept
+# up for this long (sim time), or after this long of wall time whatever it did
+ON_TIME_S = 0.5
+ON_TIME_WAIT_S = 10.0
 MOVE_GAIN = 3.0           # the moves' P-controller, rad/s per rad
 MOVE_TIMEOUT_S = 60.0     # sim time a move may take
 REST_SHARE = 0.9          # of the frames before a pattern, those averaged for gravity
@@ -76,6 +81,10 @@ class ExplorationAborted(RuntimeError):
 
 class PatternInterrupted(ExplorationAborted):
     """A joint's pattern stopped half-way for a reason that has passed: play it again."""
+
+
+class FellBehind(PatternInterrupted):
+    """The explorer fell behind the arm while a pattern played: play it once it keeps up."""
 
 
 def pattern_of(settings):
@@ -200,7 +209,7 @@ class Exploration:
         """
         self.port, self.settings, self.joint_names = port, settings, joint_names
         self.logger = logger
-        self.moves_s = 0.0         # sim time of the moves to the pose (move_to)
+        self.moves_s = 0.0         # sim time of the moves to the pose and the waits
         self.explored_pose = None
 
     def explore_pose(self, joints, label):
@@ -305,7 +314,34 @@ class Exploration:
                 failure = str(err)
                 self.logger.warning(failure)
                 self.move_to(joints, pose)
+                if isinstance(err, FellBehind) and attempt < retries:
+                    self.wait_until_on_time(joints)
         raise ExplorationAborted(f'{failure} ({retries + 1} tries)')
+
+    def wait_until_on_time(self, joints):
+        """
+        Hold the arm still until the explorer keeps up with it again (a busy moment passed).
+
+        On time: ``ON_TIME_S`` of sim time in which the arm never ran longer than
+        ``max_command_gap_s`` on one command, as a pattern needs; waited for at most
+        ``ON_TIME_WAIT_S`` of wall time, then the pattern is played anyway.
+        """
+        gap = self.settings['max_command_gap_s']
+        started = time.monotonic()
+        first = last = calm_since = self.port.next_tick()[0]
+        while time.monotonic() - started < ON_TIME_WAIT_S:
+            self.stop_arm(joints)
+            t, _ = self.port.next_tick()
+            if t - last > gap:
+                calm_since = t
+            last = t
+            if t - calm_since >= ON_TIME_S:
+                break
+        self.moves_s += last - first     # no part of the pose's exploration, as the moves
+        waited = time.monotonic() - started
+        if waited > 2.0 * ON_TIME_S:
+            self.logger.info(f'waited {waited:.1f} s for the explorer to keep up with the arm '
+                             'before playing the pattern again')
 
     def union_record(self, record, su_ids):
         """Return a record's frames (frames x units x 3); abort if the units changed."""
@@ -354,7 +390,7 @@ class Exploration:
                     commanded_t - t0 < playing[1] and t - t0 > playing[0]:
                 self.stop_arm(joints)
                 port.end_record(0)
-                raise PatternInterrupted(
+                raise FellBehind(
                     f'the arm ran {1000 * (t - commanded_t):.0f} ms of sim time on one command '
                     f'while {moving} moved (max_command_gap_s '
                     f'{settings["max_command_gap_s"]:g}: the explorer fell behind the arm, a '

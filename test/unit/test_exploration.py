@@ -164,6 +164,23 @@ def test_an_arm_left_on_one_command_while_a_pattern_plays_plays_it_again():
     assert arm.lines == ['pose: dof 1/2 j1', 'pose: dof 2/2 j2']
 
 
+def test_after_falling_behind_the_pattern_is_played_again_once_the_explorer_keeps_up():
+    """
+    A busy spell: after j1's pattern fell behind, 40 ms holds every 100 ms for 8 s.
+
+    Played again at once, every try fell behind as well, and the exploration aborted
+    after five (CI: two systems exploring at once on a slow host); held at the pose until
+    the holds are over, the second try is the last.
+    """
+    arm = IdealArm()
+    arm.stalls = [(0.5 + 0.42, 0.08)] + [(1.0 + 0.1 * k, 0.04) for k in range(80)]
+    tile, _ = explore(arm)
+    assert arm.lines == ['pose: dof 1/2 j1', 'pose: dof 1/2 j1 (retry 1)', 'pose: dof 2/2 j2']
+    ideal = np.array([ideal_lateral(c) for c in C])
+    strong = np.abs(ideal) >= 0.1
+    assert np.all(np.sign(tile.lateral[strong]) == np.sign(ideal[strong])), tile.lateral
+
+
 def test_frames_that_stop_for_good_abort_the_exploration():
     arm = IdealArm()
     arm.frames_stop_at = 0.8          # mid-pattern of the first joint
