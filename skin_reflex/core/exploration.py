@@ -41,6 +41,8 @@ It hands back the tile (``explore_pose``). ``settings`` holds the explorer's par
 by their names, read when an exploration begins.
 """
 
+import contextlib
+import gc
 import time
 
 import numpy as np
@@ -185,6 +187,18 @@ def joint_column(record, joints, d, accel, method, rate_hz, frequency_hz, noise_
     return lateral, None if result is None else result.jacobian[:, :, d], result
 
 
+@contextlib.contextmanager
+def collection_held_off():
+    """Hold the cyclic garbage collector off (the whole process) for a with block."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def check_explained(result, what):
     """Raise PatternInterrupted for a record its motion does not explain (a lag too long)."""
     if result is not None and result.unexplained > MAX_UNEXPLAINED:
@@ -301,7 +315,12 @@ class Exploration:
         for attempt in range(retries + 1):
             self.port.progress(line_of(attempt))
             try:
-                record = self.play(joints, patterns, pre_s, post_s)
+                # Python's cyclic collector scans every object of the process in one go:
+                # 110 ms once the explorer holds some 100 000, the arm meanwhile on one
+                # command (doc/benchmarks.md). Held off while a pattern plays, it runs
+                # after, the arm still
+                with collection_held_off():
+                    record = self.play(joints, patterns, pre_s, post_s)
                 back = {joints[d]: abs(record['q_end'][joints[d]] - pose[joints[d]])
                         for d in patterns}
                 worst = max(back, key=back.get)

@@ -9,6 +9,7 @@ stop abort the exploration, a touch aborts it, an arm left on one command while 
 plays (a starved explorer) plays the pattern again.
 """
 
+import gc
 import logging
 
 import numpy as np
@@ -50,6 +51,7 @@ class IdealArm:
         # backlog when it began), none if the list is empty
         self.sent = [GRAVITY + self.rng.normal(0, 0.05, (3, 3)) for _ in range(1000)]
         self.record_lags = []
+        self.collector_while_recording = set()
         self.stalls = []     # (sim time, how long): the explorer hears nothing meanwhile
         self.lines = []
 
@@ -60,6 +62,8 @@ class IdealArm:
         self.velocity = np.array(velocities, dtype=float)
 
     def next_tick(self, timeout_s=2.0):
+        if self.recording is not None:
+            self.collector_while_recording.add(gc.isenabled())
         if self.stalls and self.t >= self.stalls[0][0]:
             # the explorer starved: the arm goes on with the last command
             for _ in range(int(round(self.stalls.pop(0)[1] / DT))):
@@ -179,6 +183,15 @@ def test_after_falling_behind_the_pattern_is_played_again_once_the_explorer_keep
     ideal = np.array([ideal_lateral(c) for c in C])
     strong = np.abs(ideal) >= 0.1
     assert np.all(np.sign(tile.lateral[strong]) == np.sign(ideal[strong])), tile.lateral
+
+
+def test_the_garbage_collector_is_held_off_while_a_pattern_plays():
+    """A full collection held the explorer 110 ms, the arm on one command (a replay)."""
+    arm = IdealArm()
+    assert gc.isenabled()
+    explore(arm)
+    assert arm.collector_while_recording == {False}
+    assert gc.isenabled()
 
 
 def test_frames_that_stop_for_good_abort_the_exploration():
