@@ -20,10 +20,9 @@ import time
 
 import numpy as np
 from skin_reflex.core.exploration import MAX_UNEXPLAINED
-from skin_reflex.core.pattern import SIMULTANEOUS_EDGE_S, simultaneous_patterns, SIMULTANEOUS_S
 from skin_reflex.core.regression import MAX_LAG_S, regress_jacobians, regress_simultaneous
 from skin_reflex.ros.paths import default_urdf, share_path
-from skin_reflex.sim.in_process import InProcessExplorer, RATE_HZ, SEQUENTIAL
+from skin_reflex.sim.in_process import InProcessExplorer, RATE_HZ
 from skin_reflex.wire.poses import load_poses
 
 EXTRA_REST_S = 1.0      # at rest before each record: what its lagged frames begin with
@@ -31,21 +30,11 @@ EXTRA_REST_S = 1.0      # at rest before each record: what its lagged frames beg
 
 def records(explorer, pose):
     """Yield (name, regression, t, q, accel) of each joint's record and the simultaneous."""
-    n = explorer.arm.n_joints
-    pattern, pre = SEQUENTIAL['pattern'], SEQUENTIAL['pre_s'] + EXTRA_REST_S
-    for d in range(n):
-        def velocity(t, d=d):
-            v = np.zeros(n)
-            v[d] = pattern.velocity(t - pre)
-            return v
-        velocity.duration_s = pre + pattern.duration_s + SEQUENTIAL['post_s']
-        yield (f'joint {d + 1}', regress_jacobians, *explorer.record(pose, velocity))
-    patterns = simultaneous_patterns(n, 0.4, 10.0)
-
-    def every(t):
-        return np.array([p.velocity(t - SIMULTANEOUS_EDGE_S - EXTRA_REST_S) for p in patterns])
-    every.duration_s = SIMULTANEOUS_S + 2 * SIMULTANEOUS_EDGE_S + EXTRA_REST_S
-    yield ('simultaneous', regress_simultaneous, *explorer.record(pose, every))
+    for d in range(explorer.arm.n_joints):
+        yield (f'joint {d + 1}', regress_jacobians,
+               *explorer.joint_record(pose, d, EXTRA_REST_S))
+    yield ('simultaneous', regress_simultaneous,
+           *explorer.simultaneous_record(pose, EXTRA_REST_S))
 
 
 def jacobian_error(jacobian, truth):

@@ -52,20 +52,37 @@ class InProcessExplorer:
             q[k] = self.arm.positions
         return t, q, accel
 
+    def joint_record(self, pose, d, extra_rest_s=0.0):
+        """Return (t, q, accel) of joint d's pattern, ``extra_rest_s`` more at rest first."""
+        n = self.arm.n_joints
+        pattern, pre = SEQUENTIAL['pattern'], SEQUENTIAL['pre_s'] + extra_rest_s
+
+        def velocity(t):
+            v = np.zeros(n)
+            v[d] = pattern.velocity(t - pre)
+            return v
+        velocity.duration_s = pre + pattern.duration_s + SEQUENTIAL['post_s']
+        return self.record(pose, velocity)
+
+    def simultaneous_record(self, pose, extra_rest_s=0.0):
+        """Return (t, q, accel) of every joint's pattern at once, as joint_record's."""
+        patterns = simultaneous_patterns(self.arm.n_joints, 0.4, MAX_ACCELERATION)
+        pre = SIMULTANEOUS_EDGE_S + extra_rest_s
+
+        def velocity(t):
+            return np.array([p.velocity(t - pre) for p in patterns])
+        velocity.duration_s = SIMULTANEOUS_S + SIMULTANEOUS_EDGE_S + pre
+        return self.record(pose, velocity)
+
     def sequential(self, pose):
         """Return {method: (lateral, jacobian or None)} of joint-by-joint records."""
         n = self.arm.n_joints
-        pattern, pre = SEQUENTIAL['pattern'], SEQUENTIAL['pre_s']
+        pattern = SEQUENTIAL['pattern']
         units = len(self.skin.su_ids)
         eq6, lateral, jacobian = np.zeros((units, n)), np.zeros((units, n)), \
             np.zeros((units, 3, n))
         for d in range(n):
-            def velocity(t, d=d):
-                v = np.zeros(n)
-                v[d] = pattern.velocity(t - pre)
-                return v
-            velocity.duration_s = pre + pattern.duration_s + SEQUENTIAL['post_s']
-            t, q, accel = self.record(pose, velocity)
+            t, q, accel = self.joint_record(pose, d)
             eq6[:, d] = lateral_weights(accel, RATE_HZ, pattern.frequency_hz,
                                         noise_floor_m_s2=NOISE_FLOOR).weights
             result = regress_jacobians(t, q, accel)
@@ -75,12 +92,7 @@ class InProcessExplorer:
 
     def simultaneous(self, pose):
         """Return (lateral, jacobian) of one record with every joint excited at once."""
-        patterns = simultaneous_patterns(self.arm.n_joints, 0.4, MAX_ACCELERATION)
-
-        def velocity(t):
-            return np.array([p.velocity(t - SIMULTANEOUS_EDGE_S) for p in patterns])
-        velocity.duration_s = SIMULTANEOUS_S + 2 * SIMULTANEOUS_EDGE_S
-        result = regress_simultaneous(*self.record(pose, velocity))
+        result = regress_simultaneous(*self.simultaneous_record(pose))
         return result.lateral, result.jacobian
 
     def close(self):
@@ -88,12 +100,7 @@ class InProcessExplorer:
 
     def simultaneous_tile(self, pose):
         """Return the Tile of one simultaneous record at a pose, with its rest gravity."""
-        patterns = simultaneous_patterns(self.arm.n_joints, 0.4, MAX_ACCELERATION)
-
-        def velocity(t):
-            return np.array([p.velocity(t - SIMULTANEOUS_EDGE_S) for p in patterns])
-        velocity.duration_s = SIMULTANEOUS_S + 2 * SIMULTANEOUS_EDGE_S
-        t, q, accel = self.record(pose, velocity)
+        t, q, accel = self.simultaneous_record(pose)
         result = regress_simultaneous(t, q, accel)
         gravity = rest_gravity([accel], int(round(SIMULTANEOUS_EDGE_S * RATE_HZ)))
         return Tile(self.skin.su_ids, self.arm.joint_names, pose, result.lateral,
