@@ -10,7 +10,7 @@ before them, so that a frame lagged by L is the one the sim sent L earlier. Per 
 the lag the regression found, the worst unit's Jacobian error against the same record
 unlagged (Frobenius, per unit, where the joint moves the unit), and the share of the
 record's variance beyond its noise the fit leaves unexplained (``core.regression``):
-the explorer plays a record again above ``core.exploration.MAX_UNEXPLAINED``.
+the explorer plays a record again above its ``max_unexplained`` (0.25).
 
     .venv/bin/python bench/bench_lag.py [--lags-ms 0 100 350 450 600 800]
 """
@@ -19,8 +19,8 @@ import argparse
 import time
 
 import numpy as np
-from skin_reflex.core.exploration import MAX_UNEXPLAINED
 from skin_reflex.core.regression import MAX_LAG_S, regress_jacobians, regress_simultaneous
+from skin_reflex.ros.parameters import POSE_EXPLORER
 from skin_reflex.ros.paths import default_urdf, share_path
 from skin_reflex.sim.in_process import InProcessExplorer, RATE_HZ
 from skin_reflex.wire.poses import load_poses
@@ -69,8 +69,9 @@ def main():
                     row['share'].append(result.unexplained)
     finally:
         explorer.close()
+    max_unexplained = {row.name: row.default for row in POSE_EXPLORER}['max_unexplained']
     print(f'| record | frames late by | lag found (ms) | worst Jacobian error | '
-          f'unexplained (min - max) | played again (over {MAX_UNEXPLAINED:.0%}) |')
+          f'unexplained (min - max) | played again (over {max_unexplained:.0%}) |')
     print('|---|---|---|---|---|---|')
     for (kind, lag), row in rows.items():
         found, share = np.array(row['found']), np.array(row['share'])
@@ -78,7 +79,7 @@ def main():
         spread = f'{felt.min():.3f} - {felt.max():.3f}' if len(felt) else '-'
         print(f'| {kind} | {lag} ms | {found.min():.0f} - {found.max():.0f} | '
               f'{100 * max(row["err"]):.1f} % | {spread} | '
-              f'{np.count_nonzero(felt > MAX_UNEXPLAINED)} of {len(share)} |')
+              f'{np.count_nonzero(felt > max_unexplained)} of {len(share)} |')
     print(f'(the search reaches {1000 * MAX_LAG_S:.0f} ms; '
           f'{time.perf_counter() - start:.0f} s)')
 

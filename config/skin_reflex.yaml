@@ -220,6 +220,10 @@
     #   explorer fell behind the arm): the pattern is played again once the explorer keeps up
     #   [0.001 to 1, live]
     max_command_gap_s: 0.03
+    # a record whose regression leaves more than this share of its variance beyond the noise
+    #   unexplained (skin frames late beyond the regression's search) is played again; 1 keeps
+    #   every record [0 to 1, live]
+    max_unexplained: 0.25
     # speed of moves between poses [0.01 to 2, live]
     move_speed_rad_s: 0.4
     # a move ends this close to its target [0.0001 to 0.1, live]

@@ -31,7 +31,7 @@ keeps the rules:
   moved the unit towards the hand (CI; a hold of 60 ms near the pattern's end did it on
   the sim, none of 50 ms or less);
 - a record that its joint motion does not explain (the regression leaves over
-  ``MAX_UNEXPLAINED`` of what the motion should explain: frames that lagged the joint
+  ``max_unexplained`` of what the motion should explain: frames that lagged the joint
   states beyond the regression's search, ``core.regression``) is played again,
   whichever the weight method: the eq. 6 weights of such a record may miss the pattern;
 - a joint that does not come back to the pose within ``return_tolerance_rad`` is played
@@ -62,11 +62,9 @@ SKIN_RESUME_S = 2.0
 LAST_FRAMES_S = 10.0
 # a record whose frames lagged its joint states this much says so (a busy machine)
 LAG_SAID_S = 0.01
-# the share of a record's variance beyond its noise that the regression leaves: nearly
-# none of a record aligned to its motion, most of one whose frames lagged beyond the
-# search (bench/bench_lag.py, doc/benchmarks.md)
-MAX_UNEXPLAINED = 0.25
-UNEXPLAINED_SAID = 0.05   # a record aligned less well than this says so
+# a record that the regression's fit leaves more of its variance unexplained than this
+# says so (``max_unexplained`` plays it again: bench/bench_lag.py, doc/benchmarks.md)
+UNEXPLAINED_SAID = 0.05
 HOLD_S = 0.2              # at the pose after each move, before the next pattern
 # after the explorer fell behind the arm, the pattern is played again once it has kept
 # up for this long (sim time), or after this long of wall time whatever it did
@@ -199,13 +197,13 @@ def collection_held_off():
             gc.enable()
 
 
-def check_explained(result, what):
+def check_explained(result, what, max_unexplained):
     """Raise PatternInterrupted for a record its motion does not explain (a lag too long)."""
-    if result is not None and result.unexplained > MAX_UNEXPLAINED:
+    if result is not None and result.unexplained > max_unexplained:
         raise PatternInterrupted(
             f'{what}: the joint motion does not explain the skin frames (the fit leaves '
-            f'{result.unexplained:.0%} of what it should explain, over '
-            f'{MAX_UNEXPLAINED:.0%}): frames that lagged the joint states by over '
+            f'{result.unexplained:.0%} of what it should explain, over max_unexplained '
+            f'{max_unexplained:.0%}): frames that lagged the joint states by over '
             f'{1000 * MAX_LAG_S:.0f} ms (a busy machine?): the pattern is played again')
 
 
@@ -267,7 +265,7 @@ class Exploration:
         def regress(record):
             accel = fill_gaps(self.union_record(record, su_ids), su_ids, 'every joint')
             result = regress_simultaneous(*record_motion(record, joints, accel, rate))
-            check_explained(result, 'every joint')
+            check_explained(result, 'every joint', settings['max_unexplained'])
             return accel, result
         accel, result = self.play_until_back(
             joints, pose, dict(enumerate(patterns)), SIMULTANEOUS_EDGE_S, SIMULTANEOUS_EDGE_S,
@@ -289,7 +287,7 @@ class Exploration:
                 weights, jacobians, result = joint_column(
                     record, joints, d, accel, method, settings['skin_rate_hz'],
                     pattern.frequency_hz, settings['noise_floor_m_s2'])
-                check_explained(result, joint)
+                check_explained(result, joint, settings['max_unexplained'])
                 return record, accel, weights, jacobians, result
             record, accel, lateral[:, d], jacobian[:, :, d], result = self.play_until_back(
                 joints, pose, {d: pattern}, settings['pre_s'], settings['post_s'],

@@ -197,6 +197,9 @@ POSE_EXPLORER = (
     Param('max_command_gap_s', 0.03, 'the arm may run this long (sim time) on one command '
           'while a pattern plays; longer (the explorer fell behind the arm): the pattern is '
           'played again once the explorer keeps up', (0.001, 1.0)),
+    Param('max_unexplained', 0.25, 'a record whose regression leaves more than this share '
+          'of its variance beyond the noise unexplained (skin frames late beyond the '
+          "regression's search) is played again; 1 keeps every record", (0.0, 1.0)),
     Param('move_speed_rad_s', 0.4, 'speed of moves between poses', (0.01, 2.0)),
     Param('move_tolerance_rad', 0.003, 'a move ends this close to its target', (1e-4, 0.1)),
     Param('touch_threshold_ticks', 350.0, 'a touched unit aborts the exploration',

@@ -34,7 +34,8 @@ DEFAULTS = {'amplitude_rad_s': 0.4, 'frequency_hz': 2.0, 'duration_s': 0.5,
             'max_acceleration_rad_s2': 10.0, 'noise_floor_m_s2': 0.5,
             'return_tolerance_rad': 0.02, 'max_retries': 4, 'move_speed_rad_s': 0.4,
             'move_tolerance_rad': 0.003, 'touch_threshold_ticks': 350.0,
-            'skin_rate_hz': 1000.0, 'skin_timeout_s': 0.25, 'max_command_gap_s': 0.03}
+            'skin_rate_hz': 1000.0, 'skin_timeout_s': 0.25, 'max_command_gap_s': 0.03,
+            'max_unexplained': 0.25}
 
 
 class IdealArm:
@@ -240,3 +241,8 @@ def test_a_record_lagging_beyond_the_search_every_time_aborts_the_exploration():
     with pytest.raises(ExplorationAborted, match=r'j1: the joint motion does not explain '
                                                  r'the skin frames .* \(5 tries\)'):
         explore(arm, weight_method='regression')
+    # max_unexplained 1 keeps every record, as it was before the check
+    arm = IdealArm()
+    arm.record_lags = [700] * 5
+    explore(arm, weight_method='regression', max_unexplained=1.0)
+    assert arm.lines == ['pose: dof 1/2 j1', 'pose: dof 2/2 j2']
