@@ -133,6 +133,6 @@ def test_the_command_lines_domain_is_one_no_other_run_holds():
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            pytest.skip(f'domain {taken} is held by another run already')
+            pass      # held by another run already (the suite's other worker): as taken
         domain, port = isolated_domain()
     assert domain != taken and port == SKIN_PORT_BASE + domain
