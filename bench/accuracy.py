@@ -107,8 +107,7 @@ def explore_robot(rows, urdf, poses, label):
     try:
         for pose in poses:
             by_name = dict(zip(names, pose))
-            truth = kinematics.unit_jacobians(by_name)
-            truth = np.stack([truth[u] for u in explorer.skin.su_ids])
+            truth = kinematics.tile_truth(by_name, explorer.skin.su_ids, names)
             for method, (lateral, jacobian) in explorer.sequential(pose).items():
                 measure(rows, (label, method, 'sequential'), lateral, truth, jacobian)
             lateral, jacobian = explorer.simultaneous(pose)

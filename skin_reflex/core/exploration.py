@@ -199,7 +199,7 @@ def collection_held_off():
 
 def check_explained(result, what, max_unexplained):
     """Raise PatternInterrupted for a record its motion does not explain (a lag too long)."""
-    if result is not None and result.unexplained > max_unexplained:
+    if result.unexplained > max_unexplained:
         raise PatternInterrupted(
             f'{what}: the joint motion does not explain the skin frames (the fit leaves '
             f'{result.unexplained:.0%} of what it should explain, over max_unexplained '
@@ -369,8 +369,7 @@ class Exploration:
         return record['accel']
 
     def say_lag(self, result, what):
-        if result is not None and (result.lag_s >= LAG_SAID_S
-                                   or result.unexplained > UNEXPLAINED_SAID):
+        if result.lag_s >= LAG_SAID_S or result.unexplained > UNEXPLAINED_SAID:
             self.logger.info(f'{what}: the skin frames were {1000 * result.lag_s:.0f} ms '
                              'behind the joint states (aligned; the fit leaves '
                              f'{result.unexplained:.1%} unexplained)')

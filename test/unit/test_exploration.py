@@ -6,7 +6,9 @@ commanded velocity) and a skin of three units whose accelerometers read what a k
 Jacobian C says the joints' accelerations give, plus gravity and noise: the tile the
 procedure hands back has C's Jacobians and w*'s signs. The rules around it: frames that
 stop abort the exploration, a touch aborts it, an arm left on one command while a pattern
-plays (a starved explorer) plays the pattern again.
+plays (a starved explorer) plays the pattern again once the explorer keeps up, frames
+that lag the joint states are aligned or, beyond the search, played again, and the
+garbage collector is held off while a pattern plays.
 """
 
 import gc
