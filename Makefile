@@ -13,25 +13,26 @@ PARALLEL := -n 2 --dist loadfile
 
 .PHONY: demo test unit unit-noble node system lint bench clean
 
-$(STAMP): requirements.txt setup.py package.xml
+$(STAMP): requirements.txt setup.py package.xml tools/compile_imports.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip==25.3
-	$(PY) -m pip install --quiet -r requirements.txt
-	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
-	# compiled once, as pip compiles what it installs: where PYTHONDONTWRITEBYTECODE is set,
-	# every node process would otherwise compile the editable install's modules again
-	$(PY) -m compileall -q skin_reflex
+	$(PY) -m pip install --quiet --no-compile -r requirements.txt
+	$(PY) -m pip install --quiet --no-compile --no-deps --no-build-isolation -e .
+	# what the package and the tests load, compiled once (not all of site-packages, as pip
+	# would): where PYTHONDONTWRITEBYTECODE is set, each process would compile it again
+	$(PY) tools/compile_imports.py
 	touch $(STAMP)
 
-$(NOBLE_STAMP): requirements-noble.txt setup.py package.xml
+$(NOBLE_STAMP): requirements-noble.txt setup.py package.xml tools/compile_imports.py
 	test -x $(NOBLE_VENV)/bin/python || $(PYTHON) -m venv $(NOBLE_VENV)
 	$(NOBLE_VENV)/bin/python -m pip install --quiet --upgrade pip==25.3
-	$(NOBLE_VENV)/bin/python -m pip install --quiet -r requirements-noble.txt
+	$(NOBLE_VENV)/bin/python -m pip install --quiet --no-compile -r requirements-noble.txt
 	# Pinocchio's wheels, as pinned in requirements.txt, without their numpy>=2 pin: the
 	# stand-in for ros-jazzy-pinocchio, which Noble builds against its numpy 1.26
 	grep -E '^(pin|libpinocchio|eigenpy|coal|libcoal|cmeel[a-z0-9-]*)==' requirements.txt | \
-		xargs $(NOBLE_VENV)/bin/python -m pip install --quiet --no-deps
-	$(NOBLE_VENV)/bin/python -m pip install --quiet --no-deps --no-build-isolation -e .
+		xargs $(NOBLE_VENV)/bin/python -m pip install --quiet --no-compile --no-deps
+	$(NOBLE_VENV)/bin/python -m pip install --quiet --no-compile --no-deps --no-build-isolation -e .
+	$(NOBLE_VENV)/bin/python tools/compile_imports.py --no-ros
 	touch $(NOBLE_STAMP)
 
 demo: $(STAMP)
