@@ -85,7 +85,10 @@ def main():
     if not args.ros:
         os.environ['SKIN_REFLEX_NO_ROS'] = '1'
     for package in WALKED:
-        path = importlib.import_module(package).__path__
+        try:
+            path = importlib.import_module(package).__path__
+        except ImportError:
+            continue        # not in this environment
         for module in pkgutil.walk_packages(path, f'{package}.'):
             if args.ros or not module.name.startswith(('skin_reflex.nodes',
                                                        'skin_reflex.ros')):
