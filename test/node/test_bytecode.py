@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-NODE_PROCESS = '''
+NODE_PROCESS = """
 import importlib, importlib.util, os, pkgutil, sys
 import rclpy
 import skin_reflex.nodes
@@ -31,7 +31,7 @@ for module in list(sys.modules.values()):
     if source and source.endswith('.py') and source.startswith(sys.prefix) and \\
             not os.path.exists(importlib.util.cache_from_source(source)):
         print(source)
-'''
+"""
 
 
 @pytest.mark.skipif(not os.path.exists(os.path.join(sys.prefix, '.skin_reflex-installed')),
