@@ -49,6 +49,8 @@ def try_import(name):
 
 def exercise_ros():
     """Make a node with a service, a client and a topic: what rclpy loads only then."""
+    # a node of this process alone: nobody's ROS graph on the machine sees it
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
     import rclpy
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
