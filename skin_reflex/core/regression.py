@@ -16,9 +16,13 @@ times it) is zero, and so is a joint's whole column (its three axes) where none 
 stands out of ``t_column`` times its error: a joint that does not move a unit gets no
 weight. The lateral weight follows from C as ``core.compare.ideal_lateral`` defines it.
 
-The joint motion is differentiated, and the accelerations smoothed, by one
-Savitzky-Golay filter (the same on both sides of the equation, so that the linear
-relation holds through it).
+The joint motion is differentiated by a Savitzky-Golay filter, and the accelerations
+are smoothed by the same filter (``Record.matched``): the filter that gives q'' from q,
+taken apart as the second difference of q and a smoothing of it. Both sides of the
+equation pass the one smoothing, so the linear relation holds through it. Smoothing the
+accelerations with the filter's own zeroth derivative would not match: the second
+derivative of a cubic fit over the window passes less of the pattern than the fit
+itself, and every Jacobian would read high (``test/unit/test_regression.py``).
 
 The skin frames carry no time stamps, and the explorer takes them as they arrive: on a
 busy machine a record's frames lag its joint states by a few to over a hundred
@@ -45,7 +49,7 @@ and the columns come out closer (``test/unit/test_regression.py``).
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import savgol_filter
+from scipy.signal import deconvolve, fftconvolve, savgol_coeffs, savgol_filter
 from skin_reflex.core.compare import ideal_lateral
 
 SMOOTHING_S = 0.051      # the filter's window: a tenth of the pattern's 2 Hz period
@@ -56,18 +60,18 @@ SIMULTANEOUS_SMOOTHING_S = 0.021   # simultaneous excitation: patterns up to 11 
 # whether the joint moves the unit; a small axis of a joint that does (the part along
 # the normal of a unit moved mostly sideways: the sign of its weight) stays, where a
 # strict test of each coefficient zeroed it (bench/accuracy.py: doc/benchmarks.md)
-SIMULTANEOUS_T_COLUMN = 10.0
-SIMULTANEOUS_T_MIN = 1.0
-# a coefficient below t_min standard errors is zero. The errors count a filter window's
-# samples as one, which makes them conservative: at 2 no spurious weight passes, and a
-# weak joint's cell is not zeroed as it was at 4 (bench/accuracy.py)
-T_MIN = 2.0
+SIMULTANEOUS_T_COLUMN = 15.0
+SIMULTANEOUS_T_MIN = 1.5
+# a coefficient below t_min standard errors is zero: at 3 no spurious weight passes, and
+# a weak joint's cell is kept (bench/accuracy.py)
+T_MIN = 3.0
 STILL_RAD = 1e-4         # a joint that moved less than this in a record did not move
 COUPLED_FRACTION = 0.1   # nor did one that moved less than this share of the most moved
 MAX_LAG_S = 0.4          # the frames may lag the joint states by up to this
 EARLY_LAG_S = 0.01       # or, should the clocks disagree a little, lead them by this
 LAG_STEP_S = 0.004       # the coarse search's step, refined to one sample
-FELT = 4.0               # a record's variance this many times its noise's: motion felt
+# a record's variance this many times its noise's (both smoothed): motion felt
+FELT = 6.0
 
 
 @dataclass
@@ -99,8 +103,8 @@ def regress_jacobians(t_s, positions, accel, t_min=T_MIN, smoothing_s=SMOOTHING_
     if max_lag_s:
         joint = int(np.argmax(np.ptp(q, axis=0)))    # the excited one
         lag = record.find_lag(np.column_stack(
-            [qdd[:, joint], qd[:, joint] ** 2, q[:, joint] - q[0, joint],
-             np.ones(n_samples)]), max_lag_s)
+            [qdd[:, joint], record.matched(qd[:, joint] ** 2),
+             record.matched(q[:, joint] - q[0, joint]), np.ones(n_samples)]), max_lag_s)
     # a joint that did not move has no column: its weight is zero, with no error to it;
     # nor has one that moved only a little, dragged along by the excited one: its motion
     # follows the excited joint's acceleration, and a column for it would only share out
@@ -109,8 +113,8 @@ def regress_jacobians(t_s, positions, accel, t_min=T_MIN, smoothing_s=SMOOTHING_
     moved = np.flatnonzero(travel > max(STILL_RAD, COUPLED_FRACTION * travel.max()))
     pairs = [(j, k) for n, j in enumerate(moved) for k in moved[n:]]
     regressors = np.column_stack(
-        [qdd[:, moved]] + [qd[:, j] * qd[:, k] for j, k in pairs]
-        + [q[:, moved] - q[0, moved], np.ones(n_samples)])
+        [qdd[:, moved]] + [record.matched(qd[:, j] * qd[:, k]) for j, k in pairs]
+        + [record.matched(q[:, moved] - q[0, moved]), np.ones(n_samples)])
     return record.fit(regressors, moved, lag, t_min)
 
 
@@ -136,7 +140,7 @@ def regress_simultaneous(t_s, positions, accel, t_min=SIMULTANEOUS_T_MIN,
 
 
 class Record:
-    """A record's joint motion and accelerations, smoothed by one Savitzky-Golay filter."""
+    """A record's joint motion and its accelerations, passed through one smoothing."""
 
     def __init__(self, t_s, positions, accel, smoothing_s):
         t_s = np.asarray(t_s, dtype=np.float64)
@@ -153,10 +157,24 @@ class Record:
             raise ValueError(f'{n_samples} samples: too short a record for a '
                              f'{self.window}-sample filter')
         self.qd, self.qdd = self.smooth(self.q, 1), self.smooth(self.q, 2)
-        self.y = self.smooth(a.reshape(n_samples, -1))
+        # the second-derivative filter is this kernel after the second difference: it is
+        # the smoothing that q'' passes (its edge samples are left out of the fit)
+        kernel, remainder = deconvolve(
+            savgol_coeffs(self.window, 3, deriv=2, delta=self.dt, use='conv') * self.dt ** 2,
+            [1.0, -2.0, 1.0])
+        if np.max(np.abs(remainder)) > 1e-9 * np.max(np.abs(kernel)):
+            raise ValueError(f'a {self.window}-sample filter has no matched smoothing')
+        self.kernel = kernel
+        self.y = self.matched(a.reshape(n_samples, -1))
 
     def smooth(self, x, deriv=0):
         return savgol_filter(x, self.window, 3, deriv=deriv, delta=self.dt, axis=0)
+
+    def matched(self, x):
+        """Return x (samples first) smoothed as q'' is by ``smooth(q, 2)``."""
+        x = np.asarray(x, dtype=np.float64)
+        kernel = self.kernel.reshape((-1,) + (1,) * (x.ndim - 1))
+        return fftconvolve(x, kernel, mode='same', axes=0)
 
     def find_lag(self, regressors, max_lag_s):
         """Return how many samples the frames lag the motion (``find_lag``)."""
@@ -185,9 +203,10 @@ class Record:
         unexplained = unexplained_share(residual, y, noise)
         dof = max(x.shape[0] - rank, 1)
         sigma2 = np.sum(residual ** 2, axis=0) / dof
-        # samples of a smoothed signal are not independent: the errors count the window's
-        # worth of samples as one
-        sigma2 *= window
+        # samples of a smoothed signal are not independent: the error of a coefficient is
+        # the one of the noise before the smoothing, which left sum(kernel^2) of its
+        # variance (the kernel sums to one)
+        sigma2 /= np.sum(self.kernel ** 2)
         covariance = np.linalg.pinv((x / scale).T @ (x / scale))
         stderr = np.sqrt(np.outer(np.diag(covariance), sigma2)) / scale[:, None]
         beta = beta / scale[:, None]

@@ -64,6 +64,24 @@ def test_the_excited_joints_column_is_recovered_within_5_percent():
                                [ideal_lateral(c[u])[2] for u in (0, 2, 3)], atol=0.03)
 
 
+def test_a_noise_free_record_gives_the_jacobian_exactly_not_the_filters_gain():
+    """
+    The accelerations pass the smoothing that q'' passes: the column comes out exact.
+
+    The sim's record, noise-free: positions stepped with the velocity (q_k = q_k-1 + dt
+    v_k), the accelerometer the velocity's difference. Smoothed by the filter's zeroth
+    derivative instead, every column read 1.7 % high.
+    """
+    t = np.arange(-0.5, 1.0, DT)
+    envelope = np.sin(np.pi * np.clip(t, 0.0, 0.5) / 0.5) ** 2
+    v = np.where((t >= 0.0) & (t <= 0.5), 0.4 * np.sin(2 * np.pi * 2.0 * t) * envelope, 0.0)
+    q = np.column_stack([np.cumsum(v) * DT, np.zeros_like(t)])
+    column = np.array([0.3, -0.1, 0.5])
+    accel = (np.diff(v, prepend=0.0) / DT)[:, None, None] * column + [0.0, 0.0, 9.81]
+    result = regress_jacobians(t, q, accel)
+    np.testing.assert_allclose(result.jacobian[0, :, 0], column, rtol=1e-3)
+
+
 def test_a_coupled_second_joint_is_told_apart_from_the_excited_one():
     c = jacobians(seed=3)
     # joint 4 follows joint 2 at a fifth of its speed, 20 ms late
@@ -175,5 +193,6 @@ def test_a_joint_that_moves_a_unit_mostly_sideways_keeps_the_sign_of_its_weight(
     assert ideal_lateral(c[2])[4] == pytest.approx(0.1667, abs=1e-4)
     assert result.lateral[2, 4] > 0.05, result.jacobian[2, :, 4]
     assert np.all(result.lateral[2, 5:] == 0.0)
-    # each axis on its own at 8 errors (the test before) loses the weight
-    assert regress_simultaneous(*record, t_min=8.0, t_column=0.0).lateral[2, 4] == 0.0
+    # each axis on its own at 12 errors (the test before, at 8 of the errors as they
+    # were counted then) loses the weight
+    assert regress_simultaneous(*record, t_min=12.0, t_column=0.0).lateral[2, 4] == 0.0
