@@ -11,7 +11,7 @@ PYTEST := ROS_PYTHON_CHECK_FIELDS=1 $(PY) -m pytest
 # node and system modules two at a time: most of their time is spent waiting on processes
 PARALLEL := -n 2 --dist loadfile
 
-.PHONY: demo test unit unit-noble tiers node system lint bench clean
+.PHONY: demo test unit unit-noble node system lint bench clean
 
 $(STAMP): requirements.txt setup.py package.xml tools/compile_imports.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -38,24 +38,18 @@ $(NOBLE_STAMP): requirements-noble.txt setup.py package.xml tools/compile_import
 demo: $(STAMP)
 	$(PY) -m skin_reflex demo --out demo_report
 
-# .venv first; then the lint, node and system tiers beside the unit tier and the Noble
-# environment with its unit tier: the system tests spend much of their time waiting on
-# processes, and the rest uses those cores. Each one's output is printed whole when it ends
+# the two environments are made side by side, then the unit tier runs in both side by side
+# (each one's output printed whole when it ends), then the other tiers
 test:
-	$(MAKE) --no-print-directory $(STAMP)
-	@echo 'the unit tiers and the lint, node and system tiers run side by side: each' \
-		"one's output comes when it ends (the last: the lint, node and system tiers)"
-	$(MAKE) --no-print-directory -j3 --output-sync=target unit unit-noble tiers
+	$(MAKE) --no-print-directory -j2 $(STAMP) $(NOBLE_STAMP)
+	$(MAKE) --no-print-directory -j2 --output-sync=target unit unit-noble
+	$(PYTEST) $(PARALLEL) test/lint test/node test/system
 
 unit: $(STAMP)
 	SKIN_REFLEX_NO_ROS=1 $(PYTEST) test/unit
 
 unit-noble: $(NOBLE_STAMP)
 	SKIN_REFLEX_NO_ROS=1 $(NOBLE_VENV)/bin/python -m pytest test/unit
-
-# lint, node and system: what `make test` runs beside the unit tiers
-tiers: $(STAMP)
-	$(PYTEST) $(PARALLEL) test/lint test/node test/system
 
 node: $(STAMP)
 	$(PYTEST) $(PARALLEL) test/node
