@@ -247,9 +247,12 @@ class Mixer:
         self.went_round(now)
         if not self.reacting:
             return None
-        age = now - self.prox_rx_s
-        if age <= self.settings.stale_timeout_s:
+        if now - self.prox_rx_s <= self.settings.stale_timeout_s:
             return None
+        # how long the skin has been silent: since its last frame, or since it was given
+        # its grace (units known, reacting again) where none came after that
+        age = now - min((self.branch_rx_s.get(name, -math.inf) for name in self.branch_names),
+                        default=-math.inf)
         # a late frame while the arm stands still changes nothing: said only when the arm
         # was moving, or when the skin has been gone for SKIN_GONE_S
         moving = self.moving()

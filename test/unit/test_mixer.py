@@ -9,7 +9,8 @@ far or too old, stale frames, a clock that stopped) and the quiet lease.
 import numpy as np
 import pytest
 from skin_reflex.core.joint_names import JointNames
-from skin_reflex.core.mixer import check_psi, check_tile, CLOCK_STOP_WALL_S, Mixer, MODALITIES
+from skin_reflex.core.mixer import (check_psi, check_tile, CLOCK_STOP_WALL_S, Mixer, MODALITIES,
+                                    SKIN_GONE_S)
 
 UNITS = [1, 2, 3]
 JOINTS = ['j1', 'j2']
@@ -106,6 +107,24 @@ def test_stale_frames_stop_the_arm_and_the_keepalive_repeats_zero():
     assert not np.any(mixer.no_frame(10.6))         # the frames stopped: zero at once
     assert mixer.no_frame(10.61) is None            # then at the keep-alive pace only
     assert not np.any(mixer.no_frame(10.7))
+
+
+def test_a_skin_that_sends_no_frame_after_a_quiet_spell_is_said_gone():
+    """
+    Reacting again, then no frame at all: zero, and said once the skin is SKIN_GONE_S gone.
+
+    A skin bridge stopped just as the quiet spell ended (test_explore_react, a busy CI
+    machine) left the mixer silent: the age of no frame was infinite, and never said.
+    """
+    mixer, logger = make_mixer()
+    assert np.any(frame(mixer, [400, 0, 0], 10.0))
+    mixer.quiet(10.0)
+    mixer.react_again(11.0)
+    assert not np.any(mixer.no_frame(11.1))
+    assert not any('zero velocity' in line for line in logger.lines)
+    assert not np.any(mixer.no_frame(11.0 + SKIN_GONE_S + 0.01))
+    assert any(line.startswith('skin data 0.51') and line.endswith('zero velocity')
+               for line in logger.lines), logger.lines
 
 
 def test_a_clock_that_stops_while_frames_come_gives_zero_within_its_margin():
