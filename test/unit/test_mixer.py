@@ -113,8 +113,8 @@ def test_a_skin_that_sends_no_frame_after_a_quiet_spell_is_said_gone():
     """
     Reacting again, then no frame at all: zero, and said once the skin is SKIN_GONE_S gone.
 
-    A skin bridge stopped just as the quiet spell ended (test_explore_react, a busy CI
-    machine) left the mixer silent: the age of no frame was infinite, and never said.
+    A skin bridge stopped just as the quiet spell ended (test_explore_react, on a busy
+    host) left the mixer silent: the age of no frame was infinite, and never said.
     """
     mixer, logger = make_mixer()
     assert np.any(frame(mixer, [400, 0, 0], 10.0))
