@@ -660,14 +660,17 @@ def test_the_mixer_reacts_to_the_union_of_skin_branches_and_a_silent_branch_stop
     settle(0.4 * (TILE[0] + TILE[2]), [400, 0], [400])   # one unit of each
     # a quiet spell (an exploration's) longer than the stale timeout, frames dropped
     # unread, and back: no branch is taken for silent when the frames come again
+    # (what the mixer says from here on: before it, a starved test process may have let a
+    # branch go silent for real, a host that took 275 s of CPU from a run)
     from std_srvs.srv import SetBool
     react = f'{ns}/branched_mixer/react'
+    start = len(node.output())
     assert client.call(SetBool, react, SetBool.Request(data=False)).success
     play(0.6, [0, 0], [0])
     assert client.call(SetBool, react, SetBool.Request(data=True)).success
     play(0.1, [400, 0], None)        # branch a first: b has the stale timeout to follow
     settle(0.4 * TILE[2], [0, 0], [400])
-    assert 'sent no frame' not in node.output()
+    assert 'sent no frame' not in node.output()[start:]
     # branch b goes silent while a goes on: its units cannot sense, the arm stops
     count = len(commands)
     play(1.0, [400, 0], None)
