@@ -143,6 +143,11 @@ class Mixer:
         """Give every skin branch stale_timeout_s from now to send a frame, as if it had."""
         self.branch_rx_s = {name: now for name in self.branch_names}
 
+    def stalest_branch_rx_s(self):
+        """Return when the stalest branch last sent a frame (or was given its grace)."""
+        return min((self.branch_rx_s.get(name, -math.inf) for name in self.branch_names),
+                   default=-math.inf)
+
     def heard(self, branch, now):
         """Note a frame of a branch at now."""
         self.branch_rx_s[branch] = now
@@ -181,8 +186,7 @@ class Mixer:
         # the skin is as fresh as its stalest branch: one gone silent stops the arm, as
         # the whole skin does (its units could not sense what the arm runs into)
         stale_timeout_s = self.settings.stale_timeout_s
-        self.prox_rx_s = min(self.branch_rx_s.get(name, -math.inf)
-                             for name in self.branch_names)
+        self.prox_rx_s = self.stalest_branch_rx_s()
         if now - self.prox_rx_s > stale_timeout_s:
             silent = [name for name in self.branch_names if now - self.branch_rx_s.get(
                 name, -math.inf) > stale_timeout_s]
@@ -251,8 +255,7 @@ class Mixer:
             return None
         # how long the skin has been silent: since its last frame, or since it was given
         # its grace (units known, reacting again) where none came after that
-        age = now - min((self.branch_rx_s.get(name, -math.inf) for name in self.branch_names),
-                        default=-math.inf)
+        age = now - self.stalest_branch_rx_s()
         # a late frame while the arm stands still changes nothing: said only when the arm
         # was moving, or when the skin has been gone for SKIN_GONE_S
         moving = self.moving()
