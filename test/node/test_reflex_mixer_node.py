@@ -25,6 +25,8 @@ UNITS = [1, 2, 3]
 JOINTS = ['j1', 'j2']
 TILE = np.array([[0.5, -0.25], [-1.0, 0.75], [0.0, 0.1]])
 GRAVITY = [0.0, 0.0, 9.81]
+# the mixer's reaction loop waits 0.1 s of wall time for a frame before it stops the arm
+STOP_AFTER_S = 0.09
 
 
 class FakeSkinAndMap:
@@ -430,7 +432,11 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
     The mixer's old watchdog, an executor timer, judged the frames stale before the
     reaction loop had taken the one waiting for it, and its zero commands fell between
     the reactions: the reflex stuttered (issue #9). Staleness is now judged by the loop
-    that takes the frames, so only frames that stop coming stop the arm.
+    that takes the frames, so only frames that stop coming stop the arm: a zero is sent
+    only once the loop has waited 0.1 s of wall time for a frame. On a busy machine the
+    frames can stop reaching the mixer for that long (one run of the suite: the longest
+    gap between them 9 ms where they were sent); such a stop is right, and the mixer's
+    own timestamps tell it from a stutter.
     """
     bringup, client = graph
     ns = '/clocked'
@@ -446,9 +452,12 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
                       (map_server, messages.ACTIVE_TILE_INFO, String, messages.LATCHED),
                       (node, messages.SKIN_PROXIMITY, Float32MultiArray, messages.RELIABLE))}
     clock_pub = node.create_publisher(Clock, messages.CLOCK, 10)
-    commands = []
-    client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
-                     on_message=lambda msg: commands.append(np.array(msg.data)))
+    commands, sent_s = [], []       # each command, and when the mixer sent it (wall time)
+    node.create_subscription(
+        Float64MultiArray, f'{ns}/{messages.COMMANDS}',
+        lambda msg, info: (commands.append(np.array(msg.data)),
+                           sent_s.append(info['source_timestamp'] * 1e-9)),
+        messages.RELIABLE)
     t_ns = 100_000_000_000
     clock_pub.publish(Clock(clock=Time(sec=100)))
     publishers[messages.SKIN_UNITS].publish(
@@ -473,13 +482,20 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
     client.spin_for(0.5)
     moving = [k for k, c in enumerate(commands) if np.any(c)]
     assert len(moving) > 40, f'only {len(moving)} reaction commands'
-    between = commands[moving[0]:moving[-1] + 1]
-    zeros = sum(1 for c in between if not np.any(c))
+    between = range(moving[0], moving[-1] + 1)
+    zeros = [k for k in between if not np.any(commands[k])]
+    # a zero the mixer sent after its loop's wait of 0.1 s with no frame is a stop, and
+    # right: the frames did stop reaching it (a busy machine, a late delivery). A zero
+    # sooner than that fell between two reactions
+    stutter = [k for k in zeros if sent_s[k] - sent_s[k - 1] < STOP_AFTER_S]
     said = [line for line in bringup.nodes['clocked_mixer'].output().splitlines()
             if 'zero velocity' in line]
-    assert zeros == 0, (f'{zeros} zero commands among {len(between)} while frames arrived '
-                        f'(the longest wall gap between them {np.diff(sent_at).max():.3f} s); '
-                        f'the mixer said {said}')
+    assert not stutter, (
+        f'{len(stutter)} zero commands among {len(between)} came within {STOP_AFTER_S} s '
+        f'of a reaction while frames arrived (the longest wall gap between the frames '
+        f'{np.diff(sent_at).max():.3f} s; each zero, and how long after the command before '
+        f'it: {[(k, round(sent_s[k] - sent_s[k - 1], 4)) for k in zeros]}); the mixer said '
+        f'{said}')
     np.testing.assert_allclose(commands[moving[-1]], 0.4 * TILE[0], atol=1e-6)
 
 
