@@ -6,6 +6,12 @@ STAMP := $(VENV)/.skin_reflex-installed
 # Ubuntu 24.04's own numpy 1.26 and scipy 1.11, for the ROS-free unit tier
 NOBLE_VENV := .venv-noble
 NOBLE_STAMP := $(NOBLE_VENV)/.skin_reflex-installed
+# the environments are installed by uv, three times as fast as pip (downloads side by
+# side); like pip --no-compile it writes no .pyc: tools/compile_imports.py does, for what is
+# imported. Its links into the cache are copies: the cache may be on another file system.
+# It trusts the system's certificates, as pip does
+UV_PIN := uv==0.13.8
+UV := uv pip install --quiet --link-mode=copy --native-tls
 # the tiers, by folder: unit (no ROS), node (one node over DDS), system (processes), lint
 PYTEST := ROS_PYTHON_CHECK_FIELDS=1 $(PY) -m pytest
 # node and system modules two at a time: most of their time is spent waiting on processes
@@ -15,9 +21,9 @@ PARALLEL := -n 2 --dist loadfile
 
 $(STAMP): requirements.txt setup.py package.xml tools/compile_imports.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip==25.3
-	$(PY) -m pip install --quiet --no-compile -r requirements.txt
-	$(PY) -m pip install --quiet --no-compile --no-deps --no-build-isolation -e .
+	$(PY) -m pip install --quiet $(UV_PIN)
+	$(VENV)/bin/$(UV) --python $(PY) -r requirements.txt
+	$(VENV)/bin/$(UV) --python $(PY) --no-deps --no-build-isolation -e .
 	# what the package and the tests load, compiled once (not all of site-packages, as pip
 	# would): where PYTHONDONTWRITEBYTECODE is set, each process would compile it again
 	$(PY) tools/compile_imports.py
@@ -25,13 +31,13 @@ $(STAMP): requirements.txt setup.py package.xml tools/compile_imports.py
 
 $(NOBLE_STAMP): requirements-noble.txt setup.py package.xml tools/compile_imports.py
 	test -x $(NOBLE_VENV)/bin/python || $(PYTHON) -m venv $(NOBLE_VENV)
-	$(NOBLE_VENV)/bin/python -m pip install --quiet --upgrade pip==25.3
-	$(NOBLE_VENV)/bin/python -m pip install --quiet --no-compile -r requirements-noble.txt
+	$(NOBLE_VENV)/bin/python -m pip install --quiet $(UV_PIN)
+	$(NOBLE_VENV)/bin/$(UV) --python $(NOBLE_VENV)/bin/python -r requirements-noble.txt
 	# Pinocchio's wheels, as pinned in requirements.txt, without their numpy>=2 pin: the
 	# stand-in for ros-jazzy-pinocchio, which Noble builds against its numpy 1.26
 	grep -E '^(pin|libpinocchio|eigenpy|coal|libcoal|cmeel[a-z0-9-]*)==' requirements.txt | \
-		xargs $(NOBLE_VENV)/bin/python -m pip install --quiet --no-compile --no-deps
-	$(NOBLE_VENV)/bin/python -m pip install --quiet --no-compile --no-deps --no-build-isolation -e .
+		xargs $(NOBLE_VENV)/bin/$(UV) --python $(NOBLE_VENV)/bin/python --no-deps
+	$(NOBLE_VENV)/bin/$(UV) --python $(NOBLE_VENV)/bin/python --no-deps --no-build-isolation -e .
 	$(NOBLE_VENV)/bin/python tools/compile_imports.py --no-ros
 	touch $(NOBLE_STAMP)
 
