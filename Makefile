@@ -14,9 +14,8 @@ UV_PIN := uv==0.13.8
 UV := uv pip install --quiet --link-mode=copy --native-tls
 # the tiers, by folder: unit (no ROS), node (one node over DDS), system (processes), lint
 PYTEST := ROS_PYTHON_CHECK_FIELDS=1 $(PY) -m pytest
-# node and system modules two at a time: most of their time is spent waiting on processes.
-# They start in collection order, the longest first (test/conftest.py)
-PARALLEL := -n 2 --dist loadfile --no-loadscope-reorder
+# node and system modules two at a time: most of their time is spent waiting on processes
+PARALLEL := -n 2 --dist loadfile
 
 .PHONY: demo test unit unit-noble node system lint bench clean
 
