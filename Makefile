@@ -14,8 +14,9 @@ UV_PIN := uv==0.13.8
 UV := uv pip install --quiet --link-mode=copy --native-tls
 # the tiers, by folder: unit (no ROS), node (one node over DDS), system (processes), lint
 PYTEST := ROS_PYTHON_CHECK_FIELDS=1 $(PY) -m pytest
-# node and system modules two at a time: most of their time is spent waiting on processes
-PARALLEL := -n 2 --dist loadfile
+# node and system modules three at a time on the two cores: two left the cores idle while
+# their tests waited on processes, discovery and the sim's pace (doc/benchmarks.md)
+PARALLEL := -n 3 --dist loadfile
 
 .PHONY: demo test unit unit-noble node system lint bench clean
 
