@@ -38,6 +38,7 @@ from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 LOOP_HUNG_S = 0.5    # the reaction loop silent this long (sim time): the executor stops the arm
+FRAME_WAIT_S = 0.1   # the longest wait (wall time) for a frame before their age is looked at
 # the quiet lease and the reaction loop are looked at this often: every executor wake-up
 # holds the GIL the reaction loop needs
 WATCHDOG_PERIOD_S = 0.25
@@ -295,7 +296,7 @@ class ReflexMixer(Node):
         """
         while self.running and self.context.ok():
             try:
-                self.loop_once(min(self.settings.stale_timeout_s, 0.1))
+                self.loop_once(min(self.settings.stale_timeout_s, FRAME_WAIT_S))
             except Exception:  # noqa: B902  one bad frame must not end the reflexes
                 if not (self.running and self.context.ok()):
                     return   # the context went away while shutting down

@@ -15,6 +15,7 @@ from rclpy.qos import ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from skin_reflex.bringup.processes import NodeProcess
 from skin_reflex.core import compare, reaction
+from skin_reflex.nodes.reflex_mixer import FRAME_WAIT_S
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import to_multiarray
 from std_msgs.msg import Float32MultiArray, Float64MultiArray, String, UInt16MultiArray
@@ -25,8 +26,9 @@ UNITS = [1, 2, 3]
 JOINTS = ['j1', 'j2']
 TILE = np.array([[0.5, -0.25], [-1.0, 0.75], [0.0, 0.1]])
 GRAVITY = [0.0, 0.0, 9.81]
-# the mixer's reaction loop waits 0.1 s of wall time for a frame before it stops the arm
-STOP_AFTER_S = 0.09
+# the mixer's reaction loop waits FRAME_WAIT_S of wall time for a frame before it stops
+# the arm; less a margin for the jitter of the commands' timestamps
+STOP_AFTER_S = FRAME_WAIT_S - 0.01
 
 
 class FakeSkinAndMap:
@@ -433,10 +435,10 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
     reaction loop had taken the one waiting for it, and its zero commands fell between
     the reactions: the reflex stuttered (issue #9). Staleness is now judged by the loop
     that takes the frames, so only frames that stop coming stop the arm: a zero is sent
-    only once the loop has waited 0.1 s of wall time for a frame. On a busy machine the
-    frames can stop reaching the mixer for that long (one run of the suite: the longest
-    gap between them 9 ms where they were sent); such a stop is right, and the mixer's
-    own timestamps tell it from a stutter.
+    only once the loop has waited FRAME_WAIT_S of wall time for a frame. On a busy
+    machine the frames can stop reaching the mixer for that long (one run of the suite:
+    the longest gap between them 9 ms where they were sent); such a stop is right, and
+    the mixer's own timestamps tell it from a stutter.
     """
     bringup, client = graph
     ns = '/clocked'
@@ -484,14 +486,14 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
     assert len(moving) > 40, f'only {len(moving)} reaction commands'
     between = range(moving[0], moving[-1] + 1)
     zeros = [k for k in between if not np.any(commands[k])]
-    # a zero the mixer sent after its loop's wait of 0.1 s with no frame is a stop, and
-    # right: the frames did stop reaching it (a busy machine, a late delivery). A zero
-    # sooner than that fell between two reactions
+    # a zero the mixer sent after its loop's wait of FRAME_WAIT_S with no frame is a
+    # stop, and right: the frames did stop reaching it (a busy machine, a late delivery).
+    # A zero sooner than that fell between two reactions
     stutter = [k for k in zeros if sent_s[k] - sent_s[k - 1] < STOP_AFTER_S]
     said = [line for line in bringup.nodes['clocked_mixer'].output().splitlines()
             if 'zero velocity' in line]
     assert not stutter, (
-        f'{len(stutter)} zero commands among {len(between)} came within {STOP_AFTER_S} s '
+        f'{len(stutter)} zero commands among {len(between)} came within {STOP_AFTER_S:g} s '
         f'of a reaction while frames arrived (the longest wall gap between the frames '
         f'{np.diff(sent_at).max():.3f} s; each zero, and how long after the command before '
         f'it: {[(k, round(sent_s[k] - sent_s[k - 1], 4)) for k in zeros]}); the mixer said '
