@@ -6,10 +6,10 @@ STAMP := $(VENV)/.skin_reflex-installed
 # Ubuntu 24.04's own numpy 1.26 and scipy 1.11, for the ROS-free unit tier
 NOBLE_VENV := .venv-noble
 NOBLE_STAMP := $(NOBLE_VENV)/.skin_reflex-installed
-# the environments are installed by uv, three times as fast as pip (downloads side by
-# side); like pip --no-compile it writes no .pyc: tools/compile_imports.py does, for what is
-# imported. Its links into the cache are copies: the cache may be on another file system.
-# It trusts the system's certificates, as pip does
+# the environments are installed by uv, faster than pip (downloads side by side;
+# doc/benchmarks.md); like pip --no-compile it writes no .pyc: tools/compile_imports.py
+# does, for what is imported. Its links into the cache are copies: the cache may be on
+# another file system. It trusts the system's certificates, as pip does
 UV_PIN := uv==0.13.8
 UV := uv pip install --quiet --link-mode=copy --native-tls
 # the tiers, by folder: unit (no ROS), node (one node over DDS), system (processes), lint
