@@ -313,10 +313,9 @@ class Exploration:
         for attempt in range(retries + 1):
             self.port.progress(line_of(attempt))
             try:
-                # Python's cyclic collector scans every object of the process in one go:
-                # 110 ms once the explorer holds some 100 000, the arm meanwhile on one
-                # command (doc/benchmarks.md). Held off while a pattern plays, it runs
-                # after, the arm still
+                # Python's cyclic collector scans every object of the process in one go,
+                # long enough to leave the arm on one command (doc/benchmarks.md). Held off
+                # while a pattern plays, it runs after, the arm still
                 with collection_held_off():
                     record = self.play(joints, patterns, pre_s, post_s)
                 back = {joints[d]: abs(record['q_end'][joints[d]] - pose[joints[d]])

@@ -244,9 +244,9 @@ def test_sigkill_while_saving_leaves_a_map_that_loads_and_no_temporary_file(tmp_
     from skin_reflex.ros.client import GraphClient
     # a domain of its own, and a client of its own for each server: a killed participant
     # lingers in the view of a client that knew it until its lease ends, its reader still
-    # matched. One client for all twenty servers took 3 s a server to see the next one
-    # and have its tile stored, and the module's client, after them, once saw no
-    # publication of the next restarted server for 30 s (two tests of a CI run)
+    # matched. One client for all twenty servers took seconds a server to see the next
+    # one and have its tile stored, and the module's client, after them, once saw no
+    # publication of the next restarted server before its timeout (in a CI run)
     domain = next_domain_id()
     bringup = Bringup(domain, str(tmp_path / 'logs'))
     path = tmp_path / 'map.yaml'

@@ -679,7 +679,7 @@ def test_the_mixer_reacts_to_the_union_of_skin_branches_and_a_silent_branch_stop
     # a quiet spell (an exploration's) longer than the stale timeout, frames dropped
     # unread, and back: no branch is taken for silent when the frames come again
     # (what the mixer says from here on: before it, a starved test process may have let a
-    # branch go silent for real, a host that took 275 s of CPU from a run)
+    # branch go silent for real, on a host that took much of a run's CPU)
     from std_srvs.srv import SetBool
     react = f'{ns}/branched_mixer/react'
     start = len(node.output())
@@ -750,8 +750,8 @@ def give_units_and_tile_info(node, **info):
 
 def test_the_same_tile_again_keeps_the_tile_in_command_order(lone_mixer):
     # the map server republishes the active tile every 100 ms; made again in the mixer's
-    # order on the next reacting frame, at 1260 x 50 that frame waited milliseconds
-    # (bench_latency: 92 % of the touched frames commanded within 1 ms instead of 96 %)
+    # order on the next reacting frame, at 1260 x 50 that frame waited milliseconds, and
+    # bench_latency saw fewer touched frames commanded within 1 ms
     node, _, _ = lone_mixer
     give_units_and_tile_info(node)
     node.on_tile(to_multiarray(TILE, ('unit', 'dof')))
@@ -783,8 +783,8 @@ def test_the_same_tile_again_keeps_its_jacobians_until_another_tile_comes(lone_m
 
 def test_the_markers_timer_runs_only_while_the_markers_have_a_reader(lone_mixer):
     # every executor wake-up holds the GIL the reaction loop needs: a marker timer for
-    # nobody (and the watchdog at 20 Hz) had 1-2 % of the touched frames commanded over
-    # 1 ms late in bench_latency, 4 % at 1260 units (its full refresh every 2 s)
+    # nobody (and the watchdog at 20 Hz) had touched frames commanded late in
+    # bench_latency, more of them at 1260 units (its full refresh every 2 s)
     from skin_reflex.ros.client import wait_until
     node, spin, client = lone_mixer
     spin()
@@ -800,7 +800,7 @@ def test_the_markers_timer_runs_only_while_the_markers_have_a_reader(lone_mixer)
 
 def test_a_new_reader_gets_a_whole_skin_of_markers_a_hundred_at_a_time(lone_mixer):
     # a MarkerArray is converted in one C call that holds the GIL: 1260 markers at once
-    # (every 2 s, until then) stalled the reaction loop up to 230 ms with RViz open
+    # (every 2 s, until then) stalled the reaction loop for a whole message with RViz open
     from skin_reflex.ros.client import wait_until
     from skin_reflex.ros.markers import MARKER_CHUNK
     node, spin, client = lone_mixer
