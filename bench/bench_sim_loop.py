@@ -20,6 +20,7 @@ import collections
 import os
 import socket
 import time
+import types
 
 
 def timed(owner, name, totals, counts):
@@ -51,16 +52,10 @@ def main():
     skin.bind(('127.0.0.1', args.port))
     rclpy.init(args=['--ros-args', '-p', f'skin_port:={args.port}', '--log-level', 'warn'])
     totals, counts = collections.defaultdict(float), collections.Counter()
-    sleep = time.sleep
-
-    def paced_sleep(seconds):
-        start = time.perf_counter()
-        sleep(seconds)
-        totals['sleep'] += time.perf_counter() - start
-        counts['sleep'] += 1
-    # the loop's pacing sleeps, timed: the module's time, with a sleep of this bench's
-    kuka_sim.time = type('PacedTime', (), {
-        'sleep': staticmethod(paced_sleep), 'monotonic': staticmethod(time.monotonic)})
+    # the loop's pacing sleeps, timed: kuka_sim's time module, but for its sleep
+    kuka_sim.time = types.SimpleNamespace(**{name: getattr(time, name) for name in dir(time)
+                                             if not name.startswith('_')})
+    timed(kuka_sim.time, 'sleep', totals, counts)
     node = kuka_sim.KukaSim()
     for owner, names in ((node, ('step_once', 'publish_step')),
                          (node.skin, ('update', 'sample')), (node.arm, ('step',)),
@@ -69,15 +64,17 @@ def main():
             timed(owner, name, totals, counts)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+
+    def spin(seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.1)
     try:
-        for seconds, measured in ((2.0, False), (args.seconds, True)):
-            if measured:
-                totals.clear()
-                counts.clear()
-                wall, cpu, sim = time.monotonic(), time.process_time(), node.arm.time_s
-            end = time.monotonic() + seconds
-            while time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.1)
+        spin(2.0)      # started, then measured
+        totals.clear()
+        counts.clear()
+        wall, cpu, sim = time.monotonic(), time.process_time(), node.arm.time_s
+        spin(args.seconds)
         wall, cpu = time.monotonic() - wall, time.process_time() - cpu
         sim = node.arm.time_s - sim
         print(f'kuka_sim: {100 * cpu / wall:.0f} % of one core, real-time factor '
