@@ -436,9 +436,9 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
     the reactions: the reflex stuttered (issue #9). Staleness is now judged by the loop
     that takes the frames, so only frames that stop coming stop the arm: a zero is sent
     only once the loop has waited FRAME_WAIT_S of wall time for a frame. On a busy
-    machine the frames can stop reaching the mixer for that long (one run of the suite:
-    the longest gap between them 9 ms where they were sent); such a stop is right, and
-    the mixer's own timestamps tell it from a stutter.
+    machine the frames can stop reaching the mixer for that long although they were
+    sent without such a gap; such a stop is right, and the mixer's own timestamps tell
+    it from a stutter.
     """
     bringup, client = graph
     ns = '/clocked'
