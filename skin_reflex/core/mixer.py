@@ -9,6 +9,8 @@ Jacobians (``normal_dls``); the command is scaled as a whole into the velocity l
 
 - no tile, a tile not refreshed for ``tile_timeout_s`` or farther than
   ``max_tile_distance_rad`` from the pose: zero velocity;
+- with ``normal_dls``, a new tile whose Jacobians are still to come (up to
+  ``JACOBIAN_WITH_TILE_S``): zero velocity, not eq. 8;
 - skin data older than ``stale_timeout_s`` (of any branch of the skin): zero velocity;
 - on sim time, a clock that has not moved while more skin frames came than
   ``skin_rate_hz`` / ``clock_rate_hz`` allow, times ``CLOCK_STOP_MARGIN``, and for
@@ -357,9 +359,9 @@ class Mixer:
         if problem is not None:
             self.say_tile_problem(*problem)
             return self.zeros()
-        return self.command_for(self.unit_reaction)
+        return self.command_for(self.unit_reaction, now)
 
-    def command_for(self, unit_reaction):
+    def command_for(self, unit_reaction, now):
         """Return the command of unit reactions rho_i (/skin/units order) through the tile."""
         limit = self.settings.max_velocity_rad_s
         if self.settings.reaction == 'normal_dls':
@@ -369,6 +371,13 @@ class Mixer:
                 for i in np.flatnonzero(unit_reaction):
                     omega += reaction.normal_velocities(jacobian[i], unit_reaction[i])
                 return reaction.clamp_velocities(omega, limit)
+            late = self.jacobians_due(now)
+            if late is not None:
+                # between a new tile and its Jacobians (a busy machine delays one of the
+                # two messages): eq. 8 for that moment would move the unit sideways
+                self.say_tile_problem("normal_dls: the new tile's Jacobians {} s late: no "
+                                      'motion until they come', late)
+                return self.zeros()
             if not self.fallback_said:
                 self.fallback_said = True
                 self.logger.warn('normal_dls: the active tile has no Jacobians (a map '
@@ -395,6 +404,20 @@ class Mixer:
         if self.mapped_jacobian is None:
             self.mapped_jacobian = self.in_command_order(jacobian)
         return self.mapped_jacobian
+
+    def jacobians_due(self, now):
+        """
+        Return how long the new tile's Jacobians are overdue, or None if none are to come.
+
+        They are to come for JACOBIAN_WITH_TILE_S after the tile changed, when its info
+        says it has them and none came since.
+        """
+        info = self.tile_info
+        waited = now - self.tile_changed_rx_s
+        if (info is None or not info.get('jacobian') or waited > JACOBIAN_WITH_TILE_S
+                or self.jacobian_rx_s >= self.tile_changed_rx_s - JACOBIAN_WITH_TILE_S):
+            return None
+        return waited
 
     def mapped_tile(self):
         """

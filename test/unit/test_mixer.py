@@ -225,3 +225,31 @@ def test_normal_dls_moves_a_unit_along_its_normal_on_the_tiles_jacobians():
     mixer.set_jacobian(jacobian, 10.0)
     expected = reaction.clamp_velocities(reaction.normal_velocities(jacobian[0], 0.4), 0.5)
     np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.0), expected)
+
+
+def test_normal_dls_waits_for_a_new_tiles_jacobians_instead_of_falling_back_to_eq8():
+    """
+    The map server sends a tile, then its Jacobians: a frame between the two stops the arm.
+
+    The skin model's tile changes on every selection as the arm moves. On a busy machine
+    the mixer took frames between a new tile and its Jacobians and moved the touched unit
+    by eq. 8 for those moments: partly sideways (test_reflex_everywhere's normal fraction).
+    """
+    from skin_reflex.core import reaction
+    mixer, logger = make_mixer(reaction='normal_dls')
+    jacobian = np.array([[[0.25, -0.125], [0.0, 0.5], [-0.5, 0.25]]] * 3)
+    mixer.set_tile_info(dict(INFO, jacobian=True))
+    mixer.set_jacobian(jacobian, 10.0)
+    dls = reaction.clamp_velocities(reaction.normal_velocities(jacobian[0], 0.4), 0.5)
+    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.0), dls)
+    mixer.set_tile(TILE * 0.5, 10.1)                 # the next tile; its Jacobians to come
+    mixer.set_tile_info(dict(INFO, jacobian=True, distance=0.01))
+    assert not np.any(frame(mixer, [400, 0, 0], 10.11))
+    assert any("new tile's Jacobians 0.01 s late: no motion" in line for line in logger.lines)
+    assert not any('has no Jacobians' in line for line in logger.lines)
+    mixer.set_jacobian(-jacobian, 10.12)
+    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.12), -dls)
+    # Jacobians that do not come within JACOBIAN_WITH_TILE_S: eq. 8, and said
+    mixer.set_tile(TILE, 10.2)
+    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.26), 0.4 * TILE[0])
+    assert any('has no Jacobians' in line for line in logger.lines)
