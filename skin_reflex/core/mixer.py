@@ -407,7 +407,7 @@ class Mixer:
 
     def jacobians_due(self, now):
         """
-        Return how long the new tile's Jacobians are overdue, or None if none are to come.
+        Return how long the new tile's Jacobians have been waited for, or None: none due.
 
         They are to come for JACOBIAN_WITH_TILE_S after the tile changed, when its info
         says it has them and none came since.
