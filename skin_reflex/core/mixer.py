@@ -396,14 +396,21 @@ class Mixer:
         info, jacobian = self.tile_info, self.jacobian
         if (jacobian is None or not info.get('jacobian')
                 or jacobian.shape != (len(info['su_ids']), 3, len(info['dof_names']))
-                # published with its tile, back to back: one of another tile came before
-                # this tile did. (The same tile again, every 100 ms, keeps its Jacobians:
-                # between the two messages they are the last publication's, the same)
-                or self.jacobian_rx_s < self.tile_changed_rx_s - JACOBIAN_WITH_TILE_S):
+                or self.jacobians_before_tile()):
             return None
         if self.mapped_jacobian is None:
             self.mapped_jacobian = self.in_command_order(jacobian)
         return self.mapped_jacobian
+
+    def jacobians_before_tile(self):
+        """
+        Return True when the Jacobians in hand came before the tile last changed.
+
+        They are published with their tile, back to back, so they are another tile's. (The
+        same tile again, every 100 ms, keeps its Jacobians: between the two messages they
+        are the last publication's, the same.)
+        """
+        return self.jacobian_rx_s < self.tile_changed_rx_s - JACOBIAN_WITH_TILE_S
 
     def jacobians_due(self, now):
         """
@@ -415,7 +422,7 @@ class Mixer:
         info = self.tile_info
         waited = now - self.tile_changed_rx_s
         if (info is None or not info.get('jacobian') or waited > JACOBIAN_WITH_TILE_S
-                or self.jacobian_rx_s >= self.tile_changed_rx_s - JACOBIAN_WITH_TILE_S):
+                or not self.jacobians_before_tile()):
             return None
         return waited
 
