@@ -180,6 +180,12 @@
     chill_threshold_k: 1.0
     # a jump in acceleration this large between samples is an impact [0.1 to 100, read-only]
     impact_threshold_m_s2: 40.0
+    # a chill reaction ends once the unit has rested this long without cooling further (its
+    #   temperature is its normal then) [0.1 to 600, read-only]
+    chill_max_s: 3.0
+    # a vibration reaction held this long without a pause ends (a lasting vibration is no impact)
+    #   until the unit is quiet [0.01 to 600, read-only]
+    impact_max_s: 2.0
 
 /**/pose_explorer:
   ros__parameters:

@@ -125,8 +125,9 @@ class Mixer:
         self.su_ids, self.branch_names = list(su_ids), list(branch_names)
         self.branch_grace(now)
         n = len(self.su_ids)
-        self.chill = reaction.ChillDetector(n, self.settings.chill_threshold_k)
-        self.impact = reaction.ImpactDetector(n, self.settings.impact_threshold_m_s2)
+        self.chill = reaction.ChillDetector(n, self.settings.chill_threshold_k,
+                                            max_s=self.settings.chill_max_s)
+        self.impact = self.impact_detector()
         # rho per unit and modality (eq. 7's rho_im); self.rho[m] are its columns, written
         # in place, so that eq. 7 needs no stacking on every frame
         self.rho_matrix = np.zeros((n, len(self.modalities)))
@@ -160,6 +161,11 @@ class Mixer:
         self.rx_s[stream] = now
         return first_s if last is None else max(now - last, 0.0)
 
+    def impact_detector(self):
+        """Return a new impact reaction for the units known."""
+        return reaction.ImpactDetector(len(self.su_ids), self.settings.impact_threshold_m_s2,
+                                       max_s=self.settings.impact_max_s)
+
     def update_impact(self, frames, now):
         """Update the impact reaction with the accelerometer frames since the last ones."""
         if not frames or 'vibration' not in self.rho:
@@ -167,12 +173,39 @@ class Mixer:
         dt = self.elapsed_s('accel', 0.001 * len(frames), now) / len(frames)
         for accel in frames:
             self.rho['vibration'][:] = self.impact.update(accel, dt)
+            self.say_ended('vibration', self.impact.ended, self.settings.impact_max_s,
+                           'an impact is a change: a vibration that lasts is none')
 
     def update_chill(self, temperature, now):
         """Update the chill reaction with a temperature frame (the union's, deg C)."""
         if 'temperature' in self.rho:
             dt = self.elapsed_s('temp', 0.0, now)
             self.rho['temperature'][:] = self.chill.update(temperature, dt)
+            self.say_ended('temperature', self.chill.ended, self.settings.chill_max_s,
+                           'the temperature it rests at is its normal now')
+
+    def say_ended(self, modality, ended, max_s, why):
+        """Say which units' reaction of a modality ended at its time bound (counted)."""
+        if np.count_nonzero(ended):
+            self.frame_warnings(
+                f'{modality} reaction of units {np.asarray(self.su_ids)[ended].tolist()} ended'
+                f' after {max_s:g} s without a further change ({why}): no {modality} '
+                'reaction from them')
+
+    def forget_stale_reactions(self, now):
+        """
+        Zero the chill and impact reactions whose frames stopped coming.
+
+        They are updated only when their frames come: a unit list or stream that goes
+        silent must not hold one on. Temperature frames come at a tenth of the skin rate
+        or less, so they count as stopped after the chill's bound.
+        """
+        for modality, stream, age_s in (('vibration', 'accel', self.settings.stale_timeout_s),
+                                        ('temperature', 'temp', self.settings.chill_max_s)):
+            rho = self.rho.get(modality)
+            if rho is not None and now - self.rx_s.get(stream, -math.inf) > age_s \
+                    and np.count_nonzero(rho):
+                rho[:] = 0.0
 
     def react(self, prox, now, frames=1, wall=None):
         """
@@ -200,6 +233,7 @@ class Mixer:
             prox = self.unusable_proximity(prox)
         self.rho['proximity'][:] = reaction.proximity_reaction(
             prox, self.settings.proximity_threshold_ticks, self.settings.proximity_mode)
+        self.forget_stale_reactions(now)
         return self.output(self.compute(now), now)
 
     def clock_stopped(self, now, frames, wall):
@@ -367,9 +401,8 @@ class Mixer:
         if self.settings.reaction == 'normal_dls':
             jacobian = self.tile_jacobian()
             if jacobian is not None:
-                omega = np.zeros(jacobian.shape[2])
-                for i in np.flatnonzero(unit_reaction):
-                    omega += reaction.normal_velocities(jacobian[i], unit_reaction[i])
+                touched = np.flatnonzero(unit_reaction)
+                omega = reaction.normal_velocities(jacobian[touched], unit_reaction[touched])
                 return reaction.clamp_velocities(omega, limit)
             late = self.jacobians_due(now)
             if late is not None:
@@ -515,8 +548,7 @@ class Mixer:
     def fresh_baselines(self, now):
         """Forget what came before a quiet spell: no baseline for a jump or an age."""
         if self.su_ids:
-            self.impact = reaction.ImpactDetector(len(self.su_ids),
-                                                  self.settings.impact_threshold_m_s2)
+            self.impact = self.impact_detector()
         self.rx_s.pop('accel', None)
         self.prox_rx_s = -math.inf
         self.branch_grace(now)

@@ -38,38 +38,115 @@ def proximity_reaction(ticks, threshold_ticks=PROXIMITY_THRESHOLD_TICKS, mode='s
     raise ValueError(f'unknown proximity mode {mode!r}, expected one of {PROXIMITY_MODES}')
 
 
-class ChillDetector:
-    """Temperature reaction: 1 while a unit is colder than its slow baseline by a margin."""
+# a reaction inferred from a change (chill, impact) ends this long after its onset while
+# the reading no longer changes: a lasting state is not an event, and nothing that a
+# unit reads may hold the arm in motion for good
+CHILL_MAX_S = 3.0
+IMPACT_MAX_S = 2.0
+# below a chill's margin, a fall or a rise of this share of the margin is a change
+CHILL_CHANGE_SHARE = 0.25
 
-    def __init__(self, n_units, drop_threshold_k=1.0, baseline_time_constant_s=30.0):
+
+class ChillDetector:
+    """
+    Temperature reaction: 1 while a unit grows colder than its own normal by a margin.
+
+    A unit's normal (``baseline_c``) follows its reading slowly (``baseline_time_constant_s``)
+    only while the reading is within the margin of it: a warm hand does not raise it, so a
+    unit that cools back to where it was is not chilled. Below the margin the unit is
+    chilled while its reading falls or rests; a rise of ``CHILL_CHANGE_SHARE`` of the
+    margin (what chilled it has gone: the unit warms back) ends the reaction, a new fall
+    of as much begins it again. A reading that has rested (within that share) for
+    ``max_s`` becomes the unit's normal: what it rests at is what it can return to, so the
+    normal never stays above it; a chill that ends so is listed in ``ended``. A unit that
+    later comes back within the margin of the normal it had before has that one again
+    (whatever cold it rested at has gone).
+    """
+
+    def __init__(self, n_units, drop_threshold_k=1.0, baseline_time_constant_s=30.0,
+                 max_s=CHILL_MAX_S):
         self.drop_threshold_k = drop_threshold_k
         self.baseline_time_constant_s = baseline_time_constant_s
+        self.max_s = max_s
         self.baseline_c = np.full(n_units, np.nan)
+        # below the margin: the reading a change is measured from (NaN: not below), how
+        # long the reading has rested there, and whether the unit is chilled (else warming)
+        self.reference_c = np.full(n_units, np.nan)
+        self.steady_s = np.zeros(n_units)
+        self.chilled = np.zeros(n_units, dtype=bool)
+        self.ended = np.zeros(n_units, dtype=bool)
+        self.restore_c = np.full(n_units, np.nan)   # the normal before a unit settled cold
 
     def update(self, temperature_c, dt_s):
         """Return rho per unit for a new temperature frame (deg C) after dt_s seconds."""
         temperature_c = np.asarray(temperature_c, dtype=np.float64)
+        dt_s = max(dt_s, 0.0)
         valid = np.isfinite(temperature_c)
         fresh = valid & ~np.isfinite(self.baseline_c)
         self.baseline_c[fresh] = temperature_c[fresh]
-        rho = np.zeros_like(temperature_c)
-        rho[valid] = (self.baseline_c[valid] - temperature_c[valid]
-                      > self.drop_threshold_k).astype(np.float64)
-        # the baseline follows slowly and not while chilled, so a lasting chill stays felt
-        gain = min(max(dt_s, 0.0) / self.baseline_time_constant_s, 1.0)
-        follow = valid & (rho == 0.0)
+        margin, change = self.drop_threshold_k, CHILL_CHANGE_SHARE * self.drop_threshold_k
+        # below the margin; a unit already below leaves only a change above it, so that
+        # a reading that hovers at the margin does not begin a chill on every crossing
+        below = np.zeros(temperature_c.shape, dtype=bool)
+        inside = np.isfinite(self.reference_c)
+        below[valid] = (self.baseline_c[valid] - temperature_c[valid]
+                        > np.where(inside[valid], margin - change, margin))
+        began = below & ~inside
+        self.reference_c[began] = temperature_c[began]
+        self.chilled[began] = True
+        fell = below & (temperature_c < self.reference_c - change)
+        rose = below & (temperature_c > self.reference_c + change)
+        self.chilled[fell] = True
+        self.chilled[rose] = False
+        moved = fell | rose | began
+        self.reference_c[moved] = temperature_c[moved]
+        self.steady_s[moved] = 0.0
+        rested = below & ~moved
+        self.steady_s[rested] += dt_s
+        settled = rested & (self.steady_s >= self.max_s)
+        self.ended = settled & self.chilled
+        if settled.any():
+            keep = settled & ~np.isfinite(self.restore_c)
+            self.restore_c[keep] = self.baseline_c[keep]
+            self.baseline_c[settled] = temperature_c[settled]
+            below &= ~settled
+        # back at the normal it had before it settled cold: that normal again
+        back = valid & (np.abs(temperature_c - self.restore_c) <= margin)
+        if back.any():
+            self.baseline_c[back] = self.restore_c[back]
+            self.restore_c[back] = np.nan
+        self.reference_c[~below] = np.nan
+        self.steady_s[~below] = 0.0
+        self.chilled &= below
+        # the normal follows slowly, and only a reading within the margin of it
+        gain = min(dt_s / self.baseline_time_constant_s, 1.0)
+        follow = valid & (np.abs(temperature_c - self.baseline_c) <= margin)
         self.baseline_c[follow] += gain * (temperature_c[follow] - self.baseline_c[follow])
-        return rho
+        return self.chilled.astype(np.float64)
+
+
+_ONES_3 = np.ones(3)
 
 
 class ImpactDetector:
-    """Vibration reaction: 1 for ``hold_s`` after a jump in a unit's acceleration."""
+    """
+    Vibration reaction: 1 for ``hold_s`` after a jump in a unit's acceleration.
 
-    def __init__(self, n_units, threshold_m_s2=40.0, hold_s=0.2):
+    A reaction held on for ``max_s`` without a pause (a vibration that lasts: a tool, the
+    arm's own motion) is no impact: it ends, and the unit reacts again only after it has
+    been quiet for ``hold_s``. ``update`` then lists the units whose reaction ended so
+    (``ended``).
+    """
+
+    def __init__(self, n_units, threshold_m_s2=40.0, hold_s=0.2, max_s=IMPACT_MAX_S):
         self.threshold_m_s2 = threshold_m_s2
         self.hold_s = hold_s
+        self.max_s = max_s
         self.previous = np.full((n_units, 3), np.nan)
         self.remaining_s = np.zeros(n_units)
+        self.active_s = np.zeros(n_units)     # how long each reaction has lasted
+        self.muted = np.zeros(n_units, dtype=bool)   # ended at max_s, until quiet
+        self.ended = np.zeros(n_units, dtype=bool)
         self.quiet = np.zeros(n_units)
         self.quiet.setflags(write=False)
 
@@ -82,13 +159,21 @@ class ImpactDetector:
         # a NaN (a dead unit, the first frame) compares false, as no jump
         step = accel - self.previous
         self.previous = accel
-        hit = np.einsum('ij,ij->i', step, step) > self.threshold_m_s2 ** 2
+        hit = (step * step) @ _ONES_3 > self.threshold_m_s2 ** 2
         if not (np.count_nonzero(hit) or np.count_nonzero(self.remaining_s)):
+            if self.ended.any():
+                self.ended = np.zeros_like(self.ended)
             return self.quiet       # no impact, none held: the usual frame, five operations
         remaining = np.maximum(self.remaining_s - dt_s, 0.0)
         remaining[hit] = self.hold_s
         self.remaining_s = remaining
-        return (remaining > 0.0).astype(np.float64)
+        held = remaining > 0.0
+        # a muted unit is heard again once quiet for hold_s (its hold ran out)
+        self.muted &= held
+        self.active_s = np.where(held, self.active_s + dt_s, 0.0)
+        self.ended = held & ~self.muted & (self.active_s >= self.max_s)
+        self.muted |= self.ended
+        return (held & ~self.muted).astype(np.float64)
 
 
 def superpose_unit_reactions(psi, rho):
@@ -101,7 +186,9 @@ def superpose_unit_reactions(psi, rho):
     # on a frame): a few microseconds a frame
     if np.count_nonzero(rho != rho):
         rho = np.where(rho == rho, rho, 0.0)
-    return (psi * rho).sum(axis=1)
+    # a product with ones: a sum along the short axis (or an einsum) costs several times
+    # more on a large skin
+    return (psi * rho) @ np.ones(rho.shape[1])
 
 
 def map_to_joint_velocities(lateral, unit_reaction):
@@ -141,15 +228,22 @@ DLS_DAMPING_M_PER_RAD = 0.05
 def normal_velocities(jacobian, unit_reaction, speed_m_s=NORMAL_SPEED_M_S,
                       damping_m_per_rad=DLS_DAMPING_M_PER_RAD):
     """
-    Return the joint velocities that move one unit straight along its normal.
+    Return the joint velocities that move each unit straight along its normal, summed.
 
-    Damped least squares on the unit's Jacobian C (3 x n_dof, its own frame): omega =
+    Damped least squares on a unit's Jacobian C (3 x n_dof, its own frame): omega =
     C^T (C C^T + d^2 I)^-1 v with v = (0, 0, -rho_i speed): away from what the unit
-    senses for rho_i > 0, towards it for rho_i < 0 (inverted).
+    senses for rho_i > 0, towards it for rho_i < 0 (inverted). ``jacobian`` is one unit's
+    (3 x n_dof, ``unit_reaction`` a number) or several units' (k x 3 x n_dof, k
+    reactions), solved together.
     """
     c = np.asarray(jacobian, dtype=np.float64)
-    v = np.array([0.0, 0.0, -float(unit_reaction) * speed_m_s])
-    return c.T @ np.linalg.solve(c @ c.T + damping_m_per_rad ** 2 * np.eye(3), v)
+    rho = np.asarray(unit_reaction, dtype=np.float64).reshape(-1)
+    if c.ndim == 2:
+        c = c[None]
+    v = np.zeros((len(c), 3, 1))
+    v[:, 2, 0] = -rho * speed_m_s
+    gram = c @ c.transpose(0, 2, 1) + damping_m_per_rad ** 2 * np.eye(3)
+    return np.einsum('kij,ki->j', c, np.linalg.solve(gram, v)[..., 0])
 
 
 PSI_ACTIONS = ('activate', 'inhibit', 'invert')

@@ -5,7 +5,9 @@ Subscribes ``/velocity_controller/commands`` (Float64MultiArray, ``data[i]`` for
 ``joints[i]``), publishes ``/joint_states`` and ``/clock``, sends every skin unit's
 sample as a UDP datagram to the skin bridge, and offers virtual touches:
 ``~/touch`` (std_msgs/String, YAML such as ``{units: [11], distance_mm: 1.0,
-duration_s: 2.0}``), ``~/release_touch`` and ``~/play_touch_script`` (std_srvs/Trigger).
+duration_s: 2.0}``; what became of it on ``~/touch_result``, std_msgs/String YAML,
+latched: ``accepted``, ``touches``, ``error``, the robot's units ``robot_units``),
+``~/release_touch`` and ``~/play_touch_script`` (std_srvs/Trigger).
 Ground truth for tests and the demo report: ``~/su_poses`` (Float32MultiArray, dims
 ``unit`` x ``value``: x, y, z, nx, ny, nz in the world frame).
 """
@@ -29,7 +31,7 @@ from skin_reflex.ros.polling import PolledReader
 from skin_reflex.sim.robot import DEFAULT_POSE, SimError, SimulatedArm
 from skin_reflex.sim.skin import SimulatedSkin, TouchScriptPlayer
 from skin_reflex.wire import datagram
-from skin_reflex.wire.touch import load_touch_script, TouchScriptError
+from skin_reflex.wire.touch import load_touch_script, touch_result_yaml, TouchScriptError
 from skin_reflex.wire.udp import DatagramSender
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
@@ -117,6 +119,9 @@ class KukaSim(Node):
             field: ('<f8', len(joints)) for field in ('position', 'velocity', 'effort')},
             stamped=True)
         self.touch_sub = self.create_subscription(String, '~/touch', self.on_touch, 10)
+        # what became of the last touch, for whoever sent it with ros2 topic pub
+        self.touch_result_pub = self.create_publisher(String, '~/touch_result',
+                                                      messages.LATCHED)
         self.release_srv = self.create_service(Trigger, '~/release_touch', self.on_release)
         self.script_srv = self.create_service(Trigger, '~/play_touch_script', self.on_script)
         self.get_logger().info(
@@ -191,10 +196,14 @@ class KukaSim(Node):
                                        .startswith('[') else msg.data, self.skin.su_ids)
         except TouchScriptError as err:
             self.get_logger().error(f'touch rejected: {err}')
+            self.touch_result_pub.publish(String(data=touch_result_yaml(
+                False, self.skin.su_ids, error=f'touch rejected: {err}')))
             return
         with self.lock:
             self.player = TouchScriptPlayer(self.skin, events, self.arm.time_s)
         self.get_logger().info(f'touch: {msg.data}')
+        self.touch_result_pub.publish(String(data=touch_result_yaml(True, self.skin.su_ids,
+                                                                    len(events))))
 
     def on_release(self, request, response):
         with self.lock:

@@ -162,6 +162,12 @@ REFLEX_MIXER = (
           (0.01, 50.0), read_only=True),
     Param('impact_threshold_m_s2', 40.0, 'a jump in acceleration this large between samples '
           'is an impact', (0.1, 100.0), read_only=True),
+    Param('chill_max_s', reaction.CHILL_MAX_S, 'a chill reaction ends once the unit has '
+          'rested this long without cooling further (its temperature is its normal then)',
+          (0.1, 600.0), read_only=True),
+    Param('impact_max_s', reaction.IMPACT_MAX_S, 'a vibration reaction held this long '
+          'without a pause ends (a lasting vibration is no impact) until the unit is quiet',
+          (0.01, 600.0), read_only=True),
 )
 
 POSE_EXPLORER = (

@@ -6,7 +6,9 @@ units are found by name, never assumed. Velocity commands are clamped to the URD
 limits, pass a first-order lag (``velocity_lag_s``, the real arm's tracking delay) and
 drive pybullet velocity motors whose force is a fraction of the URDF effort
 (``max_force_scale``): below 1 the joints yield under load and the dynamics of the
-distributed mass couple them, as the paper's compliant arm does (its Fig. 3).
+distributed mass couple them, as the paper's compliant arm does (its Fig. 3). Once a
+zero command has brought the joints to a stop, they hold the pose where they stopped,
+as a real arm's velocity interface does (a velocity motor alone lets gravity creep).
 """
 
 import re
@@ -21,6 +23,8 @@ HAND_COLLISION_GROUP = 2
 
 # the default robot's pose for the demo and the tests: elbow bent, gripper frame level
 DEFAULT_POSE = (0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0)
+# a zero command whose lagged target has come below this has stopped the arm: it is held
+HOLD_BELOW_RAD_S = 1e-4
 
 
 class SimError(RuntimeError):
@@ -85,9 +89,10 @@ class SimulatedArm:
         self.command = np.zeros(n)
         self.target = np.zeros(n)
         self.held = np.zeros(n, dtype=bool)     # joints held at their velocity limit
+        self.hold_positions = None              # stopped: the pose the joints hold
         self.time_s = 0.0
-        self._apply_motors()
         self._hold_velocity_limits()
+        self._apply_motors()
 
     @property
     def n_joints(self):
@@ -99,8 +104,9 @@ class SimulatedArm:
             pybullet.resetJointState(self.body, index, float(q), 0.0, physicsClientId=self.client)
         self.command[:] = 0.0
         self.target[:] = 0.0
-        self._apply_motors()
+        self.hold_positions = None
         self._hold_velocity_limits()
+        self._apply_motors()
 
     def command_velocity(self, velocities):
         """Take a velocity command (rad/s, joint order), clamped to the limits; return it."""
@@ -123,6 +129,11 @@ class SimulatedArm:
             self.target += gain * (self.command - self.target)
         else:
             self.target = self.command.copy()
+        if not np.count_nonzero(self.command) and \
+                np.max(np.abs(self.target)) < HOLD_BELOW_RAD_S:
+            self.target[:] = 0.0
+        else:
+            self.hold_positions = None
         # a joint at its position limit may only move back from it
         q = self.positions
         low, high = q <= self.lower_limits, q >= self.upper_limits
@@ -153,6 +164,15 @@ class SimulatedArm:
                                          physicsClientId=self.client)
 
     def _apply_motors(self):
+        if self.hold_positions is None and not np.count_nonzero(self.target) and \
+                not np.count_nonzero(self.command):
+            self.hold_positions = self.positions.copy()    # stopped: hold it here
+        if self.hold_positions is not None:
+            pybullet.setJointMotorControlArray(
+                self.body, self.joint_indices, pybullet.POSITION_CONTROL,
+                targetPositions=self.hold_positions.tolist(), forces=self.max_forces.tolist(),
+                physicsClientId=self.client)
+            return
         pybullet.setJointMotorControlArray(
             self.body, self.joint_indices, pybullet.VELOCITY_CONTROL,
             targetVelocities=self.target.tolist(), forces=self.max_forces.tolist(),

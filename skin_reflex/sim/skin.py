@@ -39,6 +39,9 @@ PROXIMITY_RANGE_M = 0.030
 GRAVITY = np.array([0.0, 0.0, -9.81])
 HAND_HALF_EXTENTS = (0.012, 0.012, 0.005)   # a fingertip: covers one unit
 WARMING_RANGE_M = 0.010
+# how fast a unit's temperature follows the air, and a hand within WARMING_RANGE_M
+AMBIENT_TIME_CONSTANT_S = 5.0
+HAND_TIME_CONSTANT_S = 1.0
 # a hand's mask admits only group 1, which is what a ray belongs to (Bullet's default
 # filter group): rays see hands, while the robot's mask (group 1 only) and the hands'
 # own group 2 keep hands from colliding with the robot or with each other
@@ -50,6 +53,31 @@ def distance_to_ticks(distance_m):
     d = np.asarray(distance_m, dtype=np.float64)
     return PROXIMITY_BASE_TICKS + PROXIMITY_SPAN_TICKS * np.exp(-np.maximum(d, 0.0)
                                                                 / PROXIMITY_DECAY_M)
+
+
+def unit_temperatures(temperature_c, ambient_c, hand_c, dt_s):
+    """
+    Return the units' temperatures dt_s later (deg C).
+
+    Each relaxes towards the hand warming it (``hand_c``, NaN: none) or else the
+    ambient temperature, first order.
+    """
+    warmed = np.isfinite(hand_c)
+    target = np.where(warmed, hand_c, ambient_c)
+    rate = np.where(warmed, dt_s / HAND_TIME_CONSTANT_S, dt_s / AMBIENT_TIME_CONSTANT_S)
+    return temperature_c + np.minimum(rate, 1.0) * (target - temperature_c)
+
+
+TAP_FREQUENCY_HZ = 150.0
+TAP_AMPLITUDE_M_S2, TAP_DURATION_S = 60.0, 0.05
+
+
+def tap_vibration(age_s, amplitude_m_s2, duration_s):
+    """Return a tap's acceleration along the unit's z, age_s after it began (0 after it)."""
+    age_s = np.asarray(age_s, dtype=np.float64)
+    return np.where((age_s >= 0.0) & (age_s <= duration_s),
+                    amplitude_m_s2 * np.exp(-age_s / (duration_s / 3))
+                    * np.sin(2 * math.pi * TAP_FREQUENCY_HZ * age_s), 0.0)
 
 
 def _clip_round(values, low, high):
@@ -238,7 +266,7 @@ class SimulatedSkin:
                                                          physicsClientId=self.arm.client)
                 self._spare_hands.append(hand.body)
 
-    def tap(self, unit_id, amplitude_m_s2=60.0, duration_s=0.05):
+    def tap(self, unit_id, amplitude_m_s2=TAP_AMPLITUDE_M_S2, duration_s=TAP_DURATION_S):
         """Give a unit an impact: a decaying 150 Hz vibration along its z axis."""
         self.taps[self.su_ids[self.index_of(unit_id)]] = (self.arm.time_s, amplitude_m_s2,
                                                           duration_s)
@@ -250,8 +278,7 @@ class SimulatedSkin:
             if age > duration:
                 del self.taps[uid]
                 continue
-            signal[self.su_ids.index(uid), 2] = (amplitude * math.exp(-age / (duration / 3))
-                                                 * math.sin(2 * math.pi * 150.0 * age))
+            signal[self.su_ids.index(uid), 2] = tap_vibration(age, amplitude, duration)
         return signal
 
     def _place_hand(self, index, hand):
@@ -270,16 +297,15 @@ class SimulatedSkin:
 
     def _update_temperature(self, dt):
         if not self.hands:
-            self.temperature_c += min(dt / 5.0, 1.0) * (self.ambient_c - self.temperature_c)
+            self.temperature_c += (min(dt / AMBIENT_TIME_CONSTANT_S, 1.0)
+                                   * (self.ambient_c - self.temperature_c))
             return
-        target = np.full(len(self.su_ids), self.ambient_c)
-        rate = np.full(len(self.su_ids), dt / 5.0)
-        if self.hands:
-            for uid, hand in self.hands.items():
-                i = self.su_ids.index(uid)
-                if self.distances_m[i] < WARMING_RANGE_M:
-                    target[i], rate[i] = hand.temperature_c, dt / 1.0
-        self.temperature_c += np.minimum(rate, 1.0) * (target - self.temperature_c)
+        hand_c = np.full(len(self.su_ids), np.nan)
+        for uid, hand in self.hands.items():
+            i = self.su_ids.index(uid)
+            if self.distances_m[i] < WARMING_RANGE_M:
+                hand_c[i] = hand.temperature_c
+        self.temperature_c = unit_temperatures(self.temperature_c, self.ambient_c, hand_c, dt)
 
 
 def _quaternion_from_matrix(m):

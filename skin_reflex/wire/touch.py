@@ -60,11 +60,19 @@ def load_touch_script(path_or_text, known_units=None):
                 raise ValueError('needs at_s >= 0, duration_s > 0 and 0 <= distance_mm <= 30')
             if known_units is not None and not set(units) <= set(known_units):
                 raise ValueError(f'names units {sorted(set(units) - set(known_units))} '
-                                 'the robot does not have')
+                                 f'the robot does not have (its units: '
+                                 f'{sorted(known_units)})')
         except (TypeError, ValueError) as err:
             raise TouchScriptError(f'touch {n}: {err}') from None
         events.append(event)
     return sorted(events, key=lambda e: e.at_s)
+
+
+def touch_result_yaml(accepted, su_ids, touches=0, error=None):
+    """Return kuka_sim's ``~/touch_result`` text: what became of the last touch."""
+    result = {'accepted': bool(accepted), 'touches': int(touches), 'error': error,
+              'robot_units': [int(u) for u in su_ids]}
+    return yaml.safe_dump(result, default_flow_style=True, width=1 << 16).strip()
 
 
 def touch_yaml(units, distance_mm=1.0, duration_s=1.0, **extra):

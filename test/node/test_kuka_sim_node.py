@@ -133,6 +133,25 @@ def test_a_deeply_nested_touch_is_refused_and_the_sim_goes_on(sim):
     bringup.check_alive()
 
 
+def test_a_touch_of_a_unit_the_robot_lacks_is_answered_on_touch_result(sim):
+    import yaml
+    from std_msgs.msg import String
+    bringup, client, _ = sim
+    touch = client.node.create_publisher(String, '/kuka_sim/touch', 10)
+    client.subscribe(String, '/kuka_sim/touch_result', messages.LATCHED)
+    client.wait(lambda: touch.get_subscription_count() > 0, 10.0, 'the sim to match')
+    touch.publish(String(data='{units: [99], distance_mm: 1.0, duration_s: 2.0}'))
+    result = yaml.safe_load(client.wait_for_message('/kuka_sim/touch_result', 10.0).data)
+    units = list(range(1, 16))
+    assert result == {'accepted': False, 'touches': 0, 'robot_units': units,
+                      'error': 'touch rejected: touch 0: names units [99] the robot does not '
+                               f'have (its units: {units})'}
+    assert result['error'] in bringup.nodes['kuka_sim'].output()
+    touch.publish(String(data='{units: [11], distance_mm: 20.0, duration_s: 0.01}'))
+    client.wait(lambda: yaml.safe_load(client.latest['/kuka_sim/touch_result'].data)[
+        'accepted'], 10.0, 'the touch taken')
+
+
 @pytest.mark.parametrize('t_s, expected', [
     (12.0 - 1e-10, (12, 0)), (11.9999999, (11, 999999900)), (0.0015, (0, 1500000))])
 def test_sim_time_stamps_never_lose_a_second_to_rounding(t_s, expected):

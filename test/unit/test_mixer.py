@@ -32,7 +32,8 @@ DEFAULTS = {'max_velocity_rad_s': 0.5, 'proximity_threshold_ticks': 350.0,
             'proximity_mode': 'switch', 'reaction': 'lateral_eq8', 'stale_timeout_s': 0.02,
             'tile_timeout_s': 0.5, 'max_tile_distance_rad': 0.6, 'keepalive_period_s': 0.05,
             'skin_rate_hz': 1000.0, 'clock_rate_hz': 100.0, 'react': True,
-            'quiet_lease_s': 1.0, 'chill_threshold_k': 1.0, 'impact_threshold_m_s2': 40.0}
+            'quiet_lease_s': 1.0, 'chill_threshold_k': 1.0, 'impact_threshold_m_s2': 40.0,
+            'chill_max_s': 3.0, 'impact_max_s': 2.0}
 
 
 class Lines:
@@ -253,3 +254,42 @@ def test_normal_dls_waits_for_a_new_tiles_jacobians_instead_of_falling_back_to_e
     mixer.set_tile(TILE, 10.2)
     np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.26), 0.4 * TILE[0])
     assert any('has no Jacobians' in line for line in logger.lines)
+
+
+def test_a_chill_that_rests_ends_with_a_warning_naming_the_unit_and_the_modality():
+    mixer, logger = make_mixer(chill_max_s=1.0)
+    for k in range(40):          # unit 2 one degree and a half colder, then resting
+        mixer.update_chill(np.array([25.0, 23.5 if k else 25.0, 25.0]), 10.0 + 0.1 * k)
+        command = frame(mixer, [0, 0, 0], 10.0 + 0.1 * k)
+        if k == 2:
+            np.testing.assert_allclose(command, 0.4 * TILE[1])
+    assert not np.count_nonzero(mixer.unit_reaction)
+    ended = [line for line in logger.lines if 'reaction of units' in line]
+    assert ended == ['temperature reaction of units [2] ended after 1 s without a further '
+                     'change (the temperature it rests at is its normal now): no temperature '
+                     'reaction from them'], logger.lines
+
+
+def test_a_chill_or_an_impact_whose_frames_stop_coming_is_forgotten():
+    mixer, _ = make_mixer()
+    mixer.update_chill(np.array([25.0, 25.0, 25.0]), 10.0)
+    mixer.update_chill(np.array([25.0, 20.0, 25.0]), 10.1)
+    mixer.update_impact([np.zeros((3, 3))], 10.1)
+    mixer.update_impact([np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 99.0]])],
+                        10.101)
+    np.testing.assert_allclose(frame(mixer, [0, 0, 0], 10.101), 0.4 * (TILE[1] + TILE[2]))
+    # no accelerometer frame for over stale_timeout_s: the impact is forgotten
+    mixer.set_tile(TILE, 10.7)
+    np.testing.assert_allclose(frame(mixer, [0, 0, 0], 10.7), 0.4 * TILE[1])
+    mixer.set_tile(TILE, 13.0)
+    # no temperature frame for over chill_max_s: the chill too
+    assert not np.count_nonzero(frame(mixer, [0, 0, 0], 13.2))
+
+
+def test_a_hand_that_stays_a_minute_is_evaded_for_the_minute():
+    mixer, _ = make_mixer()
+    for k in range(6000):        # proximity has no time bound: it measures the hand
+        now = 10.0 + 0.01 * k
+        if k % 10 == 0:
+            mixer.set_tile(TILE, now)
+        np.testing.assert_allclose(frame(mixer, [400, 0, 0], now), 0.4 * TILE[0])

@@ -3,9 +3,11 @@
 import numpy as np
 import pytest
 
-from skin_reflex.core.reaction import (ChillDetector, clamp_velocities, ImpactDetector,
-                                       map_to_joint_velocities, proximity_reaction, psi_for,
+from skin_reflex.core.reaction import (CHILL_MAX_S, ChillDetector, clamp_velocities,
+                                       IMPACT_MAX_S, ImpactDetector, map_to_joint_velocities,
+                                       normal_velocities, proximity_reaction, psi_for,
                                        superpose_unit_reactions)
+from skin_reflex.sim.skin import unit_temperatures
 
 
 def test_proximity_reaction_switch_and_proportional():
@@ -81,3 +83,95 @@ def test_impact_detector_holds_a_reaction_after_a_jump():
     assert impact.update(hit, 0.001).tolist() == [0.0, 1.0]
     assert impact.update(hit, 0.005).tolist() == [0.0, 1.0]
     assert impact.update(hit, 0.006).tolist() == [0.0, 0.0]
+
+
+def hands_on_one_unit(hands, total_s, dt_s=0.1, seed=0):
+    """
+    Return (times, temperatures, rho, ended) of one unit under hands, at the bridge's 10 Hz.
+
+    ``hands``: (from_s, to_s, deg C); the sim's thermal model (25 deg C air) and noise.
+    """
+    rng = np.random.default_rng(seed)
+    chill, temperature = ChillDetector(1), np.array([25.0])
+    rows = []
+    for k in range(int(round(total_s / dt_s))):
+        t = k * dt_s
+        hand = np.array([next((c for a, b, c in hands if a <= t < b), np.nan)])
+        temperature = unit_temperatures(temperature, 25.0, hand, dt_s)
+        rho = chill.update(temperature + 0.02 * rng.standard_normal(1), dt_s)
+        rows.append((t, temperature[0], rho[0], chill.ended[0]))
+    return [np.array(column) for column in zip(*rows)]
+
+
+@pytest.mark.parametrize('seconds', [10.0, 60.0])
+def test_a_unit_cooling_back_after_a_warm_hand_is_not_chilled(seconds):
+    # the hand warms the unit to 31 deg C; after it left the unit cools back to the air
+    t, temperature, rho, _ = hands_on_one_unit([(1.0, 1.0 + seconds, 31.0)], seconds + 60.0)
+    assert temperature.max() > 30.0 and temperature[-1] < 25.1
+    assert not rho.any(), f'chilled from {t[rho > 0][0]:.1f} s on'
+
+
+def test_a_cold_hand_chills_at_full_strength_for_as_long_as_it_lasts():
+    t, temperature, rho, ended = hands_on_one_unit([(1.0, 3.0, 15.0)], 30.0)
+    below = t[temperature < 24.0]
+    on = t[rho > 0]
+    assert set(rho) == {0.0, 1.0}
+    # from the first frame a degree below until the hand has gone (and the unit warms)
+    assert on[0] == pytest.approx(below[0], abs=0.11)
+    assert on[-1] >= 2.9 and on[-1] <= 3.3
+    assert np.all(rho[(t >= on[0]) & (t < 3.0)] == 1.0)
+    assert not ended.any()
+
+
+def test_a_cold_that_rests_ends_at_the_bound_and_the_unit_chills_again_once_back():
+    # a cold object for 60 s, then the air again, then a cold hand
+    t, temperature, rho, ended = hands_on_one_unit([(1.0, 61.0, 15.0), (90.0, 92.0, 15.0)],
+                                                   100.0)
+    on = t[rho > 0]
+    first = on[on < 61.0]
+    # the unit rests at 15 deg C within a few seconds: CHILL_MAX_S later its reaction ends,
+    # said once, and the cold level is its normal until it is back at the air's
+    assert first[-1] < 1.0 + 10.0 + CHILL_MAX_S
+    assert np.count_nonzero(ended) == 1 and t[ended][0] == pytest.approx(first[-1] + 0.1)
+    assert not rho[(t > first[-1]) & (t < 90.0)].any()
+    second = on[on >= 90.0]
+    assert second.size and second[0] < 90.5 and np.all(rho[(t >= second[0]) & (t < 92.0)])
+
+
+def test_the_normal_follows_the_air_but_not_a_hand():
+    chill = ChillDetector(1, baseline_time_constant_s=30.0)
+    chill.update([25.0], 0.1)
+    for _ in range(600):        # a minute of a warm hand: the normal stays
+        chill.update([31.0], 0.1)
+    assert chill.baseline_c[0] == 25.0
+    for k in range(3000):       # the air warming slowly by 2 K in 5 minutes: followed
+        assert chill.update([25.0 + 2.0 * k / 3000], 0.1)[0] == 0.0
+    # (a first-order follower lags by the rate times its time constant: 0.2 K)
+    assert chill.baseline_c[0] == pytest.approx(27.0 - 2.0 / 300.0 * 30.0, abs=0.02)
+
+
+def test_a_vibration_that_lasts_ends_at_the_bound_until_the_unit_is_quiet():
+    impact = ImpactDetector(2, threshold_m_s2=5.0, hold_s=0.01, max_s=0.5)
+    still = np.array([[0.0, 0.0, 9.8], [0.0, 0.0, 9.8]])
+    rho, ended = [], []
+    for k in range(1000):        # unit 1 shaken for 1 s, a jump every sample
+        frame = still.copy()
+        frame[1, 2] += 10.0 * (k % 2)
+        rho.append(impact.update(frame, 0.001)[1])
+        ended.append(impact.ended[1])
+    rho, ended = np.array(rho), np.array(ended)
+    assert np.all(rho[1:500] == 1.0) and not rho[501:].any()
+    assert np.count_nonzero(ended) == 1
+    for _ in range(20):          # quiet for more than hold_s
+        impact.update(still, 0.001)
+    hit = still.copy()
+    hit[1, 2] += 10.0
+    assert impact.update(hit, 0.001).tolist() == [0.0, 1.0]
+    assert IMPACT_MAX_S >= 1.0
+
+
+def test_normal_velocities_of_several_units_sum_each_ones():
+    rng = np.random.default_rng(3)
+    jacobians, rho = rng.uniform(-1.0, 1.0, (4, 3, 7)), np.array([0.4, -0.4, 0.2, 1.0])
+    np.testing.assert_allclose(normal_velocities(jacobians, rho),
+                               sum(normal_velocities(c, r) for c, r in zip(jacobians, rho)))
