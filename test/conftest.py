@@ -6,6 +6,10 @@ import tempfile
 import pytest
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+# one BLAS thread, as the nodes have (skin_reflex/nodes/__init__.py): the tiers run side
+# by side on the two cores, and OpenBLAS's own threads would only contend with them
+for _variable in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_variable, '1')
 os.environ.setdefault('ROS_PYTHON_CHECK_FIELDS', '1')
 # the nodes' per-user files (the default map, ros2 logs) go to a folder of this run's
 os.environ['ROS_HOME'] = tempfile.mkdtemp(prefix='skin_reflex_test_ros_home_')

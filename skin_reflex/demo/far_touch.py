@@ -6,9 +6,11 @@ After the key poses are explored, ``~/calibrate`` puts the skin onto the robot's
 ``FAR_POSE``, at least 1 rad from every tile, and unit 11 is touched twice: with
 ``tile_source`` ``explored`` the nearest tile is too far for the mixer, which moves
 nothing; with ``auto`` the map server gives the skin model's tile there, and the unit
-evades along its normal. The report gains the calibration's table (per unit: the link,
-the position and normal errors against the sim's URDF) and a picture of the arm at the
-far pose with each unit where it is and where the calibration puts it.
+evades along its normal; then a warm hand rests on it for ``LONG_TOUCH_S`` and goes,
+and once every unit reads its normal again the arm must rest. The report gains the
+calibration's table (per unit: the link, the position and normal errors against the
+sim's URDF) and a picture of the arm at the far pose with each unit where it is and
+where the calibration puts it.
 """
 
 import os
@@ -21,12 +23,14 @@ FAR_POSE = [0.0, -0.2, 0.4, 1.2, 0.1, -1.2, -0.5]
 FAR_UNIT = 11
 MIN_DISTANCE_RAD = 1.0
 STILL_MM = 0.2       # a unit that moved less than this along its normal did not move
+LONG_TOUCH_S = 10.0  # a hand resting this long warms the unit
+REST_WATCH_S = 3.0   # how long the arm is watched at rest
 
 
 def far_touches(map_file, out, running_system):
     """Touch FAR_UNIT at FAR_POSE under each tile source; return the results."""
     from skin_reflex.core.smmap import SensoryMotorMap
-    from skin_reflex.demo.trials import TouchTrials
+    from skin_reflex.demo.trials import AT_REST_S, TouchTrials
     from skin_reflex.ros import messages
     from skin_reflex.wire.tile_message import parse_tile_info
     from std_msgs.msg import String
@@ -59,6 +63,16 @@ def far_touches(map_file, out, running_system):
                 f'moved {moved:+.1f} mm along its normal, {fraction:.2f} of its motion '
                 'straight away')
             print(f'  tile_source {source}: {said}', flush=True)
+        # a hand that rests on the unit (warming it), then goes: the arm must rest after
+        print(f'a warm hand resting {LONG_TOUCH_S:g} s on unit {FAR_UNIT}, then none',
+              flush=True)
+        rest = trials.at_rest_after([{'units': [FAR_UNIT], 'at_s': 0.0, 'distance_mm': 1.0,
+                                      'duration_s': LONG_TOUCH_S}], REST_WATCH_S)
+        results['at_rest'] = {'touch_s': LONG_TOUCH_S, **rest}
+        print(f'  every unit read its normal {rest["rest_s"]:.1f} s after the hand left; '
+              f'{AT_REST_S:g} s later, for {REST_WATCH_S:g} s: {rest["nonzero_commands"]} '
+              f'moving commands of {rest["commands"]}, the units moved at most '
+              f'{rest["moved_mm"]:.3f} mm', flush=True)
         bringup.check_alive()
     return results
 

@@ -4,8 +4,9 @@ The demo: the whole system on the simulated arm, and its report (``make demo``).
 Every node as a process, in a ROS domain of its own; the key poses of
 ``config/key_poses.yaml`` explored, the touches of ``config/demo_touches.yaml`` played
 from the last explored pose, under eq. 8 and under ``normal_dls``, measured in the sim;
-the skin calibrated onto the robot (``~/calibrate``) and a unit touched at a pose far
-from every tile (``demo.far_touch``); the report written: the map, the tile tables (like
+the skin calibrated onto the robot (``~/calibrate``), a unit touched at a pose far
+from every tile and a warm hand left on it for 10 s, after which the arm must rest
+(``demo.far_touch``); the report written: the map, the tile tables (like
 the paper's Fig. 8), the exploration traces (Figs. 3 and 4), the touch table, the map
 against the URDF, the calibration's table and picture, summary.json and the nodes' logs.
 """
@@ -69,6 +70,7 @@ def run(out):
     from skin_reflex.core.smmap import MapError, SensoryMotorMap
     from skin_reflex.demo import report
     from skin_reflex.demo.far_touch import calibration_report, far_touches, STILL_MM
+    from skin_reflex.demo.trials import STILL_AT_REST_MM
     from skin_reflex.ros.paths import default_urdf, share_path
     from skin_reflex.sim.map_compare import compare_map, table
     from skin_reflex.wire.yaml_text import read_yaml_file
@@ -125,6 +127,10 @@ def run(out):
             '(fraction >= 0.9)': far['auto']['displacement_mm'] < 0
                 and far['auto']['normal_fraction'] >= 0.9,
             'the calibration puts every unit on its link': all(m['link_right'] for m in mounts),
+            f'after a warm hand of {far["at_rest"]["touch_s"]:g} s, once every unit reads its '
+            'normal: no command moves the arm, no unit moves 1 mm':
+                far['at_rest']['nonzero_commands'] == 0
+                and far['at_rest']['moved_mm'] < STILL_AT_REST_MM,
         },
         'far_touch': far,
         'calibration': mounts,

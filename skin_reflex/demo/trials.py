@@ -10,12 +10,20 @@ so evading is a negative displacement along the normal and following a positive 
 
 import numpy as np
 from rosgraph_msgs.msg import Clock
-from skin_reflex.ros.messages import from_multiarray, stamp_to_s
+from skin_reflex.ros.messages import COMMANDS, from_multiarray, RELIABLE, SKIN_TEMPERATURE, \
+    stamp_to_s
 from skin_reflex.wire.touch import touch_yaml
-from std_msgs.msg import Float32MultiArray, String
+from std_msgs.msg import Float32MultiArray, Float64MultiArray, String
+import yaml
 
 SU_POSES = '/kuka_sim/su_poses'
 TOUCH = '/kuka_sim/touch'
+TEMPERATURE = '/' + SKIN_TEMPERATURE
+# at rest: every unit's temperature within this of what it read before the touches, then
+# no command for AT_REST_S, and the units still (moving less than STILL_AT_REST_MM)
+NORMAL_K = 1.0
+AT_REST_S = 2.0
+STILL_AT_REST_MM = 1.0
 
 
 class TouchTrials:
@@ -63,6 +71,44 @@ class TouchTrials:
         self.moved = {u: (now[r, :3] - start[r, :3], start[r, 3:]) for u, r in zip(units, rows)}
         return {u: float(np.dot(now[r, :3] - start[r, :3], start[r, 3:]))
                 for u, r in zip(units, rows)}
+
+    def temperatures(self):
+        """Return the next temperature frame of the skin (deg C, /skin/units order)."""
+        return from_multiarray(self.client.wait_for_message(TEMPERATURE, 10.0), ('unit',))
+
+    def at_rest_after(self, events, watch_s=3.0, normal_timeout_s=90.0):
+        """
+        Play touch events (YAML mappings, ``wire.touch``); return how the arm rests after.
+
+        Once the last touch has ended and every unit's temperature is within NORMAL_K of
+        what it read before, AT_REST_S of sim time are given to stop; then for watch_s the
+        nonzero commands are counted and the units' motion measured: {'rest_s': sim
+        seconds from the last touch's end to normal readings, 'nonzero_commands',
+        'commands', 'moved_mm': the most any unit moved}.
+        """
+        client = self.client
+        with client.subscribed(Float32MultiArray, TEMPERATURE, RELIABLE):
+            before = self.temperatures()
+            end_s = self.sim_time() + max(e['at_s'] + e['duration_s'] for e in events) + 0.1
+            self.publisher.publish(String(data=yaml.safe_dump(events, default_flow_style=True,
+                                                              width=1 << 16)))
+            client.wait(lambda: self.sim_time() > end_s, normal_timeout_s, 'the touches to end')
+            client.wait(lambda: np.all(np.abs(self.temperatures() - before) <= NORMAL_K),
+                        normal_timeout_s, 'every unit to read its normal temperature')
+        rest_s = self.sim_time() - end_s
+        quiet_from = self.sim_time() + AT_REST_S
+        client.wait(lambda: self.sim_time() > quiet_from, 30.0, 'the time to stop')
+        commands = []
+        with client.subscribed(Float64MultiArray, '/' + COMMANDS, RELIABLE,
+                               lambda msg: commands.append(bool(np.any(msg.data)))):
+            start = self.poses()
+            watch_end = self.sim_time() + watch_s
+            client.wait(lambda: self.sim_time() > watch_end, 30.0, 'the watch to end')
+            end = self.poses()
+        return {'rest_s': round(rest_s, 2), 'nonzero_commands': int(sum(commands)),
+                'commands': len(commands),
+                'moved_mm': float(1000.0 * np.max(np.linalg.norm(end[:, :3] - start[:, :3],
+                                                                 axis=1)))}
 
     def normal_fraction(self, unit):
         """Return how much of the unit's motion in the last touch was straight away."""

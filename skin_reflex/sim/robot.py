@@ -187,3 +187,28 @@ class SimulatedArm:
         if self.client is not None and pybullet.isConnected(self.client):
             pybullet.disconnect(self.client)
         self.client = None
+
+
+def rest_drift(urdf_path, pose, seconds, moved_first=False, **arm_options):
+    """
+    Return how far any joint moves in seconds of zero commands at a pose (rad).
+
+    ``moved_first``: every joint moves at 0.3 rad/s for 0.3 s and stops first, so that
+    the arm holds where it stopped, not where it was put.
+    """
+    arm = SimulatedArm(urdf_path, **arm_options)
+    try:
+        arm.reset(pose)
+        if moved_first:
+            arm.command_velocity(np.full(arm.n_joints, 0.3))
+            for _ in range(300):
+                arm.step()
+            arm.stop()
+            for _ in range(300):
+                arm.step()
+        start = arm.positions.copy()
+        for _ in range(int(round(seconds / arm.time_step_s))):
+            arm.step()
+        return float(np.max(np.abs(arm.positions - start)))
+    finally:
+        arm.close()

@@ -6,6 +6,10 @@ skin model beside it is what ``map calibrate`` makes of them. The arm starts at 
 more than 1 rad from every tile. With ``tile_source`` ``explored`` the mixer refuses the
 nearest tile as too far and a touch moves nothing; with ``auto`` the map server gives the
 skin model's tile and the touched unit evades along its normal.
+
+At rest, the arm rests: after a warm hand of 10 s, and after random touch scripts
+(``sim.random_touches``), under both reactions and every tile source, once every unit
+reads its normal again the mixer commands nothing and no unit moves.
 """
 
 from pathlib import Path
@@ -17,9 +21,10 @@ from skin_reflex.core.compare import ideal_lateral
 from skin_reflex.core.robot_model import RobotModel
 from skin_reflex.core.smmap import SensoryMotorMap, Tile
 from skin_reflex.demo.far_touch import FAR_POSE, FAR_UNIT, STILL_MM
-from skin_reflex.demo.trials import TouchTrials
+from skin_reflex.demo.trials import STILL_AT_REST_MM, TouchTrials
 from skin_reflex.ros import messages
 from skin_reflex.ros.skin_model_port import beside_map
+from skin_reflex.sim.random_touches import random_touch_script, script_yaml_events
 from skin_reflex.wire.tile_message import parse_tile_info
 from std_msgs.msg import String
 
@@ -84,4 +89,30 @@ def test_far_from_every_tile_explored_moves_nothing_and_auto_evades_along_the_no
     moved = trials.touch([FAR_UNIT], duration_s=0.15)[FAR_UNIT]
     assert moved * 1000.0 < -1.0, moved
     assert trials.normal_fraction(FAR_UNIT) >= 0.9
+    bringup.check_alive()
+
+
+# the issue's case first: a warm hand resting 10 s on unit 11, under the skin model's tile
+AT_REST_CASES = [('lateral_eq8', 'skin_model', None), ('normal_dls', 'auto', 1),
+                 ('lateral_eq8', 'explored', 2), ('normal_dls', 'skin_model', 3)]
+
+
+@pytest.mark.parametrize('reaction, tile_source, seed', AT_REST_CASES)
+def test_at_rest_the_arm_rests(far_system, reaction, tile_source, seed):
+    bringup, client, trials = far_system
+    if seed is None:
+        events = [{'units': [FAR_UNIT], 'at_s': 0.0, 'distance_mm': 1.0, 'duration_s': 10.0}]
+    else:
+        events = script_yaml_events(random_touch_script(
+            np.random.default_rng(seed), list(range(1, 16)), 3.0, max_duration_s=1.5))
+    assert client.set_parameters('reflex_mixer', reaction=reaction)[0].successful
+    assert client.set_parameters('map_server', tile_source=tile_source)[0].successful
+    client.wait(lambda: source_of(client) == ('explored' if tile_source == 'explored'
+                                              else 'skin_model'), 30.0, 'the tile source')
+    start = trials.poses()
+    rest = trials.at_rest_after(events)
+    assert rest['nonzero_commands'] == 0 and rest['moved_mm'] < STILL_AT_REST_MM, (rest, events)
+    assert rest['commands'] > 0         # the mixer is there, sending its zeros
+    if seed is None:     # and the hand was evaded while it was there
+        assert np.max(np.linalg.norm(trials.poses()[:, :3] - start[:, :3], axis=1)) > 0.005
     bringup.check_alive()

@@ -26,6 +26,7 @@ from skin_reflex.ros.messages import datagram_counters
 from skin_reflex.ros.parameter_file import markdown_text, parameter_file_text
 from skin_reflex.ros.parameters import TABLES
 from skin_reflex.ros.params import SHARED
+from std_msgs.msg import String
 import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -109,6 +110,12 @@ class Ros2Cli:
             publisher.publish(fill(interface(msg_type)(), yaml.safe_load(values)))
             self.client.spin_for(0.2)
             return None
+        if verb == ['topic', 'echo']:
+            assert '--once' in argv, line
+            name = [a for a in argv[3:] if a != '--once'][0]
+            # ros2 topic echo takes a latched publisher's QoS (transient local) from it
+            with self.client.subscribed(String, name, messages.LATCHED):
+                return self.client.wait_for_message(name, 30.0, after=0)
         if verb == ['param', 'set']:
             node, name, text = argv[3:6]
             request = SetParameters.Request(parameters=[
@@ -283,6 +290,8 @@ def test_every_ros2_command_of_the_readme_does_what_it_says(readme_system):
             assert set(result) == {f'/{n}' for n in plan.NODES}, result
         elif ' topic pub ' in line and '/kuka_sim/touch' in line:
             assert_the_arm_moves(client)
+        elif ' topic echo ' in line and '/kuka_sim/touch_result' in line:
+            assert yaml.safe_load(result.data)['accepted'], result.data
         for executable, (process, _) in cli.processes.items():
             assert process.poll() is None, cli.output(executable)
     # ros2 run alone runs every node on kuka_sim's clock, and the map was saved

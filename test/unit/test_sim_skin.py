@@ -16,7 +16,7 @@ import pytest
 
 from skin_reflex.ros.paths import default_urdf
 from skin_reflex.sim.random_skin import random_skin
-from skin_reflex.sim.robot import DEFAULT_POSE, SimError, SimulatedArm
+from skin_reflex.sim.robot import DEFAULT_POSE, rest_drift, SimError, SimulatedArm
 from skin_reflex.sim.skin import distance_to_ticks, SimulatedSkin, TouchScriptPlayer
 from skin_reflex.wire.touch import load_touch_script, TouchScriptError
 
@@ -236,26 +236,6 @@ def test_a_urdf_without_skin_units_is_refused(tmp_path):
         SimulatedArm(bare)
     with pytest.raises(SimError, match='cannot load URDF'):
         SimulatedArm(tmp_path / 'missing.urdf')
-
-
-def rest_drift(urdf, pose, seconds, moved_first):
-    """Return how far any joint moved in seconds of zero commands at a pose (rad)."""
-    arm = SimulatedArm(urdf)
-    try:
-        arm.reset(pose)
-        if moved_first:       # a motion, then a stop: held where it stopped
-            for _ in range(300):
-                arm.command_velocity(np.full(arm.n_joints, 0.3))
-                arm.step()
-            arm.stop()
-            for _ in range(300):
-                arm.step()
-        start = arm.positions.copy()
-        for _ in range(int(round(seconds / arm.time_step_s))):
-            arm.step()
-        return float(np.max(np.abs(arm.positions - start)))
-    finally:
-        arm.close()
 
 
 def test_with_zero_commands_the_arm_holds_its_pose_on_two_arms(tmp_path):
