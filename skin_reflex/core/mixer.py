@@ -7,10 +7,12 @@ into joint velocities, or each touched unit is moved along its normal on the til
 Jacobians (``normal_dls``); the command is scaled as a whole into the velocity limit.
 ``Mixer`` keeps what that needs between frames and the safety rules around it:
 
-- no tile, a tile not refreshed for ``tile_timeout_s`` or farther than
+- a tile is its table, its info and its Jacobians, which come on three topics in any
+  order: only a complete tile commands (the info's digests are those of the table and
+  the Jacobians in hand, ``wire.tile_message.tile_identity``), and until the next one is
+  complete the last complete one serves;
+- no complete tile, none completed for ``tile_timeout_s`` or one farther than
   ``max_tile_distance_rad`` from the pose: zero velocity;
-- with ``normal_dls``, a new tile whose Jacobians are still to come (up to
-  ``JACOBIAN_WITH_TILE_S``): zero velocity, not eq. 8;
 - skin data older than ``stale_timeout_s`` (of any branch of the skin): zero velocity;
 - on sim time, a clock that has not moved while more skin frames came than
   ``skin_rate_hz`` / ``clock_rate_hz`` allow, times ``CLOCK_STOP_MARGIN``, and for
@@ -32,10 +34,10 @@ import numpy as np
 from skin_reflex.core import reaction
 from skin_reflex.core.counted_log import CountedWarning, CountedWarnings
 from skin_reflex.core.smmap import check_jacobian_values, MAX_ABS_LATERAL_WEIGHT
+from skin_reflex.wire.tile_message import array_digest
 
 MODALITIES = ('proximity', 'temperature', 'vibration')
 SKIN_GONE_S = 0.5    # no skin frame for this long: said even while the arm stands still
-JACOBIAN_WITH_TILE_S = 0.05   # a tile's Jacobians come within this of the tile itself
 # a state's warning (stale data, no usable tile) is said as it begins, then this often
 STATE_PERIOD_S = 10.0
 STATE_GAP_S = 1.0      # none for this long: the state has ended
@@ -101,10 +103,12 @@ class Mixer:
         self.rx_s = {}
         self.chill = self.impact = None
         self.mapping = self.mapped = self.psi_cache = None
+        # the complete tile in force, and the pieces of the next as they came: (array, its
+        # digest) of the table and of the Jacobians, and the info
         self.tile = self.tile_info = None
         self.jacobian = self.mapped_jacobian = None
-        self.jacobian_rx_s = self.tile_rx_s = -math.inf
-        self.tile_changed_rx_s = -math.inf   # when the tile last came with other weights
+        self.pending = {'table': (None, None), 'jacobian': (None, None), 'info': None}
+        self.tile_rx_s = -math.inf     # when a complete tile last came
         self.fallback_said = False
         self.prox_rx_s = -math.inf
         self.last_publish_s = -math.inf
@@ -325,37 +329,54 @@ class Mixer:
 
     # --- the tile ------------------------------------------------------------------------
 
-    def set_tile(self, table, now):
-        """Take the active tile's table (checked: see check_tile), or None: no tile."""
-        if table is None:
-            self.tile = self.mapped = None
+    def set_tile(self, table, now, digest=None):
+        """Take the active tile's table (checked: see check_tile), or None: a refused one."""
+        self.pending['table'] = (table, None if table is None
+                                 else array_digest(table) if digest is None else digest)
+        self.complete_tile(now)
+
+    def set_jacobian(self, jacobian, now, digest=None):
+        """Take the active tile's Jacobians (units x 3 x dofs), or None: refused ones."""
+        if jacobian is not None:
+            check_jacobian_values(jacobian)
+        self.pending['jacobian'] = (jacobian, None if jacobian is None else
+                                    array_digest(jacobian) if digest is None else digest)
+        self.complete_tile(now)
+
+    def set_tile_info(self, info, now):
+        """Take the active tile's info (wire.tile_message.parse_tile_info), or None: refused."""
+        self.pending['info'] = info
+        self.complete_tile(now)
+
+    def complete_tile(self, now):
+        """
+        Make the pieces in hand the tile in force when they are one tile.
+
+        The info names the digests of its table and of its Jacobians (a tile without
+        them: none); pieces of different tiles (a table that came before its info) leave
+        the last complete tile in force. The same tile again (the map server's 10 Hz)
+        keeps what was made of it (the tile in our order: at 1260 x 50, milliseconds).
+        """
+        info, (table, table_digest), (jacobian, jacobian_digest) = (
+            self.pending['info'], self.pending['table'], self.pending['jacobian'])
+        if info is None or table is None or info['table_crc32'] != table_digest:
             return
-        # the same tile again (the map server's 10 Hz): the tile in our order is kept,
-        # not made again on the next reacting frame (at 1260 x 50, milliseconds)
+        if info.get('jacobian'):
+            if jacobian is None or info['jacobian_crc32'] != jacobian_digest:
+                return
+        else:
+            jacobian = None
         self.tile_rx_s = now
+        labels = (info['su_ids'], info['dof_names'])
+        if self.tile_info is None or labels != (self.tile_info['su_ids'],
+                                                self.tile_info['dof_names']):
+            self.mapping = self.mapped = self.mapped_jacobian = None
         if self.tile is None or not np.array_equal(self.tile, table):
             self.tile, self.mapped = table, None
-            self.tile_changed_rx_s = now
-
-    def set_jacobian(self, jacobian, now):
-        """Take the active tile's Jacobians (units x 3 x dofs), or None: none."""
-        if jacobian is None:
-            self.jacobian = self.mapped_jacobian = None
-            return
-        check_jacobian_values(jacobian)
-        if self.jacobian is None or not np.array_equal(self.jacobian, jacobian):
+        if jacobian is None or self.jacobian is None or \
+                not np.array_equal(self.jacobian, jacobian):
             self.jacobian, self.mapped_jacobian = jacobian, None
-        self.jacobian_rx_s = now
-
-    def set_tile_info(self, info):
-        """Take the active tile's info (wire.tile_message.parse_tile_info), or None."""
-        labels = None if info is None else (info['su_ids'], info['dof_names'])
-        old = None if self.tile_info is None else (self.tile_info['su_ids'],
-                                                   self.tile_info['dof_names'])
-        if labels is not None and labels != old:
-            self.mapping = self.mapped = self.mapped_jacobian = None
-        if info is not None and (self.tile_info is None
-                                 or info.get('index') != self.tile_info.get('index')):
+        if self.tile_info is None or info.get('index') != self.tile_info.get('index'):
             self.fallback_said = False
         self.tile_info = info
 
@@ -404,13 +425,6 @@ class Mixer:
                 touched = np.flatnonzero(unit_reaction)
                 omega = reaction.normal_velocities(jacobian[touched], unit_reaction[touched])
                 return reaction.clamp_velocities(omega, limit)
-            late = self.jacobians_due(now)
-            if late is not None:
-                # between a new tile and its Jacobians (a busy machine delays one of the
-                # two messages): eq. 8 for that moment would move the unit sideways
-                self.say_tile_problem("normal_dls: the new tile's Jacobians {} s late: no "
-                                      'motion until they come', late)
-                return self.zeros()
             if not self.fallback_said:
                 self.fallback_said = True
                 self.logger.warn('normal_dls: the active tile has no Jacobians (a map '
@@ -423,41 +437,15 @@ class Mixer:
         """
         Return the active tile's Jacobians (units x 3 x joints), or None if it has none.
 
-        Units in /skin/units order, joints in command order; None too for Jacobians that
-        are not this tile's.
+        Units in /skin/units order, joints in command order.
         """
         info, jacobian = self.tile_info, self.jacobian
-        if (jacobian is None or not info.get('jacobian')
-                or jacobian.shape != (len(info['su_ids']), 3, len(info['dof_names']))
-                or self.jacobians_before_tile()):
+        if jacobian is None or jacobian.shape != (len(info['su_ids']), 3,
+                                                  len(info['dof_names'])):
             return None
         if self.mapped_jacobian is None:
             self.mapped_jacobian = self.in_command_order(jacobian)
         return self.mapped_jacobian
-
-    def jacobians_before_tile(self):
-        """
-        Return True when the Jacobians in hand came before the tile last changed.
-
-        They are published with their tile, back to back, so they are another tile's. (The
-        same tile again, every 100 ms, keeps its Jacobians: between the two messages they
-        are the last publication's, the same.)
-        """
-        return self.jacobian_rx_s < self.tile_changed_rx_s - JACOBIAN_WITH_TILE_S
-
-    def jacobians_due(self, now):
-        """
-        Return how long the new tile's Jacobians have been waited for, or None: none due.
-
-        They are to come for JACOBIAN_WITH_TILE_S after the tile changed, when its info
-        says it has them and none came since.
-        """
-        info = self.tile_info
-        waited = now - self.tile_changed_rx_s
-        if (info is None or not info.get('jacobian') or waited > JACOBIAN_WITH_TILE_S
-                or not self.jacobians_before_tile()):
-            return None
-        return waited
 
     def mapped_tile(self):
         """
@@ -602,8 +590,7 @@ class Mixer:
         """Start every age afresh: the clock went back (a bag played again)."""
         self.rx_s = {}
         self.fresh_baselines(now)
-        self.tile_rx_s = self.jacobian_rx_s = self.last_publish_s = -math.inf
-        self.tile_changed_rx_s = -math.inf
+        self.tile_rx_s = self.last_publish_s = -math.inf
         self.went_round(now)
         if self.quiet_until_s is not None:
             self.quiet_until_s = now + self.settings.quiet_lease_s    # a lease of the new time

@@ -217,7 +217,7 @@ class MapServer(Node):
                                                              ('unit', 'axis', 'dof')))
         self.info_pub.publish(String(data=tile_info_text(
             index, distance, tile, self.smmap.su_ids, self.smmap.dof_names, len(self.smmap),
-            jacobian is not None, **info)))
+            lateral, jacobian, **info)))
 
     def on_new_tile(self, msg):
         request_id, saved = '', False

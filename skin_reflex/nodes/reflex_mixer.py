@@ -33,7 +33,7 @@ from skin_reflex.ros.params import declare_row, declare_table, joint_names
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.ros.skin_branches import SkinBranches
 from skin_reflex.ros.sources import from_node, from_publisher_of, resolve_node, SourcedInputs
-from skin_reflex.wire.tile_message import parse_tile_info
+from skin_reflex.wire.tile_message import array_digest, parse_tile_info
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
 
@@ -86,7 +86,7 @@ class ReflexMixer(Node):
         self.mixer.sim_time = self.get_clock().ros_time_is_active
         self.branches = SkinBranches()      # the union of the skin's branches
         self.union_prox = self.union_accel = self.union_temp = None
-        self.tile_info_text = None
+        self.tile_info = self.tile_info_text = None   # the last info parsed, and its text
         self.command_pub = self.create_publisher(Float64MultiArray, messages.COMMANDS,
                                                  messages.RELIABLE)
         self.command_layouts = {}
@@ -249,22 +249,24 @@ class ReflexMixer(Node):
             self.mixer.update_chill(self.union_temp, messages.clock_s(self))
 
     def on_tile(self, msg):
-        # read and checked outside the lock: the reaction loop goes on meanwhile
+        # read, checked and digested outside the lock: the reaction loop goes on meanwhile
         try:
             tile = messages.from_multiarray(msg, ('unit', 'dof')).astype(np.float64)
             check_tile(tile)
+            digest = array_digest(tile)
         except ValueError as err:
             self.get_logger().error(f'active tile refused, no motion from it: {err}',
                                     throttle_duration_sec=2.0)
-            tile = None
+            tile = digest = None
         with self.lock:
-            self.mixer.set_tile(tile, messages.clock_s(self))
+            self.mixer.set_tile(tile, messages.clock_s(self), digest)
 
     def on_jacobian(self, msg):
         try:
             jacobian = messages.from_multiarray(msg, ('unit', 'axis', 'dof')).astype(np.float64)
+            digest = array_digest(jacobian)
             with self.lock:
-                self.mixer.set_jacobian(jacobian, messages.clock_s(self))
+                self.mixer.set_jacobian(jacobian, messages.clock_s(self), digest)
         except ValueError as err:     # MapError is one
             self.get_logger().error(f'active tile jacobian refused: {err}',
                                     throttle_duration_sec=2.0)
@@ -272,16 +274,18 @@ class ReflexMixer(Node):
                 self.mixer.set_jacobian(None, messages.clock_s(self))
 
     def on_tile_info(self, msg):
-        if self.mixer.tile_info is not None and msg.data == self.tile_info_text:
-            return   # the same info again (every 100 ms): parsing YAML costs milliseconds
-        try:
-            info = parse_tile_info(msg.data)
-        except ValueError as err:
-            self.get_logger().warn(f'active tile info ignored: {err}', throttle_duration_sec=2.0)
-            info = None   # no tile info, no motion
+        if msg.data == self.tile_info_text:
+            info = self.tile_info   # the same info again (every 100 ms): YAML costs milliseconds
+        else:
+            try:
+                info = parse_tile_info(msg.data)
+            except ValueError as err:
+                self.get_logger().warn(f'active tile info ignored: {err}',
+                                       throttle_duration_sec=2.0)
+                info = None   # no tile info: the last complete tile, until it is too old
+            self.tile_info, self.tile_info_text = info, msg.data if info is not None else None
         with self.lock:
-            self.mixer.set_tile_info(info)
-            self.tile_info_text = msg.data if info is not None else None
+            self.mixer.set_tile_info(info, messages.clock_s(self))
 
     # --- the 1 kHz loop --------------------------------------------------------------------
 

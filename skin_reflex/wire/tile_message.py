@@ -9,12 +9,14 @@ The tile's texts on the graph: a new tile, the answer to it, the active tile's i
 - ``/sensory_motor_map/active_tile_info`` (String, YAML): the active tile's ``index``,
   ``distance`` (rad), ``pose`` by joint name, the table's row and column labels
   ``su_ids`` and ``dof_names``, the map's ``tiles``, the tile's ``method``, whether it has
-  a Jacobian, and with tile blending the ``blend``.
+  a Jacobian, the digests of its table and Jacobians (``tile_identity``: which arrays
+  it goes with), and with tile blending the ``blend``.
 
 Every text is read with the limits of ``wire.yaml_text``.
 """
 
 import math
+import zlib
 
 import numpy as np
 from skin_reflex.core.smmap import MapError, Tile, tile_dict
@@ -76,12 +78,31 @@ def parse_tile_result(text):
         raise ValueError(f'tile result lacks {err}') from None
 
 
-def tile_info_text(index, distance, tile, su_ids, dof_names, tiles, jacobian, **extra):
-    """Return the active_tile_info text of a map's active tile."""
+def array_digest(values):
+    """Return the CRC-32 of an array as a Float32MultiArray carries it (float32 bytes)."""
+    return zlib.crc32(np.ascontiguousarray(values, dtype=np.float32).tobytes())
+
+
+def tile_identity(lateral, jacobian=None):
+    """
+    Return the info's identity of a tile: the digests of its table and its Jacobians.
+
+    The table, its info and its Jacobians go out on three topics and may come in any
+    order: a reader takes them as one tile only when the info's digests are those of
+    the arrays in hand (``core.mixer``).
+    """
+    return {'table_crc32': array_digest(lateral),
+            'jacobian_crc32': None if jacobian is None else array_digest(jacobian)}
+
+
+def tile_info_text(index, distance, tile, su_ids, dof_names, tiles, lateral, jacobian,
+                   **extra):
+    """Return the active_tile_info text of a map's active tile (the arrays it goes with)."""
     return yaml.safe_dump({
         'index': index, 'distance': distance, 'pose': tile.pose_by_name(),
         'su_ids': list(su_ids), 'dof_names': list(dof_names), 'tiles': tiles,
-        'method': tile.method, 'jacobian': jacobian, **extra}, default_flow_style=None)
+        'method': tile.method, 'jacobian': jacobian is not None,
+        **tile_identity(lateral, jacobian), **extra}, default_flow_style=None)
 
 
 def parse_tile_info(text):
@@ -91,6 +112,9 @@ def parse_tile_info(text):
         info['su_ids'] = [int(u) for u in info['su_ids']]
         info['dof_names'] = [str(n) for n in info['dof_names']]
         info['distance'] = float(info['distance'])
+        info['table_crc32'] = int(info['table_crc32'])
+        info['jacobian_crc32'] = (None if info.get('jacobian_crc32') is None
+                                  else int(info['jacobian_crc32']))
     except (KeyError, TypeError) as err:
         raise ValueError(f'active tile info lacks or mistypes {err}') from None
     if not math.isfinite(info['distance']) or info['distance'] < 0.0:

@@ -15,6 +15,7 @@ from skin_reflex.ros import messages
 from skin_reflex.ros.messages import datagram_counters
 from skin_reflex.ros.messages import to_multiarray
 from skin_reflex.wire import datagram
+from skin_reflex.wire.tile_message import tile_identity
 from std_msgs.msg import (Float32MultiArray, Float64MultiArray, MultiArrayDimension, String,
                           UInt16MultiArray)
 import yaml
@@ -176,6 +177,7 @@ def test_fuzzed_skin_and_tile_messages_leave_the_mixers_commands_safe(graph):
                 'the mixer')
     rng = random.Random(SEED)
     info = {'index': 0, 'distance': 0.0, 'su_ids': [1, 2, 3], 'dof_names': ['j1', 'j2']}
+    good = np.zeros((3, 2))
     for n in range(3000):
         kind = n % 5
         if kind == 0:
@@ -183,11 +185,13 @@ def test_fuzzed_skin_and_tile_messages_leave_the_mixers_commands_safe(graph):
                                                          dtype=np.uint16), ('unit',),
                                                 UInt16MultiArray))
         elif kind == 1:
-            pubs['tile'].publish(rng.choice([random_multiarray(rng), to_multiarray(
-                np.clip(np.array([[rng.uniform(-1, 1)] * 2] * 3), -1, 1), ('unit', 'dof'))]))
+            good = np.clip(np.array([[rng.uniform(-1, 1)] * 2] * 3), -1, 1)
+            pubs['tile'].publish(rng.choice([random_multiarray(rng),
+                                             to_multiarray(good, ('unit', 'dof'))]))
         elif kind == 2:
-            pubs['info'].publish(String(data=rng.choice([random_text(rng),
-                                                         yaml.safe_dump(info)])))
+            # an info of the last good table, or of none
+            pubs['info'].publish(String(data=rng.choice([random_text(rng), yaml.safe_dump(
+                dict(info, **tile_identity(good)))])))
         elif kind == 3:
             pubs['accel'].publish(random_multiarray(rng))
         else:

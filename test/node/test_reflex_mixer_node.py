@@ -18,6 +18,7 @@ from skin_reflex.core import compare, reaction
 from skin_reflex.nodes.reflex_mixer import FRAME_WAIT_S
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import to_multiarray
+from skin_reflex.wire.tile_message import tile_identity
 from std_msgs.msg import Float32MultiArray, Float64MultiArray, String, UInt16MultiArray
 from visualization_msgs.msg import MarkerArray
 import yaml
@@ -29,6 +30,13 @@ GRAVITY = [0.0, 0.0, 9.81]
 # the mixer's reaction loop waits FRAME_WAIT_S of wall time for a frame before it stops
 # the arm; less a margin for the jitter of the commands' timestamps
 STOP_AFTER_S = FRAME_WAIT_S - 0.01
+
+
+def info_yaml(table=TILE, jacobian=None, **extra):
+    """Return the map server's info of tile 0 (its table's and Jacobians' digests)."""
+    return yaml.safe_dump({'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS,
+                           'jacobian': jacobian is not None,
+                           **tile_identity(table, jacobian), **extra})
 
 
 class FakeSkinAndMap:
@@ -62,9 +70,7 @@ class FakeSkinAndMap:
         self.tile_pub.publish(to_multiarray(TILE, ('unit', 'dof')))
         if self.jacobian is not None:
             self.jacobian_pub.publish(to_multiarray(self.jacobian, ('unit', 'axis', 'dof')))
-        self.info_pub.publish(String(data=yaml.safe_dump(
-            {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS,
-             'jacobian': self.jacobian is not None})))
+        self.info_pub.publish(String(data=info_yaml(TILE, self.jacobian)))
 
     def play(self, duration_s, proximity, accel=None):
         """Send frames: proximity ticks per unit, accel (units x 3) or gravity."""
@@ -112,6 +118,38 @@ def settle(client, fake, expected, **frames):
                 expected) and np.allclose(command(client), expected, atol=1e-6):
             return
     raise AssertionError(f'command {command(client)} never became {expected}')
+
+
+def test_tile_switches_while_touched_never_move_the_unit_into_the_touch(mixer):
+    """
+    Issue #34: a far tile's table came before its info, and the old info let it command.
+
+    The map server sends a tile's table, then its info. Switched between a near tile and
+    a far one (2.9 rad: no motion) while unit 1 was touched, the mixer took the far
+    table with the near tile's info, which passed the distance guard: for a moment the
+    far tile's command, which moves the unit into the touch.
+    """
+    _, client, fake = mixer
+    settle(client, fake, 0.4 * TILE[0], proximity=[400, 0, 0])
+    far = -TILE
+    touched = to_multiarray(np.array([400.0, 0.0, 0.0]), ('unit',))
+    gravity = to_multiarray(np.array([GRAVITY] * len(UNITS)), ('unit', 'axis'))
+    count = len(client.seen_commands)
+    for k in range(200):            # a switch every 10 ms or so, for 2 s
+        table, distance = (far, 2.9) if k % 2 else (TILE, 0.0)
+        fake.tile_pub.publish(to_multiarray(table, ('unit', 'dof')))
+        for step in range(4):       # frames between the table and its info, and after
+            fake.accel_pub.publish(gravity)
+            fake.prox_pub.publish(touched)
+            client.spin_for(0.001)
+            if step == 1:
+                fake.info_pub.publish(String(data=info_yaml(table, distance=distance)))
+    fake.publish_tile()
+    commands = client.seen_commands[count:]
+    wrong = [c for c in commands if np.dot(c, far[0]) > 0.0]
+    evaded = [c for c in commands if np.allclose(c, 0.4 * TILE[0], atol=1e-6)]
+    assert not wrong, f'{len(wrong)} of {len(commands)} commands moved into the touch'
+    assert len(evaded) > 20, f'only {len(evaded)} of {len(commands)} commands evaded'
 
 
 def test_the_skin_frames_are_read_best_effort_from_a_reliable_publisher(mixer):
@@ -213,8 +251,7 @@ def test_nan_and_impossible_tiles_and_distances_give_no_motion_and_a_log_line(mi
             fake.prox_pub.publish(to_multiarray(np.array([400.0, 0.0, 0.0]), ('unit',)))
             client.spin_for(0.01)
     settle(client, fake, 0.4 * TILE[0], proximity=[400, 0, 0])     # a good tile again
-    nan_distance = yaml.safe_dump({'index': 0, 'distance': float('nan'), 'su_ids': UNITS,
-                                   'dof_names': JOINTS})
+    nan_distance = info_yaml(distance=float('nan'))
     # the info is latched, depth 1: one kind of bad info at a time
     for bad, reason in ((nan_distance, 'distance nan is not a distance'),
                         ('[' * 2000 + ']' * 2000, 'nests deeper than')):
@@ -335,8 +372,7 @@ def test_a_clock_that_stops_while_frames_come_stops_the_arm(graph):
             clock_pub.publish(Clock(clock=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)))
         if k % 50 == 0:
             pub[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
-            pub[messages.ACTIVE_TILE_INFO].publish(String(data=yaml.safe_dump(
-                {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
+            pub[messages.ACTIVE_TILE_INFO].publish(String(data=info_yaml()))
         frame(1000.0)
     client.wait(lambda: commands and np.allclose(commands[-1], 650 * per_tick, atol=1e-6),
                 10.0, 'the reaction while the clock ticks')
@@ -474,8 +510,7 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
         t_ns += 250_000_000
         clock_pub.publish(Clock(clock=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)))
         publishers[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
-        publishers[messages.ACTIVE_TILE_INFO].publish(String(data=yaml.safe_dump(
-            {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
+        publishers[messages.ACTIVE_TILE_INFO].publish(String(data=info_yaml()))
         client.spin_for(0.005)
         for _ in range(8):
             publishers[messages.SKIN_PROXIMITY].publish(touched)
@@ -599,8 +634,7 @@ def test_a_clock_that_jumps_back_resets_the_ages_and_stale_frames_still_stop_the
             if touched:
                 if k % 25 == 0:
                     pub[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
-                    pub[messages.ACTIVE_TILE_INFO].publish(String(data=yaml.safe_dump(
-                        {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
+                    pub[messages.ACTIVE_TILE_INFO].publish(String(data=info_yaml()))
                 pub[messages.SKIN_PROXIMITY].publish(
                     to_multiarray(np.array([400.0, 0.0, 0.0]), ('unit',)))
             client.spin_for(0.002)
@@ -648,8 +682,7 @@ def test_the_mixer_reacts_to_the_union_of_skin_branches_and_a_silent_branch_stop
     pub['units_b'].publish(to_multiarray(np.array([3]), ('unit:b',), UInt16MultiArray))
     pub['units_a'].publish(to_multiarray(np.array([1, 2]), ('unit:a',), UInt16MultiArray))
     pub['tile'].publish(to_multiarray(TILE, ('unit', 'dof')))
-    pub['info'].publish(String(data=yaml.safe_dump(
-        {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
+    pub['info'].publish(String(data=info_yaml()))
     commands = []
     client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
                      on_message=lambda msg: commands.append(np.array(msg.data)))
@@ -741,11 +774,10 @@ def lone_mixer():
         rclpy.shutdown()
 
 
-def give_units_and_tile_info(node, **info):
+def give_units_and_tile_info(node, table=TILE, jacobian=None):
     """Hand an in-process mixer the unit list and tile 0's info, as bridge and map server."""
     node.on_units(to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
-    node.on_tile_info(String(data=yaml.safe_dump(
-        {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS, **info})))
+    node.on_tile_info(String(data=info_yaml(table, jacobian)))
 
 
 def test_the_same_tile_again_keeps_the_tile_in_command_order(lone_mixer):
@@ -758,27 +790,32 @@ def test_the_same_tile_again_keeps_the_tile_in_command_order(lone_mixer):
     mapped = node.mixer.mapped_tile()
     node.on_tile(to_multiarray(TILE, ('unit', 'dof')))
     assert node.mixer.mapped_tile() is mapped
-    node.on_tile(to_multiarray(-TILE, ('unit', 'dof')))      # a new tile: made again
+    node.on_tile(to_multiarray(-TILE, ('unit', 'dof')))      # a new tile's table ...
+    assert node.mixer.mapped_tile() is mapped
+    node.on_tile_info(String(data=info_yaml(-TILE)))        # ... and its info: made again
     assert np.allclose(node.mixer.mapped_tile(), -TILE, atol=1e-6)     # (float32 on the wire)
 
 
-def test_the_same_tile_again_keeps_its_jacobians_until_another_tile_comes(lone_mixer):
+def test_the_tile_in_force_keeps_its_jacobians_until_another_tile_is_complete(lone_mixer):
     # the map server sends tile, Jacobians and info every 100 ms: a frame between the
     # tile and its Jacobians took them for another tile's, and normal_dls fell back to
     # eq. 8 (the demo's warning "the active tile has no Jacobians")
     node, _, _ = lone_mixer
     jacobian = np.arange(18, dtype=float).reshape(3, 3, 2) / 100.0
-    give_units_and_tile_info(node, jacobian=True)
+    give_units_and_tile_info(node, TILE, jacobian)
     node.on_tile(to_multiarray(TILE, ('unit', 'dof')))
     node.on_jacobian(to_multiarray(jacobian, ('unit', 'axis', 'dof')))
     assert np.allclose(node.mixer.tile_jacobian(), jacobian, atol=1e-6)
     time.sleep(0.2)
     node.on_tile(to_multiarray(TILE, ('unit', 'dof')))     # the same, its Jacobians to come
     assert np.allclose(node.mixer.tile_jacobian(), jacobian, atol=1e-6)
-    node.on_tile(to_multiarray(-TILE, ('unit', 'dof')))    # another tile: not its Jacobians
-    assert node.mixer.tile_jacobian() is None
+    node.on_tile(to_multiarray(-TILE, ('unit', 'dof')))    # another tile's table: the one in
+    node.on_tile_info(String(data=info_yaml(-TILE, -jacobian)))     # force until complete
+    assert np.allclose(node.mixer.tile_jacobian(), jacobian, atol=1e-6)
+    assert np.allclose(node.mixer.mapped_tile(), TILE, atol=1e-6)
     node.on_jacobian(to_multiarray(-jacobian, ('unit', 'axis', 'dof')))
     assert np.allclose(node.mixer.tile_jacobian(), -jacobian, atol=1e-6)
+    assert np.allclose(node.mixer.mapped_tile(), -TILE, atol=1e-6)
 
 
 def test_the_markers_timer_runs_only_while_the_markers_have_a_reader(lone_mixer):

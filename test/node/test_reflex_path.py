@@ -15,6 +15,7 @@ from skin_reflex.ros import messages
 from skin_reflex.ros.messages import to_multiarray
 from skin_reflex.wire import datagram
 from skin_reflex.wire.datagram import SkinSample
+from skin_reflex.wire.tile_message import tile_identity
 from std_msgs.msg import Float32MultiArray, Float64MultiArray, String, UInt16MultiArray
 import yaml
 
@@ -39,7 +40,8 @@ def path(graph, domain_id):
     info_pub = map_server.create_publisher(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
     tile_pub.publish(to_multiarray(TILE, ('unit', 'dof')))
     info_pub.publish(String(data=yaml.safe_dump(
-        {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS})))
+        {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS,
+         **tile_identity(TILE)})))
     commands = []
     client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
                      on_message=lambda msg: commands.append(np.array(msg.data)))

@@ -20,6 +20,7 @@ from skin_reflex.core.mixer import Mixer, MODALITIES
 from skin_reflex.sim.random_touches import AMBIENT_C, random_touch_script
 from skin_reflex.sim.skin import (distance_to_ticks, TAP_AMPLITUDE_M_S2, TAP_DURATION_S,
                                   tap_vibration, unit_temperatures, WARMING_RANGE_M)
+from skin_reflex.wire.tile_message import tile_identity
 from test_mixer import DEFAULTS, Lines, Settings
 
 SU_IDS = list(range(1, 16))      # the default robot's skin
@@ -105,11 +106,12 @@ def batch_mixer(n_scripts, reaction, rng):
                   Lines())
     su_ids = list(range(1, n + 1))
     mixer.set_units(su_ids, [''], 0.0)
-    mixer.set_tile_info({'index': 0, 'distance': 0.0, 'su_ids': su_ids, 'dof_names': JOINTS,
-                         'jacobian': reaction == 'normal_dls'})
     tile = rng.uniform(-1.0, 1.0, (n, len(JOINTS)))
     jacobian = rng.uniform(-0.5, 0.5, (n, 3, len(JOINTS))) if reaction == 'normal_dls' \
         else None
+    mixer.set_tile_info({'index': 0, 'distance': 0.0, 'su_ids': su_ids, 'dof_names': JOINTS,
+                         'jacobian': jacobian is not None,
+                         **tile_identity(tile, jacobian)}, 0.0)
     return mixer, tile, jacobian
 
 

@@ -11,11 +11,14 @@ import pytest
 from skin_reflex.core.joint_names import JointNames
 from skin_reflex.core.mixer import (check_psi, check_tile, CLOCK_STOP_WALL_S, Mixer, MODALITIES,
                                     SKIN_GONE_S)
+from skin_reflex.wire.tile_message import tile_identity
 
 UNITS = [1, 2, 3]
 JOINTS = ['j1', 'j2']
 TILE = np.array([[0.5, -0.25], [-1.0, 0.75], [0.0, 0.1]])
-INFO = {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS}
+INFO = {'index': 0, 'distance': 0.0, 'su_ids': UNITS, 'dof_names': JOINTS,
+        **tile_identity(TILE)}
+JACOBIAN = np.array([[[0.25, -0.125], [0.0, 0.5], [-0.5, 0.25]]] * 3)
 
 
 class Settings(dict):
@@ -55,9 +58,14 @@ def make_mixer(**changes):
     mixer = Mixer(settings, MODALITIES, {m: [0.4] for m in MODALITIES}, JOINTS, JointNames(),
                   logger)
     mixer.set_units(UNITS, [''], 10.0)
-    mixer.set_tile_info(dict(INFO))
+    mixer.set_tile_info(dict(INFO), 10.0)
     mixer.set_tile(TILE, 10.0)
     return mixer, logger
+
+
+def with_jacobian(info, jacobian, table=TILE):
+    """Return a tile info of a table and its Jacobians."""
+    return dict(info, jacobian=True, **tile_identity(table, jacobian))
 
 
 def frame(mixer, prox, now, wall=None):
@@ -92,14 +100,18 @@ def test_inhibit_and_invert_keep_the_gain_for_activate():
 
 def test_no_tile_a_far_tile_and_an_old_tile_give_no_motion_and_say_why():
     mixer, logger = make_mixer()
-    mixer.set_tile_info(dict(INFO, distance=0.7))
+    mixer.set_tile_info(dict(INFO, distance=0.7), 10.0)
     assert not np.any(frame(mixer, [400, 0, 0], 10.0))
     assert 'the nearest tile is 0.70 rad away (limit 0.60): no motion' in logger.lines
-    mixer.set_tile_info(dict(INFO))
+    mixer.set_tile_info(dict(INFO), 10.0)
     assert not np.any(frame(mixer, [400, 0, 0], 11.0))          # 1 s old, timeout 0.5 s
     assert any('the active tile is 1.00 s old' in line for line in logger.lines)
-    mixer.set_tile(None, 11.0)
+    mixer.set_tile(None, 11.0)           # a refused table completes no tile
     assert not np.any(frame(mixer, [400, 0, 0], 11.0))
+    empty, logger = make_mixer()
+    empty.tile = None
+    assert not np.any(frame(empty, [400, 0, 0], 10.0))
+    assert 'no tile: no motion' in logger.lines
 
 
 def test_stale_frames_stop_the_arm_and_the_keepalive_repeats_zero():
@@ -221,38 +233,54 @@ def test_normal_dls_moves_a_unit_along_its_normal_on_the_tiles_jacobians():
     mixer, logger = make_mixer(reaction='normal_dls')
     np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.0), 0.4 * TILE[0])   # no Jacobians
     assert any('has no Jacobians' in line for line in logger.lines)
-    jacobian = np.array([[[0.25, -0.125], [0.0, 0.5], [-0.5, 0.25]]] * 3)
-    mixer.set_tile_info(dict(INFO, jacobian=True))
-    mixer.set_jacobian(jacobian, 10.0)
-    expected = reaction.clamp_velocities(reaction.normal_velocities(jacobian[0], 0.4), 0.5)
+    mixer.set_tile_info(with_jacobian(INFO, JACOBIAN), 10.0)
+    mixer.set_jacobian(JACOBIAN, 10.0)
+    expected = reaction.clamp_velocities(reaction.normal_velocities(JACOBIAN[0], 0.4), 0.5)
     np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.0), expected)
 
 
-def test_normal_dls_waits_for_a_new_tiles_jacobians_instead_of_falling_back_to_eq8():
+def test_a_table_before_its_info_commands_nothing_of_its_own_the_last_tile_serves():
     """
-    The map server sends a tile, then its Jacobians: a frame between the two stops the arm.
+    A tile is its table, info and Jacobians, on three topics: only a complete one commands.
 
-    The skin model's tile changes on every selection as the arm moves. On a busy machine
-    the mixer took frames between a new tile and its Jacobians and moved the touched unit
-    by eq. 8 for those moments: partly sideways (test_reflex_everywhere's normal fraction).
+    A switch of tile_source from the skin model to a far explored tile sent the far
+    tile's table before its info: the old info (the skin model's, distance 0) passed the
+    distance guard, and the far table's command pushed the arm into the hand.
     """
+    mixer, _ = make_mixer()
+    far = -TILE                        # another tile, far away
+    mixer.set_tile(far, 10.05)         # its table came first
+    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.06), 0.4 * TILE[0])
+    mixer.set_tile_info(dict(INFO, distance=2.9, **tile_identity(far)), 10.07)
+    assert not np.any(frame(mixer, [400, 0, 0], 10.08))     # the far tile, complete
+    mixer.set_tile_info(dict(INFO), 10.1)     # the near tile's info before its table
+    assert not np.any(frame(mixer, [400, 0, 0], 10.11))
+    mixer.set_tile(TILE, 10.12)
+    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.13), 0.4 * TILE[0])
+    # pieces that never make one tile: the last complete one until tile_timeout_s
+    mixer.set_tile(far, 10.2)
+    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.6), 0.4 * TILE[0])
+    assert not np.any(frame(mixer, [400, 0, 0], 10.63))
+
+
+def test_normal_dls_moves_only_on_the_jacobians_of_the_tile_in_force():
     from skin_reflex.core import reaction
     mixer, logger = make_mixer(reaction='normal_dls')
-    jacobian = np.array([[[0.25, -0.125], [0.0, 0.5], [-0.5, 0.25]]] * 3)
-    mixer.set_tile_info(dict(INFO, jacobian=True))
-    mixer.set_jacobian(jacobian, 10.0)
-    dls = reaction.clamp_velocities(reaction.normal_velocities(jacobian[0], 0.4), 0.5)
+    mixer.set_tile_info(with_jacobian(INFO, JACOBIAN), 10.0)
+    mixer.set_jacobian(JACOBIAN, 10.0)
+    dls = reaction.clamp_velocities(reaction.normal_velocities(JACOBIAN[0], 0.4), 0.5)
     np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.0), dls)
-    mixer.set_tile(TILE * 0.5, 10.1)                 # the next tile; its Jacobians to come
-    mixer.set_tile_info(dict(INFO, jacobian=True, distance=0.01))
-    assert not np.any(frame(mixer, [400, 0, 0], 10.11))
-    assert any("new tile's Jacobians 0.01 s late: no motion" in line for line in logger.lines)
-    assert not any('has no Jacobians' in line for line in logger.lines)
-    mixer.set_jacobian(-jacobian, 10.12)
+    # the next tile: its table and info, its Jacobians still to come: the last one serves
+    mixer.set_tile(TILE * 0.5, 10.1)
+    mixer.set_tile_info(with_jacobian(INFO, -JACOBIAN, TILE * 0.5), 10.1)
+    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.11), dls)
+    mixer.set_jacobian(-JACOBIAN, 10.12)
     np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.12), -dls)
-    # Jacobians that do not come within JACOBIAN_WITH_TILE_S: eq. 8, and said
+    assert not any('has no Jacobians' in line for line in logger.lines)
+    # a tile without Jacobians: eq. 8, and said
+    mixer.set_tile_info(dict(INFO, index=1), 10.2)
     mixer.set_tile(TILE, 10.2)
-    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.26), 0.4 * TILE[0])
+    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 10.2), 0.4 * TILE[0])
     assert any('has no Jacobians' in line for line in logger.lines)
 
 
