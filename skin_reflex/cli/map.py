@@ -92,27 +92,28 @@ def rename_joints(args):
 def calibrate(args):
     """Calibrate the skin onto a robot; write the skin URDF; return the exit code."""
     import json
-    import os
-    from skin_reflex.core.calibration import calibrate_robot, CalibrationError, summary
+    from skin_reflex.core.calibration import calibrate_isolated, CalibrationError, summary
+    from skin_reflex.core.isolation import IsolationError
     from skin_reflex.core.joint_names import JointNameError, JointNames
     from skin_reflex.core.smmap import MapError, SensoryMotorMap
-    from skin_reflex.wire.atomic import write_text
+    from skin_reflex.wire.atomic import check_target, write_text
+    from skin_reflex.wire.untrusted import read_text
+    keep = ((args.robot, 'the robot URDF (--robot)'), (args.map, 'the map (--map)'))
     try:
-        if os.path.exists(args.out) and any(
-                os.path.exists(p) and os.path.samefile(args.out, p)
-                for p in (args.robot, args.map)):
-            raise CalibrationError(f'--out {args.out} is one of the inputs: it is never '
-                                   'written over')
+        try:
+            check_target(args.out, keep)
+        except OSError as err:
+            raise CalibrationError(f'--out {err}') from None
         names = JointNames(args.joint_name_map)
         smmap = SensoryMotorMap.load(args.map)
-        with open(args.robot, encoding='utf-8') as f:
-            robot_text = f.read()
-        mounts, skin_text, ignored = calibrate_robot(robot_text, smmap, names, args.robot)
+        robot_text = read_text(args.robot, 'robot URDF', CalibrationError)
+        mounts, skin_text, ignored = calibrate_isolated(robot_text, smmap, names.entries(),
+                                                        args.robot)
         if ignored:
             print(f'{args.robot}: its {len(ignored)} su_ links ignored (units {ignored}): '
                   'the robot is taken without its skin', file=sys.stderr)
-        write_text(args.out, skin_text)
-    except (CalibrationError, JointNameError, MapError, OSError) as err:
+        write_text(args.out, skin_text, keep)
+    except (CalibrationError, IsolationError, JointNameError, MapError, OSError) as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
     if args.json:

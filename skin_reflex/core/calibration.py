@@ -411,6 +411,49 @@ def calibrate_robot(robot_text, smmap, joint_names=None, source='the robot'):
     return mounts, with_skin(bare, mounts_for_urdf(mounts), source), ignored
 
 
+# the calibration of a hostile robot URDF may crash the kinematics library or take long:
+# the nodes and the CLI run it in a child process (core.isolation) within these
+CALIBRATION_TIMEOUT_S = 600.0
+
+
+def calibrate_text(robot_text, map_data, joint_name_map=(), source='the robot'):
+    """calibrate_robot of a map's data (``SensoryMotorMap.to_dict``), as JSON-able values."""
+    from skin_reflex.core.joint_names import JointNames
+    from skin_reflex.core.smmap import SensoryMotorMap
+    mounts, text, ignored = calibrate_robot(robot_text, SensoryMotorMap.from_dict(map_data),
+                                            JointNames(joint_name_map), source)
+    return {'mounts': [json_ready(m.as_dict()) for m in mounts], 'text': text,
+            'ignored': [int(u) for u in ignored]}
+
+
+def json_ready(value):
+    """Return a value with numpy's numbers and arrays as Python's."""
+    if isinstance(value, dict):
+        return {k: json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def calibrate_isolated(robot_text, smmap, joint_name_map=(), source='the robot',
+                       cancelled=None):
+    """
+    Return calibrate_robot's (mounts, URDF, ignored), computed in a child process.
+
+    CalibrationError and MapError as calibrate_robot raises them; IsolationError when
+    the child crashed, ran out of memory or time, or ``cancelled()`` stopped it.
+    """
+    from skin_reflex.core.isolation import run_isolated
+    from skin_reflex.core.smmap import MapError
+    answer = run_isolated('skin_reflex.core.calibration:calibrate_text', {
+        'robot_text': robot_text, 'map_data': smmap.to_dict(),
+        'joint_name_map': list(joint_name_map), 'source': source}, CALIBRATION_TIMEOUT_S,
+        f'calibrating onto {source}', cancelled=cancelled, errors=(CalibrationError, MapError))
+    return [Mount(**m) for m in answer['mounts']], answer['text'], answer['ignored']
+
+
 def summary(mounts):
     """Return the per-unit lines of a calibration, as the CLI and ~/calibrate say them."""
     lines = []

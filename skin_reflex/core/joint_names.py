@@ -40,6 +40,10 @@ class JointNames:
     def __bool__(self):
         return bool(self.robot_of)
 
+    def entries(self):
+        """Return the ``MAP_NAME=ROBOT_NAME`` entries this was made of."""
+        return [f'{m}{SEPARATOR}{r}' for m, r in self.robot_of.items()]
+
     def to_map(self, robot_name):
         """Return the map's name of a robot joint."""
         return self.map_of.get(robot_name, robot_name)

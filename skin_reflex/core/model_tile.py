@@ -9,6 +9,8 @@ model tile holds these Jacobians and, from them, the lateral weights by the rule
 calibration) gets a row of zeros: it causes no motion.
 """
 
+import math
+
 import numpy as np
 
 from skin_reflex.core.compare import ideal_lateral
@@ -35,6 +37,13 @@ class SkinModel:
         self.rows = [i for i, u in enumerate(self.su_ids) if u in self.model.unit_frames]
         self.modelled = [self.su_ids[i] for i in self.rows]
         self.missing = [u for u in self.su_ids if u not in self.model.unit_frames]
+        self.silenced = {}        # su_id -> why its rows are zero (it contradicts the map)
+
+    def silence(self, reasons):
+        """Give the units of {su_id: why} zero rows: no reflex from them."""
+        self.silenced = dict(reasons)
+        kept = [(i, u) for i, u in zip(self.rows, self.modelled) if u not in self.silenced]
+        self.rows, self.modelled = [i for i, _ in kept], [u for _, u in kept]
 
     def tile(self, pose):
         """Return the model's Tile at a pose (the map's joints, dof_names order, rad)."""
@@ -66,3 +75,53 @@ def choose_tile(smmap, model, positions, tile_source, model_distance_rad):
     if tile_source == SKIN_MODEL or nearest is None:
         return None
     return (*nearest, EXPLORED)
+
+
+# a unit of the model disagrees with the explored tiles when fewer than this share of its
+# strong weights (|w| above STRONG_WEIGHT) have the explored sign, or its Jacobians are
+# off the explored ones by more than MAX_JACOBIAN_ERROR (relative, over the tiles)
+STRONG_WEIGHT = 0.1
+MIN_SIGN_AGREEMENT = 0.5
+MAX_JACOBIAN_ERROR = 0.5
+# a model most of whose units disagree (every normal flipped, another robot) is refused
+MAX_DISAGREEING_SHARE = 0.5
+
+
+def disagreements(model, smmap):
+    """
+    Return {su_id: why} of the model's units that its tiles at the explored poses contradict.
+
+    Per unit, over every explored tile: the share of its strong explored weights whose
+    sign the model's tile has, and the relative error of the model's Jacobians against
+    the explored ones (tiles with Jacobians only). A unit the model lacks is not judged.
+    """
+    units = list(model.su_ids)
+    strong, agree = np.zeros(len(units)), np.zeros(len(units))
+    error, norm = np.zeros(len(units)), np.zeros(len(units))
+    for tile in smmap.tiles:
+        ours = model.tile(tile.pose)
+        big = np.abs(tile.lateral) > STRONG_WEIGHT
+        strong += big.sum(axis=1)
+        agree += (big & (np.sign(ours.lateral) == np.sign(tile.lateral))).sum(axis=1)
+        if tile.jacobian is not None:
+            error += ((ours.jacobian - tile.jacobian) ** 2).sum(axis=(1, 2))
+            norm += (tile.jacobian ** 2).sum(axis=(1, 2))
+    found = {}
+    for k, u in enumerate(units):
+        if u in model.missing:
+            continue
+        if strong[k] and agree[k] / strong[k] < MIN_SIGN_AGREEMENT:
+            found[u] = (f'{int(agree[k])} of its {int(strong[k])} strong weights have the '
+                        'sign of the explored tiles')
+        elif norm[k] > 1e-12 and math.sqrt(error[k] / norm[k]) > MAX_JACOBIAN_ERROR:
+            found[u] = (f'its Jacobians are {100.0 * math.sqrt(error[k] / norm[k]):.0f} % off '
+                        'the explored tiles')
+    return found
+
+
+def check_model_text(urdf_text, su_ids, dof_names, joint_name_map=()):
+    """Build the SkinModel of a text (to run in a child: core.isolation); return its units."""
+    from skin_reflex.core.joint_names import JointNames
+    model = SkinModel(urdf_text, su_ids, dof_names, JointNames(joint_name_map))
+    return {'modelled': [int(u) for u in model.modelled], 'missing': [int(u) for u in
+                                                                      model.missing]}

@@ -18,7 +18,7 @@ The base is taken to stand still, upright as the URDF's root link says.
 
 import numpy as np
 import pinocchio
-from skin_reflex.wire.skin_urdf import unit_id
+from skin_reflex.wire.skin_urdf import parse, SkinUrdfError, unit_id
 
 # what an accelerometer at rest reads in the world (the reaction to gravity), m/s^2
 REST_READING_M_S2 = np.array([0.0, 0.0, 9.81])
@@ -33,6 +33,10 @@ class RobotModel:
 
     def __init__(self, urdf_text, source='the URDF'):
         """Build the model of a URDF text; raise RobotModelError saying why not."""
+        try:
+            parse(urdf_text, source)      # its limits (size, depth, numbers, joints) first
+        except SkinUrdfError as err:
+            raise RobotModelError(str(err)) from None
         try:
             self.model = pinocchio.buildModelFromXML(urdf_text)
         except (RuntimeError, ValueError) as err:

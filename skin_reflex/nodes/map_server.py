@@ -34,8 +34,11 @@ file) the server computes the model's tile at the newest joint state every perio
 index -1 and distance 0 in the info; ``auto`` does so only where no explored tile is
 within ``model_distance_rad``. The model never comes from ``robot_description``: under
 RViz that topic carries the sim's URDF, whose skin is the sim's ground truth.
-``~/calibrate`` runs in an executor thread of its own, beside the selection; a call
-while it runs is answered at once.
+``~/calibrate`` runs in an executor thread of its own, its work in a child process
+(``ros.skin_model_port``), beside the selection; a call while it runs is answered at
+once ("busy"). A model that contradicts the explored tiles at some units gives those
+no reflex (``silenced`` in the info, and ``/diagnostics``); one that does at most is
+refused.
 
 ``/joint_states`` comes at 1 kHz and only the newest matters every 100 ms: it is read
 with a polled subscription (``skin_reflex.ros.polling``), so the executor does not wake
@@ -45,11 +48,11 @@ for every message.
 import os
 import threading
 
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from skin_reflex.core.smmap import EXPLORED, MapError, SensoryMotorMap
+from skin_reflex.core.smmap import EXPLORED, MapError, SensoryMotorMap, SKIN_MODEL
 from skin_reflex.ros import messages, skin_model_port
 from skin_reflex.ros.node_main import run, use_sim_time_by_default
 from skin_reflex.ros.parameters import MAP_SERVER
@@ -70,7 +73,9 @@ def plural(count, noun):
 class MapServer(Node):
     """The sensory-motor map as a ROS node."""
 
-    executor_threads = 2     # ~/calibrate in one, the selection and the rest in the other
+    # ~/calibrate in one, the selection and the rest in another, and a third that answers
+    # a second ~/calibrate at once ("busy") while the first runs
+    executor_threads = 3
 
     def __init__(self):
         super().__init__('map_server')
@@ -115,7 +120,7 @@ class MapServer(Node):
         self.skin_model = skin_model_port.SkinModelPort(self)
         self.calibrate_srv = self.create_service(
             Trigger, '~/calibrate', self.skin_model.on_calibrate,
-            callback_group=MutuallyExclusiveCallbackGroup())
+            callback_group=ReentrantCallbackGroup())
         self.timer = self.create_timer(p['select_period_s'], self.select)
 
     def on_time_jump(self, back_s):
@@ -151,6 +156,8 @@ class MapServer(Node):
 
     def apply_parameters(self, parameters):
         for p in parameters:
+            if p.name == 'tile_source':
+                self.skin_model.say_source()
             if p.name == 'map_file' and p.value != self.map_file:
                 self.map_file = p.value
                 self.get_logger().info(f'map_file is now {p.value}: the next save writes '
@@ -206,6 +213,8 @@ class MapServer(Node):
                                    "active tile: the skin model's at the current pose")
             self.active = index
         lateral, jacobian, info = tile.lateral, tile.jacobian, {'source': source}
+        if source == SKIN_MODEL:
+            info.update(self.skin_model.info())     # its units without a reflex, if any
         if self.settings.tile_blending and len(self.smmap) > 1 and source == EXPLORED:
             blend = self.smmap.blend(self.positions, self.settings.blend_tiles)
             lateral, jacobian = blend.lateral, blend.jacobian
@@ -285,6 +294,7 @@ class MapServer(Node):
         return response
 
     def close(self):
+        self.skin_model.close()
         self.inputs.close()
         self.reader.close()
 

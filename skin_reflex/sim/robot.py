@@ -11,11 +11,14 @@ zero command has brought the joints to a stop, they hold the pose where they sto
 as a real arm's velocity interface does (a velocity motor alone lets gravity creep).
 """
 
+import os
 import re
 
 import numpy as np
 import pybullet
 import pybullet_data  # noqa: F401  (pybullet_data ships the assets pybullet may look for)
+from skin_reflex.wire.skin_urdf import parse, SkinUrdfError
+from skin_reflex.wire.untrusted import read_text
 
 SU_LINK = re.compile(r'^su_(\d+)$')
 ROBOT_COLLISION_GROUP = 1
@@ -36,6 +39,11 @@ class SimulatedArm:
 
     def __init__(self, urdf_path, time_step_s=0.001, velocity_lag_s=0.02,
                  max_force_scale=1.0, gui=False):
+        # an untrusted file: a regular one, within the URDF limits, before pybullet sees it
+        try:
+            parse(read_text(os.fspath(urdf_path), 'URDF', SimError), f'URDF {urdf_path}')
+        except SkinUrdfError as err:
+            raise SimError(str(err)) from None
         self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         self.time_step_s = float(time_step_s)
         self.velocity_lag_s = max(float(velocity_lag_s), 0.0)

@@ -8,6 +8,7 @@ the joints that hold them); ``with_skin`` writes the robot with units at given m
 as ``map calibrate`` and the map server's ``~/calibrate`` do.
 """
 
+import math
 import re
 import xml.etree.ElementTree as ElementTree
 
@@ -24,15 +25,105 @@ class SkinUrdfError(ValueError):
 
 
 def parse(text, source='the URDF'):
-    """Return the <robot> element of a URDF text, or raise SkinUrdfError saying why not."""
+    """
+    Return the <robot> element of a URDF text, or raise SkinUrdfError saying why not.
+
+    The text is untrusted (``wire.untrusted`` reads the file): it is refused when it is
+    larger than ``MAX_FILE_BYTES``, nests deeper than ``MAX_XML_DEPTH`` (found as it is
+    parsed, without recursion: ElementTree's writer and the kinematics libraries
+    recurse), has a number that is not finite or a place farther than
+    ``MAX_POSITION_M``, or more joints than ``MAX_MOVING_JOINTS`` and
+    ``MAX_FIXED_JOINTS``, or a chain longer than ``MAX_CHAIN``.
+    """
+    if len(text) > MAX_FILE_BYTES:
+        raise SkinUrdfError(f'{source} is {len(text)} characters long, more than the '
+                            f'{MAX_FILE_BYTES} allowed')
+    parser = ElementTree.XMLPullParser(events=('start', 'end'))
+    depth, root = 0, None
     try:
-        root = ElementTree.fromstring(text)
+        for offset in range(0, max(len(text), 1), 1 << 16):
+            parser.feed(text[offset:offset + (1 << 16)])
+            for event, element in parser.read_events():
+                if event == 'end':
+                    depth -= 1
+                    continue
+                depth += 1
+                root = element if root is None else root
+                if depth > MAX_XML_DEPTH:
+                    raise SkinUrdfError(f'{source} nests deeper than {MAX_XML_DEPTH} '
+                                        'elements')
+        parser.close()
     except ElementTree.ParseError as err:
         raise SkinUrdfError(f'{source} is not XML: {err}') from None
     if root.tag != 'robot':
         raise SkinUrdfError(f'{source} is not a URDF: its root element is <{root.tag}>, '
                             'not <robot>')
+    check_values(root, source)
+    check_joints(root, source)
     return root
+
+
+MAX_XML_DEPTH = 100
+MAX_FILE_BYTES = 64 * 1024 * 1024
+MAX_POSITION_M = 100.0
+MAX_MOVING_JOINTS = 200
+MAX_FIXED_JOINTS = 20000      # a whole-body skin has a mount per unit
+MAX_CHAIN = 1000              # links from the root to the farthest
+# the attributes of URDF elements that hold numbers, and those that hold places or sizes
+NUMBER_ATTRIBUTES = {'xyz', 'rpy', 'lower', 'upper', 'effort', 'velocity', 'value', 'ixx',
+                     'ixy', 'ixz', 'iyy', 'iyz', 'izz', 'size', 'radius', 'length', 'scale',
+                     'damping', 'friction', 'soft_lower_limit', 'soft_upper_limit',
+                     'k_position', 'k_velocity', 'rising', 'falling', 'multiplier', 'offset'}
+LENGTH_ATTRIBUTES = {'xyz', 'size', 'radius', 'length'}
+
+
+def check_values(root, source='the URDF'):
+    """Raise SkinUrdfError for a number that is not one, not finite or too far (a place)."""
+    for element in root.iter():
+        for name, value in element.attrib.items():
+            if name not in NUMBER_ATTRIBUTES or element.tag == 'axis' and name != 'xyz':
+                continue
+            try:
+                numbers = [float(v) for v in value.split()]
+            except ValueError:
+                raise SkinUrdfError(f'{source}: <{element.tag} {name}="{value[:40]}"> is not '
+                                    'a number') from None
+            if not all(math.isfinite(v) for v in numbers):
+                raise SkinUrdfError(f'{source}: <{element.tag} {name}="{value[:40]}"> is not '
+                                    'finite')
+            if name in LENGTH_ATTRIBUTES and element.tag != 'axis' and \
+                    any(abs(v) > MAX_POSITION_M for v in numbers):
+                raise SkinUrdfError(f'{source}: <{element.tag} {name}="{value[:40]}"> is '
+                                    f'farther than {MAX_POSITION_M:g} m')
+
+
+def check_joints(root, source='the URDF'):
+    """Raise SkinUrdfError for more joints, or a longer chain, than are modelled."""
+    joints = root.findall('joint')
+    moving = sum(joint.get('type') != 'fixed' for joint in joints)
+    if moving > MAX_MOVING_JOINTS:
+        raise SkinUrdfError(f'{source} has {moving} moving joints, more than the '
+                            f'{MAX_MOVING_JOINTS} modelled')
+    if len(joints) - moving > MAX_FIXED_JOINTS:
+        raise SkinUrdfError(f'{source} has {len(joints) - moving} fixed joints, more than '
+                            f'the {MAX_FIXED_JOINTS} modelled')
+    parent_of = {}
+    for joint in joints:
+        parent, child = joint.find('parent'), joint.find('child')
+        if parent is not None and child is not None:
+            parent_of[child.get('link')] = parent.get('link')
+    depth = {}
+    for link in parent_of:          # each chain walked once, without recursion
+        path, node = [], link
+        while node in parent_of and node not in depth and len(path) <= MAX_CHAIN + 1:
+            path.append(node)
+            node = parent_of[node]
+        base = depth.get(node, 0)
+        for k, name in enumerate(reversed(path)):
+            depth[name] = base + k + 1
+        if path and depth[path[0]] > MAX_CHAIN:
+            raise SkinUrdfError(f'{source} has a chain of more than {MAX_CHAIN} links (or a '
+                                'loop)')
 
 
 def unit_id(link_name):
@@ -81,10 +172,15 @@ def with_skin(robot_text, mounts, source='the URDF'):
     """
     root = parse(robot_text, source)
     links = {link.get('name') for link in root.findall('link')}
+    joints = {joint.get('name') for joint in root.findall('joint')}
     for su_id, parent, xyz, rpy in mounts:
         name = f'su_{int(su_id)}'
         if name in links:
             raise SkinUrdfError(f'{source} has a link {name} already')
+        if f'{name}_mount' in joints:
+            # two joints of one name: Pinocchio refuses the skin URDF
+            raise SkinUrdfError(f'{source} has a joint {name}_mount of its own, the name '
+                                f"unit {int(su_id)}'s mount takes: rename that joint")
         if parent not in links:
             raise SkinUrdfError(f'{source} has no link {parent!r} to mount {name} on')
         link = ElementTree.SubElement(root, 'link', name=name)

@@ -11,6 +11,7 @@ it composes, in one pass, after a scan of the brackets.
 import re
 
 import numpy as np
+from skin_reflex.wire.untrusted import read_bytes
 import yaml
 
 MAX_BYTES = 4 * 1024 * 1024     # a map of 100 tiles x 1260 units x 50 joints is ~ 3 MB
@@ -83,13 +84,5 @@ _QUOTED = re.compile(r"'[^']*'|\"(?:[^\"\\]|\\.)*\"")
 
 def read_yaml_file(path, what, error=ValueError, max_bytes=MAX_BYTES):
     """Return the content of a YAML file, or raise ``error`` saying what it is and why not."""
-    if not path:
-        raise error(f'no {what} given (an empty path)')
-    try:
-        with open(path, 'rb') as stream:
-            data = stream.read(max_bytes + 1)
-    except OSError as err:
-        raise error(f'cannot read {what} {path}: {err.strerror}') from None
-    if len(data) > max_bytes:
-        raise error(f'{what} {path} is larger than the {max_bytes} bytes allowed')
+    data = read_bytes(path, what, error, max_bytes)    # a regular file only, bounded
     return load_yaml_text(data, f'{what} {path}', error, max_bytes)

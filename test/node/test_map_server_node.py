@@ -223,7 +223,7 @@ def test_a_map_file_that_cannot_be_read_is_kept_and_never_saved_over(graph, tmp_
     leftover.write_text('partial')
     folder = tmp_path / 'a_folder.yaml'
     folder.mkdir()
-    for path, reason in ((damaged, 'not UTF-8'), (folder, 'cannot read')):
+    for path, reason in ((damaged, 'not UTF-8'), (folder, 'is a directory, not a regular file')):
         name = f'map_server_{path.stem}'
         node = bringup.start('map_server', name=name, use_sim_time=False, map_file=str(path))
         client.wait(lambda n=node, r=reason: r in n.output(), 20.0, reason)

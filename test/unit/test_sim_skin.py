@@ -234,7 +234,7 @@ def test_a_urdf_without_skin_units_is_refused(tmp_path):
     bare.write_text(open(default_urdf()).read().replace('su_', 'pad_'))
     with pytest.raises(SimError, match='no skin unit'):
         SimulatedArm(bare)
-    with pytest.raises(SimError, match='cannot load URDF'):
+    with pytest.raises(SimError, match='cannot read URDF .*missing.urdf: No such file'):
         SimulatedArm(tmp_path / 'missing.urdf')
 
 
