@@ -23,7 +23,8 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from skin_reflex.bringup.plan import COMBINED, launch_plan, rviz_description
+from skin_reflex.bringup.plan import COMBINED, launch_plan, launch_refusal, rviz_description
+from skin_reflex.wire.untrusted import read_text
 
 ARGUMENTS = {
     'sim': ('true', 'kuka_sim stands in for the arm and its skin'),
@@ -46,6 +47,11 @@ def flag(text):
 
 def nodes(context):
     value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    # what the launch cannot start is refused before any node starts: a launch that fails
+    # part-way leaves what it started running
+    refusal = launch_refusal(flag(value['rviz']))
+    if refusal:
+        raise RuntimeError(refusal)
     sim = flag(value['sim'])
     use_sim_time = flag(value['use_sim_time']) if value['use_sim_time'] else sim
     namespace = value['namespace']
@@ -60,8 +66,7 @@ def nodes(context):
             reflex_path=flag(value['reflex_path']), tile_source=value['tile_source'])]
     if flag(value['rviz']):
         share = get_package_share_directory('skin_reflex')
-        with open(rviz_description(value['map_file']), encoding='utf-8') as f:
-            description = f.read()
+        description = read_text(rviz_description(value['map_file']), 'the robot for RViz')
         actions += [
             Node(package='robot_state_publisher', executable='robot_state_publisher',
                  namespace=namespace, parameters=[{'robot_description': description,

@@ -74,3 +74,38 @@ def rviz_description(map_file=''):
     from skin_reflex.ros.skin_model_port import beside_map
     model = beside_map(map_file or default_map_file())
     return model if os.path.exists(model) else default_urdf()
+
+
+# what rviz:=true starts besides the system, by package
+RVIZ_PACKAGES = ('robot_state_publisher', 'rviz2')
+
+
+def missing_packages(packages, has_package=None):
+    """
+    Return the packages of a list that are not installed (ament's index), in its order.
+
+    ``has_package(name)``: whether one is (default: the ament index). A launch checks
+    what it needs before it starts anything: one that fails part-way leaves the nodes it
+    started behind.
+    """
+    if has_package is None:
+        from ament_index_python.packages import get_package_share_directory, \
+            PackageNotFoundError
+
+        def has_package(name):
+            try:
+                get_package_share_directory(name)
+                return True
+            except PackageNotFoundError:
+                return False
+    return [name for name in packages if not has_package(name)]
+
+
+def launch_refusal(rviz, has_package=None):
+    """Return why a launch with these arguments cannot start at all, or None."""
+    missing = missing_packages(RVIZ_PACKAGES, has_package) if rviz else []
+    if missing:
+        debs = ' '.join('ros-jazzy-' + m.replace('_', '-') for m in missing)
+        return (f'rviz:=true needs the packages {", ".join(missing)}, which are not installed '
+                f'(sudo apt install {debs}), or leave rviz false: nothing was started')
+    return None

@@ -157,7 +157,7 @@ class MapServer(Node):
     def apply_parameters(self, parameters):
         for p in parameters:
             if p.name == 'tile_source':
-                self.skin_model.say_source()
+                self.skin_model.say_source(p.value)
             if p.name == 'map_file' and p.value != self.map_file:
                 self.map_file = p.value
                 self.get_logger().info(f'map_file is now {p.value}: the next save writes '

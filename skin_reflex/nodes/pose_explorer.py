@@ -36,7 +36,7 @@ from skin_reflex.core.exploration import (check_excitation, check_weight_method,
 from skin_reflex.core.pattern import PatternError
 from skin_reflex.ros import messages
 from skin_reflex.ros.exploration_port import ExplorationPort
-from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
+from skin_reflex.ros.node_main import last_words, run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.parameters import POSE_EXPLORER
 from skin_reflex.ros.params import declare_table, joint_names
 from skin_reflex.ros.polling import helper_arguments, helper_name, HELPER_OPTIONS
@@ -88,6 +88,7 @@ class PoseExplorer(Node):
         self.units_changed_s = -math.inf
         self.command_pub = self.create_publisher(Float64MultiArray, messages.COMMANDS,
                                                  messages.RELIABLE)
+        self.last_command = []      # the last command an exploration sent
         self.tile_pub = self.create_publisher(String, messages.NEW_TILE, messages.RELIABLE)
         self.progress_pub = self.create_publisher(String, '~/progress', 10)
         self.results = {}
@@ -165,6 +166,12 @@ class PoseExplorer(Node):
                 raise
 
     def close(self):
+        if any(self.last_command):
+            # a velocity controller keeps the last command it got: stopped on every way out
+            last_words(self, Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
+                       Float64MultiArray(data=[0.0] * len(self.last_command)))
+            print('[pose_explorer] shut down while commanding the arm: zero velocity sent',
+                  flush=True)
         self.inputs.close()
         self.data_executor.shutdown(timeout_sec=1.0)
         self.data.destroy_node()
@@ -254,7 +261,7 @@ class PoseExplorer(Node):
         except Exception:  # noqa: B902  Ctrl-C shuts the context down mid-exploration
             if self.context.ok():
                 raise
-            # nothing can be published any more: the arm's command timeout stops it
+            # the context is gone: close() sends the stop from a context of its own
             print('[pose_explorer] shut down while exploring: nothing stored', flush=True)
             return False, 'nothing stored: the node shut down'
         finally:

@@ -27,7 +27,7 @@ from skin_reflex.core.mixer import check_psi, check_tile, Mixer
 from skin_reflex.ros import messages
 from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.markers import SkinMarkers
-from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
+from skin_reflex.ros.node_main import last_words, run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.parameters import MODALITIES_PARAMETER, REFLEX_MIXER
 from skin_reflex.ros.params import declare_row, declare_table, joint_names
 from skin_reflex.ros.polling import PolledReader
@@ -354,6 +354,15 @@ class ReflexMixer(Node):
     def close(self):
         self.running = False
         self.loop_thread.join(timeout=1.0)
+        with self.lock:
+            moving, zeros = self.mixer.moving(), self.mixer.zeros()
+        if moving:
+            # a velocity controller keeps the last command it got: the arm stops before
+            # the mixer goes, on every way out (node_main calls this in its finally)
+            last_words(self, Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
+                       Float64MultiArray(data=zeros.tolist()))
+            print('[reflex_mixer] shut down while commanding the arm: zero velocity sent',
+                  flush=True)
         self.inputs.close()
         self.reader.close()
 

@@ -227,7 +227,9 @@ class ExplorationPort:
                                  'may say something else; stop the other one')
 
     def command(self, velocities):
-        self.command_pub.publish(Float64MultiArray(data=[float(v) for v in velocities]))
+        # the node keeps it: a last command that moved the arm is stopped as it closes
+        self.node.last_command = [float(v) for v in velocities]
+        self.command_pub.publish(Float64MultiArray(data=self.node.last_command))
 
     def progress(self, text):
         self.node.progress(text)

@@ -3,12 +3,17 @@
 import faulthandler
 import signal
 import sys
+import time
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
                              SingleThreadedExecutor)
+from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 
 from skin_reflex.ros import early_signals, scheduling
 from skin_reflex.ros.arguments import say_shadowed_arguments
@@ -17,6 +22,10 @@ from skin_reflex.ros.sim_clock import close_clock, poll_clock
 
 # the middleware's teardown gets this long before the process ends anyway (exit code 1)
 TEARDOWN_TIMEOUT_S = 4.0
+# a last message (a node's stop to the arm) waits this long for a reader, then its delivery
+LAST_WORDS_MATCH_S = 1.0
+LAST_WORDS_ACK_S = 0.5
+_ARGS = {'args': None}      # the command line run() was given, for last_words
 
 
 class StartupError(RuntimeError):
@@ -63,6 +72,7 @@ def run(node_class, args=None, connect=None):
     takes seconds in one callback, answers in another) gets a MultiThreadedExecutor.
     """
     factories = node_class if isinstance(node_class, tuple) else (node_class,)
+    _ARGS['args'] = args
     handler = _FirstSignalOnly()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, handler)
@@ -110,6 +120,39 @@ def run(node_class, args=None, connect=None):
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, signal.SIG_IGN)
     return code
+
+
+def last_words(node, msg_type, topic, qos, message):
+    """
+    Publish one last message of a node's as it closes, and wait for its delivery.
+
+    A velocity controller keeps the last command it got, so a node that commanded the arm
+    sends its stop on every way out. A signal has shut the node's context down by the
+    time ``close`` runs (rclpy's handler does so), so the message then goes out from a
+    node of the same name, arguments and enclave in a context of its own, made for it.
+    """
+    if node.context.ok():
+        publisher = node.create_publisher(msg_type, topic, qos)
+        contexts = ()
+    else:
+        context = Context()
+        rclpy.init(context=context, args=sys.argv if _ARGS['args'] is None else _ARGS['args'],
+                   signal_handler_options=SignalHandlerOptions.NO)
+        speaker = Node(node.get_name(), namespace=node.get_namespace(), context=context,
+                       start_parameter_services=False, enable_rosout=False)
+        publisher = speaker.create_publisher(msg_type, topic, qos)
+        contexts = ((speaker, context),)
+    try:
+        deadline = time.monotonic() + LAST_WORDS_MATCH_S
+        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        publisher.publish(message)
+        publisher.wait_for_all_acked(Duration(seconds=LAST_WORDS_ACK_S))
+        return publisher.get_subscription_count() > 0
+    finally:
+        for speaker, context in contexts:
+            speaker.destroy_node()
+            rclpy.try_shutdown(context=context)
 
 
 def teardown(nodes, timeout_s=TEARDOWN_TIMEOUT_S):

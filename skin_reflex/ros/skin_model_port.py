@@ -77,10 +77,10 @@ class SkinModelPort:
     def path(self):
         return self.node.settings.skin_model_file or beside_map(self.node.map_file)
 
-    def say_source(self):
-        """Say what tile_source gives without a model (start, and when it is set)."""
-        source = self.node.settings.tile_source
-        if source == EXPLORED or self.text is not None:
+    def say_source(self, source=None):
+        """Say what tile_source (default: the setting) gives without a model."""
+        source = source or self.node.settings.tile_source
+        if source == EXPLORED or (self.text is not None and self.problem is None):
             return
         why = self.problem or f'no skin model at {self.path()}'
         if source == SKIN_MODEL:
@@ -159,6 +159,8 @@ class SkinModelPort:
                 return       # a new text came meanwhile: its own build follows
             self.model, self.key, self.problem = model, key, problem
         self.set_status(model, problem)
+        if problem is not None:
+            self.say_source()
 
     def set_status(self, model, problem):
         """Keep the /diagnostics status of the model (published every second)."""

@@ -6,6 +6,7 @@ The test is the skin bridge and the map server, so it knows the command that eqs
 """
 
 import math
+import signal
 import time
 
 from builtin_interfaces.msg import Time
@@ -856,3 +857,50 @@ def test_a_new_reader_gets_a_whole_skin_of_markers_a_hundred_at_a_time(lone_mixe
         spin()
     client.spin_for(0.2)
     assert len(sizes) == count, sizes[count:]
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_a_mixer_that_shuts_down_while_commanding_the_arm_stops_it_first(graph, signum):
+    """
+    Issue #34: a velocity controller keeps the last command it got.
+
+    Shut down while a touch moved the arm, the mixer left its last reaction in force; it
+    now sends zero on the way out, from a context of its own once the signal has shut its
+    own down.
+    """
+    bringup, client = graph
+    ns = f'/stopping_{signum.name.lower()}'
+    node = bringup.nodes[ns] = NodeProcess(
+        'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity'],
+                         'stale_timeout_s': 0.5, 'tile_timeout_s': 60.0},
+        bringup.env, bringup.log_dir, use_sim_time=False, name='reflex_mixer', namespace=ns)
+    map_server = client.named_node('map_server', ns)
+    pub = {topic: publisher.create_publisher(msg_type, f'{ns}/{topic}', qos) for
+           publisher, topic, msg_type, qos in (
+               (client.node, messages.SKIN_UNITS, UInt16MultiArray, messages.LATCHED),
+               (map_server, messages.ACTIVE_TILE, Float32MultiArray, messages.LATCHED),
+               (map_server, messages.ACTIVE_TILE_INFO, String, messages.LATCHED),
+               (client.node, messages.SKIN_PROXIMITY, Float32MultiArray, messages.RELIABLE))}
+    commands = []
+    client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
+                     on_message=lambda msg: commands.append(np.array(msg.data)))
+    pub[messages.SKIN_UNITS].publish(to_multiarray(np.array(UNITS), ('unit',),
+                                                   UInt16MultiArray))
+    pub[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
+    pub[messages.ACTIVE_TILE_INFO].publish(String(data=info_yaml()))
+    touched = to_multiarray(np.array([400.0, 0.0, 0.0]), ('unit',))
+    deadline = time.monotonic() + 30.0
+    while not (commands and np.allclose(commands[-1], 0.4 * TILE[0], atol=1e-6)):
+        assert time.monotonic() < deadline, node.output()
+        pub[messages.SKIN_PROXIMITY].publish(touched)
+        client.spin_for(0.005)
+    node.process.send_signal(signum)
+    while node.process.poll() is None:       # the touch goes on while it shuts down
+        assert time.monotonic() < deadline + 30.0
+        pub[messages.SKIN_PROXIMITY].publish(touched)
+        client.spin_for(0.005)
+    client.spin_for(0.5)
+    assert node.process.returncode == 0
+    assert not np.any(commands[-1]), commands[-3:]
+    assert 'zero velocity sent' in node.output()
+    bringup.nodes.pop(ns).stop()
