@@ -89,6 +89,8 @@ class PoseExplorer(Node):
         self.command_pub = self.create_publisher(Float64MultiArray, messages.COMMANDS,
                                                  messages.RELIABLE)
         self.last_command = []      # the last command an exploration sent
+        self.command_lock = threading.Lock()    # a command, and the stop as the node closes
+        self.closing = False
         self.tile_pub = self.create_publisher(String, messages.NEW_TILE, messages.RELIABLE)
         self.progress_pub = self.create_publisher(String, '~/progress', 10)
         self.results = {}
@@ -166,9 +168,12 @@ class PoseExplorer(Node):
                 raise
 
     def close(self):
-        if any(self.last_command):
+        self.closing = True          # an exploration that runs commands nothing more
+        with self.command_lock:
+            moved = any(self.last_command)
+        if moved:
             # a velocity controller keeps the last command it got: stopped on every way out
-            last_words(self, Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
+            last_words(self, self.command_pub,
                        Float64MultiArray(data=[0.0] * len(self.last_command)))
             print('[pose_explorer] shut down while commanding the arm: zero velocity sent',
                   flush=True)
@@ -254,7 +259,7 @@ class PoseExplorer(Node):
             joints = list(self.settings.joints) or list(port.last_js.name)
             return True, body(exploration, joints)
         except (ExplorationAborted, PatternError, ValueError) as err:
-            if joints is not None:
+            if joints is not None and not self.closing:    # (closing: close() stops it)
                 port.command([0.0] * len(joints))
             self.progress(aborted_line(err))
             return False, f'nothing stored: {err}'

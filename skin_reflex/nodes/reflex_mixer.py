@@ -359,8 +359,7 @@ class ReflexMixer(Node):
         if moving:
             # a velocity controller keeps the last command it got: the arm stops before
             # the mixer goes, on every way out (node_main calls this in its finally)
-            last_words(self, Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
-                       Float64MultiArray(data=zeros.tolist()))
+            last_words(self, self.command_pub, Float64MultiArray(data=zeros.tolist()))
             print('[reflex_mixer] shut down while commanding the arm: zero velocity sent',
                   flush=True)
         self.inputs.close()

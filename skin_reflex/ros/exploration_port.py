@@ -227,9 +227,13 @@ class ExplorationPort:
                                  'may say something else; stop the other one')
 
     def command(self, velocities):
-        # the node keeps it: a last command that moved the arm is stopped as it closes
-        self.node.last_command = [float(v) for v in velocities]
-        self.command_pub.publish(Float64MultiArray(data=self.node.last_command))
+        # the node keeps it: a last command that moved the arm is stopped as it closes,
+        # and once it closes no exploration commands the arm any more
+        with self.node.command_lock:
+            if self.node.closing:
+                raise ExplorationAborted('the node is shutting down')
+            self.node.last_command = [float(v) for v in velocities]
+            self.command_pub.publish(Float64MultiArray(data=self.node.last_command))
 
     def progress(self, text):
         self.node.progress(text)

@@ -26,6 +26,7 @@ TEARDOWN_TIMEOUT_S = 4.0
 LAST_WORDS_MATCH_S = 1.0
 LAST_WORDS_ACK_S = 0.5
 _ARGS = {'args': None}      # the command line run() was given, for last_words
+SIGNAL_POLL_S = 0.2
 
 
 class StartupError(RuntimeError):
@@ -38,9 +39,12 @@ class _FirstSignalOnly:
 
     Under ``ros2 launch`` a Ctrl-C reaches a node twice at once (the terminal's SIGINT to
     the process group, and launch's own); the second must not interrupt the clean-up.
-    It is installed before ``rclpy.init``, whose signal handler wakes the executor and
-    then calls this one. While the nodes are being made (``deferring``) a signal is only
-    noted, and ``interrupt_if_signalled`` raises it once they are: a KeyboardInterrupt
+    rclpy's own handler is not installed (``SignalHandlerOptions.NO``): it shuts every
+    context down at once, and a node could then send nothing more, not even the stop to
+    the arm of a node that commanded it (``last_words``). The executor instead wakes every
+    ``SIGNAL_POLL_S`` so that this handler runs. While the nodes are being made
+    (``deferring``) a signal is only noted, and ``interrupt_if_signalled`` raises it once
+    they are: a KeyboardInterrupt
     inside a constructor left half-made objects (rclpy's RcutilsLogger) whose ``__del__``
     printed a traceback as the process ended.
     """
@@ -81,7 +85,7 @@ def run(node_class, args=None, connect=None):
     nodes = []
     code = 0
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         for factory in factories:
             nodes.append(factory())
         if connect is not None:
@@ -96,7 +100,10 @@ def run(node_class, args=None, connect=None):
         for node in nodes:
             executor.add_node(node)
         handler.interrupt_if_signalled()
-        executor.spin()
+        while rclpy.ok():
+            # Python runs a signal handler between two of its own steps: the wait for
+            # work ends every SIGNAL_POLL_S, so that a signal is taken that soon
+            executor.spin_once(timeout_sec=SIGNAL_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as err:
@@ -122,25 +129,25 @@ def run(node_class, args=None, connect=None):
     return code
 
 
-def last_words(node, msg_type, topic, qos, message):
+def last_words(node, publisher, message):
     """
     Publish one last message of a node's as it closes, and wait for its delivery.
 
     A velocity controller keeps the last command it got, so a node that commanded the arm
-    sends its stop on every way out. A signal has shut the node's context down by the
-    time ``close`` runs (rclpy's handler does so), so the message then goes out from a
-    node of the same name, arguments and enclave in a context of its own, made for it.
+    sends its stop on every way out: on the node's own publisher (after the commands it
+    sent, in their order), or, where its context is gone already (shut down from
+    outside), from a node of the same name and arguments in a context of its own, made
+    for it, on the same topic. Return True when a reader had matched.
     """
-    if node.context.ok():
-        publisher = node.create_publisher(msg_type, topic, qos)
-        contexts = ()
-    else:
+    contexts = ()
+    if not node.context.ok():
         context = Context()
         rclpy.init(context=context, args=sys.argv if _ARGS['args'] is None else _ARGS['args'],
                    signal_handler_options=SignalHandlerOptions.NO)
         speaker = Node(node.get_name(), namespace=node.get_namespace(), context=context,
                        start_parameter_services=False, enable_rosout=False)
-        publisher = speaker.create_publisher(msg_type, topic, qos)
+        publisher = speaker.create_publisher(type(message), publisher.topic_name,
+                                             publisher.qos_profile)
         contexts = ((speaker, context),)
     try:
         deadline = time.monotonic() + LAST_WORDS_MATCH_S

@@ -179,6 +179,8 @@ class SkinModelPort:
         self.publish_status()
 
     def publish_status(self):
+        if self.text is None and self.problem is None:
+            return          # no skin model, and none was asked for: nothing to say
         msg = DiagnosticArray(status=[self.status])
         msg.header.stamp = self.node.get_clock().now().to_msg()
         self.diag_pub.publish(msg)

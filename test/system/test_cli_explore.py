@@ -68,7 +68,7 @@ def test_explore_any_urdf_writes_a_map(tmp_path):
 
 
 @pytest.mark.parametrize('urdf_text, poses_text, message', [
-    (None, '- {yaw: 0.0}\n', 'cannot load URDF'),
+    (None, '- {yaw: 0.0}\n', 'cannot read URDF'),
     ('two', '- {elbow: 0.3}\n', "names joints ['elbow'] that"),
     ('two', 'not: [a list\n', 'is not valid YAML'),
     ('two', '- {yaw: fast}\n', 'not a number'),

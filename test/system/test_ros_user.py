@@ -456,7 +456,12 @@ def test_two_sigints_at_once_end_every_node_cleanly(launched):
 # --- two systems on one machine ------------------------------------------------------------
 
 def bridge_counters(client):
-    return datagram_counters(client.wait_for_message(messages.DIAGNOSTICS, 10.0))['skin_bridge']
+    # the bridge's message (the map server's skin model says its state there too)
+    deadline = time.monotonic() + 10.0
+    while True:
+        counters = datagram_counters(client.wait_for_message(messages.DIAGNOSTICS, 10.0))
+        if 'skin_bridge' in counters or time.monotonic() > deadline:
+            return counters['skin_bridge']
 
 
 def test_two_systems_in_two_domains_stay_apart(tmp_path):
