@@ -103,16 +103,21 @@ def hostile(graph, tmp_path_factory):
     selection.close()
 
 
-def calibrate_with(client, robot, data, what):
-    """Write robot_urdf's bytes (or make it what ``data`` names), call; return the answer."""
-    if robot.is_symlink() or robot.exists():
-        robot.unlink()
+def make_file(path, data):
+    """Write bytes at path, or make it a FIFO ('fifo') or /dev/zero ('device') instead."""
+    if path.is_symlink() or path.exists():
+        path.unlink()
     if data == 'fifo':
-        os.mkfifo(robot)
+        os.mkfifo(path)
     elif data == 'device':
-        robot.symlink_to('/dev/zero')
+        path.symlink_to('/dev/zero')
     else:
-        robot.write_bytes(data)
+        path.write_bytes(data)
+
+
+def calibrate_with(client, robot, data):
+    """Make robot_urdf what ``data`` says (make_file), call ~/calibrate; return the answer."""
+    make_file(robot, data)
     return client.call(Trigger, '/map_server/calibrate', timeout_s=120.0)
 
 
@@ -131,7 +136,7 @@ def test_a_hostile_robot_urdf_fails_the_call_in_one_line_and_the_tiles_go_on(hos
     bringup, client, node, robot, map_file, selection = hostile
     for what, data, reason in HOSTILE:
         start = time.monotonic()
-        answer = calibrate_with(client, robot, data, what)
+        answer = calibrate_with(client, robot, data)
         assert not answer.success and reason in answer.message, (what, answer.message)
         assert answer.message.startswith('not calibrated:') and '\n' not in answer.message
         assert node.alive(), node.output()[-2000:]
@@ -146,7 +151,7 @@ def test_fuzzed_robot_urdfs_are_answered_and_the_server_stays_up(hostile):
     for n in range(len(MUTATIONS)):
         kind, data = mutate(TEXT, rng, MUTATIONS[n])
         start = time.monotonic()
-        answer = calibrate_with(client, robot, data, kind)
+        answer = calibrate_with(client, robot, data)
         # a good calibration is refused too: its skin model's path is the map file
         assert not answer.success, (kind, answer.message)
         assert node.alive(), node.output()[-2000:]
@@ -157,7 +162,7 @@ def test_fuzzed_robot_urdfs_are_answered_and_the_server_stays_up(hostile):
 def test_the_skin_model_is_never_written_over_the_map_file(hostile):
     bringup, client, node, robot, map_file, selection = hostile
     before = map_file.read_text()
-    answer = calibrate_with(client, robot, TEXT.encode(), 'the good robot')
+    answer = calibrate_with(client, robot, TEXT.encode())
     assert not answer.success
     assert 'is the map file (map_file): never written over' in answer.message, answer.message
     assert map_file.read_text() == before
@@ -184,12 +189,7 @@ def test_a_hostile_skin_model_file_at_start_is_said_and_the_server_runs_without_
     map_file = tmp_path / 'map.yaml'
     ideal_map(map_file, [np.zeros(7)])
     model = tmp_path / 'model.urdf'
-    if data == 'fifo':
-        os.mkfifo(model)
-    elif data == 'device':
-        model.symlink_to('/dev/zero')
-    else:
-        model.write_bytes(data)
+    make_file(model, data)
     node = bringup.start('map_server', name='started_map_server', use_sim_time=False,
                          map_file=str(map_file), skin_model_file=str(model),
                          tile_source='auto')

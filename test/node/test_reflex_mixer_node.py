@@ -296,6 +296,17 @@ def test_a_tile_from_a_node_that_is_not_the_map_server_is_refused(mixer):
     bringup.check_alive()
 
 
+def stand_in_publishers(client, ns):
+    """Return {topic: publisher} of the unit list, the tile and the frames, in ns."""
+    map_server = client.named_node('map_server', ns)
+    return {topic: publisher.create_publisher(msg_type, f'{ns}/{topic}', qos) for
+            publisher, topic, msg_type, qos in (
+                (client.node, messages.SKIN_UNITS, UInt16MultiArray, messages.LATCHED),
+                (map_server, messages.ACTIVE_TILE, Float32MultiArray, messages.LATCHED),
+                (map_server, messages.ACTIVE_TILE_INFO, String, messages.LATCHED),
+                (client.node, messages.SKIN_PROXIMITY, Float32MultiArray, messages.RELIABLE))}
+
+
 def feed_sim_time_mixer(client, ns, node):
     """
     Stand in for the skin, the map server and the sim's clock of a mixer on sim time.
@@ -303,13 +314,7 @@ def feed_sim_time_mixer(client, ns, node):
     Return (publishers by topic, the /clock publisher, the commands that come), once the
     mixer in ns has the units, and its commands come, at a sim time just below 100 s.
     """
-    map_server = client.named_node('map_server', ns)
-    pub = {topic: publisher.create_publisher(msg_type, f'{ns}/{topic}', qos) for
-           publisher, topic, msg_type, qos in (
-               (client.node, messages.SKIN_UNITS, UInt16MultiArray, messages.LATCHED),
-               (map_server, messages.ACTIVE_TILE, Float32MultiArray, messages.LATCHED),
-               (map_server, messages.ACTIVE_TILE_INFO, String, messages.LATCHED),
-               (client.node, messages.SKIN_PROXIMITY, Float32MultiArray, messages.RELIABLE))}
+    pub = stand_in_publishers(client, ns)
     clock_pub = client.node.create_publisher(Clock, messages.CLOCK, 10)
     commands = []
     client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
@@ -874,13 +879,7 @@ def test_a_mixer_that_shuts_down_while_commanding_the_arm_stops_it_first(graph, 
         'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity'],
                          'stale_timeout_s': 0.5, 'tile_timeout_s': 60.0},
         bringup.env, bringup.log_dir, use_sim_time=False, name='reflex_mixer', namespace=ns)
-    map_server = client.named_node('map_server', ns)
-    pub = {topic: publisher.create_publisher(msg_type, f'{ns}/{topic}', qos) for
-           publisher, topic, msg_type, qos in (
-               (client.node, messages.SKIN_UNITS, UInt16MultiArray, messages.LATCHED),
-               (map_server, messages.ACTIVE_TILE, Float32MultiArray, messages.LATCHED),
-               (map_server, messages.ACTIVE_TILE_INFO, String, messages.LATCHED),
-               (client.node, messages.SKIN_PROXIMITY, Float32MultiArray, messages.RELIABLE))}
+    pub = stand_in_publishers(client, ns)
     commands = []
     client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
                      on_message=lambda msg: commands.append(np.array(msg.data)))

@@ -232,11 +232,15 @@ def test_ctrl_c_while_exploring_stops_cleanly_and_the_arm_stops(system):
     bringup, client = system.bringup, system.client
     explore_until_second_joint(system)
     explorer = bringup.nodes['pose_explorer']
+    mixer_log = bringup.nodes['reflex_mixer'].output
+    reacting = mixer_log().count(']: reacting')
     assert explorer.stop() == 0                          # SIGINT, as Ctrl-C
     assert 'Traceback' not in explorer.output()
-    assert_arm_stops(client)       # nobody commands the arm: the sim's command timeout
-    # nobody renews the mixer's quiet lease: it reacts again by itself
-    client.wait(lambda: 'quiet lease lapsed' in bringup.nodes['reflex_mixer'].output(), 30.0,
+    assert_arm_stops(client)       # its stop as it ended, or the sim's command timeout
+    # the mixer reacts again: the explorer hands it back as it ends, or, had it not
+    # (killed), nobody renews the quiet lease and it lapses
+    client.wait(lambda: 'quiet lease lapsed' in mixer_log()
+                or mixer_log().count(']: reacting') > reacting, 30.0,
                 'the mixer to react again')
     with commands(client):
         client.wait(lambda: client.counts[messages.COMMANDS] > 0, 10.0, 'its zero commands')
