@@ -97,7 +97,6 @@ def calibrate(args):
     from skin_reflex.core.joint_names import JointNameError, JointNames
     from skin_reflex.core.smmap import MapError, SensoryMotorMap
     from skin_reflex.wire.atomic import check_target, write_text
-    from skin_reflex.wire.untrusted import read_text
     keep = ((args.robot, 'the robot URDF (--robot)'), (args.map, 'the map (--map)'))
     try:
         try:
@@ -106,9 +105,7 @@ def calibrate(args):
             raise CalibrationError(f'--out {err}') from None
         names = JointNames(args.joint_name_map)
         smmap = SensoryMotorMap.load(args.map)
-        robot_text = read_text(args.robot, 'robot URDF', CalibrationError)
-        mounts, skin_text, ignored = calibrate_isolated(robot_text, smmap, names.entries(),
-                                                        args.robot)
+        mounts, skin_text, ignored = calibrate_isolated(args.robot, smmap, names.entries())
         if ignored:
             print(f'{args.robot}: its {len(ignored)} su_ links ignored (units {ignored}): '
                   'the robot is taken without its skin', file=sys.stderr)

@@ -416,12 +416,19 @@ def calibrate_robot(robot_text, smmap, joint_names=None, source='the robot'):
 CALIBRATION_TIMEOUT_S = 600.0
 
 
-def calibrate_text(robot_text, map_data, joint_name_map=(), source='the robot'):
-    """calibrate_robot of a map's data (``SensoryMotorMap.to_dict``), as JSON-able values."""
+def calibrate_file(robot_path, map_data, joint_name_map=(), what='robot URDF'):
+    """
+    calibrate_robot of a robot URDF file and a map's data, as JSON-able values.
+
+    The file is read here (``wire.untrusted``: a regular file, bounded), in the child
+    process: the caller never holds a hostile file's megabytes.
+    """
     from skin_reflex.core.joint_names import JointNames
     from skin_reflex.core.smmap import SensoryMotorMap
+    from skin_reflex.wire.untrusted import read_text
+    robot_text = read_text(robot_path, what, CalibrationError)
     mounts, text, ignored = calibrate_robot(robot_text, SensoryMotorMap.from_dict(map_data),
-                                            JointNames(joint_name_map), source)
+                                            JointNames(joint_name_map), robot_path)
     return {'mounts': [json_ready(m.as_dict()) for m in mounts], 'text': text,
             'ignored': [int(u) for u in ignored]}
 
@@ -437,20 +444,22 @@ def json_ready(value):
     return value
 
 
-def calibrate_isolated(robot_text, smmap, joint_name_map=(), source='the robot',
+def calibrate_isolated(robot_path, smmap, joint_name_map=(), what='robot URDF',
                        cancelled=None):
     """
-    Return calibrate_robot's (mounts, URDF, ignored), computed in a child process.
+    Return calibrate_robot's (mounts, URDF, ignored) of a robot URDF file, in a child.
 
-    CalibrationError and MapError as calibrate_robot raises them; IsolationError when
-    the child crashed, ran out of memory or time, or ``cancelled()`` stopped it.
+    CalibrationError and MapError as calibrate_robot raises them (and for a file that
+    cannot be read, named ``what``); IsolationError when the child crashed, ran out of
+    memory or time, or ``cancelled()`` stopped it.
     """
     from skin_reflex.core.isolation import run_isolated
     from skin_reflex.core.smmap import MapError
-    answer = run_isolated('skin_reflex.core.calibration:calibrate_text', {
-        'robot_text': robot_text, 'map_data': smmap.to_dict(),
-        'joint_name_map': list(joint_name_map), 'source': source}, CALIBRATION_TIMEOUT_S,
-        f'calibrating onto {source}', cancelled=cancelled, errors=(CalibrationError, MapError))
+    answer = run_isolated('skin_reflex.core.calibration:calibrate_file', {
+        'robot_path': robot_path, 'map_data': smmap.to_dict(),
+        'joint_name_map': list(joint_name_map), 'what': what}, CALIBRATION_TIMEOUT_S,
+        f'calibrating onto {robot_path}', cancelled=cancelled,
+        errors=(CalibrationError, MapError))
     return [Mount(**m) for m in answer['mounts']], answer['text'], answer['ignored']
 
 

@@ -119,9 +119,27 @@ def disagreements(model, smmap):
     return found
 
 
-def check_model_text(urdf_text, su_ids, dof_names, joint_name_map=()):
-    """Build the SkinModel of a text (to run in a child: core.isolation); return its units."""
+def check_model(su_ids, dof_names, joint_name_map=(), urdf_text=None, path=None):
+    """
+    Build the SkinModel of a text or a file (to run in a child: core.isolation).
+
+    Return its units and its URDF as the model needs it: without comments and the white
+    space between elements, so that the caller, which builds it again, never parses a
+    hostile file's padding.
+    """
+    import xml.etree.ElementTree as ElementTree
     from skin_reflex.core.joint_names import JointNames
+    from skin_reflex.wire.skin_urdf import parse, SkinUrdfError
+    from skin_reflex.wire.untrusted import read_text
+    if path is not None:
+        urdf_text = read_text(path, 'the skin model', SkinUrdfError)
     model = SkinModel(urdf_text, su_ids, dof_names, JointNames(joint_name_map))
-    return {'modelled': [int(u) for u in model.modelled], 'missing': [int(u) for u in
-                                                                      model.missing]}
+    root = parse(urdf_text)
+    for element in root.iter():
+        if element.text is not None and not element.text.strip():
+            element.text = None
+        if element.tail is not None and not element.tail.strip():
+            element.tail = None
+    return {'modelled': [int(u) for u in model.modelled],
+            'missing': [int(u) for u in model.missing],
+            'text': ElementTree.tostring(root, encoding='unicode')}

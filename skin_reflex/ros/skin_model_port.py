@@ -30,7 +30,6 @@ from skin_reflex.core.smmap import EXPLORED, MapError, SKIN_MODEL
 from skin_reflex.ros import messages
 from skin_reflex.wire.atomic import write_text
 from skin_reflex.wire.skin_urdf import SkinUrdfError
-from skin_reflex.wire.untrusted import read_text
 
 MODEL_CHECK_TIMEOUT_S = 120.0     # the child's build of a model text
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -48,8 +47,8 @@ class SkinModelPort:
     def __init__(self, node):
         self.node = node
         self.lock = threading.Lock()      # the text and the model, between the threads
-        self.text = None            # the URDF of the robot with its calibrated skin
-        self.text_from = None       # where it came from, for the log
+        self.text = None            # the URDF of the robot with its calibrated skin (ours)
+        self.text_from = None       # the file it is, or was written to
         self.generation = 0         # of the text: a model built of an older one is dropped
         self.model, self.key = None, None      # the model, and (units, joints, generation)
         self.problem = None         # why there is no model of the text (None: there is one)
@@ -63,13 +62,9 @@ class SkinModelPort:
         self.diag_timer = node.create_timer(DIAGNOSTICS_PERIOD_S, self.publish_status)
         path = self.path()
         if os.path.lexists(path):
-            try:
-                self.text = read_text(path, 'the skin model', SkinUrdfError)
-                self.text_from = path
-                node.get_logger().info(f'skin model read from {path}')
-            except SkinUrdfError as err:
-                self.problem = str(err)
-                node.get_logger().error(f'skin model not used: {err}')
+            # read (and checked) in a child by the first build: a path until then
+            self.text_from = path
+            node.get_logger().info(f'skin model: {path}')
         self.say_source()
         self.builder = threading.Thread(target=self.build_loop, daemon=True)
         self.builder.start()
@@ -80,7 +75,7 @@ class SkinModelPort:
     def say_source(self, source=None):
         """Say what tile_source (default: the setting) gives without a model."""
         source = source or self.node.settings.tile_source
-        if source == EXPLORED or (self.text is not None and self.problem is None):
+        if source == EXPLORED or (self.text_from is not None and self.problem is None):
             return
         why = self.problem or f'no skin model at {self.path()}'
         if source == SKIN_MODEL:
@@ -96,7 +91,7 @@ class SkinModelPort:
     def current(self):
         """Return the SkinModel of the map's units and joints, or None (one is asked for)."""
         smmap = self.node.smmap
-        if self.text is None or not len(smmap):
+        if (self.text is None and self.text_from is None) or not len(smmap):
             return None
         key = (smmap.su_ids, smmap.dof_names, self.generation)
         if key != self.key:
@@ -121,20 +116,22 @@ class SkinModelPort:
         node = self.node
         with node.state_lock:
             smmap = node.smmap.copy()
-            text, generation = self.text, self.generation
+            text, path, generation = self.text, self.text_from, self.generation
         key = (smmap.su_ids, smmap.dof_names, generation)
-        if text is None or not len(smmap) or key == self.key:
+        if (text is None and path is None) or not len(smmap) or key == self.key:
             return
         names = node.joint_names
         model, problem = None, None
         try:
-            # first in a child: the kinematics library may crash on a hostile file
-            run_isolated('skin_reflex.core.model_tile:check_model_text', {
-                'urdf_text': text, 'su_ids': list(smmap.su_ids),
-                'dof_names': list(smmap.dof_names), 'joint_name_map': names.entries()},
+            # first in a child: the kinematics library may crash on a hostile file, which
+            # only the child reads; it answers the URDF without what the model needs not
+            checked = run_isolated('skin_reflex.core.model_tile:check_model', {
+                'su_ids': list(smmap.su_ids), 'dof_names': list(smmap.dof_names),
+                'joint_name_map': names.entries(), 'urdf_text': text,
+                'path': None if text is not None else path},
                 MODEL_CHECK_TIMEOUT_S, 'the skin model', cancelled=lambda: self.closing,
                 errors=(RobotModelError, SkinUrdfError))
-            model = SkinModel(text, smmap.su_ids, smmap.dof_names, names)
+            model = SkinModel(checked['text'], smmap.su_ids, smmap.dof_names, names)
             if model.missing:
                 node.get_logger().warn(f'the skin model has no units {model.missing} of the '
                                        'map: their rows of its tiles are zero')
@@ -179,7 +176,7 @@ class SkinModelPort:
         self.publish_status()
 
     def publish_status(self):
-        if self.text is None and self.problem is None:
+        if self.text_from is None:
             return          # no skin model, and none was asked for: nothing to say
         msg = DiagnosticArray(status=[self.status])
         msg.header.stamp = self.node.get_clock().now().to_msg()
@@ -213,9 +210,8 @@ class SkinModelPort:
             with node.state_lock:
                 snapshot = node.smmap.copy()
             robot = node.settings.robot_urdf
-            robot_text = read_text(robot, 'robot_urdf', CalibrationError)
             mounts, text, ignored = calibrate_isolated(
-                robot_text, snapshot, node.joint_names.entries(), robot,
+                robot, snapshot, node.joint_names.entries(), 'robot_urdf',
                 cancelled=lambda: self.closing)
             path = self.path()
             write_text(path, text, keep=((node.map_file, 'the map file (map_file)'),

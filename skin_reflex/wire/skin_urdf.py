@@ -41,8 +41,10 @@ def parse(text, source='the URDF'):
     parser = ElementTree.XMLPullParser(events=('start', 'end'))
     depth, root = 0, None
     try:
-        for offset in range(0, max(len(text), 1), 1 << 16):
-            parser.feed(text[offset:offset + (1 << 16)])
+        # in pieces, so that other threads run between them; large ones: a token that
+        # spans pieces (a comment of megabytes) is scanned again with each one
+        for offset in range(0, max(len(text), 1), PARSE_PIECE):
+            parser.feed(text[offset:offset + PARSE_PIECE])
             for event, element in parser.read_events():
                 if event == 'end':
                     depth -= 1
@@ -64,6 +66,7 @@ def parse(text, source='the URDF'):
 
 
 MAX_XML_DEPTH = 100
+PARSE_PIECE = 1 << 22
 MAX_FILE_BYTES = 64 * 1024 * 1024
 MAX_POSITION_M = 100.0
 MAX_MOVING_JOINTS = 200
