@@ -177,24 +177,25 @@ class Mixer:
         dt = self.elapsed_s('accel', 0.001 * len(frames), now) / len(frames)
         for accel in frames:
             self.rho['vibration'][:] = self.impact.update(accel, dt)
-            self.say_ended('vibration', self.impact.ended, self.settings.impact_max_s,
-                           'an impact is a change: a vibration that lasts is none')
+            self.say_ended('vibration', self.impact.ended,
+                           f'{self.settings.impact_max_s:g} s of vibration without a pause (an '
+                           'impact is a change: a vibration that lasts is none)')
 
     def update_chill(self, temperature, now):
         """Update the chill reaction with a temperature frame (the union's, deg C)."""
         if 'temperature' in self.rho:
             dt = self.elapsed_s('temp', 0.0, now)
             self.rho['temperature'][:] = self.chill.update(temperature, dt)
-            self.say_ended('temperature', self.chill.ended, self.settings.chill_max_s,
-                           'the temperature it rests at is its normal now')
+            self.say_ended('temperature', self.chill.ended,
+                           f'{self.settings.chill_max_s:g} s without a further change (the '
+                           'temperature it rests at is its normal now)')
 
-    def say_ended(self, modality, ended, max_s, why):
+    def say_ended(self, modality, ended, why):
         """Say which units' reaction of a modality ended at its time bound (counted)."""
         if np.count_nonzero(ended):
             self.frame_warnings(
                 f'{modality} reaction of units {np.asarray(self.su_ids)[ended].tolist()} ended'
-                f' after {max_s:g} s without a further change ({why}): no {modality} '
-                'reaction from them')
+                f' after {why}: no {modality} reaction from them')
 
     def forget_stale_reactions(self, now):
         """

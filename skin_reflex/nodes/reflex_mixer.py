@@ -275,7 +275,7 @@ class ReflexMixer(Node):
 
     def on_tile_info(self, msg):
         if msg.data == self.tile_info_text:
-            info = self.tile_info   # the same info again (every 100 ms): YAML costs milliseconds
+            info = self.tile_info   # the same info again (each selection): YAML is slow to parse
         else:
             try:
                 info = parse_tile_info(msg.data)
