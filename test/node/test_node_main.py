@@ -110,3 +110,69 @@ def test_sigints_that_keep_coming_while_a_node_ends_leave_its_exit_code_0(tmp_pa
                 process.wait()
         assert process.returncode == 0, (process.returncode, output[-2000:])
         assert 'Traceback' not in output, output[-2000:]
+
+
+COMMANDER = """
+import sys, threading
+import rclpy
+from rclpy.node import Node
+from skin_reflex.ros import messages
+from skin_reflex.ros.node_main import last_words, run
+from std_msgs.msg import Float64MultiArray
+
+class Commander(Node):
+    '''Commands the arm at 200 Hz until it closes; its stop goes out as it does.'''
+
+    def __init__(self):
+        super().__init__('commander')
+        self.pub = self.create_publisher(Float64MultiArray, messages.COMMANDS,
+                                         messages.RELIABLE)
+        self.timer = self.create_timer(0.005, lambda: self.pub.publish(
+            Float64MultiArray(data=[0.3, -0.2])))
+        if {external}:     # the context shut down from outside, as a launch's teardown may
+            threading.Timer(2.0, rclpy.shutdown).start()
+
+    def close(self):
+        self.timer.cancel()
+        print('matched', last_words(self, self.pub, Float64MultiArray(data=[0.0, 0.0])),
+              flush=True)
+
+sys.exit(run(Commander))
+"""
+
+
+def test_last_words_stop_the_arm_after_a_signal_and_after_an_external_shutdown(tmp_path):
+    """A node that commanded the arm sends its stop last, on its publisher or a new one."""
+    import numpy as np
+    from skin_reflex.bringup.domains import next_domain_id
+    from skin_reflex.bringup.processes import ros_env
+    from skin_reflex.ros import messages
+    from skin_reflex.ros.client import GraphClient
+    from std_msgs.msg import Float64MultiArray
+    domain = next_domain_id()
+    client = GraphClient(env_domain_id=domain)
+    commands = []
+    client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
+                     on_message=lambda msg: commands.append(np.array(msg.data)))
+    try:
+        for external in (False, True):
+            commands.clear()
+            process = subprocess.Popen(
+                [sys.executable, '-c', COMMANDER.format(external=external)],
+                env=dict(ros_env(domain), ROS_HOME=str(tmp_path)), stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT, text=True)
+            try:
+                client.wait(lambda: len(commands) > 20, 30.0, 'commands')
+                if not external:
+                    process.send_signal(signal.SIGINT)
+                client.wait(lambda: process.poll() is not None, 30.0, 'the end')
+                client.spin_for(0.5)
+                output = process.stdout.read()
+            finally:
+                if process.poll() is None:
+                    process.kill()
+                    process.wait()
+            assert process.returncode == 0 and 'matched True' in output, output[-2000:]
+            assert not np.any(commands[-1]) and np.any(commands[-2]), commands[-3:]
+    finally:
+        client.close()
