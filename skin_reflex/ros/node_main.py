@@ -23,7 +23,7 @@ from skin_reflex.ros.sim_clock import close_clock, poll_clock
 # the middleware's teardown gets this long before the process ends anyway (exit code 1)
 TEARDOWN_TIMEOUT_S = 4.0
 # a last message (a node's stop to the arm) waits this long for a reader, then its delivery
-LAST_WORDS_MATCH_S = 1.0
+LAST_WORDS_MATCH_S = 5.0
 LAST_WORDS_ACK_S = 0.5
 _ARGS = {'args': None}      # the command line run() was given, for last_words
 SIGNAL_POLL_S = 0.2

@@ -127,15 +127,21 @@ class Commander(Node):
         super().__init__('commander')
         self.pub = self.create_publisher(Float64MultiArray, messages.COMMANDS,
                                          messages.RELIABLE)
-        self.timer = self.create_timer(0.005, lambda: self.pub.publish(
-            Float64MultiArray(data=[0.3, -0.2])))
-        if {external}:     # the context shut down from outside, as a launch's teardown may
-            threading.Timer(2.0, rclpy.shutdown).start()
+        self.sent = 0
+        self.timer = self.create_timer(0.005, self.command)
+
+    def command(self):
+        self.pub.publish(Float64MultiArray(data=[0.3, -0.2]))
+        self.sent += self.pub.get_subscription_count() > 0
+        if {external} and self.sent == 100:
+            # the context shut down from outside, as a launch's teardown may
+            threading.Thread(target=rclpy.shutdown).start()
 
     def close(self):
         self.timer.cancel()
-        print('matched', last_words(self, self.pub, Float64MultiArray(data=[0.0, 0.0])),
-              flush=True)
+        ok = self.context.ok()
+        print('context ok', ok, 'matched', last_words(
+            self, self.pub, Float64MultiArray(data=[0.0, 0.0])), flush=True)
 
 sys.exit(run(Commander))
 """
@@ -172,7 +178,8 @@ def test_last_words_stop_the_arm_after_a_signal_and_after_an_external_shutdown(t
                 if process.poll() is None:
                     process.kill()
                     process.wait()
-            assert process.returncode == 0 and 'matched True' in output, output[-2000:]
-            assert not np.any(commands[-1]) and np.any(commands[-2]), commands[-3:]
+            assert process.returncode == 0 and 'matched True' in output, (external,
+                                                                          output[-2000:])
+            assert not np.any(commands[-1]) and np.any(commands[-2]), (external, commands[-3:])
     finally:
         client.close()
