@@ -141,7 +141,14 @@ def test_a_touch_of_a_unit_the_robot_lacks_is_answered_on_touch_result(sim):
     client.subscribe(String, '/kuka_sim/touch_result', messages.LATCHED)
     client.wait(lambda: touch.get_subscription_count() > 0, 10.0, 'the sim to match')
     touch.publish(String(data='{units: [99], distance_mm: 1.0, duration_s: 2.0}'))
-    result = yaml.safe_load(client.wait_for_message('/kuka_sim/touch_result', 10.0).data)
+
+    def result():
+        latest = client.latest.get('/kuka_sim/touch_result')
+        return None if latest is None else yaml.safe_load(latest.data)
+    # the latched result of an earlier touch (another test's) may come first
+    client.wait(lambda: result() is not None and '[99]' in str(result()['error']), 10.0,
+                'the answer to this touch')
+    result = result()
     units = list(range(1, 16))
     assert result == {'accepted': False, 'touches': 0, 'robot_units': units,
                       'error': 'touch rejected: touch 0: names units [99] the robot does not '
