@@ -23,8 +23,9 @@ spinning one core beside it.
 """
 
 import argparse
-import multiprocessing
 import os
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -90,20 +91,15 @@ def report(name, beat, start, end):
           f'ms, p99 {1000 * p99:.0f} ms', flush=True)
 
 
-def spin_a_core(seconds):
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        pass
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--tiles', type=int, default=300)
     parser.add_argument('--seconds', type=float, default=5.0)
     parser.add_argument('--busy-loop', action='store_true')
     args = parser.parse_args()
-    if args.busy_loop:
-        multiprocessing.Process(target=spin_a_core, args=(3600.0,), daemon=True).start()
+    # the busy loop as the other benches start it: a process spinning one core
+    busy = (subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            if args.busy_loop else None)
     domain = next_domain_id()
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -180,6 +176,9 @@ def main():
         finally:
             bringup.stop()
             client.close()
+            if busy is not None:
+                busy.kill()
+                busy.wait()
 
 
 if __name__ == '__main__':

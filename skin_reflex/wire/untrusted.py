@@ -37,7 +37,8 @@ def read_bytes(path, what, error=ValueError, max_bytes=MAX_FILE_BYTES):
     except OSError as err:
         raise error(f'cannot read {what} {path}: {err.strerror}') from None
     try:
-        mode, size = os.fstat(fd).st_mode, os.fstat(fd).st_size
+        status = os.fstat(fd)
+        mode, size = status.st_mode, status.st_size
         if not stat.S_ISREG(mode):
             raise error(f'{what} {path} is {kind_of(mode)}, not a regular file: not read')
         if size > max_bytes:
