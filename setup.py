@@ -33,14 +33,9 @@ setup(
     description='Self-organizing sensory-motor map for low-level touch reactions.',
     license='Apache-2.0',
     tests_require=['pytest'],
-    entry_points={
-        'console_scripts': [
-            'kuka_sim = skin_reflex.nodes.kuka_sim:main',
-            'skin_bridge = skin_reflex.nodes.skin_bridge:main',
-            'pose_explorer = skin_reflex.nodes.pose_explorer:main',
-            'map_server = skin_reflex.nodes.map_server:main',
-            'reflex_mixer = skin_reflex.nodes.reflex_mixer:main',
-            'reflex_path = skin_reflex.nodes.reflex_path:main',
-        ],
-    },
+    # each executable is scripts/skin_reflex_node under its node's name (a link to it):
+    # its first lines take a Ctrl-C over before the interpreter reads anything more
+    scripts=[os.path.join('scripts', name) for name in (
+        'kuka_sim', 'skin_bridge', 'pose_explorer', 'map_server', 'reflex_mixer',
+        'reflex_path')],
 )

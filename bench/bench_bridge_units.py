@@ -25,8 +25,8 @@ from bench_sim_bridge import cpu_seconds
 from diagnostic_msgs.msg import DiagnosticArray
 from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.processes import Bringup
+from skin_reflex.clients.graph_client import GraphClient
 from skin_reflex.ros import messages
-from skin_reflex.ros.client import GraphClient
 from skin_reflex.wire import datagram
 from std_msgs.msg import Float32MultiArray
 

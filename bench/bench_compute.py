@@ -78,8 +78,8 @@ def bench_mixer(frames):
     import logging
     from skin_reflex.core.joint_names import JointNames
     from skin_reflex.core.mixer import Mixer
-    from skin_reflex.ros.parameters import MODALITIES_PARAMETER, REFLEX_MIXER
-    from skin_reflex.ros.params import Settings
+    from skin_reflex.ros.parameters.tables import MODALITIES_PARAMETER, REFLEX_MIXER
+    from skin_reflex.ros.parameters.schema import Settings
     settings = Settings(**{row.name: row.default for row in REFLEX_MIXER})
     settings.max_tile_distance_rad = 100.0
     modalities = MODALITIES_PARAMETER.default
@@ -120,7 +120,7 @@ def bench_tile(path, repeats=5):
     from skin_reflex.core.regression import regress_jacobians
     from skin_reflex.core.weights import lateral_weights
     from skin_reflex.core.exploration import fill_gaps, record_motion
-    from skin_reflex.ros.parameters import POSE_EXPLORER
+    from skin_reflex.ros.parameters.tables import POSE_EXPLORER
     defaults = {p.name: p.default for p in POSE_EXPLORER}
     trace = np.load(path)
     su_ids, joints = trace['su_ids'].tolist(), trace['joints'].tolist()

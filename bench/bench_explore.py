@@ -24,10 +24,10 @@ import tempfile
 import numpy as np
 from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.processes import Bringup, start_system
+from skin_reflex.clients.graph_client import GraphClient
 from skin_reflex.core.compare import compare_tile
 from skin_reflex.core.smmap import SensoryMotorMap
-from skin_reflex.ros.client import GraphClient
-from skin_reflex.ros.params import SKIN_PORT_BASE
+from skin_reflex.ros.parameters.schema import SKIN_PORT_BASE
 from skin_reflex.ros.paths import default_urdf
 from skin_reflex.sim.kinematics import Kinematics
 from std_srvs.srv import Trigger

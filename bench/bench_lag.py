@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 from skin_reflex.core.regression import MAX_LAG_S, regress_jacobians, regress_simultaneous
-from skin_reflex.ros.parameters import POSE_EXPLORER
+from skin_reflex.ros.parameters.tables import POSE_EXPLORER
 from skin_reflex.ros.paths import default_urdf, share_path
 from skin_reflex.sim.in_process import InProcessExplorer, RATE_HZ
 from skin_reflex.wire.poses import load_poses

@@ -29,10 +29,10 @@ import time
 import numpy as np
 from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.processes import Bringup
+from skin_reflex.clients.graph_client import GraphClient
 from skin_reflex.core.reaction import (DEFAULT_PSI, PROXIMITY_FULL_SCALE_TICKS,
                                        PROXIMITY_THRESHOLD_TICKS)
 from skin_reflex.ros import messages, scheduling
-from skin_reflex.ros.client import GraphClient
 from skin_reflex.ros.messages import to_multiarray
 from skin_reflex.ros.polling import PolledReader
 from std_msgs.msg import Float32MultiArray, Float64MultiArray, String, UInt16MultiArray

@@ -34,11 +34,11 @@ import numpy as np
 from sensor_msgs.msg import JointState
 from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.processes import Bringup
+from skin_reflex.clients.graph_client import GraphClient
 from skin_reflex.core.compare import ideal_lateral
 from skin_reflex.core.robot_model import RobotModel
 from skin_reflex.core.smmap import SensoryMotorMap, Tile
 from skin_reflex.ros import messages
-from skin_reflex.ros.client import GraphClient
 from skin_reflex.ros.paths import default_urdf
 from skin_reflex.sim.random_skin import random_skin
 from std_msgs.msg import String

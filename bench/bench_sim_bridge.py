@@ -33,10 +33,11 @@ from rosgraph_msgs.msg import Clock
 from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.plan import system_nodes
 from skin_reflex.bringup.processes import Bringup
+from skin_reflex.clients import bag_session
+from skin_reflex.clients.graph_client import GraphClient
 from skin_reflex.core.frame_assembly import BAD
 from skin_reflex.demo.trials import TOUCH
-from skin_reflex.ros import bag_session, scheduling
-from skin_reflex.ros.client import GraphClient
+from skin_reflex.ros import scheduling
 from skin_reflex.ros.messages import datagram_counters
 from skin_reflex.ros.messages import stamp_to_s
 from skin_reflex.wire.touch import touch_yaml

@@ -33,11 +33,11 @@ import time
 import numpy as np
 from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.processes import Bringup, start_system
+from skin_reflex.clients.graph_client import GraphClient
 from skin_reflex.core.reaction import PROXIMITY_THRESHOLD_TICKS
 from skin_reflex.ros import messages, scheduling
 from skin_reflex.ros.cdr import FixedLayout
-from skin_reflex.ros.client import GraphClient
-from skin_reflex.ros.params import SKIN_PORT_BASE
+from skin_reflex.ros.parameters.schema import SKIN_PORT_BASE
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.wire.touch import touch_yaml
 from std_msgs.msg import Float32MultiArray, Float64MultiArray, String, UInt16MultiArray

@@ -31,7 +31,7 @@ def domain_id():
 def graph(domain_id, tmp_path_factory):
     """Yield (bringup, client) in one isolated domain; stop every node afterwards."""
     from skin_reflex.bringup.processes import Bringup
-    from skin_reflex.ros.client import GraphClient
+    from skin_reflex.clients.graph_client import GraphClient
     bringup = Bringup(domain_id, str(tmp_path_factory.mktemp('logs')))
     client = GraphClient(env_domain_id=domain_id)
     try:

@@ -1,5 +1,5 @@
 """
-ROS domains of their own for tests and benches, apart from every other run on the machine.
+ROS domains of their own for the demo, the tests and the benches, apart from every other run.
 
 Two runs of the suite on one machine (a developer's beside CI) would otherwise share
 domains and UDP ports, and each would command the other's nodes: ``next_domain_id``
@@ -11,20 +11,35 @@ import itertools
 import os
 import tempfile
 
+from skin_reflex.ros.parameters.schema import SKIN_PORT_BASE
+
 _domains = itertools.count(10 + (os.getpid() % 60) * 3)
 
 
-# Fast DDS's ports of domain d are 7400 + 250 d and up (+10 + 2 pid and +11 + 2 pid: a
-# participant's unicast metatraffic and user traffic; on LOCALHOST its discovery
-# announcements go to those ports of every participant id in range, whether or not one
-# is there). test_colcon_build puts the skin on 47500 + d: for domain 161 that is 47661,
-# the port the domain's own first participant takes (seen in CI: "cannot listen on
-# 127.0.0.1:47661: Address already in use"). The nodes' default skin port, 47800 + d for
-# the test domains 10..199, lies in domain 161's range (47650-47899) and domain 162's
-# (47900-48149): a test domain 162 announces onto another test's default skin ports
-# (seen in CI: 4 foreign datagrams at a bridge of test_two_systems_in_two_domains_stay_
-# apart that expects none). No other test domain meets a skin port
-DDS_DOMAINS_ON_SKIN_PORT = {161, 162}
+FIRST, COUNT = 10, 190     # the domains handed out: 10 .. 199
+
+
+def dds_ports(domain):
+    """
+    Return the range of UDP ports Fast DDS takes for a domain: 7400 + 250 d and up.
+
+    Within it are each participant's unicast ports (+10 + 2 pid, +11 + 2 pid); on
+    LOCALHOST a domain's discovery announcements go to those of every participant id in
+    range, whether or not one is there.
+    """
+    return range(7400 + 250 * domain, 7400 + 250 * (domain + 1))
+
+
+def meets_skin_ports(domain):
+    """
+    Return True when a domain's DDS ports hold the default skin port of a handed-out one.
+
+    A node's default skin port is ``SKIN_PORT_BASE`` + its domain id: a system in such a
+    domain would take, or announce onto, the skin port of another system's domain.
+    """
+    ports = dds_ports(domain)
+    return any(SKIN_PORT_BASE + d in ports for d in range(FIRST, FIRST + COUNT))
+
 
 # the domain ids this process holds: a lock file each, released when the process ends
 _held = []
@@ -38,9 +53,9 @@ def next_domain_id():
     domains and UDP ports, and each would command the other's nodes: a lock file per
     domain, held while this process lives, keeps them apart.
     """
-    for _ in range(190):
-        domain = 10 + (next(_domains) - 10) % 190
-        if domain in DDS_DOMAINS_ON_SKIN_PORT:
+    for _ in range(COUNT):
+        domain = FIRST + (next(_domains) - FIRST) % COUNT
+        if meets_skin_ports(domain):
             continue
         lock = open(os.path.join(tempfile.gettempdir(), f'skin_reflex_test_domain_{domain}.lock'),
                     'w')

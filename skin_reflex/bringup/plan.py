@@ -71,7 +71,7 @@ def rviz_description(map_file=''):
     file (``python -m skin_reflex map calibrate`` or ``~/calibrate`` writes it).
     """
     from skin_reflex.ros.paths import default_map_file, default_urdf
-    from skin_reflex.ros.skin_model_port import beside_map
+    from skin_reflex.wire.skin_urdf import beside_map
     model = beside_map(map_file or default_map_file())
     return model if os.path.exists(model) else default_urdf()
 

@@ -2,7 +2,7 @@
 ``record``, ``replay`` and ``bag-info``: rosbag2 bags of a running session, without ros2 bag.
 
 On the graph of ``ROS_DOMAIN_ID``, as ``ros2 bag record``, ``play`` and ``info`` do (which
-the PyPI install lacks): ``ros.bag_session`` records and plays, ``wire.bag`` reads and
+the PyPI install lacks): ``clients.bag_session`` records and plays, ``wire.bag`` reads and
 writes the bags. A missing or damaged bag: one ``error:`` line and exit code 2.
 ``bag-info`` imports no node, no simulator and no matplotlib.
 """
@@ -37,7 +37,7 @@ def add_parser(commands):
 
 def on_graph(name, action):
     """Run action(client) with a client of the ROS_DOMAIN_ID graph; a BagError: exit 2."""
-    from skin_reflex.ros.client import GraphClient
+    from skin_reflex.clients.graph_client import GraphClient
     from skin_reflex.wire.bag import BagError
     client = GraphClient(name)
     try:
@@ -51,7 +51,7 @@ def on_graph(name, action):
 
 def record(args):
     """Record topics of the graph into a bag; return the exit code."""
-    from skin_reflex.ros import bag_session
+    from skin_reflex.clients import bag_session
 
     def action(client):
         counts = bag_session.record(client, args.out, args.topics or bag_session.SESSION_TOPICS,
@@ -65,7 +65,7 @@ def record(args):
 
 def replay(args):
     """Play a bag's messages again; return the exit code."""
-    from skin_reflex.ros import bag_session
+    from skin_reflex.clients import bag_session
 
     def action(client):
         count = bag_session.replay(client, args.bag, args.topics, args.rate, progress=print,

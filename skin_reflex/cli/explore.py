@@ -37,7 +37,7 @@ def add_parser(commands):
 
 def run(args):
     """Explore the poses of a poses file on a URDF; return the exit code."""
-    from skin_reflex.cli.system import explore_poses, running_system
+    from skin_reflex.bringup.system import explore_poses, running_system
     from skin_reflex.core.exploration import check_excitation
     from skin_reflex.wire.poses import load_poses
     from skin_reflex.sim.robot import SimError, SimulatedArm

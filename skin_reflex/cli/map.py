@@ -4,7 +4,7 @@
 - ``compare --urdf FILE --map FILE [--json]``: every tile against the kinematics of the
   URDF it was learned on (``sim.map_compare``);
 - ``rebuild BAG --out FILE``: the tiles of the explorations a bag holds, computed again
-  offline (``ros.map_rebuild``), with the method used online or another;
+  offline (``clients.map_rebuild``), with the method used online or another;
 - ``rename-joints --map FILE [--out FILE] OLD=NEW ...``: the map's joints renamed, e.g.
   the sim's to a real arm driver's (the file replaced atomically);
 - ``calibrate --robot ROBOT.urdf --map FILE --out SKIN.urdf [--json]``: where each unit
@@ -68,7 +68,7 @@ def compare(args):
 
 def rebuild(args):
     """Rebuild a bag's tiles into a new map file; return the exit code."""
-    from skin_reflex.ros import map_rebuild
+    from skin_reflex.clients import map_rebuild
     return map_rebuild.main(args)
 
 

@@ -14,6 +14,6 @@ def add_parser(commands):
 
 def run(args):
     """Print the text; return the exit code."""
-    from skin_reflex.ros.parameter_file import markdown_text, parameter_file_text
+    from skin_reflex.ros.parameters.documents import markdown_text, parameter_file_text
     sys.stdout.write(markdown_text() if args.markdown else parameter_file_text())
     return 0

@@ -28,8 +28,7 @@ keeps the rules:
   spell outlasts a try or two). The arm keeps the old velocity meanwhile, or stops on
   its command timeout, and the jump back onto the pattern is an acceleration that eq. 6
   can take for the pattern's own: every sign of the joint's column flipped, and a touch
-  moved the unit towards the hand (CI; a hold of 60 ms near the pattern's end did it on
-  the sim, none of 50 ms or less);
+  moved the unit towards the hand;
 - a record that its joint motion does not explain (the regression leaves over
   ``max_unexplained`` of what the motion should explain: frames that lagged the joint
   states beyond the regression's search, ``core.regression``) is played again,
@@ -216,7 +215,7 @@ class Exploration:
 
         ``port`` has next_tick(timeout_s), command(velocities), frame_count(), su_ids(),
         begin_record(), recorded_frames(), end_record(frames), max_proximity(), idle(),
-        last_stamp_s() and progress(text) (``ros.exploration_port``); ``joint_names``:
+        last_stamp_s() and progress(text) (``nodes.pose_explorer_port``); ``joint_names``:
         the map's name of each robot joint (``core.joint_names``).
         """
         self.port, self.settings, self.joint_names = port, settings, joint_names

@@ -23,7 +23,7 @@ Jacobians (``normal_dls``); the command is scaled as a whole into the velocity l
 
 Each method that may command returns the command to publish, or None. The node (``nodes/
 reflex_mixer.py``) holds one lock around every call; ``settings`` is read live, by the
-parameters' own names (``skin_reflex.ros.params``). States are said once as they begin,
+parameters' own names (``skin_reflex.ros.parameters.schema``). States are said once as they begin,
 then every ``STATE_PERIOD_S`` (``core.counted_log``).
 """
 
@@ -409,7 +409,7 @@ class Mixer:
         """Return the joint velocity command of the current reactions (command order)."""
         self.unit_reaction = reaction.superpose_unit_reactions(self.psi_matrix(),
                                                                self.rho_matrix)  # eq. 7
-        if not np.count_nonzero(self.unit_reaction):    # (a third of .any()'s cost)
+        if not np.count_nonzero(self.unit_reaction):    # (cheaper than .any())
             return self.zeros()    # no unit reacts: eq. 8 gives zero
         problem = self.tile_problem(now)
         if problem is not None:
@@ -521,7 +521,7 @@ class Mixer:
         """
         if command.size == 0:
             return None
-        idle = not np.count_nonzero(command)     # a third of .any()'s cost
+        idle = not np.count_nonzero(command)     # cheaper than .any()
         if idle and not force and now - self.last_publish_s < self.settings.keepalive_period_s:
             return None
         self.last_publish_s, self.last_command = now, command

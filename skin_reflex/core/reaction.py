@@ -182,8 +182,8 @@ def superpose_unit_reactions(psi, rho):
     rho = np.asarray(rho, dtype=np.float64)
     if psi.shape != rho.shape:
         raise ValueError(f'psi {psi.shape} and rho {rho.shape} must have the same shape')
-    # a self-comparison finds NaN; ufuncs and np.count_nonzero (a third of .all()'s cost
-    # on a frame): a few microseconds a frame
+    # a self-comparison finds NaN; ufuncs and np.count_nonzero, cheaper than .all() on
+    # every frame
     if np.count_nonzero(rho != rho):
         rho = np.where(rho == rho, rho, 0.0)
     # a product with ones: a sum along the short axis (or an einsum) costs several times

@@ -81,8 +81,8 @@ def calibration_report(map_file, urdf, out):
     """Write calibration.md and the far pose's picture; return (rows, picture path)."""
     from skin_reflex.core.calibration import Mount, mount_errors
     from skin_reflex.core.robot_model import RobotModel
-    from skin_reflex.ros.skin_model_port import beside_map
     from skin_reflex.sim.picture import calibration_picture
+    from skin_reflex.wire.skin_urdf import beside_map
     with open(urdf, encoding='utf-8') as f:
         truth = RobotModel(f.read())
     with open(beside_map(map_file), encoding='utf-8') as f:

@@ -21,7 +21,7 @@ import yaml
 
 def play_demo(bringup, client, scenarios):
     """Explore the key poses, play the touch scenarios under each reaction; return them."""
-    from skin_reflex.cli.system import explore_poses
+    from skin_reflex.bringup.system import explore_poses
     from skin_reflex.core.names import REACTIONS
     from skin_reflex.demo.trials import TouchTrials
     from std_srvs.srv import Trigger
@@ -66,7 +66,7 @@ def play_demo(bringup, client, scenarios):
 
 def run(out):
     """Run the demo, its report in the folder out; return the exit code."""
-    from skin_reflex.cli.system import running_system
+    from skin_reflex.bringup.system import running_system
     from skin_reflex.core.smmap import MapError, SensoryMotorMap
     from skin_reflex.demo import report
     from skin_reflex.demo.far_touch import calibration_report, far_touches, STILL_MM

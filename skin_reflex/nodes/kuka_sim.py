@@ -25,8 +25,8 @@ from sensor_msgs.msg import JointState
 from skin_reflex.ros import messages
 from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.node_main import run, StartupError
-from skin_reflex.ros.parameters import KUKA_SIM
-from skin_reflex.ros.params import declare_table
+from skin_reflex.ros.parameters.schema import declare_table
+from skin_reflex.ros.parameters.tables import KUKA_SIM
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.sim.robot import DEFAULT_POSE, SimError, SimulatedArm
 from skin_reflex.sim.skin import SimulatedSkin, TouchScriptPlayer
@@ -50,22 +50,22 @@ class KukaSim(Node):
     def __init__(self):
         super().__init__('kuka_sim')
         # live ones (command_timeout_s, real_time_factor) read by the loop as they change
-        self.p = p = declare_table(self, KUKA_SIM)
+        self.settings = p = declare_table(self, KUKA_SIM)
         try:
-            self.arm = SimulatedArm(p['urdf'], p['time_step_s'], p['velocity_lag_s'],
-                                    p['max_force_scale'], p['gui'])
+            self.arm = SimulatedArm(p.urdf, p.time_step_s, p.velocity_lag_s,
+                                    p.max_force_scale, p.gui)
         except SimError as err:
             raise StartupError(str(err)) from None
-        joints = list(p['joints']) or list(self.arm.joint_names)
+        joints = list(p.joints) or list(self.arm.joint_names)
         unknown = [j for j in joints if j not in self.arm.joint_names]
         if unknown:
             self.arm.close()
-            raise StartupError(f'joints {unknown} are not movable joints of {p["urdf"]} '
+            raise StartupError(f'joints {unknown} are not movable joints of {p.urdf} '
                                f'({self.arm.joint_names})')
         self.joints = joints
         self.command_index = np.array([self.arm.joint_names.index(j) for j in joints])
         self.command_limits = self.arm.velocity_limits[self.command_index]
-        start = list(p['initial_positions'])
+        start = list(p.initial_positions)
         if not start:
             start = (list(DEFAULT_POSE) if len(self.arm.joint_names) == len(DEFAULT_POSE)
                      else [0.0] * len(joints))
@@ -76,8 +76,8 @@ class KukaSim(Node):
         pose = np.zeros(self.arm.n_joints)
         pose[self.command_index] = start
         self.arm.reset(pose)
-        self.skin = SimulatedSkin(self.arm, accel_noise_m_s2=p['accel_noise_m_s2'],
-                                  seed=p['seed'])
+        self.skin = SimulatedSkin(self.arm, accel_noise_m_s2=p.accel_noise_m_s2,
+                                  seed=p.seed)
         self.skin.update()
         self.lock = threading.Lock()
         self.last_command = np.zeros(self.arm.n_joints)
@@ -92,18 +92,18 @@ class KukaSim(Node):
 
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         # each unit's bridge: one port, or blocks of units to several (skin branches)
-        ports = list(p['skin_ports']) or [p['skin_port']]
+        ports = list(p.skin_ports) or [p.skin_port]
         if not all(0 < port < 65536 for port in ports):
             raise StartupError(f'skin_ports must be UDP ports, got {ports}')
         n_units = len(self.skin.su_ids)
-        skin_targets = [(p['skin_address'], ports[k * len(ports) // n_units])
+        skin_targets = [(p.skin_address, ports[k * len(ports) // n_units])
                         for k in range(n_units)]
         # one datagram a unit and step, all sent in one system call
         self.datagrams = datagram.DatagramBatch(self.skin.su_ids)
         try:
             self.sender = DatagramSender(self.socket, self.datagrams, skin_targets)
         except OSError as err:
-            raise StartupError(f'skin_address {p["skin_address"]!r}: {err}') from None
+            raise StartupError(f'skin_address {p.skin_address!r}: {err}') from None
         self.joint_state_pub = self.create_publisher(JointState, messages.JOINT_STATES,
                                                      messages.RELIABLE)
         self.clock_pub = self.create_publisher(Clock, messages.CLOCK, 10)
@@ -125,8 +125,8 @@ class KukaSim(Node):
         self.release_srv = self.create_service(Trigger, '~/release_touch', self.on_release)
         self.script_srv = self.create_service(Trigger, '~/play_touch_script', self.on_script)
         self.get_logger().info(
-            f'from {p["urdf"]}: {len(joints)} joints {joints}, {len(self.skin.su_ids)} skin '
-            f'units {self.skin.su_ids}, skin datagrams to {p["skin_address"]} port'
+            f'from {p.urdf}: {len(joints)} joints {joints}, {len(self.skin.su_ids)} skin '
+            f'units {self.skin.su_ids}, skin datagrams to {p.skin_address} port'
             f'{"s" if len(ports) > 1 else ""} {", ".join(str(port) for port in ports)}')
         self.running = True
         self.loop_thread = threading.Thread(target=self.loop, daemon=True)
@@ -213,7 +213,7 @@ class KukaSim(Node):
         return response
 
     def on_script(self, request, response):
-        path = self.get_parameter('touch_script').value
+        path = self.settings.touch_script
         if not path:
             response.success = False
             response.message = ('no touch_script set: ros2 param set /kuka_sim touch_script '
@@ -235,8 +235,8 @@ class KukaSim(Node):
     def loop(self):
         """Step the world at the sim's pace until the node shuts down."""
         dt = self.arm.time_step_s
-        self.js_every = max(1, round(1.0 / (self.p['joint_state_rate_hz'] * dt)))
-        self.clock_every = max(1, round(1.0 / (self.p['clock_rate_hz'] * dt)))
+        self.js_every = max(1, round(1.0 / (self.settings.joint_state_rate_hz * dt)))
+        self.clock_every = max(1, round(1.0 / (self.settings.clock_rate_hz * dt)))
         self.poses_every = max(1, round(0.01 / dt))
         wall_start, sim_start = time.monotonic(), self.arm.time_s
         step = 0
@@ -252,7 +252,7 @@ class KukaSim(Node):
                 if not rclpy.ok() or not self.running:
                     return
                 raise
-            rtf = self.p.real_time_factor
+            rtf = self.settings.real_time_factor
             if rtf > 0.0:
                 ahead = (self.arm.time_s - sim_start) / rtf - (time.monotonic() - wall_start)
                 if ahead > 0.0:
@@ -284,13 +284,13 @@ class KukaSim(Node):
         the mixer on each skin frame); should none come within ``lockstep_timeout_s``,
         the commander is taken to be gone and the sim runs free until the next command.
         """
-        deadline = time.monotonic() + self.p['lockstep_timeout_s']
+        deadline = time.monotonic() + self.settings.lockstep_timeout_s
         while self.running:
             left = deadline - time.monotonic()
             if left <= 0.0:
                 self.commander_waited = False
                 self.get_logger().info(
-                    f'lockstep: no command for {self.p["lockstep_timeout_s"]:g} s of wall '
+                    f'lockstep: no command for {self.settings.lockstep_timeout_s:g} s of wall '
                     'time: running free until the next one')
                 return
             # a wait set may wake without a message: only a command taken is an answer
@@ -306,13 +306,13 @@ class KukaSim(Node):
             self.check_source(taken[1])
             self.on_command(taken[0])   # in order: each bad one is rejected and logged
             # in lockstep, a commander is waited for from now on
-            self.commander_waited = self.p['lockstep']
+            self.commander_waited = self.settings.lockstep
             taken = self.command_sub.take_with_info()
         return count
 
     def step_once(self):
         """Apply the command (or stop on timeout), step physics, send the skin's samples."""
-        timeout = self.p.command_timeout_s
+        timeout = self.settings.command_timeout_s
         self.take_commands()
         with self.lock:
             if self.arm.time_s - self.last_command_s > timeout:

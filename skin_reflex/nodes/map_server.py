@@ -35,7 +35,7 @@ index -1 and distance 0 in the info; ``auto`` does so only where no explored til
 within ``model_distance_rad``. The model never comes from ``robot_description``: under
 RViz that topic carries the sim's URDF, whose skin is the sim's ground truth.
 ``~/calibrate`` runs in an executor thread of its own, its work in a child process
-(``ros.skin_model_port``), beside the selection; a call while it runs is answered at
+(``nodes.map_server_skin_model``), beside the selection; a call while it runs is answered at
 once ("busy"). A model that contradicts the explored tiles at some units gives those
 no reflex (``silenced`` in the info, and ``/diagnostics``); one that does at most is
 refused.
@@ -53,10 +53,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from skin_reflex.core.smmap import EXPLORED, MapError, SensoryMotorMap, SKIN_MODEL
-from skin_reflex.ros import messages, skin_model_port
+from skin_reflex.nodes import map_server_skin_model
+from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, use_sim_time_by_default
-from skin_reflex.ros.parameters import MAP_SERVER
-from skin_reflex.ros.params import declare_table, joint_names
+from skin_reflex.ros.parameters.schema import declare_table, joint_names
+from skin_reflex.ros.parameters.tables import MAP_SERVER
 from skin_reflex.ros.paths import default_map_file
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.ros.sources import from_node, resolve_node, SourcedInputs
@@ -81,14 +82,12 @@ class MapServer(Node):
         super().__init__('map_server')
         use_sim_time_by_default(self)
         self.settings = p = declare_table(self, MAP_SERVER)
-        self.joint_state_timeout_s = p['joint_state_timeout_s']
-        self.joint_names = joint_names(self, p['joint_name_map'])
+        self.joint_names = joint_names(self, p.joint_name_map)
         self.robot_joints = None      # the names of the last /joint_states
         self.smmap = SensoryMotorMap()
-        self.map_file = p['map_file']
         # a file that exists but could not be loaded is never saved over
         self.unreadable_file = None
-        self.load(self.map_file)
+        self.load(p.map_file)
         self.add_pre_set_parameters_callback(self.default_parameters)
         self.add_post_set_parameters_callback(self.apply_parameters)
         # the joint state read and the map, written by the timer, a time jump (the clock
@@ -112,16 +111,16 @@ class MapServer(Node):
                                             messages.SENSOR_LATEST)
         self.inputs = SourcedInputs(self, 'inputs')
         self.inputs.subscribe(String, messages.NEW_TILE, messages.RELIABLE, self.on_new_tile,
-                              from_node(resolve_node(self, p['explorer_node'])), 'a new tile')
+                              from_node(resolve_node(self, p.explorer_node)), 'a new tile')
         self.inputs.start()
         self.save_srv = self.create_service(Trigger, '~/save', self.on_save)
         self.clear_srv = self.create_service(Trigger, '~/clear', self.on_clear)
         self.time_jump = messages.on_time_jump_back(self, self.on_time_jump)
-        self.skin_model = skin_model_port.SkinModelPort(self)
+        self.skin_model = map_server_skin_model.MapServerSkinModel(self)
         self.calibrate_srv = self.create_service(
             Trigger, '~/calibrate', self.skin_model.on_calibrate,
             callback_group=ReentrantCallbackGroup())
-        self.timer = self.create_timer(p['select_period_s'], self.select)
+        self.timer = self.create_timer(p.select_period_s, self.select)
 
     def on_time_jump(self, back_s):
         """Forget the last joint state: the clock went back (a bag played again)."""
@@ -158,8 +157,8 @@ class MapServer(Node):
         for p in parameters:
             if p.name == 'tile_source':
                 self.skin_model.say_source(p.value)
-            if p.name == 'map_file' and p.value != self.map_file:
-                self.map_file = p.value
+            # (before the settings take the new value: this callback was added after theirs)
+            if p.name == 'map_file' and p.value != self.settings.map_file:
                 self.get_logger().info(f'map_file is now {p.value}: the next save writes '
                                        f'{plural(len(self.smmap), "tile")} there')
 
@@ -177,9 +176,10 @@ class MapServer(Node):
                 self.get_logger().warn(f'joint state ignored: {err}', throttle_duration_sec=5.0)
         if self.positions_s is None:
             return False
-        stale = now - self.positions_s > self.joint_state_timeout_s
+        stale = now - self.positions_s > self.settings.joint_state_timeout_s
         if stale and not self.stale:
-            self.get_logger().warn(f'no /joint_states for {self.joint_state_timeout_s:g} s'
+            self.get_logger().warn(f'no /joint_states for '
+                                   f'{self.settings.joint_state_timeout_s:g} s'
                                    + (': active tile no longer published'
                                       if self.active is not None else ''))
         elif self.stale and not stale:
@@ -254,7 +254,7 @@ class MapServer(Node):
     def save(self):
         """Save the map to map_file atomically; raise OSError saying why it cannot be."""
         with self.save_lock:
-            path = self.map_file
+            path = self.settings.map_file
             if os.path.realpath(path) == self.unreadable_file:
                 raise OSError(f'{path} holds a map that could not be loaded; it is kept as it '
                               'is (set map_file to save elsewhere)')
@@ -266,7 +266,8 @@ class MapServer(Node):
         try:
             self.save()
             response.success = True
-            response.message = f'saved {plural(len(self.smmap), "tile")} to {self.map_file}'
+            response.message = (f'saved {plural(len(self.smmap), "tile")} to '
+                                f'{self.settings.map_file}')
             self.get_logger().info(response.message)
         except OSError as err:
             response.success, response.message = False, f'cannot save: {err}'
@@ -283,13 +284,13 @@ class MapServer(Node):
         except OSError as err:
             response.success = False
             response.message = (f'map cleared in memory ({plural(count, "tile")} gone), but '
-                                f'{self.map_file} could not be saved and still holds what it '
-                                f'held: {err}')
+                                f'{self.settings.map_file} could not be saved and still holds '
+                                f'what it held: {err}')
             self.get_logger().error(response.message)
             return response
         response.success = True
-        response.message = (f'map cleared: {plural(count, "tile")} gone, and {self.map_file} '
-                            'now holds the empty map')
+        response.message = (f'map cleared: {plural(count, "tile")} gone, and '
+                            f'{self.settings.map_file} now holds the empty map')
         self.get_logger().info(response.message)
         return response
 

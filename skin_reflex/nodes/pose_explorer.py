@@ -6,7 +6,7 @@ to each pose of ``key_poses_file`` (a YAML list of ``{joint name: position}``) a
 explores it, ``~/return_to_pose`` drives the arm back to the last explored pose. The
 exploration itself (the patterns, the records, eq. 6 or the regression, the retries and
 aborts) is ``core.exploration``'s, over a port to the arm and the skin
-(``ros.exploration_port``); the tile goes to the map server on
+(``nodes.pose_explorer_port``); the tile goes to the map server on
 ``/sensory_motor_map/new_tile`` and the answer says what was stored, or why nothing was.
 Progress goes to ``~/progress`` (std_msgs/String) and the log.
 
@@ -34,11 +34,11 @@ from rclpy.node import Node
 from skin_reflex.core.exploration import (check_excitation, check_weight_method,
                                           Exploration, ExplorationAborted, pattern_of)
 from skin_reflex.core.pattern import PatternError
+from skin_reflex.nodes.pose_explorer_port import ExplorationPort
 from skin_reflex.ros import messages
-from skin_reflex.ros.exploration_port import ExplorationPort
 from skin_reflex.ros.node_main import last_words, run, StartupError, use_sim_time_by_default
-from skin_reflex.ros.parameters import POSE_EXPLORER
-from skin_reflex.ros.params import declare_table, joint_names
+from skin_reflex.ros.parameters.schema import declare_table, joint_names
+from skin_reflex.ros.parameters.tables import POSE_EXPLORER
 from skin_reflex.ros.polling import helper_arguments, helper_name, HELPER_OPTIONS
 from skin_reflex.ros.skin_branches import SkinBranches
 from skin_reflex.ros.sources import from_publisher_of, SourcedInputs
@@ -54,8 +54,8 @@ from std_srvs.srv import SetBool, Trigger
 MIXER_RENEWAL_S = 0.2
 # a react request the mixer does not answer within MIXER_ANSWER_S is sent again, up to
 # MIXER_TRIES requests: one written before the middleware has matched the mixer's reader
-# of them is lost (the graph says "ready" a little earlier), and the demo once explored
-# both poses beside a mixer that never heard it, its zero commands among the patterns
+# of them is lost (the graph says "ready" a little earlier), and a mixer that never
+# heard it would send its zero commands among the patterns
 MIXER_TRIES = 3
 MIXER_ANSWER_S = 2.0
 TILE_ANSWER_S = 5.0     # the map server's answer to a tile, at the most

@@ -11,7 +11,7 @@ and the tiles come through a thread that takes each with its publisher
 reads, the tile only from ``map_server_node``. The executor serves parameters
 (``psi.<modality>`` and the others), ``~/react`` (SetBool: off is a quiet lease of
 ``quiet_lease_s``), ``~/<modality>/activate``, ``inhibit`` and ``invert`` (Trigger), the
-watchdog and the RViz markers (``ros.markers``). One lock keeps them all apart.
+watchdog and the RViz markers (``nodes.reflex_mixer_markers``). One lock keeps them all apart.
 """
 
 import functools
@@ -23,13 +23,14 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from skin_reflex.core import reaction
+from skin_reflex.core.frame_path import FramePath
 from skin_reflex.core.mixer import check_psi, check_tile, Mixer
+from skin_reflex.nodes.reflex_mixer_markers import SkinMarkers
 from skin_reflex.ros import messages
 from skin_reflex.ros.cdr import FixedLayout
-from skin_reflex.ros.markers import SkinMarkers
 from skin_reflex.ros.node_main import last_words, run, StartupError, use_sim_time_by_default
-from skin_reflex.ros.parameters import MODALITIES_PARAMETER, REFLEX_MIXER
-from skin_reflex.ros.params import declare_row, declare_table, joint_names
+from skin_reflex.ros.parameters.schema import declare_row, declare_table, joint_names
+from skin_reflex.ros.parameters.tables import MODALITIES_PARAMETER, REFLEX_MIXER
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.ros.skin_branches import SkinBranches
 from skin_reflex.ros.sources import from_node, from_publisher_of, resolve_node, SourcedInputs
@@ -56,14 +57,15 @@ def holding_lock(method):
 class ReflexMixer(Node):
     """The paper's reaction controller of every unit, superposed and mapped."""
 
-    def __init__(self, in_process_skin=False):
+    def __init__(self, in_process_skin=False, **node_options):
         """
         Create the mixer, its subscriptions and its reaction loop.
 
         ``in_process_skin``: the skin bridge of the same process hands each frame over
-        (``reflex_path``'s InProcessMixer); no skin frame subscription.
+        (``reflex_path``'s InProcessMixer); no skin frame subscription. ``node_options``
+        go to rclpy's Node (``context``, ``parameter_overrides``).
         """
-        super().__init__('reflex_mixer')
+        super().__init__('reflex_mixer', **node_options)
         self.in_process_skin = in_process_skin
         use_sim_time_by_default(self)
         modalities = list(declare_row(self, MODALITIES_PARAMETER))
@@ -84,8 +86,8 @@ class ReflexMixer(Node):
                            joint_names(self, p.joint_name_map), self.get_logger(),
                            self.get_fully_qualified_name())
         self.mixer.sim_time = self.get_clock().ros_time_is_active
-        self.branches = SkinBranches()      # the union of the skin's branches
-        self.union_prox = self.union_accel = self.union_temp = None
+        self.branches = SkinBranches()      # the skin's branches: their lists and layouts
+        self.path = FramePath(self.mixer)   # every frame's one way to a command
         self.tile_info = self.tile_info_text = None   # the last info parsed, and its text
         self.command_pub = self.create_publisher(Float64MultiArray, messages.COMMANDS,
                                                  messages.RELIABLE)
@@ -219,10 +221,8 @@ class ReflexMixer(Node):
 
     def units_changed(self):
         """Take the union of the branches' unit lists, as it is now."""
-        # the newest frame of every branch, as one (NaN: a branch not heard yet)
-        self.union_prox = self.union_accel = self.union_temp = None
         su_ids, names = self.branches.su_ids, self.branches.names()
-        self.mixer.set_units(su_ids, names, messages.clock_s(self))
+        self.path.set_units(su_ids, names, messages.clock_s(self))
         self.get_logger().info(f'{len(su_ids)} skin units: {su_ids}' + (
             f' (branches {names})' if names != [''] else ''))
 
@@ -232,21 +232,9 @@ class ReflexMixer(Node):
             return []
         return self.branches.read_each(msgs, labels, self.mixer.frame_warnings)
 
-    def read_accel(self, now):
-        """Take the accelerometer frames that arrived and update the impact reaction."""
-        read = self.frames(self.accel_sub.take_all(), ('unit', 'axis'))
-        frames = [values for _, values in read]
-        if len(self.branches) > 1 and read:
-            for branch, values in read:
-                self.union_accel = self.branches.union(self.union_accel, values, branch)
-            frames = [self.union_accel.copy()]   # the branches' newest, as one frame
-        self.mixer.update_impact(frames, now)
-
     @holding_lock
     def on_temperature(self, msg):
-        for branch, values in self.frames([msg], ('unit',)):
-            self.union_temp = self.branches.union(self.union_temp, values, branch)
-            self.mixer.update_chill(self.union_temp, messages.clock_s(self))
+        self.path.on_temperature(self.frames([msg], ('unit',)), messages.clock_s(self))
 
     def on_tile(self, msg):
         # read, checked and digested outside the lock: the reaction loop goes on meanwhile
@@ -323,23 +311,12 @@ class ReflexMixer(Node):
 
     def on_proximity_frames(self, frames):
         """React to the newest good frame of those that came (each bad one is logged)."""
-        now = messages.clock_s(self)
-        self.mixer.went_round(now)
-        if not self.mixer.reacting:
-            # quiet (the explorer has the arm): the frames are dropped unread
-            if self.accel_sub is not None:
-                self.accel_sub.take_all()
-            return
-        prox = None
-        for branch, values in self.frames(frames, ('unit',)):
-            # the newest of each branch, in its rows of the union
-            prox = self.union_prox = self.branches.union(self.union_prox, values, branch)
-            self.mixer.heard(branch.name, now)
-        if prox is None:
-            return
-        if self.accel_sub is not None:
-            self.read_accel(now)
-        self.publish_command(self.mixer.react(prox, now, len(frames)))
+        # taken now, read only if the mixer reacts: quiet, the frames are dropped unread
+        accel = self.accel_sub.take_all() if self.accel_sub is not None else None
+        self.publish_command(self.path.on_frames(
+            messages.clock_s(self), lambda: self.frames(frames, ('unit',)),
+            None if accel is None else lambda: self.frames(accel, ('unit', 'axis')),
+            len(frames)))
 
     def publish_command(self, command):
         """Publish a command (None: nothing), as CDR bytes of its layout."""

@@ -30,8 +30,8 @@ class InProcessMixer(ReflexMixer):
     # ReflexMixer.__init__: that starts the reaction loop, which reads it at once
     frame_wall_s = -float('inf')
 
-    def __init__(self):
-        super().__init__(in_process_skin=True)
+    def __init__(self, **node_options):
+        super().__init__(in_process_skin=True, **node_options)
 
     def loop_once(self, timeout_s):
         """Look whether frames still come, every timeout_s (the bridge's thread reacts)."""
@@ -49,25 +49,36 @@ class InProcessMixer(ReflexMixer):
         """
         try:
             with self.lock:
-                mixer = self.mixer
-                now = messages.clock_s(self)
-                mixer.went_round(now)
-                if not mixer.reacting or mixer.su_ids is None:
+                own, foreign = self.own_branch(len(prox))
+                if not (foreign and self.mixer.reacting):
+                    # a frame of the skin (or one the quiet mixer drops): frames still come
                     self.frame_wall_s = time.monotonic()
-                    return
-                if len(prox) != len(mixer.su_ids):
-                    # not a frame of the skin: the staleness watch stops the arm
-                    mixer.frame_warnings(mixer.foreign_units_text(len(prox)))
-                    return
-                self.frame_wall_s = time.monotonic()
-                mixer.update_impact([accel], now)
-                for name in self.branches.names():     # the one branch of this process
-                    mixer.heard(name, now)
-                self.publish_command(mixer.react(prox, now))
+                self.publish_command(self.path.on_frames(
+                    messages.clock_s(self), lambda: self.own_frames(own, foreign, prox),
+                    lambda: [(own, accel)]))
         except Exception:  # noqa: B902  the bridge must go on whatever the mixer does
             if self.running and self.context.ok():
                 self.get_logger().error(f'reaction failed:\n{traceback.format_exc()}',
                                         throttle_duration_sec=2.0)
+
+    def own_branch(self, units):
+        """
+        Return (the branch of this process's bridge, whether a frame of units is foreign).
+
+        The branch is None until the unit list is known. A foreign frame does not fit
+        the skin: it gives no reaction, and the staleness watch stops the arm.
+        """
+        if self.mixer.su_ids is None:
+            return None, False
+        if len(self.branches) != 1 or units != len(self.mixer.su_ids):
+            return None, True
+        return next(iter(self.branches.branches.values())), False
+
+    def own_frames(self, own, foreign, values):
+        """Return the frame of the bridge as [(branch, values)], or [] (a foreign one said)."""
+        if foreign:
+            self.mixer.frame_warnings(self.mixer.foreign_units_text(len(values)))
+        return [(own, values)] if own is not None else []
 
 
 def connect(nodes):

@@ -25,8 +25,8 @@ from skin_reflex.core.frame_assembly import BAD, FrameAssembler, SENDER_TIMEOUT_
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import DATAGRAMS_STATUS
 from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
-from skin_reflex.ros.parameters import SKIN_BRIDGE
-from skin_reflex.ros.params import declare_table
+from skin_reflex.ros.parameters.schema import declare_table
+from skin_reflex.ros.parameters.tables import SKIN_BRIDGE
 from skin_reflex.ros.skin_branches import unit_label
 from skin_reflex.wire.udp import DatagramReceiver, RECVMMSG
 from std_msgs.msg import UInt16MultiArray

@@ -4,9 +4,10 @@ A Ctrl-C before a node's ``main`` runs: noted, and the node ends at once with ex
 An executable imports numpy, rclpy and the rest for most of a second before
 ``node_main.run`` installs its handlers; a SIGINT then (``ros2 launch`` stopped right
 after it started) raised a KeyboardInterrupt inside an import: a traceback and exit
-code -2. ``skin_reflex.nodes`` installs ``note`` first thing, in a node's process only,
-and ``run`` ends the node cleanly if a signal came. Nothing here imports more than
-``signal``.
+code -2. The executables (``scripts/skin_reflex_node``) note a signal from their first
+line and ``adopt`` what they noted; ``skin_reflex.nodes`` installs ``note`` first thing,
+in a node's process only (``python -m skin_reflex.nodes.<executable>`` too), and ``run``
+ends the node cleanly if a signal came. Nothing here imports more than ``signal``.
 """
 
 import os
@@ -39,6 +40,11 @@ def install():
     if in_executable():
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, _note)
+
+
+def adopt(signals):
+    """Count the signals an executable noted before this module was imported."""
+    _came.extend(signals)
 
 
 def came():

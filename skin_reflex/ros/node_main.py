@@ -16,7 +16,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from skin_reflex.ros import early_signals, scheduling
-from skin_reflex.ros.arguments import say_shadowed_arguments
+from skin_reflex.ros.parameters.overrides import say_shadowed_arguments
 from skin_reflex.ros.sim_clock import close_clock, poll_clock
 
 
@@ -168,8 +168,8 @@ def teardown(nodes, timeout_s=TEARDOWN_TIMEOUT_S):
 
     Fast DDS's participant deletion waits, spinning and holding the GIL, for the discovery
     callbacks in flight to end (eProsima/Fast-DDS#6513), and one that waits for the
-    spinning thread's lock never does: a node stayed after Ctrl-C in 1 of 7 and 1 of 12
-    ``ros2 launch`` runs here, the whole system shutting down at once. No Python thread
+    spinning thread's lock never does: a node stayed after Ctrl-C under ``ros2 launch``,
+    the whole system shutting down at once (doc/benchmarks.md). No Python thread
     can run then, and a signal handler neither: faulthandler's watchdog is a C thread.
     It prints where every thread was, and exits with 1.
     """

@@ -1,16 +1,16 @@
 """
 Subscriptions that no executor wakes up for: messages wait until the node takes them.
 
-rclpy's executors spend tens of microseconds of Python on every message they hand to a
-callback, so a node that reads a 1 kHz topic (``/joint_states``, the skin frames) only
-now and then, the map server every 100 ms or the explorer while it explores, would burn
-a fifth of a core on messages it does not look at. A ``PolledReader`` keeps its
+rclpy's executors run Python for every message they hand to a callback, so a node that
+reads a 1 kHz topic (``/joint_states``, the skin frames) only now and then, the map
+server every 100 ms or the explorer while it explores, would spend CPU on every message
+it does not look at (doc/benchmarks.md has what it costs). A ``PolledReader`` keeps its
 subscriptions on a node of its own that is never added to an executor: the middleware
 keeps each topic's newest messages (as many as the QoS depth) and ``take`` fetches them
 when the node wants them, with the same take that rclpy's executor does. A thread of the
 node's own that must run on every message (the mixer's 1 kHz loop) blocks in ``wait``,
-on a wait set of that one subscription, as ``rclpy.wait_for_message`` does: a fifth of
-the cost of an executor wake-up.
+on a wait set of that one subscription, as ``rclpy.wait_for_message`` does, at a small
+part of an executor wake-up's cost.
 
 A message's publisher is not in what rclpy's take gives (``source_timestamp``, sequence
 numbers), but rcl has it: ``take_sourced`` takes a message's CDR bytes with its

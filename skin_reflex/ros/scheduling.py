@@ -29,7 +29,7 @@ messages, so neither keeps a core to itself while it has nothing to do.
 
 import os
 
-NICE = 'nice'                       # every node's parameters (ros.params)
+NICE = 'nice'                       # every node's parameters (ros.parameters.schema)
 PRIORITY = 'realtime_priority'
 DEFAULT_NICE = 0
 DEFAULT_PRIORITY = 0

@@ -10,9 +10,10 @@ the unit dimension of everything it publishes: ``unit`` for the one bridge of a 
 reader gets every branch's.
 
 ``SkinBranches`` is a reader's view: the union of the branches' units, in the order of
-the branch names, each branch a slice of it; ``read`` tells a frame's branch by its
-layout (its CDR bytes, compared in place) and returns its values; the union of the
-latest frames of every branch is what the mixer reacts to and the explorer records.
+the branch names, each branch a slice of it (``rows``); ``read`` tells a frame's branch
+by its layout (its CDR bytes, compared in place) and returns its values. The union of the
+latest frames of every branch is what the mixer reacts to (``core.frame_path``) and the
+explorer records.
 """
 
 from dataclasses import dataclass
@@ -184,10 +185,3 @@ class SkinBranches:
             except ValueError as err:
                 warn(f'skin frame ignored: {err}')
         return read
-
-    def union(self, parts, values, branch, fill=np.nan):
-        """Write a branch's frame into the union array parts (allocated on first use)."""
-        if parts is None or parts.shape[0] != len(self.su_ids):
-            parts = np.full((len(self.su_ids),) + values.shape[1:], fill)
-        parts[branch.rows] = values
-        return parts

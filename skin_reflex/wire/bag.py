@@ -2,7 +2,7 @@
 rosbag2 bags without the ros2 CLI: open, check, read and write them (``rosbags``).
 
 ``ros2 bag record`` and ``ros2 bag play`` serve a full ROS 2 install; this module (with
-``skin_reflex.ros.bag_session`` for the DDS side) serves the PyPI install, where they do
+``skin_reflex.clients.bag_session`` for the DDS side) serves the PyPI install, where they do
 not exist. Bags are directories of ``metadata.yaml`` plus mcap or sqlite3 storage, and
 the messages stay CDR bytes, as rosbag2 keeps them.
 

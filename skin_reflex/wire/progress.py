@@ -9,7 +9,7 @@ The explorer's progress lines (``/pose_explorer/progress``, std_msgs/String), an
 - the map server's answer to the tile (``stored tile 0 (1 tile in the map)``).
 
 ``python -m skin_reflex map rebuild`` finds each joint's record in a bag by these lines
-(``ros.map_rebuild``).
+(``clients.map_rebuild``).
 """
 
 from dataclasses import dataclass

@@ -9,6 +9,7 @@ as ``map calibrate`` and the map server's ``~/calibrate`` do.
 """
 
 import math
+import os
 import re
 import xml.etree.ElementTree as ElementTree
 
@@ -205,3 +206,8 @@ def with_skin(robot_text, mounts, source='the URDF'):
         links.add(name)
     ElementTree.indent(root)
     return ElementTree.tostring(root, encoding='unicode') + '\n'
+
+
+def beside_map(map_file):
+    """Return where the skin model of a map file is kept: ``<map stem>_skin.urdf``."""
+    return os.path.splitext(map_file)[0] + '_skin.urdf'

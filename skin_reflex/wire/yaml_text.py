@@ -68,8 +68,8 @@ class _LimitedLoader(yaml.SafeLoader):
 
 def flow_depth(text):
     """Return how deep the brackets and braces of a text nest, quoted strings left out."""
-    # PyYAML's scanner takes a fifth of a second for '[' * 1000 before its first event
-    # comes: the deep flow nests are found here first, in time linear in the text
+    # PyYAML's scanner is slow on deep flow nests before its first event comes: they are
+    # found here first, in time linear in the text
     if text.count('[') + text.count('{') <= MAX_DEPTH:
         return 0
     codes = np.frombuffer(_QUOTED.sub('', text).encode('utf-8'), dtype=np.uint8)

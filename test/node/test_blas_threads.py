@@ -6,6 +6,8 @@ import sys
 
 import pytest
 
+pytestmark = pytest.mark.environment
+
 VARIABLES = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
 COUNT = ('; import numpy, os; numpy.ones(4) @ numpy.ones(4); '
          'print(len(os.listdir("/proc/self/task")))')

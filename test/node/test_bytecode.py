@@ -12,6 +12,8 @@ import sys
 
 import pytest
 
+pytestmark = pytest.mark.environment
+
 NODE_PROCESS = """
 import importlib, importlib.util, os, pkgutil, sys
 import rclpy

@@ -11,6 +11,7 @@ import socket
 
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
+import pytest
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import datagram_counters
 from skin_reflex.ros.messages import to_multiarray
@@ -19,6 +20,8 @@ from skin_reflex.wire.tile_message import tile_identity
 from std_msgs.msg import (Float32MultiArray, Float64MultiArray, MultiArrayDimension, String,
                           UInt16MultiArray)
 import yaml
+
+pytestmark = pytest.mark.sim
 
 SEED = 20261213
 

@@ -10,6 +10,8 @@ from skin_reflex.ros import messages
 from skin_reflex.ros.messages import stamp_to_s
 from std_msgs.msg import Float64MultiArray
 
+pytestmark = pytest.mark.sim
+
 JOINT = 'lbr_iiwa_joint_1'
 
 

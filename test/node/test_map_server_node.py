@@ -241,7 +241,7 @@ def test_sigkill_while_saving_leaves_a_map_that_loads_and_no_temporary_file(tmp_
     import random
     from skin_reflex.bringup.domains import next_domain_id
     from skin_reflex.bringup.processes import Bringup
-    from skin_reflex.ros.client import GraphClient
+    from skin_reflex.clients.graph_client import GraphClient
     # a domain of its own, and a client of its own for each server: a killed participant
     # lingers in the view of a client that knew it until its lease ends, its reader still
     # matched. One client for all twenty servers took seconds a server to see the next

@@ -153,7 +153,7 @@ def test_last_words_stop_the_arm_after_a_signal_and_after_an_external_shutdown(t
     from skin_reflex.bringup.domains import next_domain_id
     from skin_reflex.bringup.processes import ros_env
     from skin_reflex.ros import messages
-    from skin_reflex.ros.client import GraphClient
+    from skin_reflex.clients.graph_client import GraphClient
     from std_msgs.msg import Float64MultiArray
     domain = next_domain_id()
     client = GraphClient(env_domain_id=domain)

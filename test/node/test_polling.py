@@ -3,8 +3,8 @@
 import time
 
 import pytest
+from skin_reflex.clients.graph_client import GraphClient, wait_until
 from skin_reflex.ros import messages
-from skin_reflex.ros.client import GraphClient, wait_until
 from skin_reflex.ros.polling import PolledReader
 from std_msgs.msg import Int32
 

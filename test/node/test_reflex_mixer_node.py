@@ -758,7 +758,7 @@ def lone_mixer():
     from skin_reflex.bringup.domains import next_domain_id
     from rclpy.executors import SingleThreadedExecutor
     from skin_reflex.nodes.reflex_mixer import ReflexMixer
-    from skin_reflex.ros.client import GraphClient
+    from skin_reflex.clients.graph_client import GraphClient
     domain = next_domain_id()
     rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=false', '-p', f'joints:={JOINTS}',
                      '--log-level', 'warn'], domain_id=domain)
@@ -828,7 +828,7 @@ def test_the_markers_timer_runs_only_while_the_markers_have_a_reader(lone_mixer)
     # every executor wake-up holds the GIL the reaction loop needs: a marker timer for
     # nobody (and the watchdog at 20 Hz) had touched frames commanded late in
     # bench_latency, more of them at 1260 units (its full refresh every 2 s)
-    from skin_reflex.ros.client import wait_until
+    from skin_reflex.clients.graph_client import wait_until
     node, spin, client = lone_mixer
     spin()
     assert node.markers.timer.is_canceled()
@@ -844,8 +844,8 @@ def test_the_markers_timer_runs_only_while_the_markers_have_a_reader(lone_mixer)
 def test_a_new_reader_gets_a_whole_skin_of_markers_a_hundred_at_a_time(lone_mixer):
     # a MarkerArray is converted in one C call that holds the GIL: 1260 markers at once
     # (every 2 s, until then) stalled the reaction loop for a whole message with RViz open
-    from skin_reflex.ros.client import wait_until
-    from skin_reflex.ros.markers import MARKER_CHUNK
+    from skin_reflex.clients.graph_client import wait_until
+    from skin_reflex.nodes.reflex_mixer_markers import MARKER_CHUNK
     node, spin, client = lone_mixer
     units = list(range(1, 251))
     node.on_units(to_multiarray(np.array(units), ('unit',), UInt16MultiArray))

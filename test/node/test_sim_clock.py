@@ -17,8 +17,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
+from skin_reflex.clients.graph_client import GraphClient, wait_until
 from skin_reflex.ros import messages
-from skin_reflex.ros.client import GraphClient, wait_until
 from skin_reflex.ros.node_main import use_sim_time_by_default
 from skin_reflex.ros.sim_clock import close_clock, PolledTimeSource
 

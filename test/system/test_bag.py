@@ -17,11 +17,14 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu, JointState
-from skin_reflex.ros import bag_session, messages
+from skin_reflex.clients import bag_session
+from skin_reflex.ros import messages
 from skin_reflex.ros.messages import from_multiarray
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.wire.bag import BagError, BagReader, BagWriter
 from std_msgs.msg import Float32MultiArray, UInt16MultiArray
+
+pytestmark = pytest.mark.sim
 
 BAGS = Path(__file__).resolve().parent.parent / 'data' / 'bags'
 

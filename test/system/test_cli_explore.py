@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 from skin_reflex.core.smmap import SensoryMotorMap
 
+pytestmark = pytest.mark.sim
+
 LINK = """  <link name="{name}">
     <inertial><origin xyz="{com}"/><mass value="{mass}"/>
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
@@ -125,8 +127,8 @@ def test_the_command_lines_domain_is_one_no_other_run_holds():
     """
     import fcntl
     import tempfile
-    from skin_reflex.cli.system import isolated_domain
-    from skin_reflex.ros.params import SKIN_PORT_BASE
+    from skin_reflex.bringup.system import isolated_domain
+    from skin_reflex.ros.parameters.schema import SKIN_PORT_BASE
     taken = 100 + os.getpid() % 90
     with open(os.path.join(tempfile.gettempdir(),
                            f'skin_reflex_test_domain_{taken}.lock'), 'w') as lock:

@@ -20,6 +20,8 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 import yaml
 
+pytestmark = pytest.mark.sim
+
 ROW = {u: u - 1 for u in range(1, 16)}    # the sim's units are 1..15 in order
 # the map names the joints otherwise than the arm does, as a map explored in simulation
 # and used on a real arm would: every node that reads the map maps the names

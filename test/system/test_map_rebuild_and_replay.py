@@ -15,16 +15,19 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message
+from skin_reflex.clients import bag_session, map_rebuild
 from skin_reflex.core.compare import ideal_lateral
 from skin_reflex.core.smmap import SensoryMotorMap
 from skin_reflex.demo.trials import TouchTrials
-from skin_reflex.ros import bag_session, map_rebuild, messages
+from skin_reflex.ros import messages
 from skin_reflex.ros.paths import default_urdf
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.wire.bag import BagReader
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 import yaml
+
+pytestmark = pytest.mark.sim
 
 COMMANDS, TILE_INFO = '/' + messages.COMMANDS, '/' + messages.ACTIVE_TILE_INFO
 # what the fresh nodes are fed: what the sim and the bridge published

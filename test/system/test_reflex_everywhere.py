@@ -23,10 +23,12 @@ from skin_reflex.core.smmap import SensoryMotorMap, Tile
 from skin_reflex.demo.far_touch import FAR_POSE, FAR_UNIT, STILL_MM
 from skin_reflex.demo.trials import STILL_AT_REST_MM, TouchTrials
 from skin_reflex.ros import messages
-from skin_reflex.ros.skin_model_port import beside_map
 from skin_reflex.sim.random_touches import random_touch_script, script_yaml_events
+from skin_reflex.wire.skin_urdf import beside_map
 from skin_reflex.wire.tile_message import parse_tile_info
 from std_msgs.msg import String
+
+pytestmark = pytest.mark.sim
 
 URDF = Path(__file__).resolve().parents[2] / 'urdf' / 'kuka_lbr_skin.urdf'
 KEY_POSES = np.array([[0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0],

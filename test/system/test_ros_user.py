@@ -20,14 +20,16 @@ from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 from rclpy.parameter import Parameter, parameter_value_to_python
 from sensor_msgs.msg import JointState
 from skin_reflex.bringup import plan, processes as bringup
+from skin_reflex.clients.graph_client import GraphClient
 from skin_reflex.ros import messages
-from skin_reflex.ros.client import GraphClient
 from skin_reflex.ros.messages import datagram_counters
-from skin_reflex.ros.parameter_file import markdown_text, parameter_file_text
-from skin_reflex.ros.parameters import TABLES
-from skin_reflex.ros.params import SHARED
+from skin_reflex.ros.parameters.documents import markdown_text, parameter_file_text
+from skin_reflex.ros.parameters.schema import SHARED
+from skin_reflex.ros.parameters.tables import TABLES
 from std_msgs.msg import String
 import yaml
+
+pytestmark = pytest.mark.sim
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 

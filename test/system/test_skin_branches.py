@@ -13,6 +13,8 @@ from skin_reflex.ros import messages
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+pytestmark = pytest.mark.sim
+
 
 @pytest.fixture(scope='module')
 def branched(graph, domain_id, tmp_path_factory):

@@ -23,6 +23,8 @@ from skin_reflex.sim.skin import (distance_to_ticks, TAP_AMPLITUDE_M_S2, TAP_DUR
 from skin_reflex.wire.tile_message import tile_identity
 from test_mixer import DEFAULTS, Lines, Settings
 
+pytestmark = pytest.mark.sim
+
 SU_IDS = list(range(1, 16))      # the default robot's skin
 JOINTS = [f'j{k}' for k in range(1, 8)]
 FRAME_S, TEMPERATURE_EVERY = 0.001, 100   # the bridge's rates (temperature_decimation)

@@ -14,6 +14,8 @@ from skin_reflex.core.robot_model import RobotModel
 from skin_reflex.core.smmap import SensoryMotorMap, Tile
 from skin_reflex.wire.skin_urdf import strip_skin, with_skin
 
+pytestmark = pytest.mark.sim
+
 URDF = Path(__file__).resolve().parents[2] / 'urdf' / 'kuka_lbr_skin.urdf'
 TEXT = URDF.read_text()
 TRUTH = RobotModel(TEXT)

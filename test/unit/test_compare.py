@@ -11,6 +11,8 @@ from skin_reflex.core.smmap import SensoryMotorMap, Tile
 from skin_reflex.ros.paths import default_urdf
 from skin_reflex.sim.robot import DEFAULT_POSE
 
+pytestmark = pytest.mark.sim
+
 # a unit that joint 0 moves along -z and +x, joint 1 along +y alone, joint 2 not at all
 C = np.array([[0.1, 0.0, 0.0],
               [0.0, 0.2, 0.0],

@@ -29,7 +29,7 @@ C = np.array([[[0.2, 0.0], [0.0, 0.1], [-0.3, 0.0]],
 # what each unit's accelerometer reads at rest (m/s^2, its frame): gravity's reaction
 GRAVITY = np.array([[0.0, 0.0, 9.81], [9.81, 0.0, 0.0], [0.0, -6.94, 6.94]])
 DT = 0.001
-# the pose_explorer's defaults (ros/parameters.py), those the procedure reads
+# the pose_explorer's defaults (ros/parameters/tables.py), those the procedure reads
 DEFAULTS = {'amplitude_rad_s': 0.4, 'frequency_hz': 2.0, 'duration_s': 0.5,
             'window': 'rectangular', 'weight_method': 'paper_eq6', 'excitation': 'sequential',
             'pre_s': 0.5, 'post_s': 0.5, 'max_velocity_rad_s': 1.0,

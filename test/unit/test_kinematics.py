@@ -6,6 +6,8 @@ from skin_reflex.ros.paths import default_urdf
 from skin_reflex.sim.kinematics import Kinematics
 from skin_reflex.sim.robot import DEFAULT_POSE
 
+pytestmark = pytest.mark.sim
+
 
 @pytest.fixture(scope='module')
 def kinematics():

@@ -30,7 +30,7 @@ class Settings(dict):
         self[name] = value
 
 
-# the reflex_mixer's defaults (ros/parameters.py), those the procedure reads
+# the reflex_mixer's defaults (ros/parameters/tables.py), those the procedure reads
 DEFAULTS = {'max_velocity_rad_s': 0.5, 'proximity_threshold_ticks': 350.0,
             'proximity_mode': 'switch', 'reaction': 'lateral_eq8', 'stale_timeout_s': 0.02,
             'tile_timeout_s': 0.5, 'max_tile_distance_rad': 0.6, 'keepalive_period_s': 0.05,

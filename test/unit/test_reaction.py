@@ -9,6 +9,8 @@ from skin_reflex.core.reaction import (CHILL_MAX_S, ChillDetector, clamp_velocit
                                        superpose_unit_reactions)
 from skin_reflex.sim.skin import unit_temperatures
 
+pytestmark = pytest.mark.sim
+
 
 def test_proximity_reaction_switch_and_proportional():
     ticks = [0.0, 350.0, 351.0, 1000.0, np.nan]

@@ -20,6 +20,8 @@ from skin_reflex.sim.robot import DEFAULT_POSE, rest_drift, SimError, SimulatedA
 from skin_reflex.sim.skin import distance_to_ticks, SimulatedSkin, TouchScriptPlayer
 from skin_reflex.wire.touch import load_touch_script, TouchScriptError
 
+pytestmark = pytest.mark.sim
+
 G = 9.81
 
 

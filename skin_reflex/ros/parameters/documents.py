@@ -1,5 +1,5 @@
 """
-The parameters' documents, written from the nodes' tables (``ros.parameters``).
+The parameters' documents, written from the nodes' tables (``ros.parameters.tables``).
 
 ``config/skin_reflex.yaml``, every node's parameters with their defaults (``python -m
 skin_reflex params``), which the launch file, ``make demo`` and the tests start the nodes
@@ -10,8 +10,8 @@ node reaches them at once.
 
 import textwrap
 
-from skin_reflex.ros.parameters import TABLES
-from skin_reflex.ros.params import SHARED, yaml_value
+from skin_reflex.ros.parameters.schema import SHARED, yaml_value
+from skin_reflex.ros.parameters.tables import TABLES
 
 HEADER = """\
 # skin_reflex: every node's parameters, with their defaults and what each does.
@@ -58,7 +58,7 @@ MARKDOWN_HEADER = """\
 # Parameters
 
 Every parameter of every node, as the nodes declare them (written by `python -m skin_reflex
-params --markdown` from the nodes' tables, `skin_reflex/ros/parameters.py`; a test checks
+params --markdown` from the nodes' tables, `skin_reflex/ros/parameters/tables.py`; a test checks
 this file against them). *live*: `ros2 param set` changes it while the node runs;
 *read-only*: at start only (`--ros-args -p`, or a parameter file). A value outside its
 range or choices is refused, at start with one `cannot start:` line. `''` and `0` stand

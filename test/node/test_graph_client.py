@@ -4,7 +4,7 @@ import threading
 import time
 
 import pytest
-from skin_reflex.ros.client import GraphClient, RESEND_S
+from skin_reflex.clients.graph_client import GraphClient, RESEND_S
 from std_srvs.srv import SetBool, Trigger
 
 

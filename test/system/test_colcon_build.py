@@ -5,9 +5,13 @@ import shutil
 import subprocess
 import sys
 
+import pytest
 from skin_reflex.bringup.plan import COMBINED, NODES
 from skin_reflex.bringup.processes import ros_env
-from skin_reflex.ros.client import GraphClient
+from skin_reflex.clients.graph_client import GraphClient
+from skin_reflex.ros.parameters.schema import SKIN_PORT_BASE
+
+pytestmark = pytest.mark.sim
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -34,15 +38,15 @@ def test_colcon_build_installs_every_executable_where_ros2_run_looks(tmp_path, d
     site = next((prefix / 'lib').glob('python3*/site-packages'))
     env['PYTHONPATH'] = os.pathsep.join([str(site), env.get('PYTHONPATH', '')])
     env['AMENT_PREFIX_PATH'] = str(prefix)
-    port = 47500 + domain_id
-    run_installed(lib, env, tmp_path, NODES, NODES, port)
+    # each domain's default skin port (bringup.domains hands out none that DDS takes)
+    run_installed(lib, env, tmp_path, NODES, NODES, SKIN_PORT_BASE + domain_id)
     # the launch file's default: the bridge and the mixer in one process (in a domain
     # of its own: the nodes of the same names that just ended are not seen there)
     from skin_reflex.bringup.domains import next_domain_id
     for executable, names in COMBINED.items():
         domain = next_domain_id()
         run_installed(lib, dict(env, ROS_DOMAIN_ID=str(domain)), tmp_path, [executable],
-                      names, 47500 + domain)
+                      names, SKIN_PORT_BASE + domain)
     # the installed kuka_sim found the installed URDF through the ament index
     installed_urdf = share / 'skin_reflex' / 'urdf' / 'kuka_lbr_skin.urdf'
     assert f'from {installed_urdf}' in (tmp_path / 'kuka_sim.log').read_text()

@@ -29,7 +29,7 @@ from skin_reflex.core.exploration import (check_weight_method, ExplorationAborte
 from skin_reflex.core.names import METHOD_PAPER, METHOD_REGRESSION
 from skin_reflex.core.smmap import MapError, SensoryMotorMap, Tile
 from skin_reflex.ros import messages
-from skin_reflex.ros.parameters import POSE_EXPLORER
+from skin_reflex.ros.parameters.tables import POSE_EXPLORER
 from skin_reflex.wire.bag import BagError, BagReader
 from skin_reflex.wire.progress import DofLine, parse_line
 from skin_reflex.wire.tile_message import tile_from_yaml

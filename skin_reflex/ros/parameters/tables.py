@@ -1,10 +1,10 @@
 """
 Every node's parameters, one table each: what they are called, mean, default and allow.
 
-The nodes declare theirs from these tables (``skin_reflex.ros.params.declare_table``),
-``config/skin_reflex.yaml`` and ``doc/parameters.md`` are written from them
-(``python -m skin_reflex params``), and tests check both files against them. Importing
-this module loads no node and no simulator.
+The nodes declare theirs from these tables (``schema.declare_table``),
+``config/skin_reflex.yaml`` and ``doc/parameters.md`` are written from them (``python -m
+skin_reflex params``), and tests check both files against them. Importing this module
+loads no node and no simulator.
 """
 
 from skin_reflex.core import reaction
@@ -14,8 +14,8 @@ from skin_reflex.core.names import (EXCITATIONS, METHOD_PAPER, METHOD_REGRESSION
                                     SEQUENTIAL, WEIGHT_METHODS)
 from skin_reflex.core.pattern import WINDOWS
 from skin_reflex.core.smmap import TILE_SOURCES
-from skin_reflex.ros.params import (DOUBLE_ARRAY, INTEGER_ARRAY, JOINT_NAME_MAP, Param,
-                                    SCHEDULING, skin_port, STRING_ARRAY)
+from skin_reflex.ros.parameters.schema import (DOUBLE_ARRAY, INTEGER_ARRAY, JOINT_NAME_MAP,
+                                               Param, SCHEDULING, skin_port, STRING_ARRAY)
 from skin_reflex.ros.paths import default_map_file, default_urdf, share_path
 
 KUKA_SIM = (

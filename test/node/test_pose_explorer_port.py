@@ -8,9 +8,9 @@ import time
 import pytest
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from skin_reflex.clients.graph_client import GraphClient, wait_until
+from skin_reflex.nodes.pose_explorer_port import ExplorationPort
 from skin_reflex.ros import messages
-from skin_reflex.ros.client import GraphClient, wait_until
-from skin_reflex.ros.exploration_port import ExplorationPort
 from skin_reflex.ros.skin_branches import SkinBranches
 from std_msgs.msg import Float64MultiArray
 

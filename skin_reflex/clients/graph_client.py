@@ -116,10 +116,10 @@ class GraphClient:
 
         One client a service, kept for the next calls: a new client's reader of the
         responses must first be discovered by the server, and a response the server
-        sends before that is lost (seen in CI: a ready service, no answer in 30 s; the
-        server said "failed to send response (timeout): client will not receive
-        response"). A request that may be made twice (``resend_s``; by default RESEND_S
-        for the IDEMPOTENT types) is sent again after that long without an answer.
+        sends before that is lost (a ready service that never answered: the server said
+        "failed to send response (timeout): client will not receive response"). A
+        request that may be made twice (``resend_s``; by default RESEND_S for the
+        IDEMPOTENT types) is sent again after that long without an answer.
         """
         if resend_s is None and (srv_type.__module__.split('.')[0],
                                  srv_type.__name__) in IDEMPOTENT:

@@ -29,19 +29,14 @@ from skin_reflex.core.robot_model import RobotModelError
 from skin_reflex.core.smmap import EXPLORED, MapError, SKIN_MODEL
 from skin_reflex.ros import messages
 from skin_reflex.wire.atomic import write_text
-from skin_reflex.wire.skin_urdf import SkinUrdfError
+from skin_reflex.wire.skin_urdf import beside_map, SkinUrdfError
 
 MODEL_CHECK_TIMEOUT_S = 120.0     # the child's build of a model text
 DIAGNOSTICS_PERIOD_S = 1.0
 STATUS_NAME = 'skin model'
 
 
-def beside_map(map_file):
-    """Return where the skin model of a map file is kept: ``<map stem>_skin.urdf``."""
-    return os.path.splitext(map_file)[0] + '_skin.urdf'
-
-
-class SkinModelPort:
+class MapServerSkinModel:
     """The skin model of a MapServer node: loaded, checked, calibrated, asked for tiles."""
 
     def __init__(self, node):
@@ -70,7 +65,7 @@ class SkinModelPort:
         self.builder.start()
 
     def path(self):
-        return self.node.settings.skin_model_file or beside_map(self.node.map_file)
+        return self.node.settings.skin_model_file or beside_map(self.node.settings.map_file)
 
     def say_source(self, source=None):
         """Say what tile_source (default: the setting) gives without a model."""
@@ -214,7 +209,7 @@ class SkinModelPort:
                 robot, snapshot, node.joint_names.entries(), 'robot_urdf',
                 cancelled=lambda: self.closing)
             path = self.path()
-            write_text(path, text, keep=((node.map_file, 'the map file (map_file)'),
+            write_text(path, text, keep=((node.settings.map_file, 'the map file (map_file)'),
                                          (robot, 'the robot URDF (robot_urdf)')))
             with self.lock:
                 self.text, self.text_from, self.problem = text, path, None

@@ -12,11 +12,11 @@ def isolated_domain():
 
     The domain is held (``bringup.domains``) while this process lives, against every other
     run of the command line, of the tests and of the benches; the port is the nodes'
-    default for it. A domain from the process id alone once met a test's domain: the
-    explorer saw the test's joint states beside the sim's and explored nothing.
+    default for it. A domain from the process id alone can be a test's: the explorer
+    would see the test's joint states beside the sim's and explore nothing.
     """
     from skin_reflex.bringup.domains import next_domain_id
-    from skin_reflex.ros.params import SKIN_PORT_BASE
+    from skin_reflex.ros.parameters.schema import SKIN_PORT_BASE
     domain = next_domain_id()
     return domain, SKIN_PORT_BASE + domain
 
@@ -25,7 +25,7 @@ def isolated_domain():
 def running_system(out_dir, **system):
     """Run the system in an isolated domain for a with-block; yield (bringup, client)."""
     from skin_reflex.bringup.processes import Bringup, start_system
-    from skin_reflex.ros.client import GraphClient
+    from skin_reflex.clients.graph_client import GraphClient
     from std_msgs.msg import String
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     domain, port = isolated_domain()
