@@ -24,6 +24,7 @@ import argparse
 import os
 import random
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -101,6 +102,8 @@ def main():
     parser.add_argument('--timeout', type=float, default=30.0)
     parser.add_argument('--busy-loop', action='store_true')
     parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--keep', default='', help='a folder to copy the logs of unclean '
+                        'cycles to')
     parser.add_argument('launch_args', nargs='*', help='name:=value arguments of the launch')
     args = parser.parse_args()
     rng = random.Random(args.seed)
@@ -116,6 +119,9 @@ def main():
                                                 os.path.join(folder, f'{n}.log'), delay_s)
                 clean += ok
                 swallowed += again
+                if not ok and args.keep:
+                    os.makedirs(args.keep, exist_ok=True)
+                    shutil.copy(os.path.join(folder, f'{n}.log'), args.keep)
                 if not ok:
                     print(f'cycle {n}: SIGINT after {delay_s:.2f} s, {started} processes: '
                           'unclean:', *why[:12], sep='\n  ', flush=True)

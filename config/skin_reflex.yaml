@@ -30,8 +30,8 @@
     urdf: ''
     # command order of the velocity interface (empty: every movable joint of the URDF) [read-only]
     joints: []
-    # start pose in joints order, rad (empty: the default pose of the default robot, else zeros)
-    #   [read-only]
+    # start pose in joints order, rad (empty: the default pose of the default robot, else the
+    #   middle of each joint's range) [read-only]
     initial_positions: []
     # physics and skin sample period [0.0001 to 0.01, read-only]
     time_step_s: 0.001
@@ -127,7 +127,7 @@
     #   at start ('': <map_file>_skin.urdf beside the map file); ~/calibrate writes it [read-only]
     skin_model_file: ''
     # the robot's URDF that ~/calibrate puts the skin on, its su_ links ignored ('': the installed
-    #   urdf/kuka_lbr_skin.urdf) [read-only]
+    #   urdf/kuka_lbr_skin.urdf); live: the next ~/calibrate reads it [live]
     robot_urdf: ''
 
 /**/reflex_mixer:
@@ -244,6 +244,9 @@
     # YAML list of {joint: position} poses for ~/explore_key_poses ('': the installed
     #   config/key_poses.yaml) [live]
     key_poses_file: ''
+    # the pose ~/move_to drives the arm to, rad in the joints' order (the joints parameter, else
+    #   those of /joint_states); live [live]
+    target_pose: []
     # the reflex mixer to keep quiet while exploring (relative: in this node's namespace)
     #   [read-only]
     mixer_node: 'reflex_mixer'

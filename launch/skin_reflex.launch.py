@@ -10,7 +10,9 @@ interface takes ``velocity_controller/commands`` and publishes ``joint_states``)
 server's skin model beside the map file, or the shipped URDF before any calibration, and
 RViz with ``config/skin_reflex.rviz``), ``tile_source`` (the map server's: explored,
 skin_model, auto), ``reflex_path`` (true, the default: the skin bridge and the
-reflex mixer in one process, ``reflex_path``; false: two processes).
+reflex mixer in one process, ``reflex_path``; false: two processes), and the robot's:
+``robot_urdf``, ``sim_urdf``, ``initial_positions``, ``key_poses_file`` (each one given
+wins over the parameter file's entry; ``skin_reflex.bringup.plan.robot_parameters``).
 
 The node list and each node's parameters come from ``skin_reflex.bringup.plan.launch_plan``,
 which ``make demo`` and the tests start too.
@@ -23,7 +25,9 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from skin_reflex.bringup.plan import COMBINED, launch_plan, launch_refusal, rviz_description
+from skin_reflex.bringup.plan import (COMBINED, launch_plan, launch_refusal, LaunchRefusal,
+                                      ROBOT_ARGUMENTS, rviz_description)
+from skin_reflex.wire.skin_urdf import parse, root_link
 from skin_reflex.wire.untrusted import read_text
 
 ARGUMENTS = {
@@ -38,6 +42,15 @@ ARGUMENTS = {
                     '(empty: the parameter file\'s)'),
     'reflex_path': ('true', 'the skin bridge and the reflex mixer in one process (no DDS '
                     'hop between a skin frame and its command); false: two processes'),
+    'robot_urdf': ('', "your robot's URDF, for the calibration (its su_ links ignored there); "
+                   "with sim:=true and skin links in it, the sim's robot too (empty: the "
+                   "parameter file's)"),
+    'sim_urdf': ('', "the sim's robot with its skin (su_<id> links); alone, the robot too "
+                 "(empty: the parameter file's)"),
+    'initial_positions': ('', "the sim's start pose, rad in joint order: '[0.0, 0.5, ...]' "
+                          "(empty: the parameter file's)"),
+    'key_poses_file': ('', "the poses ~/explore_key_poses explores, a YAML list of {joint: "
+                       "position} (empty: the parameter file's)"),
 }
 
 
@@ -55,24 +68,33 @@ def nodes(context):
     sim = flag(value['sim'])
     use_sim_time = flag(value['use_sim_time']) if value['use_sim_time'] else sim
     namespace = value['namespace']
+    robot = {name: value[name] for name in ROBOT_ARGUMENTS}
+    try:
+        plan = launch_plan(
+            sim=sim, explorer=flag(value['explorer']), use_sim_time=use_sim_time,
+            map_file=value['map_file'], params_file=value['params_file'],
+            reflex_path=flag(value['reflex_path']), tile_source=value['tile_source'],
+            robot=robot)
+    except LaunchRefusal as err:
+        raise RuntimeError(str(err)) from None
     actions = [
         # an executable of several nodes keeps their own names (no name=: no __node remap)
         Node(package='skin_reflex', executable=executable,
              name=None if executable in COMBINED else executable,
              namespace=namespace, parameters=parameters, output='screen', emulate_tty=True)
-        for executable, parameters in launch_plan(
-            sim=sim, explorer=flag(value['explorer']), use_sim_time=use_sim_time,
-            map_file=value['map_file'], params_file=value['params_file'],
-            reflex_path=flag(value['reflex_path']), tile_source=value['tile_source'])]
+        for executable, parameters in plan]
     if flag(value['rviz']):
         share = get_package_share_directory('skin_reflex')
-        description = read_text(rviz_description(value['map_file']), 'the robot for RViz')
+        description = read_text(rviz_description(value['map_file'], robot['robot_urdf']
+                                                 or robot['sim_urdf']), 'the robot for RViz')
         actions += [
             Node(package='robot_state_publisher', executable='robot_state_publisher',
                  namespace=namespace, parameters=[{'robot_description': description,
                                                    'use_sim_time': use_sim_time}]),
             Node(package='rviz2', executable='rviz2', namespace=namespace,
-                 arguments=['-d', os.path.join(share, 'config', 'skin_reflex.rviz')],
+                 # the robot's own root link, whatever the robot
+                 arguments=['-d', os.path.join(share, 'config', 'skin_reflex.rviz'),
+                            '-f', root_link(parse(description))],
                  parameters=[{'use_sim_time': use_sim_time}]),
         ]
     return actions

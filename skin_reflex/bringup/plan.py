@@ -35,8 +35,79 @@ def node_names(executable):
     return COMBINED.get(executable, (executable,))
 
 
+# the launch arguments of the robot, and the node parameters each one sets (an argument
+# that is given is passed after the parameter file, so it wins over the file's entry)
+ROBOT_ARGUMENTS = {
+    'robot_urdf': (('map_server', 'robot_urdf'),),
+    'sim_urdf': (('kuka_sim', 'urdf'),),
+    'initial_positions': (('kuka_sim', 'initial_positions'),),
+    'key_poses_file': (('pose_explorer', 'key_poses_file'),),
+}
+
+
+class LaunchRefusal(ValueError):
+    """A launch that cannot start as asked; the message says what to give."""
+
+
+def robot_parameters(sim=True, robot_urdf='', sim_urdf='', initial_positions='',
+                     key_poses_file=''):
+    """
+    Return {node: {parameter: value}} of the robot's launch arguments that are given.
+
+    Raise LaunchRefusal for a robot the sim cannot stand in for: with ``sim``, a
+    ``robot_urdf`` without skin links (``su_<id>``) needs a ``sim_urdf`` of the robot
+    with its skin, and the KUKA never stands in for it. A ``sim_urdf`` alone is the
+    robot too (its skin links ignored where the robot is meant); a ``robot_urdf`` with
+    skin links alone is the sim's robot too.
+    """
+    values = {'robot_urdf': robot_urdf, 'sim_urdf': sim_urdf,
+              'initial_positions': initial_positions, 'key_poses_file': key_poses_file}
+    if values['initial_positions']:
+        values['initial_positions'] = positions_argument(initial_positions)
+    if sim and robot_urdf and not sim_urdf:
+        if not skin_units(robot_urdf, 'robot_urdf'):
+            raise LaunchRefusal(
+                f'robot_urdf:={robot_urdf} has no skin (no su_<id> links), and sim:=true '
+                'needs the robot with its skin: give sim_urdf:=SKIN.urdf too (python -m '
+                'skin_reflex params --robot ROBOT.urdf --sim-urdf SKIN.urdf writes a '
+                'parameter file of both), or sim:=false on the real arm: nothing was started')
+        values['sim_urdf'] = robot_urdf
+    if sim_urdf and not robot_urdf:
+        values['robot_urdf'] = sim_urdf
+    if sim_urdf:
+        skin_units(sim_urdf, 'sim_urdf')        # a file that is there and is a URDF
+    parameters = {}
+    for argument, targets in ROBOT_ARGUMENTS.items():
+        if values[argument] in ('', None) or (argument == 'sim_urdf' and not sim):
+            continue
+        for node, name in targets:
+            parameters.setdefault(node, {})[name] = values[argument]
+    return parameters
+
+
+def positions_argument(text):
+    """Return the positions of an ``initial_positions:=[...]`` argument, or raise."""
+    from skin_reflex.wire.yaml_text import load_yaml_text
+    values = load_yaml_text(text, 'initial_positions', LaunchRefusal)
+    if not isinstance(values, list) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        raise LaunchRefusal(f'initial_positions:={text} is not a list of positions in rad '
+                            "(initial_positions:='[0.0, 0.5, 0.0]')")
+    return [float(v) for v in values]
+
+
+def skin_units(path, argument):
+    """Return the skin unit ids of a URDF file, or raise LaunchRefusal saying why not."""
+    from skin_reflex.wire.skin_urdf import parse, SkinUrdfError, unit_links
+    from skin_reflex.wire.untrusted import read_text
+    try:
+        return unit_links(parse(read_text(path, argument, SkinUrdfError), argument))
+    except SkinUrdfError as err:
+        raise LaunchRefusal(f'{argument}:={path}: {err}: nothing was started') from None
+
+
 def launch_plan(sim=True, explorer=True, use_sim_time=None, map_file='', params_file='',
-                reflex_path=True, tile_source=''):
+                reflex_path=True, tile_source='', robot=None):
     """
     Return what the launch file starts: [(executable, [parameter file, overrides])].
 
@@ -44,9 +115,11 @@ def launch_plan(sim=True, explorer=True, use_sim_time=None, map_file='', params_
     the graph); ``use_sim_time`` defaults to ``sim``; ``map_file`` overrides the map
     server's; ``params_file`` replaces the shipped one; ``reflex_path`` (the default)
     runs the skin bridge and the mixer in one process, False in two; ``tile_source``
-    overrides the map server's (explored, skin_model, auto).
+    overrides the map server's (explored, skin_model, auto); ``robot``: the robot's
+    launch arguments (``ROBOT_ARGUMENTS``), as ``robot_parameters`` takes them.
     """
     use_sim_time = sim if use_sim_time is None else use_sim_time
+    robot = robot_parameters(sim, **(robot or {}))
     plan = []
     for executable in system_nodes(sim, explorer, reflex_path=reflex_path):
         overrides = {} if executable == 'kuka_sim' else {'use_sim_time': bool(use_sim_time)}
@@ -54,6 +127,8 @@ def launch_plan(sim=True, explorer=True, use_sim_time=None, map_file='', params_
             overrides['map_file'] = map_file
         if executable == 'map_server' and tile_source:
             overrides['tile_source'] = tile_source
+        for node in node_names(executable):
+            overrides.update(robot.get(node, {}))
         plan.append((executable, [params_file or parameter_file(), overrides]))
     return plan
 
@@ -63,17 +138,18 @@ def parameter_file():
     return share_path('config', 'skin_reflex.yaml')
 
 
-def rviz_description(map_file=''):
+def rviz_description(map_file='', robot_urdf=''):
     """
-    Return the path of the URDF RViz shows: the calibrated skin model, else the shipped one.
+    Return the path of the URDF RViz shows: the calibrated skin model, else the robot's.
 
     The calibrated model is the map server's default ``skin_model_file``, beside the map
-    file (``python -m skin_reflex map calibrate`` or ``~/calibrate`` writes it).
+    file (``python -m skin_reflex map calibrate`` or ``~/calibrate`` writes it); before
+    a calibration, the robot's URDF (default: the shipped KUKA).
     """
     from skin_reflex.ros.paths import default_map_file, default_urdf
     from skin_reflex.wire.skin_urdf import beside_map
     model = beside_map(map_file or default_map_file())
-    return model if os.path.exists(model) else default_urdf()
+    return model if os.path.exists(model) else (robot_urdf or default_urdf())
 
 
 # what rviz:=true starts besides the system, by package

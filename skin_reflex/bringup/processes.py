@@ -37,7 +37,7 @@ class NodeProcess:
     """One node running in its own process."""
 
     def __init__(self, executable, params, env, log_dir, use_sim_time=None, name=None,
-                 namespace=None):
+                 namespace=None, params_file=None):
         self.executable = executable
         self.name = name or executable
         os.makedirs(log_dir, exist_ok=True)
@@ -56,7 +56,9 @@ class NodeProcess:
         ros_args = [] if combined else ['-r', f'__node:={self.name}']
         if namespace:
             ros_args += ['-r', f'__ns:={namespace}']
-        ros_args += ['--params-file', parameter_file(), '--params-file', self.params_file]
+        # the parameter file (default: the shipped one), then the overrides: they win
+        ros_args += ['--params-file', params_file or parameter_file(),
+                     '--params-file', self.params_file]
         self.log_path = os.path.join(log_dir, f'{self.name}.log')
         self.log = open(self.log_path, 'w', encoding='utf-8')
         self.process = subprocess.Popen(
@@ -91,9 +93,14 @@ class Bringup:
         self.log_dir = log_dir
         self.nodes = {}
 
-    def start(self, executable, use_sim_time=None, name=None, **params):
-        """Start a node (named ``name``, default its executable's); return its NodeProcess."""
-        node = NodeProcess(executable, params, self.env, self.log_dir, use_sim_time, name)
+    def start(self, executable, use_sim_time=None, name=None, params_file=None, **params):
+        """
+        Start a node (named ``name``, default its executable's); return its NodeProcess.
+
+        ``params_file``: the parameter file before ``params`` (default: the shipped one).
+        """
+        node = NodeProcess(executable, params, self.env, self.log_dir, use_sim_time, name,
+                           params_file=params_file)
         self.nodes[node.name] = node
         return node
 
@@ -107,6 +114,18 @@ class Bringup:
     def stop(self):
         for node in reversed(list(self.nodes.values())):
             node.stop()
+
+
+def start_plan(bringup, plan, extra=None):
+    """
+    Start what a launch plan says (``bringup.plan.launch_plan``), as the launch file would.
+
+    ``extra``: {executable: {parameter: value}} after the plan's own overrides.
+    """
+    for executable, (params_file, overrides) in plan:
+        bringup.start(executable, params_file=params_file,
+                      **{**overrides, **(extra or {}).get(executable, {})})
+    return bringup
 
 
 def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace_dir='',

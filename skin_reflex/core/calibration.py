@@ -376,8 +376,10 @@ def calibrate(model, tiles, dof_names=None):
     missing = [n for n in dof_names if n not in model.joint_names]
     if missing:
         raise CalibrationError(
-            f"the map's joints {list(dof_names)} are not the robot's {model.joint_names} "
-            f'(it has no {missing}): give joint_name_map entries MAP=ROBOT')
+            f"the map's joints {list(dof_names)} are not those of the robot's URDF "
+            f'{model.joint_names} (it has no {missing}): give the URDF of the robot the map '
+            "was explored on (the map server's robot_urdf, map calibrate's --robot), or, "
+            'where only the names differ, joint_name_map entries MAP=ROBOT')
     bodies = body_poses(model, tiles, dof_names)
     return [calibrate_unit(model, su_id, unit_data(tiles, row), bodies)
             for row, su_id in enumerate(su_ids)]

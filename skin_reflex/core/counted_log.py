@@ -19,8 +19,10 @@ class CountedWarning:
     again and is said at once.
     """
 
-    def __init__(self, logger, period_s=1.0, clock=time.monotonic, gap_s=None, digits=3):
+    def __init__(self, logger, period_s=1.0, clock=time.monotonic, gap_s=None, digits=3,
+                 level='warn'):
         self.logger, self.period_s, self.clock, self.gap_s = logger, period_s, clock, gap_s
+        self.level = level      # 'warn', or 'info' for a state that is no fault
         self.digits = digits       # of the value's range in the line
         self.said_s = None
         self.last_s = None
@@ -48,7 +50,11 @@ class CountedWarning:
                 else template)
         if self.said_s is not None and self.count > 1:
             text += f' ({self.count} times in {now - self.said_s:.1f} s)'
-        self.logger.warn(text)
+        # a call site each: rclpy's logger refuses one whose severity changes
+        if self.level == 'info':
+            self.logger.info(text)
+        else:
+            self.logger.warn(text)
         self.said_s, self.count, self.low, self.high = now, 0, None, None
         return True
 

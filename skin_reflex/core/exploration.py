@@ -206,6 +206,26 @@ def check_explained(result, what, max_unexplained):
             f'{1000 * MAX_LAG_S:.0f} ms (a busy machine?): the pattern is played again')
 
 
+class Ramp:
+    """A velocity command that changes by at most ``max_acceleration`` a second."""
+
+    def __init__(self, max_acceleration, n):
+        self.max_acceleration = max_acceleration
+        self.velocity = np.zeros(n)
+        self.t = None
+
+    def toward(self, target, t):
+        """Return the command at sim time t on its way to ``target``."""
+        dt = 0.001 if self.t is None else max(t - self.t, 0.0)
+        self.t = t
+        step = self.max_acceleration * dt
+        self.velocity = self.velocity + np.clip(np.asarray(target) - self.velocity, -step, step)
+        return self.velocity.copy()
+
+    def moving(self):
+        return bool(np.count_nonzero(self.velocity))
+
+
 class Exploration:
     """Explores poses over a port to the arm and the skin; hands back each pose's tile."""
 
@@ -454,20 +474,49 @@ class Exploration:
         """
         Drive the joints to a pose ({name: position}) with a clamped P-controller.
 
-        The sim time it took, the hold at the pose included, adds to ``moves_s``.
+        Its velocity changes by at most ``max_acceleration_rad_s2`` a second, starting
+        and stopping alike. A unit touched on the way (``touch_threshold_ticks``) stops
+        the arm, ramped, and aborts the move saying which. The sim time it took, the hold
+        at the pose included, adds to ``moves_s``.
         """
-        speed, tolerance = self.settings['move_speed_rad_s'], self.settings['move_tolerance_rad']
+        settings = self.settings
+        speed, tolerance = settings['move_speed_rad_s'], settings['move_tolerance_rad']
+        ramp = Ramp(settings['max_acceleration_rad_s2'], len(joints))
         t0, q = self.port.next_tick()
+        t = t0
         while True:
             error = np.array([pose.get(j, q[j]) - q[j] for j in joints])
-            if np.max(np.abs(error)) < tolerance:
+            there = np.max(np.abs(error)) < tolerance
+            if there and not ramp.moving():
                 break
-            self.port.command(np.clip(MOVE_GAIN * error, -speed, speed))
+            units = self.touched_units()
+            if units:
+                self.ramp_down(ramp, t)
+                raise ExplorationAborted(f'units {units} were touched on the way to the '
+                                         'pose: the arm stopped there')
+            goal = np.zeros(len(joints)) if there else np.clip(MOVE_GAIN * error, -speed, speed)
+            self.port.command(ramp.toward(goal, t))
             t, q = self.port.next_tick()
             if t - t0 > timeout_s:
+                self.ramp_down(ramp, t)
                 raise ExplorationAborted(f'did not reach the pose in {timeout_s:g} s '
                                          f'(error {np.max(np.abs(error)):.3f} rad)')
         self.moves_s += self.hold(joints, HOLD_S) - t0
+
+    def touched_units(self):
+        """Return the units touched now (proximity above touch_threshold_ticks)."""
+        touched = self.port.max_proximity()
+        threshold = self.settings['touch_threshold_ticks']
+        if touched is None or not np.nanmax(touched, initial=0.0) > threshold:
+            return []
+        return [u for u, p in zip(self.port.su_ids(), touched) if p > threshold]
+
+    def ramp_down(self, ramp, t):
+        """Bring the arm to a stop at the acceleration limit (sim time t now)."""
+        while ramp.moving():
+            self.port.command(ramp.toward(np.zeros_like(ramp.velocity), t))
+            t, _ = self.port.next_tick()
+        self.port.command(ramp.velocity)
 
     def hold(self, joints, duration_s):
         """Hold the joints still for duration_s of sim time; return the sim time then."""
@@ -485,7 +534,10 @@ class Exploration:
             pose = {self.joint_names.to_robot(j): v for j, v in pose.items()}
             unknown = sorted(set(pose) - set(joints))
             if unknown:
-                raise ExplorationAborted(f'pose {n} names unknown joints {unknown}')
+                raise ExplorationAborted(
+                    f'pose {n} names unknown joints {unknown} (the robot has {list(joints)}): '
+                    "the key poses are another robot's; set key_poses_file to poses of "
+                    'this one (python -m skin_reflex params --robot ROBOT.urdf writes them)')
             self.port.progress(moving_line(n, len(poses)))
             self.move_to(joints, pose)
             yield n, self.explore_pose(joints, f'pose {n}/{len(poses)}')

@@ -27,8 +27,9 @@ from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.node_main import run, StartupError
 from skin_reflex.ros.parameters.schema import declare_table
 from skin_reflex.ros.parameters.tables import KUKA_SIM
+from skin_reflex.ros.paths import is_default_urdf
 from skin_reflex.ros.polling import PolledReader
-from skin_reflex.sim.robot import DEFAULT_POSE, SimError, SimulatedArm
+from skin_reflex.sim.robot import SimError, SimulatedArm
 from skin_reflex.sim.skin import SimulatedSkin, TouchScriptPlayer
 from skin_reflex.wire import datagram
 from skin_reflex.wire.touch import load_touch_script, touch_result_yaml, TouchScriptError
@@ -67,8 +68,7 @@ class KukaSim(Node):
         self.command_limits = self.arm.velocity_limits[self.command_index]
         start = list(p.initial_positions)
         if not start:
-            start = (list(DEFAULT_POSE) if len(self.arm.joint_names) == len(DEFAULT_POSE)
-                     else [0.0] * len(joints))
+            start = self.arm.start_pose(self.command_index, is_default_urdf(p.urdf))
         if len(start) != len(joints):
             self.arm.close()
             raise StartupError(f'initial_positions has {len(start)} values for '

@@ -52,18 +52,23 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from skin_reflex.core.counted_log import CountedWarning
 from skin_reflex.core.smmap import EXPLORED, MapError, SensoryMotorMap, SKIN_MODEL
 from skin_reflex.nodes import map_server_skin_model
 from skin_reflex.ros import messages
 from skin_reflex.ros.node_main import run, use_sim_time_by_default
 from skin_reflex.ros.parameters.schema import declare_table, joint_names
 from skin_reflex.ros.parameters.tables import MAP_SERVER
-from skin_reflex.ros.paths import default_map_file
+from skin_reflex.ros.paths import default_map_file, default_urdf
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.ros.sources import from_node, resolve_node, SourcedInputs
 from skin_reflex.wire.tile_message import tile_from_yaml, tile_info_text, tile_result_text
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+
+
+# a change of the active tile is said at once, then at most this often with its count
+TILE_CHANGES_S = 5.0
 
 
 def plural(count, noun):
@@ -98,6 +103,8 @@ class MapServer(Node):
         self.positions_s = None
         self.stale = False
         self.active = None
+        self.tile_changes = CountedWarning(self.get_logger(), TILE_CHANGES_S,
+                                           gap_s=TILE_CHANGES_S, level='info')
         self.tile_pub = self.create_publisher(messages.Float32MultiArray, messages.ACTIVE_TILE,
                                               messages.LATCHED)
         # the tile's Jacobians, units x axes x dofs, when it has them (normal_dls)
@@ -149,9 +156,10 @@ class MapServer(Node):
                                     f'{path} (set map_file to save elsewhere)')
 
     def default_parameters(self, parameters):
-        """Return the parameters to set: map_file '' is its default path, as at start."""
-        return [Parameter('map_file', value=default_map_file())
-                if p.name == 'map_file' and p.value == '' else p for p in parameters]
+        """Return the parameters to set: '' is the default path, as at start."""
+        defaults = {'map_file': default_map_file, 'robot_urdf': default_urdf}
+        return [Parameter(p.name, value=defaults[p.name]())
+                if p.name in defaults and p.value == '' else p for p in parameters]
 
     def apply_parameters(self, parameters):
         for p in parameters:
@@ -208,9 +216,12 @@ class MapServer(Node):
             return
         index, tile, distance, source = chosen
         if self.active != index:
-            self.get_logger().info(f'active tile {index} at distance {distance:.3f} rad'
-                                   if source == EXPLORED else
-                                   "active tile: the skin model's at the current pose")
+            # once as it changes, then at most every TILE_CHANGES_S with how often it did
+            # (an arm between two tiles switches back and forth)
+            if source == EXPLORED:
+                self.tile_changes(f'active tile {index} at distance {{}} rad', distance)
+            else:
+                self.tile_changes("active tile: the skin model's at the current pose")
             self.active = index
         lateral, jacobian, info = tile.lateral, tile.jacobian, {'source': source}
         if source == SKIN_MODEL:

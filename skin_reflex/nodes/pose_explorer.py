@@ -27,6 +27,7 @@ import threading
 import time
 import uuid
 
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
@@ -114,6 +115,8 @@ class PoseExplorer(Node):
                                            callback_group=requests)
         self.return_srv = self.create_service(Trigger, '~/return_to_pose', self.on_return,
                                               callback_group=requests)
+        self.move_srv = self.create_service(Trigger, '~/move_to', self.on_move_to,
+                                            callback_group=requests)
         self.exploration = None
         self.explored_pose = None
         self.mixer_quiet = False
@@ -313,6 +316,24 @@ class PoseExplorer(Node):
             exploration.move_to(joints, self.explored_pose)
             return 'back at the last explored pose'
         response.success, response.message = self.session(body, 'returning to the pose')
+        return response
+
+    def on_move_to(self, request, response):
+        target = [float(v) for v in self.settings.target_pose]
+        if not target or not np.all(np.isfinite(target)):
+            response.success = False
+            response.message = ('no target_pose to move to: ros2 param set /pose_explorer '
+                                'target_pose "[0.0, 0.5, ...]" (rad, in joint order)'
+                                if not target else f'target_pose {target} is not finite')
+            return response
+
+        def body(exploration, joints):
+            if len(target) != len(joints):
+                raise ExplorationAborted(f'target_pose has {len(target)} positions for the '
+                                         f'{len(joints)} joints {joints}')
+            exploration.move_to(joints, dict(zip(joints, target)))
+            return f'at the target pose {np.round(target, 3).tolist()}'
+        response.success, response.message = self.session(body, 'moving to the target pose')
         return response
 
     def on_key_poses(self, request, response):

@@ -33,3 +33,8 @@ DEFAULT_URDF_NAME = 'kuka_lbr_skin.urdf'
 def default_urdf():
     """Return the path of the package's KUKA LBR with 15 skin units."""
     return share_path('urdf', DEFAULT_URDF_NAME)
+
+
+def is_default_urdf(path):
+    """Return True when a URDF path is the package's own KUKA (its poses are the defaults)."""
+    return os.path.realpath(path) == os.path.realpath(default_urdf())

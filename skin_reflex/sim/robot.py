@@ -153,6 +153,20 @@ class SimulatedArm:
         self.time_s += self.time_step_s
         self._hold_velocity_limits()
 
+    def start_pose(self, joints, default_robot):
+        """
+        Return the start pose of some joints (indices), rad.
+
+        The default robot's is DEFAULT_POSE, another robot's the middle of each joint's
+        range (0 for a joint without one).
+        """
+        if default_robot and len(joints) == len(DEFAULT_POSE):
+            return list(DEFAULT_POSE)
+        lower, upper = self.lower_limits[joints], self.upper_limits[joints]
+        bounded = np.isfinite(lower) & np.isfinite(upper)
+        return np.where(bounded, 0.5 * (np.where(bounded, lower, 0.0)
+                                        + np.where(bounded, upper, 0.0)), 0.0).tolist()
+
     def _hold_velocity_limits(self):
         """Keep every joint within its URDF velocity limit, as the KUKA's controller does."""
         positions, velocities, _, efforts = zip(*pybullet.getJointStates(

@@ -211,3 +211,19 @@ def with_skin(robot_text, mounts, source='the URDF'):
 def beside_map(map_file):
     """Return where the skin model of a map file is kept: ``<map stem>_skin.urdf``."""
     return os.path.splitext(map_file)[0] + '_skin.urdf'
+
+
+def root_link(root):
+    """Return the name of a URDF's root link (a <robot> element): no joint's child."""
+    children = {child.get('link') for child in root.iter('child')}
+    roots = [link.get('name') for link in root.findall('link')
+             if link.get('name') not in children]
+    if len(roots) != 1:
+        raise SkinUrdfError(f'the URDF has {len(roots)} root links {roots[:5]}, not one')
+    return roots[0]
+
+
+def unit_links(root):
+    """Return the unit ids of a URDF's skin links (``su_<id>``), in the file's order."""
+    return [u for u in (unit_id(link.get('name')) for link in root.findall('link'))
+            if u is not None]

@@ -1,8 +1,9 @@
 """
 The tests' markers say what a test needs: ``-m "not sim"`` runs every test but the sim's.
 
-- ``sim``: the module runs pybullet: it starts the ``kuka_sim`` node, or imports pybullet
-  or a module of ``skin_reflex.sim`` that does.
+- ``sim``: the module runs pybullet: it starts the ``kuka_sim`` node (a call given
+  ``'kuka_sim'`` first, or one that starts the whole system), or imports pybullet or a
+  module of ``skin_reflex.sim`` that does.
 - ``environment``: the module checks the environment the nodes run in (the set-up's
   .pyc files, BLAS threads), not the package's behaviour.
 
@@ -41,10 +42,18 @@ def sim_modules():
         loads |= more
 
 
+# what starts the sim among others: the system's processes, the colcon-built executables
+STARTS_SYSTEM = {'start_system', 'start_plan', 'running_system', 'run_installed'}
+
+
 def uses_sim(tree, loading):
     names = imported(tree)
-    starts_sim = any(isinstance(node, ast.Constant) and node.value == 'kuka_sim'
-                     for node in ast.walk(tree))
+    starts_sim = any(
+        isinstance(node, ast.Call) and (
+            (node.args and isinstance(node.args[0], ast.Constant)
+             and node.args[0].value == 'kuka_sim')
+            or getattr(node.func, 'id', getattr(node.func, 'attr', None)) in STARTS_SYSTEM)
+        for node in ast.walk(tree))
     return starts_sim or any(n.startswith('pybullet') or n in loading for n in names)
 
 

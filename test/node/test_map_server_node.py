@@ -5,6 +5,7 @@ It selects the nearest tile for the newest joint state, ignores a malformed one 
 log line, and stops publishing the active tile when the joint states stop.
 """
 
+import re
 import time
 
 import numpy as np
@@ -12,6 +13,7 @@ import pytest
 from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from skin_reflex.core.smmap import SensoryMotorMap, Tile
+from skin_reflex.nodes.map_server import TILE_CHANGES_S
 from skin_reflex.ros import messages
 from std_msgs.msg import String
 import yaml
@@ -56,6 +58,23 @@ def test_the_tile_nearest_to_the_newest_joint_state_is_active(server):
                 and active_index(client) == 1, 10.0, 'tile 1 active')
     publish_for(client, publisher, [0.1, -0.1], 1.0)
     client.wait(lambda: active_index(client) == 0, 10.0, 'tile 0 active')
+
+
+def test_an_arm_between_two_tiles_is_said_once_not_at_every_switch(server):
+    bringup, client, publisher = server
+    client.wait(lambda: publisher.get_subscription_count() > 0, 30.0, 'map_server')
+    process = bringup.nodes['map_server']
+    publish_for(client, publisher, [0.1, 0.1], TILE_CHANGES_S + 0.5)   # tile 0, no change
+    before = len(re.findall(r'active tile \d+ at distance', process.output()))
+    switches = 0
+    for _ in range(6):          # 3 s, the nearest tile switching every 0.25 s
+        for pose, index in (([0.45, 0.45], 0), ([0.55, 0.55], 1)):
+            publish_for(client, publisher, pose, 0.25)
+            switches += active_index(client) == index
+    assert switches >= 6, 'the active tile did not follow the arm between the tiles'
+    said = len(re.findall(r'active tile \d+ at distance', process.output())) - before
+    # once as the switching began; the switches after it wait for TILE_CHANGES_S
+    assert said == 1, process.output()[-2000:]
 
 
 def test_tile_blending_publishes_the_inverse_distance_blend_of_the_nearest_tiles(server):

@@ -38,7 +38,9 @@ def readme_ros_commands():
     """Return every ros2 command line of the README's code blocks, in order."""
     with open(os.path.join(ROOT, 'README.md'), encoding='utf-8') as stream:
         text = stream.read()
-    blocks = re.findall(r'```\n(.*?)```', text, re.S)
+    # the plain blocks: a ```shell block is another robot's (test_own_robot.py)
+    blocks = [body for language, body in re.findall(r'^```(\w*)\n(.*?)^```', text, re.S | re.M)
+              if not language]
     commands = []
     for block in blocks:
         for line in block.splitlines():

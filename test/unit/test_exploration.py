@@ -248,3 +248,50 @@ def test_a_record_lagging_beyond_the_search_every_time_aborts_the_exploration():
     arm.record_lags = [700] * 5
     explore(arm, weight_method='regression', max_unexplained=1.0)
     assert arm.lines == ['pose: dof 1/2 j1', 'pose: dof 2/2 j2']
+
+
+class RecordingArm(IdealArm):
+    """The ideal arm, keeping every command with its sim time; touched from touch_at_s."""
+
+    def __init__(self, touch_at_s=None):
+        super().__init__()
+        self.commands, self.touch_at_s = [], touch_at_s
+
+    def command(self, velocities):
+        super().command(velocities)
+        self.commands.append((self.t, self.velocity.copy()))
+
+    def max_proximity(self):
+        touched = self.touch_at_s is not None and self.t >= self.touch_at_s
+        return np.array([0.0, 900.0, 0.0]) if touched else None
+
+
+def move(arm, pose):
+    exploration = Exploration(arm, DEFAULTS, JointNames(), logging.getLogger('test'))
+    exploration.move_to(JOINTS, dict(zip(JOINTS, pose)))
+
+
+def steps(arm):
+    velocities = np.array([v for _, v in arm.commands])
+    return np.abs(np.diff(np.vstack([np.zeros(2), velocities]), axis=0))
+
+
+def test_a_move_starts_and_stops_at_the_acceleration_limit():
+    arm = RecordingArm()
+    move(arm, [1.0, -1.2])
+    np.testing.assert_allclose(arm.q, [1.0, -1.2], atol=DEFAULTS['move_tolerance_rad'])
+    limit = DEFAULTS['max_acceleration_rad_s2'] * DT
+    assert steps(arm).max() <= limit + 1e-9
+    peak = max(np.abs(v).max() for _, v in arm.commands)
+    assert peak == pytest.approx(DEFAULTS['move_speed_rad_s'])
+    assert not np.any(arm.commands[-1][1])      # it ends at rest
+
+
+def test_a_touch_on_the_way_stops_the_arm_ramped_and_says_which_unit():
+    arm = RecordingArm(touch_at_s=0.5)
+    with pytest.raises(ExplorationAborted, match=r'units \[2\] were touched on the way'):
+        move(arm, [1.0, -1.2])
+    limit = DEFAULTS['max_acceleration_rad_s2'] * DT
+    assert steps(arm).max() <= limit + 1e-9
+    assert not np.any(arm.commands[-1][1])
+    assert abs(arm.q[0] - 1.0) > 0.3             # it stopped on the way, not at the pose

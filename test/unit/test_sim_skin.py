@@ -253,3 +253,26 @@ def test_with_zero_commands_the_arm_holds_its_pose_on_two_arms(tmp_path):
             arm.close()
             pose = low + (high - low) * rng.uniform(0.05, 0.95, len(low))
         assert rest_drift(urdf, pose, 60.0, moved_first) < 1e-3, (urdf, pose)
+
+
+def test_the_start_pose_is_the_kukas_default_only_on_the_kuka(tmp_path):
+    # a 7-joint arm that is not the installed KUKA starts mid-range, not at its pose
+    import pybullet_data
+    folder = Path(pybullet_data.getDataPath(), 'franka_panda')
+    text = (folder / 'panda.urdf').read_text().replace('package://', f'{folder}/')
+    panda = tmp_path / 'panda_skin.urdf'
+    panda.write_text(random_skin(text, 15, np.random.default_rng(3))[0])
+    kuka = SimulatedArm(default_urdf())
+    try:
+        assert kuka.start_pose(np.arange(7), True) == list(DEFAULT_POSE)
+    finally:
+        kuka.close()
+    arm = SimulatedArm(str(panda))
+    try:
+        joints = np.arange(7)
+        start = np.array(arm.start_pose(joints, False))
+        np.testing.assert_allclose(start, 0.5 * (arm.lower_limits[:7] + arm.upper_limits[:7]))
+        assert np.all(start > arm.lower_limits[:7]) and np.all(start < arm.upper_limits[:7])
+        assert not np.allclose(start, DEFAULT_POSE)
+    finally:
+        arm.close()

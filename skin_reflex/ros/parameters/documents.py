@@ -8,6 +8,7 @@ with, and ``doc/parameters.md``, the same as tables (``python -m skin_reflex par
 node reaches them at once.
 """
 
+import dataclasses
 import textwrap
 
 from skin_reflex.ros.parameters.schema import SHARED, yaml_value
@@ -28,20 +29,27 @@ HEADER = """\
 """
 
 
-def parameter_file_text():
-    """Return the text of config/skin_reflex.yaml."""
-    lines = [HEADER.rstrip('\n')]
+def parameter_file_text(values=None, note=''):
+    """
+    Return the text of config/skin_reflex.yaml, or of a file for another robot.
+
+    ``values``: {node: {parameter: value}} that stand in for the defaults (``params
+    --robot``), each noted as such; ``note``: a first comment line saying what it is for.
+    """
+    values = values or {}
+    lines = ([f'# {note}'] if note else []) + [HEADER.rstrip('\n')]
     lines += row_lines(SHARED)
     for node, table in TABLES.items():
         lines += ['', f'/**/{node}:', '  ros__parameters:']
         if node == 'kuka_sim':
             lines += ['    # the sim is the clock', '    use_sim_time: false']
-        lines += row_lines([row for row in table if row not in SHARED])
+        lines += row_lines([row for row in table if row not in SHARED], values.get(node, {}))
     return '\n'.join(lines) + '\n'
 
 
-def row_lines(table):
-    """Return the lines of a table's rows: each one's description, then its default."""
+def row_lines(table, values=None):
+    """Return the lines of a table's rows: each one's description, then its value."""
+    values = values or {}
     lines = []
     for row in table:
         notes = [f'{row.value_range[0]:g} to {row.value_range[1]:g}'] \
@@ -50,6 +58,9 @@ def row_lines(table):
         lines += textwrap.wrap(f'{row.description} [{", ".join(notes)}]', width=99,
                                initial_indent='    # ', subsequent_indent='    #   ',
                                break_on_hyphens=False)
+        if row.name in values:
+            lines.append(f"    # (this robot's; the default is {yaml_value(row)})")
+            row = dataclasses.replace(row, default=values[row.name])
         lines.append(f'    {row.name}: {yaml_value(row)}')
     return lines
 

@@ -25,7 +25,8 @@ KUKA_SIM = (
     Param('joints', [], 'command order of the velocity interface (empty: every movable '
           'joint of the URDF)', read_only=True, list_type=STRING_ARRAY),
     Param('initial_positions', [], 'start pose in joints order, rad (empty: the default '
-          'pose of the default robot, else zeros)', read_only=True, list_type=DOUBLE_ARRAY),
+          "pose of the default robot, else the middle of each joint's range)", read_only=True,
+          list_type=DOUBLE_ARRAY),
     Param('time_step_s', 0.001, 'physics and skin sample period', (1e-4, 0.01),
           read_only=True),
     Param('real_time_factor', 1.0, 'sim seconds per wall second to aim for; 0 runs as fast '
@@ -110,8 +111,8 @@ MAP_SERVER = (
           "calibrate's or ~/calibrate's output), loaded at start ('': <map_file>_skin.urdf "
           'beside the map file); ~/calibrate writes it', read_only=True),
     Param('robot_urdf', '', "the robot's URDF that ~/calibrate puts the skin on, its su_ "
-          "links ignored ('': the installed urdf/kuka_lbr_skin.urdf)", read_only=True,
-          resolve=lambda node: default_urdf()),
+          "links ignored ('': the installed urdf/kuka_lbr_skin.urdf); live: the next "
+          '~/calibrate reads it', resolve=lambda node: default_urdf()),
     JOINT_NAME_MAP,
     *SCHEDULING,
 )
@@ -218,6 +219,8 @@ POSE_EXPLORER = (
     Param('key_poses_file', '', 'YAML list of {joint: position} poses for '
           "~/explore_key_poses ('': the installed config/key_poses.yaml)",
           resolve=lambda node: share_path('config', 'key_poses.yaml')),
+    Param('target_pose', [], "the pose ~/move_to drives the arm to, rad in the joints' order "
+          '(the joints parameter, else those of /joint_states); live', list_type=DOUBLE_ARRAY),
     Param('mixer_node', 'reflex_mixer', 'the reflex mixer to keep quiet while exploring '
           "(relative: in this node's namespace)", read_only=True),
     Param('trace_dir', '', "where to write each exploration's records (npz), for reports; "
