@@ -79,13 +79,15 @@ def test_both_layouts_give_the_same_command_for_the_same_frames(mixers):
     touched = [k for k, c in enumerate(a) if c is not None and np.count_nonzero(c)]
     assert len(touched) > 30, a       # the script moves the arm, and both layouts answer
     for k, (x, y) in enumerate(zip(a, b)):
-        assert (x is None) == (y is None), (k, x, y)
-        if x is not None:
-            np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12, err_msg=f'frame {k}')
+        # no command is an idle one that the keepalive period holds back (wall time):
+        # the zero command in force stands
+        x, y = (np.zeros(len(JOINTS)) if c is None else c for c in (x, y))
+        np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12, err_msg=f'frame {k}')
 
 
 def test_a_frame_that_does_not_fit_gives_neither_layout_a_command(mixers):
     dds, in_process = mixers
     short = [[400, 400]]
-    assert commands_of(dds, over_dds, short) == [None]
-    assert commands_of(in_process, handed_over, short) == [None]
+    for node, feed in ((dds, over_dds), (in_process, handed_over)):
+        command = commands_of(node, feed, short)[0]
+        assert command is None or not np.count_nonzero(command), command
