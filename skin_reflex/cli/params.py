@@ -59,8 +59,7 @@ def run(args):
 
 def robot_files(robot, sim_urdf, out):
     """Return ({node: {parameter: value}}, the key poses' YAML) of a robot; ValueError."""
-    import numpy as np
-    from skin_reflex.core.key_poses import key_poses
+    from skin_reflex.core.key_poses import key_poses, middle_pose
     from skin_reflex.core.robot_model import RobotModel
     from skin_reflex.wire.skin_urdf import parse, strip_skin, unit_links
     from skin_reflex.wire.untrusted import read_text
@@ -78,10 +77,7 @@ def robot_files(robot, sim_urdf, out):
         moving = {j for _, (body, _, _) in sim_model.unit_mounts().items()
                   for j in sim_model.moved_by(body)}
         joints = [j for j in joints if j in moving] or joints
-    low, high = (np.asarray(v) for v in model.limits(joints))
-    bounded = np.isfinite(low) & np.isfinite(high) & (high - low < 1e6)
-    start = np.where(bounded, 0.5 * (np.where(bounded, low, 0) + np.where(bounded, high, 0)),
-                     0.0)
+    start = middle_pose(*model.limits(joints))
     poses_file = os.path.splitext(out)[0] + '_key_poses.yaml'
     values = {'map_server': {'robot_urdf': os.path.abspath(robot)},
               'reflex_mixer': {'joints': joints},

@@ -386,8 +386,9 @@ def calibrate(model, tiles, dof_names=None):
 
 
 def mounts_for_urdf(mounts):
-    """Return [(su_id, parent link, xyz, rpy)] of the units the model keeps."""
-    return [(m.su_id, m.link, m.xyz, m.rpy) for m in mounts if m.status != 'excluded']
+    """Return [(su_id, parent link, xyz, rpy, what the data cannot see)] of the units kept."""
+    return [(m.su_id, m.link, m.xyz, m.rpy, list(m.unobservable)) for m in mounts
+            if m.status != 'excluded']
 
 
 def calibrate_robot(robot_text, smmap, joint_names=None, source='the robot'):

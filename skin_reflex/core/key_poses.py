@@ -19,6 +19,14 @@ import pinocchio
 UNBOUNDED = math.pi
 
 
+def middle_pose(lower, upper):
+    """Return the middle of each joint's range (0 for a joint without one): a start pose."""
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    bounded = np.isfinite(lower) & np.isfinite(upper) & (upper - lower < 1e6)
+    return np.where(bounded, 0.5 * (np.where(bounded, lower, 0.0)
+                                    + np.where(bounded, upper, 0.0)), 0.0)
+
+
 def joint_ranges(model, joints, margin=0.2):
     """Return (low, high) of each joint's range less ``margin`` of it at either end."""
     lower, upper = model.limits(joints)

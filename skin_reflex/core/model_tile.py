@@ -16,6 +16,7 @@ import numpy as np
 from skin_reflex.core.compare import ideal_lateral
 from skin_reflex.core.robot_model import RobotModel
 from skin_reflex.core.smmap import AUTO, EXPLORED, SKIN_MODEL, Tile
+from skin_reflex.wire.skin_urdf import parse, unobservable_of
 
 METHOD = SKIN_MODEL
 
@@ -38,6 +39,9 @@ class SkinModel:
         self.modelled = [self.su_ids[i] for i in self.rows]
         self.missing = [u for u in self.su_ids if u not in self.model.unit_frames]
         self.silenced = {}        # su_id -> why its rows are zero (it contradicts the map)
+        # the units whose mount the calibration could not fix whole (wire.skin_urdf)
+        self.unobservable = sorted(u for u in unobservable_of(parse(urdf_text, source))
+                                   if u in self.su_ids)
 
     def silence(self, reasons):
         """Give the units of {su_id: why} zero rows: no reflex from them."""

@@ -224,8 +224,11 @@ class MapServer(Node):
                 self.tile_changes("active tile: the skin model's at the current pose")
             self.active = index
         lateral, jacobian, info = tile.lateral, tile.jacobian, {'source': source}
+        model = self.skin_model.info()
         if source == SKIN_MODEL:
-            info.update(self.skin_model.info())     # its units without a reflex, if any
+            info.update(model)     # its units without a reflex, and those it cannot place
+        elif 'unobservable' in model:
+            info['unobservable'] = model['unobservable']    # the picture is the model's
         if self.settings.tile_blending and len(self.smmap) > 1 and source == EXPLORED:
             blend = self.smmap.blend(self.positions, self.settings.blend_tiles)
             lateral, jacobian = blend.lateral, blend.jacobian

@@ -178,10 +178,14 @@ class MapServerSkinModel:
         self.diag_pub.publish(msg)
 
     def info(self):
-        """Return what the tile info says of the model's tile: the units it silenced."""
-        model = self.model
-        return {'silenced': sorted(model.silenced)} if model is not None and model.silenced \
-            else {}
+        """Return what the tile info says of the model: the units it silenced, and unseen."""
+        model, info = self.model, {}
+        if model is not None and model.silenced:
+            info['silenced'] = sorted(model.silenced)
+        if model is not None and model.unobservable:
+            # their place in the picture is one guess of many: RViz shows them apart
+            info['unobservable'] = list(model.unobservable)
+        return info
 
     def choose(self, positions):
         """Return (index, tile, distance, source) at a pose by tile_source, or None."""

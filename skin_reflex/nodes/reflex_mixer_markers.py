@@ -38,6 +38,11 @@ def unit_marker(unit):
     return marker
 
 
+# a unit's colour (r, g, b): touched; its mount partly unseen by the calibration (its
+# place in the picture is one guess of many); otherwise
+TOUCHED, UNOBSERVABLE, AT_REST = (1.0, 0.2, 0.1), (1.0, 0.7, 0.0), (0.1, 0.2, 0.9)
+
+
 class SkinMarkers:
     """The markers of a mixer's units, published while someone reads them."""
 
@@ -76,6 +81,9 @@ class SkinMarkers:
             touched = mixer.rho.get('proximity', np.zeros(n)) > 0
             if touched.shape != (n,):
                 touched = np.zeros(n, dtype=bool)
+            info = mixer.tile_info or {}
+            unseen = set(info.get('unobservable') or ())
+        unobservable = np.array([u in unseen for u in su_ids], dtype=bool)
         length = np.round(0.03 + 0.1 * np.minimum(rho_i, 1.0), 3)
         cache = self.cache
         if cache is None or cache['su_ids'] != su_ids:
@@ -83,8 +91,9 @@ class SkinMarkers:
                 unit_marker(unit) for unit in su_ids], 'unsent': np.ones(n, dtype=bool)}
             changed = np.zeros(n, dtype=bool)
         else:
-            changed = (length != cache['length']) | (touched != cache['touched'])
-        cache['length'], cache['touched'] = length, touched
+            changed = ((length != cache['length']) | (touched != cache['touched'])
+                       | (unobservable != cache['unobservable']))
+        cache['length'], cache['touched'], cache['unobservable'] = length, touched, unobservable
         unsent = np.flatnonzero(cache['unsent'] & ~changed)[:MARKER_CHUNK]
         changed[unsent] = True
         cache['unsent'] &= ~changed
@@ -97,6 +106,7 @@ class SkinMarkers:
             marker = cache['markers'][k]
             marker.header.stamp = stamp
             marker.scale.x = float(length[k])
-            marker.color.r, marker.color.b = (1.0, 0.1) if touched[k] else (0.1, 0.9)
+            marker.color.r, marker.color.g, marker.color.b = (
+                TOUCHED if touched[k] else UNOBSERVABLE if unobservable[k] else AT_REST)
             markers.append(marker)
         self.publisher.publish(MarkerArray(markers=markers))

@@ -41,6 +41,7 @@ def compare_map(urdf_path, map_path, psi=0.4, max_velocity_rad_s=0.5, from_jacob
         if unknown_units:
             raise CompareError(f'the map units {unknown_units} are no su_<id> links of '
                                f'{urdf_path} (it has {kinematics.su_ids})')
+        unseen = unobserved_units(urdf_path)
         results = []
         for index, tile in enumerate(smmap.tiles):
             truth = kinematics.tile_truth(tile.pose_by_name(), smmap.su_ids, smmap.dof_names)
@@ -54,10 +55,24 @@ def compare_map(urdf_path, map_path, psi=0.4, max_velocity_rad_s=0.5, from_jacob
             figures = compare_tile(lateral, truth, stored, psi, max_velocity_rad_s)
             results.append({'index': index, 'pose': tile.pose.tolist(),
                             'method': method, 'su_ids': list(smmap.su_ids),
-                            'dof_names': list(smmap.dof_names), **figures})
+                            'dof_names': list(smmap.dof_names), **figures,
+                            'unobservable': unseen})
         return results
     finally:
         kinematics.close()
+
+
+def unobserved_units(urdf_path):
+    """
+    Return {unit id: [what its mount leaves unseen]} of a calibrated skin URDF.
+
+    ``map calibrate`` marks each unit whose mount the data could not fix whole: its place
+    in the world is one guess of many (its Jacobians in its own frame are right).
+    """
+    from skin_reflex.wire.skin_urdf import parse, unobservable_of
+    from skin_reflex.wire.untrusted import read_text
+    return {str(u): v for u, v in unobservable_of(
+        parse(read_text(urdf_path, 'the URDF'), urdf_path)).items()}
 
 
 def table(results):
@@ -81,6 +96,10 @@ def table(results):
                         for name in REACTIONS))
     lines.append('normal fraction: mean over the units the arm moves (units above 0.9 / '
                  'units), each touched alone with rho = 1')
+    unseen = results[0]['unobservable'] if results else {}
+    for unit, what in unseen.items():
+        lines.append(f'su_{unit}: its mount leaves {", ".join(what)} unseen: its place in '
+                     'the world is one guess of many (its Jacobians, in its own frame, hold)')
     return '\n'.join(lines)
 
 

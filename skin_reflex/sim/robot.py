@@ -162,10 +162,8 @@ class SimulatedArm:
         """
         if default_robot and len(joints) == len(DEFAULT_POSE):
             return list(DEFAULT_POSE)
-        lower, upper = self.lower_limits[joints], self.upper_limits[joints]
-        bounded = np.isfinite(lower) & np.isfinite(upper)
-        return np.where(bounded, 0.5 * (np.where(bounded, lower, 0.0)
-                                        + np.where(bounded, upper, 0.0)), 0.0).tolist()
+        from skin_reflex.core.key_poses import middle_pose
+        return middle_pose(self.lower_limits[joints], self.upper_limits[joints]).tolist()
 
     def _hold_velocity_limits(self):
         """Keep every joint within its URDF velocity limit, as the KUKA's controller does."""

@@ -19,6 +19,8 @@ SU_LINK = re.compile(r'^su_(\d+)$')
 UNIT_SIZE_M = 0.025
 UNIT_THICKNESS_M = 0.004
 UNIT_MASS_KG = 0.02
+# a unit link's own element, which URDF readers ignore: what its mount leaves unseen
+UNOBSERVABLE_TAG = 'skin_reflex'
 
 
 class SkinUrdfError(ValueError):
@@ -171,13 +173,18 @@ def with_skin(robot_text, mounts, source='the URDF'):
     """
     Return the robot's URDF with a unit at each mount.
 
-    ``mounts``: (unit id, parent link, xyz in m, rpy in rad) each, the unit's frame in
-    its parent link's. The robot must have no ``su_`` links of its own (``strip_skin``).
+    ``mounts``: (unit id, parent link, xyz in m, rpy in rad[, unobservable]) each, the
+    unit's frame in its parent link's; ``unobservable``: what the calibration could not
+    see of the mount (``a turn about [0 0 1] of link_1``), written into the unit's link as
+    ``<skin_reflex unobservable="...; ..."/>``, an element URDF readers ignore
+    (``unobservable_of`` reads it back). The robot must have no ``su_`` links of its own
+    (``strip_skin``).
     """
     root = parse(robot_text, source)
     links = {link.get('name') for link in root.findall('link')}
     joints = {joint.get('name') for joint in root.findall('joint')}
-    for su_id, parent, xyz, rpy in mounts:
+    for su_id, parent, xyz, rpy, *rest in mounts:
+        unseen = rest[0] if rest else []
         name = f'su_{int(su_id)}'
         if name in links:
             raise SkinUrdfError(f'{source} has a link {name} already')
@@ -188,6 +195,9 @@ def with_skin(robot_text, mounts, source='the URDF'):
         if parent not in links:
             raise SkinUrdfError(f'{source} has no link {parent!r} to mount {name} on')
         link = ElementTree.SubElement(root, 'link', name=name)
+        if unseen:
+            # the part of the mount the data left open: this place is one guess of many
+            ElementTree.SubElement(link, UNOBSERVABLE_TAG, unobservable='; '.join(unseen))
         shape = {'xyz': _numbers((0, 0, -UNIT_THICKNESS_M / 2)), 'rpy': '0 0 0'}
         inertial = ElementTree.SubElement(link, 'inertial')
         ElementTree.SubElement(inertial, 'origin', shape)
@@ -211,6 +221,16 @@ def with_skin(robot_text, mounts, source='the URDF'):
 def beside_map(map_file):
     """Return where the skin model of a map file is kept: ``<map stem>_skin.urdf``."""
     return os.path.splitext(map_file)[0] + '_skin.urdf'
+
+
+def unobservable_of(root):
+    """Return {unit id: [what the calibration could not see]} of a skin URDF's units."""
+    unseen = {}
+    for link in root.findall('link'):
+        mark, unit = link.find(UNOBSERVABLE_TAG), unit_id(link.get('name'))
+        if mark is not None and unit is not None and mark.get('unobservable'):
+            unseen[unit] = mark.get('unobservable').split('; ')
+    return unseen
 
 
 def root_link(root):

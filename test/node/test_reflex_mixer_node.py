@@ -65,13 +65,14 @@ class FakeSkinAndMap:
                                                         messages.ACTIVE_TILE_JACOBIAN,
                                                         messages.LATCHED)
         self.jacobian = None
+        self.info_extra = {}     # more of the info, as the map server may say
         self.units_pub.publish(to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
 
     def publish_tile(self):
         self.tile_pub.publish(to_multiarray(TILE, ('unit', 'dof')))
         if self.jacobian is not None:
             self.jacobian_pub.publish(to_multiarray(self.jacobian, ('unit', 'axis', 'dof')))
-        self.info_pub.publish(String(data=info_yaml(TILE, self.jacobian)))
+        self.info_pub.publish(String(data=info_yaml(TILE, self.jacobian, **self.info_extra)))
 
     def play(self, duration_s, proximity, accel=None):
         """Send frames: proximity ticks per unit, accel (units x 3) or gravity."""
@@ -560,6 +561,25 @@ def test_markers_are_sent_for_every_unit_then_only_for_those_that_change(mixer):
     assert marker.header.frame_id == 'su_1' and marker.color.r == 1.0
     assert marker.scale.x > 0.03
     settle(client, fake, [0.0, 0.0], proximity=[0, 0, 0])
+
+
+def test_a_unit_whose_mount_the_calibration_left_open_has_its_own_colour(mixer):
+    _, client, fake = mixer
+    seen = []
+    client.subscribe(MarkerArray, messages.MARKERS, 10, on_message=seen.append)
+    fake.info_extra = {'unobservable': [2]}
+    try:
+        def colour(unit):
+            markers = [mk for m in seen for mk in m.markers if mk.id == unit]
+            return markers and (markers[-1].color.r, round(markers[-1].color.g, 3))
+        client.wait(lambda: (fake.play(0.1, proximity=[0, 0, 0]), colour(2))[1] == (1.0, 0.7),
+                    20.0, "unit 2's marker in its own colour")
+        assert colour(1) != (1.0, 0.7) and colour(3) != (1.0, 0.7)
+        fake.play(0.3, proximity=[0, 400, 0])          # touched: red, as any unit
+        assert colour(2) == (1.0, 0.2)
+    finally:
+        fake.info_extra = {}
+        settle(client, fake, [0.0, 0.0], proximity=[0, 0, 0])
 
 
 def test_a_new_unit_list_leaves_the_markers_and_the_node_going(mixer):

@@ -113,7 +113,7 @@ def test_the_panda_explores_calibrates_moves_far_and_evades_a_touch(panda):
                 'the explorer')
     # every joint at once: a pose in one pattern's time, the suite's time kept short
     assert client.set_parameters('pose_explorer', weight_method='regression',
-                                 excitation='simultaneous')[0].successful
+                                 excitation='simultaneous', move_speed_rad_s=1.0)[0].successful
     answer = call(client, '/pose_explorer/explore_key_poses', timeout_s=600.0)
     assert answer.success, answer.message
     assert answer.message.count('stored tile') == 3, answer.message

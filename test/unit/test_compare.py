@@ -122,3 +122,34 @@ def test_from_jacobian_measures_the_weights_of_the_stored_jacobians(tmp_path):
     assert derived['mean_abs_err'] == pytest.approx(0.0, abs=1e-12)
     assert compare_map(default_urdf(), str(tmp_path / 'no_jacobian.yaml'),
                        from_jacobian=True) == []
+
+
+def test_the_calibrated_skin_marks_what_it_cannot_see_and_map_compare_says_it(tmp_path):
+    from skin_reflex.core.calibration import calibrate_robot
+    from skin_reflex.core.compare import ideal_lateral
+    from skin_reflex.core.robot_model import RobotModel
+    from skin_reflex.sim.map_compare import compare_map, table
+    from skin_reflex.wire.skin_urdf import parse, unobservable_of
+    text = open(default_urdf(), encoding='utf-8').read()
+    truth = RobotModel(text)
+    smmap = SensoryMotorMap()
+    for pose in ([0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0], [0.0, 0.9, 0.0, -0.7, 0.0, 0.6, 0.0],
+                 [0.3, 0.7, 0.2, -1.0, 0.1, 0.7, 0.2]):
+        jacobian, rest = truth.unit_readings(truth.joint_names, pose)
+        smmap.add(Tile(truth.su_ids, truth.joint_names, pose,
+                       np.array([ideal_lateral(c) for c in jacobian]), method='regression',
+                       jacobian=jacobian, gravity=rest))
+    mounts, skin, _ = calibrate_robot(text, smmap)
+    marked = unobservable_of(parse(skin))
+    # the units on the first link (its axis vertical): a turn about it is not seen
+    first = {m.su_id for m in mounts if m.link == 'lbr_iiwa_link_1'}
+    assert first and set(marked) == first
+    assert all(any('turn about' in w for w in what) for what in marked.values())
+    path, map_path = tmp_path / 'skin.urdf', tmp_path / 'map.yaml'
+    path.write_text(skin)
+    smmap.save(str(map_path))
+    results = compare_map(str(path), str(map_path))
+    assert set(results[0]['unobservable']) == {str(u) for u in first}
+    text = table(results)
+    assert all(f'su_{u}: its mount leaves' in text for u in first)
+    assert text.count('its mount leaves') == len(first)
