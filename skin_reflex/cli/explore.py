@@ -20,9 +20,14 @@ from skin_reflex.core.names import EXCITATIONS, METHOD_PAPER, SEQUENTIAL, WEIGHT
 def add_parser(commands):
     """Add the explore verb."""
     e = commands.add_parser('explore', help='explore poses of any su_<id> URDF, write a map')
-    e.add_argument('--urdf', required=True)
-    e.add_argument('--poses', required=True)
-    e.add_argument('--map-out', required=True)
+    e.add_argument('--urdf', required=True, metavar='SKIN.urdf',
+                   help="the sim's robot with its skin (su_<id> links): the arm explored")
+    e.add_argument('--poses', required=True, metavar='POSES.yaml',
+                   help='the poses to explore, a YAML list of {joint: position} (rad); '
+                   'python -m skin_reflex params --robot writes one for a robot')
+    e.add_argument('--map-out', required=True, metavar='MAP.yaml',
+                   help='where to write the map of the explored tiles, whole once every '
+                   'pose is explored (nothing is written if one fails)')
     e.add_argument('--weight-method', choices=WEIGHT_METHODS, default=METHOD_PAPER,
                    help="paper_eq6 (the paper's eq. 6) or regression (least squares on the "
                    "joint motion; the tiles hold each unit's Jacobian)")
