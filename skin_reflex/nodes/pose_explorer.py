@@ -182,6 +182,8 @@ class PoseExplorer(Node):
                   flush=True)
         self.inputs.close()
         self.data_executor.shutdown(timeout_sec=1.0)
+        # its thread out of the middleware before the node it waits on goes
+        self.data_thread.join(timeout=1.0)
         self.data.destroy_node()
 
     def progress(self, text):
