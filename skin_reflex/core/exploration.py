@@ -410,7 +410,6 @@ class Exploration:
         velocity = np.zeros(len(joints))
         moving = ', '.join(joints[d] for d in patterns)
         last_frame_t, frames = t0, port.frame_count()
-        threshold = settings['touch_threshold_ticks']
         while t - t0 < total:
             velocity[:] = 0.0
             for d, pattern in patterns.items():
@@ -440,9 +439,8 @@ class Exploration:
                     raise ExplorationAborted(f'{stopped}, nor in {SKIN_RESUME_S:g} s after')
                 raise PatternInterrupted(f'{stopped}; they came back: the pattern is '
                                          'played again')
-            touched = port.max_proximity()
-            if touched is not None and np.nanmax(touched, initial=0.0) > threshold:
-                units = [u for u, p in zip(port.su_ids(), touched) if p > threshold]
+            units = self.touched_units()
+            if units:
                 raise ExplorationAborted(f'units {units} were touched while exploring')
         self.stop_arm(joints)
         expected = int(round(total * settings['skin_rate_hz']))

@@ -19,20 +19,21 @@ import pinocchio
 UNBOUNDED = math.pi
 
 
-def middle_pose(lower, upper):
-    """Return the middle of each joint's range (0 for a joint without one): a start pose."""
+def bounded_ranges(lower, upper):
+    """Return (lower, upper) with each joint without a range (continuous) drawn in a turn."""
     lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
     bounded = np.isfinite(lower) & np.isfinite(upper) & (upper - lower < 1e6)
-    return np.where(bounded, 0.5 * (np.where(bounded, lower, 0.0)
-                                    + np.where(bounded, upper, 0.0)), 0.0)
+    return np.where(bounded, lower, -UNBOUNDED), np.where(bounded, upper, UNBOUNDED)
+
+
+def middle_pose(lower, upper):
+    """Return the middle of each joint's range (0 for a joint without one): a start pose."""
+    return 0.5 * np.add(*bounded_ranges(lower, upper))
 
 
 def joint_ranges(model, joints, margin=0.2):
     """Return (low, high) of each joint's range less ``margin`` of it at either end."""
-    lower, upper = model.limits(joints)
-    bounded = np.isfinite(lower) & np.isfinite(upper) & (upper - lower < 1e6)
-    lower = np.where(bounded, lower, -UNBOUNDED)
-    upper = np.where(bounded, upper, UNBOUNDED)
+    lower, upper = bounded_ranges(*model.limits(joints))
     span = upper - lower
     return lower + margin * span, upper - margin * span
 
