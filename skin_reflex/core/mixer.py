@@ -19,7 +19,17 @@ Jacobians (``normal_dls``); the command is scaled as a whole into the velocity l
   ``CLOCK_STOP_WALL_S`` of wall time: zero velocity;
 - a quiet lease (``~/react false``) that lapses only once it has passed in sim time and in
   wall time, so that no jump of the clock ends it;
-- with nothing touched, zero commands at ``keepalive_period_s`` only.
+- with nothing touched, zero commands at ``keepalive_period_s`` only;
+- every command is one the arm accepts (``core.bounded_command``): within the box of
+  its joints' positions (``/joint_states``, fresh, or no motion), found by one small
+  bounded problem, and ramped within the acceleration (and jerk) limits from the last
+  one; every stop is that ramp to zero, published at the loop's 1 kHz;
+- a task's joint velocities (``set_task``) pass while nothing is touched and the skin can
+  protect the arm (a usable tile, fresh skin data and joint states, a clock that moves);
+  while a unit is touched the command is the one closest to the task that evades.
+
+``status()`` says what bounds the command now: the state, the joints at a bound, the
+touched units, the task, and the limits in force (``bounded_command.LIMIT_KINDS``).
 
 Each method that may command returns the command to publish, or None. The node (``nodes/
 reflex_mixer.py``) holds one lock around every call; ``settings`` is read live, by the
@@ -31,7 +41,7 @@ import math
 import time
 
 import numpy as np
-from skin_reflex.core import reaction
+from skin_reflex.core import bounded_command, reaction
 from skin_reflex.core.counted_log import CountedWarning, CountedWarnings
 from skin_reflex.core.smmap import check_jacobian_values, MAX_ABS_LATERAL_WEIGHT
 from skin_reflex.wire.tile_message import array_digest
@@ -48,6 +58,15 @@ CLOCK_STOP_MARGIN = 5
 # frames waiting in its socket in a burst, many more than come between two ticks
 CLOCK_STOP_WALL_S = 0.1
 PSI_LIMIT = 10.0       # |psi| at the most
+# the longest wait (wall time) for a frame before the skin data's age is looked at: a
+# loop that was only late finds its frames waiting, so no stop falls between reactions
+FRAME_WAIT_S = 0.1
+# without a joint_limits_file: an acceleration any arm accepts (below what MoveIt's
+# configurations of common arms plan with)
+DEFAULT_ACCELERATION_RAD_S2 = 2.0
+# joint positions older than this (wall time: the arm's driver goes silent in wall time,
+# whatever the clock does) allow no motion; within it a joint moves less than the margin
+JOINT_STATE_TIMEOUT_S = 0.1
 
 
 def check_psi(name, values, n_units):
@@ -121,6 +140,24 @@ class Mixer:
         self.frame_warnings = CountedWarnings(logger, **state)
         self.tile_warnings = {}     # one state a kind of problem: its template -> warning
         self.clock_warning = CountedWarning(logger, **state)
+        self.input_warnings = CountedWarnings(logger, **state)
+        # the command a real arm accepts: the joints' limits (a JointLimits per command
+        # order, from limits_for), their positions, the ramp, a task
+        self.limits_for = None      # callable: robot joint names -> JointLimits (raises)
+        self.limits = self.limits_problem = None
+        self.limits_names = None
+        self.ramp = None
+        self.positions = None        # {robot joint name: rad} of the newest /joint_states
+        self.positions_rx_s = -math.inf
+        self.task = None             # the newest task command (command order), checked
+        self.task_rx_s = -math.inf
+        self.task_refused = None     # why the newest task command was refused
+        self.frame_wall_s = -math.inf
+        self.box = None
+        self.wall_now = -math.inf     # wall time of the call now (the ramp's clock)
+        self.ramping = False         # the last command was on its way, short of its target
+        self.status_now = {'state': 'still', 'why': '', 'joints': [], 'units': [],
+                           'task': 'none', 'limits': []}
 
     # --- the skin ------------------------------------------------------------------------
 
@@ -219,10 +256,12 @@ class Mixer:
         ``frames``: how many frames came since the last call (this one the newest);
         ``wall``: the wall time of the call (default: ``time.monotonic()``).
         """
-        if self.clock_stopped(now, frames, time.monotonic() if wall is None else wall):
+        wall = time.monotonic() if wall is None else wall
+        self.frame_wall_s = self.wall_now = wall
+        if self.clock_stopped(now, frames, wall):
             self.clock_warning(f'the clock has not moved while over {self.clock_stop_frames} '
                                'skin frames came (/clock stopped?): zero velocity')
-            return self.output(self.zeros(), now, force=self.moving())
+            return self.stop(now, 'the clock stopped')
         # the skin is as fresh as its stalest branch: one gone silent stops the arm, as
         # the whole skin does (its units could not sense what the arm runs into)
         stale_timeout_s = self.settings.stale_timeout_s
@@ -232,7 +271,7 @@ class Mixer:
                 name, -math.inf) > stale_timeout_s]
             self.frame_warnings(f'skin branches {silent} sent no frame for over '
                                 f'{stale_timeout_s:g} s: zero velocity')
-            return self.output(self.zeros(), now, force=self.moving())
+            return self.stop(now, f'skin branches {silent} silent')
         # NaN >= 0 is False: one comparison finds both
         if np.count_nonzero(prox >= 0.0) != prox.size:
             prox = self.unusable_proximity(prox)
@@ -287,13 +326,46 @@ class Mixer:
         self.loop_alive_s = now
         self.loop_alive_wall_s = time.monotonic() if wall is None else wall
 
-    def no_frame(self, now):
-        """No proximity frame for a while (the reaction loop): the command, or None."""
-        self.went_round(now)
+    def stale_wait_s(self):
+        """Return how long (wall time) the loop waits for a frame before it looks at ages."""
+        return min(self.settings.stale_timeout_s, FRAME_WAIT_S)
+
+    def loop_timeout_s(self):
+        """Return how long the loop may wait for a frame: a ramp or a task goes on at 1 kHz."""
+        return bounded_command.MIN_PERIOD_S if self.active() else self.stale_wait_s()
+
+    def active(self):
+        """Return True while a ramp goes on or a task may move the arm: the loop runs at 1 kHz."""
+        return self.ramping or self.task is not None
+
+    def between_frames(self, now, wall=None):
+        """
+        The loop's wait ended without a frame: the command, or None.
+
+        Soon after a frame, a tick (the ramp and the task go on at 1 kHz); once the loop
+        has waited ``stale_wait_s`` of wall time, the ages are looked at (``no_frame``).
+        """
+        wall = time.monotonic() if wall is None else wall
+        if wall - self.frame_wall_s < self.stale_wait_s():
+            return self.tick(now, wall)
+        return self.no_frame(now, wall)
+
+    def tick(self, now, wall=None):
+        """Between two frames: the next step of the ramp or the task, or None."""
+        self.wall_now = time.monotonic() if wall is None else wall
+        self.went_round(now, self.wall_now)
         if not self.reacting:
+            return self.stopping(now)
+        if not self.active() or self.su_ids is None or self.rho_matrix is None:
             return None
-        if now - self.prox_rx_s <= self.settings.stale_timeout_s:
-            return None
+        return self.output(self.compute(now), now, wall=wall)
+
+    def no_frame(self, now, wall=None):
+        """No proximity frame for a while (the reaction loop): the command, or None."""
+        if now - self.prox_rx_s <= self.settings.stale_timeout_s or not self.reacting:
+            return self.tick(now, wall)
+        self.wall_now = time.monotonic() if wall is None else wall
+        self.went_round(now, self.wall_now)
         # how long the skin has been silent: since its last frame, or since it was given
         # its grace (units known, reacting again) where none came after that
         age = now - self.stalest_branch_rx_s()
@@ -302,8 +374,8 @@ class Mixer:
         moving = self.moving()
         if self.su_ids is not None and np.isfinite(age) and (moving or age > SKIN_GONE_S):
             self.stale_warning('skin data {} s old: zero velocity', age)
-        # at once when the arm moved, else at the keep-alive pace
-        return self.output(self.zeros(), now, force=moving)
+        # ramped down at once when the arm moved, else zeros at the keep-alive pace
+        return self.stop(now, 'skin data stale')
 
     # --- psi (eq. 7's gains) -------------------------------------------------------------
 
@@ -406,33 +478,174 @@ class Mixer:
     # --- eqs. 7 and 8 --------------------------------------------------------------------
 
     def compute(self, now):
-        """Return the joint velocity command of the current reactions (command order)."""
+        """
+        Return the target of the current reactions and the task (command order).
+
+        The target is within the box of the joints' positions; ``output`` ramps toward it.
+        """
         self.unit_reaction = reaction.superpose_unit_reactions(self.psi_matrix(),
                                                                self.rho_matrix)  # eq. 7
-        if not np.count_nonzero(self.unit_reaction):    # (cheaper than .any())
-            return self.zeros()    # no unit reacts: eq. 8 gives zero
+        task = self.fresh_task(now)
+        touched = np.flatnonzero(self.unit_reaction)
+        self.status_now.update(units=np.asarray(self.su_ids)[touched].tolist(), limits=[])
+        if not len(touched) and task is None:
+            self.box = None
+            return self.settle('still')    # no unit reacts and no task: eq. 8 gives zero
         problem = self.tile_problem(now)
         if problem is not None:
             self.say_tile_problem(*problem)
-            return self.zeros()
-        return self.command_for(self.unit_reaction, now)
+            template, value = problem
+            return self.settle('stopping', template.format(
+                '' if value is None else f'{value:.2f}').split(': no motion')[0])
+        box = self.box = self.current_box(now)
+        if box is None:
+            return self.settle('stopping', self.status_now['why'])
+        if not len(touched):
+            target, kinds = bounded_command.passed_task(task, box)
+            self.settle('task', limits=kinds, box=box)
+            self.status_now['task'] = 'passed'
+            return target
+        target, kinds = self.command_for(self.unit_reaction, touched, task, box)
+        self.settle('reflex and task' if task is not None else 'reflex', limits=kinds, box=box)
+        if task is not None:
+            self.status_now['task'] = 'shaped by the reflex'
+        return target
 
-    def command_for(self, unit_reaction, now):
-        """Return the command of unit reactions rho_i (/skin/units order) through the tile."""
-        limit = self.settings.max_velocity_rad_s
+    def command_for(self, unit_reaction, touched, task, box):
+        """Return (the target, what bounded it) of unit reactions rho_i through the tile."""
         if self.settings.reaction == 'normal_dls':
             jacobian = self.tile_jacobian()
             if jacobian is not None:
-                touched = np.flatnonzero(unit_reaction)
-                omega = reaction.normal_velocities(jacobian[touched], unit_reaction[touched])
-                return reaction.clamp_velocities(omega, limit)
+                return bounded_command.normal_command(jacobian[touched], unit_reaction[touched],
+                                                      box, task)
             if not self.fallback_said:
                 self.fallback_said = True
                 self.logger.warn('normal_dls: the active tile has no Jacobians (a map '
                                  'explored before tiles kept them: explore it again): eq. 8 '
                                  'instead')
-        omega = reaction.map_to_joint_velocities(self.mapped_tile(), unit_reaction)  # eq. 8
-        return reaction.clamp_velocities(omega, limit)
+        tile = self.mapped_tile()
+        omega = reaction.map_to_joint_velocities(tile, unit_reaction)  # eq. 8
+        omega = reaction.clamp_velocities(omega, self.limits.velocity)
+        return bounded_command.lateral_command(omega, tile[touched], unit_reaction[touched],
+                                               box, task)
+
+    def settle(self, state, why='', limits=(), box=None):
+        """Note the state of the command now (for status()); return zeros."""
+        joints = []
+        if box is not None and 'bound' in limits:
+            joints = np.asarray(self.limits.names)[box[2]].tolist()
+        self.status_now.update(state=state, why=why, joints=joints, limits=sorted(limits))
+        if state in ('still', 'stopping') and self.status_now['task'] in (
+                'passed', 'shaped by the reflex'):
+            self.status_now['task'] = 'stopped' if state == 'stopping' else 'none'
+        return self.zeros()
+
+    # --- the arm: its limits, its positions, a task -------------------------------------
+
+    def command_limits(self):
+        """
+        Return the JointLimits of the command order, or None (said: no motion).
+
+        Made again when the command order changes (a tile of other joints).
+        """
+        names = tuple(self.joints) if self.joints else tuple(
+            self.joint_names.to_robot(n) for n in (self.tile_info or {}).get('dof_names', ()))
+        if not names:
+            return None
+        if names != self.limits_names:
+            self.limits_names, self.limits, self.limits_problem = names, None, None
+            try:
+                self.limits = self.limits_for(list(names))
+            except ValueError as err:
+                self.limits_problem = str(err)
+                self.logger.error(f'no motion: {err}')
+            if self.limits is not None and (self.ramp is None or len(self.ramp.velocity)
+                                            != len(names)):
+                self.ramp = bounded_command.Ramp(self.limits.acceleration, self.limits.jerk)
+        return self.limits
+
+    def set_joint_state(self, names, positions, now, wall=None):
+        """Take a /joint_states message's positions by name (at now, wall time)."""
+        if len(names) != len(positions):
+            self.input_warnings(f'/joint_states with {len(names)} names and {len(positions)}'
+                                ' positions ignored: no motion until a whole one comes')
+            return
+        self.positions = dict(zip(names, positions))
+        self.positions_rx_s = time.monotonic() if wall is None else wall
+
+    def current_box(self, now):
+        """Return the velocity box at the joints' positions now, or None (said: no motion)."""
+        limits = self.command_limits()
+        if limits is None:
+            self.status_now['why'] = self.limits_problem or 'no joint limits'
+            return None
+        age = time.monotonic() - self.positions_rx_s
+        if self.positions is None or age > JOINT_STATE_TIMEOUT_S:
+            self.input_warnings('no /joint_states for {} s: no motion'.format(
+                'ever' if not np.isfinite(age) else f'{age:.3f}'))
+            self.status_now['why'] = 'joint states stale'
+            return None
+        q = np.array([self.positions.get(n, np.nan) for n in limits.names], dtype=float)
+        unknown = ~np.isfinite(q)
+        if np.count_nonzero(unknown):
+            self.input_warnings(f'/joint_states gives no position for '
+                                f'{np.asarray(limits.names)[unknown].tolist()}: they do not move')
+        return bounded_command.velocity_box(q, limits, self.settings.joint_limit_margin_rad)
+
+    def set_task(self, values, now):
+        """Take a task command (joint velocities, command order); refuse a bad one (said)."""
+        values = np.asarray(values, dtype=float).reshape(-1)
+        limits = self.command_limits()
+        n = self.command_size()
+        why = None
+        if n == 0 or limits is None:
+            why = 'the joints are not known yet (no tile)' if n == 0 else \
+                (self.limits_problem or 'no joint limits')
+        elif values.size != n:
+            why = f'{values.size} values for the {n} joints {list(limits.names)}'
+        elif np.count_nonzero(np.isfinite(values)) != n:
+            why = f'NaN or infinite values {values.tolist()}'
+        elif np.any(np.abs(values) > limits.velocity + 1e-9):
+            over = np.abs(values) > limits.velocity + 1e-9
+            why = (f'{np.asarray(limits.names)[over].tolist()} at '
+                   f'{values[over].tolist()} rad/s, beyond their limits '
+                   f'{limits.velocity[over].tolist()}')
+        if why is not None:
+            self.input_warnings(f'task command refused: {why}: the task stops')
+            self.task, self.task_refused = None, why
+            self.status_now['task'] = f'refused: {why}'
+            return
+        self.task, self.task_rx_s, self.task_refused = values, now, None
+
+    def fresh_task(self, now):
+        """Return the task command if it is fresh and the mixer reacts, else None (noted)."""
+        if self.task is None:
+            return None
+        if now - self.task_rx_s > self.settings.task_timeout_s:
+            self.input_warnings(f'task command older than {self.settings.task_timeout_s:g} s '
+                                '(task_timeout_s): the task stops')
+            self.task = None
+            self.status_now['task'] = 'timed out'
+            return None
+        return self.task
+
+    def stop(self, now, why):
+        """Ramp to a stop, saying why (stale data, a stopped clock, ...); the command or None."""
+        self.box = None
+        self.settle('stopping', why)
+        return self.output(self.zeros(), now, force=self.moving())
+
+    def stopping(self, now):
+        """Quiet: the ramp to a stop, while it lasts; then nothing."""
+        if self.ramp is None or not self.ramp.moving():
+            return None
+        self.box = None
+        self.settle('stopping', 'quiet (~/react false or a lease)')
+        return self.output(self.zeros(), now, force=True)
+
+    def status(self):
+        """Return what bounds the command now: a dict for ~/status."""
+        return dict(self.status_now)
 
     def tile_jacobian(self):
         """
@@ -512,18 +725,28 @@ class Mixer:
         """Return True when the last command sent moved the arm."""
         return self.last_command is not None and bool(np.count_nonzero(self.last_command))
 
-    def output(self, command, now, force=False):
+    def output(self, target, now, force=False, wall=None):
         """
-        Return the command to publish now, or None.
+        Return the command to publish now on the way to target (the ramp), or None.
 
-        A zero command goes out at keepalive_period_s only (``force``: at once); one of no
-        joint (no joints and no tile yet) never.
+        A command that stays at zero goes out at keepalive_period_s only (``force``: at
+        once); one of no joint (no joints and no tile yet) never.
         """
-        if command.size == 0:
+        if target.size == 0:
             return None
-        idle = not np.count_nonzero(command)     # cheaper than .any()
+        if self.ramp is None or len(self.ramp.velocity) != target.size:
+            if self.command_limits() is None or self.ramp is None:
+                return None     # no limits: nothing has moved, nothing moves
+        idle = not (np.count_nonzero(target) or self.ramp.moving())
         if idle and not force and now - self.last_publish_s < self.settings.keepalive_period_s:
             return None
+        command, kinds = self.ramp.step(target, self.wall_now if wall is None else wall,
+                                        self.box)
+        self.ramping = not np.array_equal(command, target)
+        if kinds:
+            self.status_now['limits'] = sorted(set(self.status_now['limits']) | kinds)
+        if np.count_nonzero(command) and self.status_now['state'] == 'still':
+            self.status_now['state'] = 'stopping'
         self.last_publish_s, self.last_command = now, command
         return command
 
@@ -548,7 +771,7 @@ class Mixer:
 
         The lease lasts quiet_lease_s of sim time and of wall time.
         """
-        wall = time.monotonic() if wall is None else wall
+        wall = self.wall_now = time.monotonic() if wall is None else wall
         renewed = self.quiet_until_s is not None
         command = self.output(self.zeros(), now, force=True) if self.reacting else None
         self.quiet_until_s = now + self.settings.quiet_lease_s
@@ -568,7 +791,7 @@ class Mixer:
         The lease lapses once it has passed in sim time and in wall time; a loop silent for
         ``hung_s`` while the arm moves stops it.
         """
-        wall = time.monotonic() if wall is None else wall
+        wall = self.wall_now = time.monotonic() if wall is None else wall
         if self.quiet_until_s is not None and now > self.quiet_until_s \
                 and wall > self.quiet_until_wall_s:
             self.logger.warn(f'quiet lease lapsed: nobody asked for quiet in the last '

@@ -13,6 +13,7 @@ and the result is clamped to the joint velocity limits.
 """
 
 import numpy as np
+from skin_reflex.core import bounded_command
 
 PROXIMITY_THRESHOLD_TICKS = 350.0
 PROXIMITY_FULL_SCALE_TICKS = 1000.0
@@ -219,31 +220,21 @@ def clamp_velocities(omega, limits_rad_s):
     return omega / over if over > 1.0 else omega
 
 
-# normal_dls: a unit's speed along its -z for rho_i = 1, and the damping of the least
-# squares (m/rad): near a singularity the joints slow down instead of racing
-NORMAL_SPEED_M_S = 0.1
-DLS_DAMPING_M_PER_RAD = 0.05
-
-
-def normal_velocities(jacobian, unit_reaction, speed_m_s=NORMAL_SPEED_M_S,
-                      damping_m_per_rad=DLS_DAMPING_M_PER_RAD):
+def normal_velocities(jacobian, unit_reaction):
     """
-    Return the joint velocities that move each unit straight along its normal, summed.
+    Return the joint velocities that move units straight along their normals (normal_dls).
 
-    Damped least squares on a unit's Jacobian C (3 x n_dof, its own frame): omega =
-    C^T (C C^T + d^2 I)^-1 v with v = (0, 0, -rho_i speed): away from what the unit
-    senses for rho_i > 0, towards it for rho_i < 0 (inverted). ``jacobian`` is one unit's
-    (3 x n_dof, ``unit_reaction`` a number) or several units' (k x 3 x n_dof, k
-    reactions), solved together.
+    ``jacobian`` is one unit's (3 x n_dof, in its own frame; ``unit_reaction`` a number)
+    or several units' (k x 3 x n_dof, k reactions): the least squares of
+    ``core.bounded_command.normal_command`` with no joint bounds (the mixer's command
+    adds them), away from what a unit senses for rho_i > 0, towards it for rho_i < 0.
     """
     c = np.asarray(jacobian, dtype=np.float64)
-    rho = np.asarray(unit_reaction, dtype=np.float64).reshape(-1)
-    if c.ndim == 2:
-        c = c[None]
-    v = np.zeros((len(c), 3, 1))
-    v[:, 2, 0] = -rho * speed_m_s
-    gram = c @ c.transpose(0, 2, 1) + damping_m_per_rad ** 2 * np.eye(3)
-    return np.einsum('kij,ki->j', c, np.linalg.solve(gram, v)[..., 0])
+    c = c[None] if c.ndim == 2 else c
+    n = c.shape[2]
+    free = (np.full(n, -np.inf), np.full(n, np.inf), np.zeros(n, dtype=bool))
+    return bounded_command.normal_command(c, np.asarray(unit_reaction, dtype=np.float64)
+                                          .reshape(-1), free)[0]
 
 
 PSI_ACTIONS = ('activate', 'inhibit', 'invert')

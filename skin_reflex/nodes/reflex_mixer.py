@@ -12,11 +12,21 @@ reads, the tile only from ``map_server_node``. The executor serves parameters
 (``psi.<modality>`` and the others), ``~/react`` (SetBool: off is a quiet lease of
 ``quiet_lease_s``), ``~/<modality>/activate``, ``inhibit`` and ``invert`` (Trigger), the
 watchdog and the RViz markers (``nodes.reflex_mixer_markers``). One lock keeps them all apart.
+
+Every command is one the arm accepts (``core.bounded_command``): the joints' bounds and
+velocity limits come from ``robot_urdf``, their acceleration and jerk limits from
+``joint_limits_file`` (else ``acceleration_limits_rad_s2``), their positions from
+``/joint_states``; a task's joint velocities come on ``~/task_commands``. The loop takes
+the newest of both with each frame. What bounds the command goes on ``~/status`` (YAML,
+on change and every second) and ``/diagnostics``.
 """
 
 import functools
 import threading
+import time
 import traceback
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -24,7 +34,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from skin_reflex.core import reaction
 from skin_reflex.core.frame_path import FramePath
-from skin_reflex.core.mixer import check_psi, check_tile, Mixer
+from skin_reflex.core.mixer import check_psi, check_tile, FRAME_WAIT_S, Mixer  # noqa: F401
 from skin_reflex.nodes.reflex_mixer_markers import SkinMarkers
 from skin_reflex.ros import messages
 from skin_reflex.ros.cdr import FixedLayout
@@ -34,12 +44,18 @@ from skin_reflex.ros.parameters.tables import MODALITIES_PARAMETER, REFLEX_MIXER
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.ros.skin_branches import SkinBranches
 from skin_reflex.ros.sources import from_node, from_publisher_of, resolve_node, SourcedInputs
+from sensor_msgs.msg import JointState
+from skin_reflex.wire.joint_limits import joint_limits, read_limits_yaml, urdf_limits
 from skin_reflex.wire.tile_message import array_digest, parse_tile_info
+from skin_reflex.wire.untrusted import read_text
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
+import yaml
 
 LOOP_HUNG_S = 0.5    # the reaction loop silent this long (sim time): the executor stops the arm
-FRAME_WAIT_S = 0.1   # the longest wait (wall time) for a frame before their age is looked at
+STATUS_PERIOD_S = 1.0
+# a shutdown while the arm moves ramps it to a stop for this long (wall time) at the most
+CLOSE_RAMP_S = 2.0
 # the quiet lease and the reaction loop are looked at this often: every executor wake-up
 # holds the GIL the reaction loop needs
 WATCHDOG_PERIOD_S = 0.25
@@ -86,6 +102,7 @@ class ReflexMixer(Node):
                            joint_names(self, p.joint_name_map), self.get_logger(),
                            self.get_fully_qualified_name())
         self.mixer.sim_time = self.get_clock().ros_time_is_active
+        self.mixer.limits_for = self.limits_reader()
         self.branches = SkinBranches()      # the skin's branches: their lists and layouts
         self.path = FramePath(self.mixer)   # every frame's one way to a command
         self.tile_info = self.tile_info_text = None   # the last info parsed, and its text
@@ -126,6 +143,14 @@ class ReflexMixer(Node):
         if 'temperature' in modalities:
             self.create_subscription(messages.Float32MultiArray, messages.SKIN_TEMPERATURE,
                                      self.on_temperature, messages.RELIABLE)
+        # the arm's positions and a task's joint velocities, the newest taken with each frame
+        self.js_sub = self.reader.subscribe(JointState, messages.JOINT_STATES, messages.SENSOR)
+        self.task_sub = self.reader.subscribe(Float64MultiArray, '~/task_commands',
+                                              messages.RELIABLE)
+        self.status_pub = self.create_publisher(String, '~/status', messages.LATCHED)
+        self.diag_pub = self.create_publisher(DiagnosticArray, messages.DIAGNOSTICS, 10)
+        self.status_sent = None
+        self.status_timer = self.create_timer(STATUS_PERIOD_S, self.on_status_timer)
         self.react_srv = self.create_service(SetBool, '~/react', self.on_react)
         self.psi_srvs = [self.create_service(Trigger, f'~/{m}/{action}',
                                              lambda req, resp, m=m, a=action:
@@ -137,6 +162,35 @@ class ReflexMixer(Node):
         self.loop_thread = threading.Thread(target=self.reaction_loop, daemon=True)
         self.loop_thread.start()
         self.get_logger().info(f'modalities {modalities}, reacting: {self.mixer.reacting}')
+
+    def limits_reader(self):
+        """
+        Return limits_for(joints) of the robot's files, read once, now.
+
+        A file that cannot be read makes every call raise, saying why: no motion.
+        """
+        p = self.settings
+        try:
+            urdf = urdf_limits(read_text(p.robot_urdf, 'robot_urdf'),
+                               f'robot_urdf {p.robot_urdf}')
+            entries = None
+            if p.joint_limits_file:
+                entries = read_limits_yaml(read_text(p.joint_limits_file, 'joint_limits_file'),
+                                           f'joint_limits_file {p.joint_limits_file}')
+        except ValueError as err:
+            problem = str(err)
+            self.get_logger().error(f'no motion: {problem}')
+
+            def refuse(joints):
+                raise ValueError(problem)
+            return refuse
+
+        def limits_for(joints):
+            limits = joint_limits(joints, urdf, entries, p.acceleration_limits_rad_s2,
+                                  p.max_velocity_rad_s)
+            self.get_logger().info(f'joint limits: {limits.describe()}')
+            return limits
+        return limits_for
 
     # --- parameters and services -----------------------------------------------------------
 
@@ -199,6 +253,27 @@ class ReflexMixer(Node):
         if self.branches.held and self.branches.take_held():
             self.units_changed()      # a bridge's new list, once its old frames stopped
         self.publish_command(self.mixer.watchdog(messages.clock_s(self), LOOP_HUNG_S))
+
+    @holding_lock
+    def on_status_timer(self):
+        self.publish_status(force=True)
+
+    def publish_status(self, force=False):
+        """Publish ~/status when it changed (force: also when not), with /diagnostics."""
+        status = self.mixer.status()
+        if status == self.status_sent and not force:
+            return
+        self.status_sent = status
+        self.status_pub.publish(String(data=yaml.safe_dump(status, sort_keys=False)))
+        if force:
+            calm = status['state'] in ('still', 'reflex', 'task', 'reflex and task')
+            msg = DiagnosticArray(status=[DiagnosticStatus(
+                level=DiagnosticStatus.OK if calm else DiagnosticStatus.WARN,
+                name=f'{self.get_fully_qualified_name()}: command',
+                message=status['state'] + (f': {status["why"]}' if status['why'] else ''),
+                values=[KeyValue(key=k, value=str(v)) for k, v in status.items()])])
+            msg.header.stamp = self.get_clock().now().to_msg()
+            self.diag_pub.publish(msg)
 
     # --- inputs ------------------------------------------------------------------------------
 
@@ -288,7 +363,7 @@ class ReflexMixer(Node):
         """
         while self.running and self.context.ok():
             try:
-                self.loop_once(min(self.settings.stale_timeout_s, FRAME_WAIT_S))
+                self.loop_once(self.mixer.loop_timeout_s())
             except Exception:  # noqa: B902  one bad frame must not end the reflexes
                 if not (self.running and self.context.ok()):
                     return   # the context went away while shutting down
@@ -301,13 +376,25 @@ class ReflexMixer(Node):
         if self.prox_sub.wait(timeout_s):
             frames = self.prox_sub.take_all()
             with self.lock:
+                self.take_arm_inputs()
                 self.on_proximity_frames(frames)
         else:
             self.no_frame()
 
     @holding_lock
     def no_frame(self):
-        self.publish_command(self.mixer.no_frame(messages.clock_s(self)))
+        self.take_arm_inputs()
+        self.publish_command(self.mixer.between_frames(messages.clock_s(self)))
+
+    def take_arm_inputs(self):
+        """Give the mixer the newest joint positions and task command (lock held)."""
+        now = messages.clock_s(self)
+        state = self.js_sub.newest()
+        if state is not None:
+            self.mixer.set_joint_state(state.name, state.position, now)
+        task = self.task_sub.newest()
+        if task is not None:
+            self.mixer.set_task(task.data, now)
 
     def on_proximity_frames(self, frames):
         """React to the newest good frame of those that came (each bad one is logged)."""
@@ -322,6 +409,7 @@ class ReflexMixer(Node):
         """Publish a command (None: nothing), as CDR bytes of its layout."""
         if command is None:
             return
+        self.publish_status()
         layout = self.command_layouts.get(command.size)
         if layout is None:
             layout = self.command_layouts[command.size] = FixedLayout(
@@ -331,6 +419,7 @@ class ReflexMixer(Node):
     def close(self):
         self.running = False
         self.loop_thread.join(timeout=1.0)
+        self.ramp_to_stop()
         with self.lock:
             moving, zeros = self.mixer.moving(), self.mixer.zeros()
         if moving:
@@ -341,6 +430,19 @@ class ReflexMixer(Node):
                   flush=True)
         self.inputs.close()
         self.reader.close()
+
+    def ramp_to_stop(self):
+        """On the way out, ramp a moving arm to a stop at the loop's 1 kHz (while DDS lasts)."""
+        end = time.monotonic() + CLOSE_RAMP_S
+        while self.context.ok() and time.monotonic() < end:
+            with self.lock:
+                if self.mixer.ramp is None or not self.mixer.ramp.moving():
+                    return
+                self.mixer.settle('stopping', 'shutting down')
+                self.mixer.box = None
+                self.publish_command(self.mixer.output(self.mixer.zeros(), messages.clock_s(self),
+                                                       force=True, wall=time.monotonic()))
+            time.sleep(0.001)
 
 
 def main(args=None):

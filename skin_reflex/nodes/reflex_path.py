@@ -49,6 +49,7 @@ class InProcessMixer(ReflexMixer):
         """
         try:
             with self.lock:
+                self.take_arm_inputs()
                 own, foreign = self.own_branch(len(prox))
                 if not (foreign and self.mixer.reacting):
                     # a frame of the skin (or one the quiet mixer drops): frames still come

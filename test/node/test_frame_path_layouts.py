@@ -9,6 +9,7 @@ time, with the same unit list, tile and psi, and each is given the same script o
 is kept as the node publishes it.
 """
 
+from chain_arm import CHAIN_URDF
 import numpy as np
 import pytest
 import rclpy
@@ -30,7 +31,8 @@ def mixers(domain_id):
     rclpy.init(context=context, domain_id=domain_id, args=[
         '--ros-args', '-p', 'use_sim_time:=false', '-p', f'joints:={JOINTS}',
         '-p', "modalities:=['proximity']", '-p', 'proximity_mode:=proportional',
-        '-p', 'tile_timeout_s:=60.0', '-p', 'stale_timeout_s:=1.0'])
+        '-p', 'tile_timeout_s:=60.0', '-p', 'stale_timeout_s:=1.0',
+        '-p', f'robot_urdf:={CHAIN_URDF}', '-p', 'acceleration_limits_rad_s2:=[1000000.0]'])
     nodes = (ReflexMixer(context=context), InProcessMixer(context=context))
     units = to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray)
     tile = to_multiarray(TILE, ('unit', 'dof'))
@@ -56,6 +58,7 @@ def commands_of(node, feed, frames):
     for prox in frames:
         with node.lock:     # the node's own loop publishes nothing meanwhile
             published.clear()
+            node.mixer.set_joint_state(JOINTS, [0.0, 0.0], 0.0)   # the arm's, fresh
             feed(node, np.asarray(prox, dtype=np.float32))
             out.append(next((c for c in published if c is not None), None))
     return out

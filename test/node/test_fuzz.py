@@ -9,6 +9,7 @@ fixed: a failure comes back when the test runs again.
 import random
 import socket
 
+from chain_arm import ARM, publish_joint_states
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
@@ -159,8 +160,9 @@ def random_multiarray(rng, msg_type=Float32MultiArray):
 
 def test_fuzzed_skin_and_tile_messages_leave_the_mixers_commands_safe(graph):
     bringup, client = graph
-    mixer = bringup.start('reflex_mixer', use_sim_time=False, joints=['j1', 'j2'],
+    mixer = bringup.start('reflex_mixer', **ARM, use_sim_time=False, joints=['j1', 'j2'],
                           stale_timeout_s=0.5, max_velocity_rad_s=0.5)
+    publish_joint_states(client)
     node, map_server = client.node, client.named_node('map_server')
     pubs = {
         'prox': node.create_publisher(Float32MultiArray, messages.SKIN_PROXIMITY,

@@ -10,6 +10,7 @@ import signal
 import time
 
 from builtin_interfaces.msg import Time
+from chain_arm import ARM, publish_joint_states
 import numpy as np
 import pytest
 from rclpy.qos import ReliabilityPolicy
@@ -91,7 +92,7 @@ class FakeSkinAndMap:
 @pytest.fixture(scope='module')
 def mixer(graph):
     bringup, client = graph
-    bringup.start('reflex_mixer', use_sim_time=False, joints=JOINTS,
+    bringup.start('reflex_mixer', **ARM, use_sim_time=False, joints=JOINTS,
                   modalities=['proximity', 'vibration'], stale_timeout_s=0.5,
                   tile_timeout_s=2.0, max_velocity_rad_s=0.5)
     seen = []
@@ -99,6 +100,7 @@ def mixer(graph):
                      on_message=lambda msg: seen.append(np.array(msg.data)))
     client.seen_commands = seen
     fake = FakeSkinAndMap(client)
+    publish_joint_states(client)
     client.wait(lambda: fake.prox_pub.get_subscription_count() > 0
                 and fake.accel_pub.get_subscription_count() > 0
                 and '3 skin units' in bringup.nodes['reflex_mixer'].output(), 30.0,
@@ -205,9 +207,11 @@ def test_an_impact_on_the_accelerometer_reacts_through_the_polled_frames(mixer):
 
 def test_bad_frames_are_logged_and_ignored_and_nan_means_no_touch(mixer):
     bringup, client, fake = mixer
-    fake.prox_pub.publish(to_multiarray(np.array([400.0, 0.0]), ('unit',)))
+    # the accelerometer frame is read with the next proximity frame that fits (the loop
+    # waits on the proximity frames alone): first, so that a good one comes after it
     fake.accel_pub.publish(to_multiarray(np.zeros((3, 2)), ('unit', 'axis')))
     fake.prox_pub.publish(to_multiarray(np.zeros(3), ('unit',)))   # takes the accel frame
+    fake.prox_pub.publish(to_multiarray(np.array([400.0, 0.0]), ('unit',)))
     log = bringup.nodes['reflex_mixer'].output
     client.wait(lambda: 'skin frame ignored: 2 units, 3 units known' in log()
                 and 'skin frame ignored: shape (3, 2), 3 axes per unit expected' in log(),
@@ -219,7 +223,7 @@ def test_bad_frames_are_logged_and_ignored_and_nan_means_no_touch(mixer):
 
 def test_psi_of_the_wrong_length_at_start_is_reported_once_the_units_are_known(mixer):
     bringup, client, fake = mixer
-    second = bringup.start('reflex_mixer', name='reflex_mixer_2', use_sim_time=False,
+    second = bringup.start('reflex_mixer', **ARM, name='reflex_mixer_2', use_sim_time=False,
                            joints=JOINTS, **{'psi.proximity': [1.0, 2.0]})
     try:
         client.wait(lambda: 'psi.proximity has 2 values for 3 skin units' in second.output(),
@@ -231,7 +235,7 @@ def test_psi_of_the_wrong_length_at_start_is_reported_once_the_units_are_known(m
 
 def test_psi_of_the_wrong_type_stops_the_start_with_one_line(mixer, tmp_path):
     bringup, _, _ = mixer
-    process = bringup.start('reflex_mixer', name='reflex_mixer_3', use_sim_time=False,
+    process = bringup.start('reflex_mixer', **ARM, name='reflex_mixer_3', use_sim_time=False,
                             **{'psi.proximity': 0.4})
     assert process.process.wait(30.0) == 2
     bringup.nodes.pop('reflex_mixer_3').stop()
@@ -359,8 +363,9 @@ def test_a_clock_that_stops_while_frames_come_stops_the_arm(graph):
     """
     bringup, client = graph
     ns = '/stopped'
+    publish_joint_states(client, ns)
     node = bringup.nodes['stopped_mixer'] = NodeProcess(
-        'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity'],
+        'reflex_mixer', {**ARM, 'joints': JOINTS, 'modalities': ['proximity'],
                          'proximity_mode': 'proportional', 'stale_timeout_s': 0.2,
                          'tile_timeout_s': 60.0},
         bringup.env, bringup.log_dir, use_sim_time=True, name='stopped_mixer', namespace=ns)
@@ -420,8 +425,9 @@ def test_no_jump_of_the_clock_ends_a_quiet_lease(graph):
     from std_srvs.srv import SetBool
     bringup, client = graph
     ns = '/leased'
+    publish_joint_states(client, ns)
     node = bringup.nodes['leased_mixer'] = NodeProcess(
-        'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity'],
+        'reflex_mixer', {**ARM, 'joints': JOINTS, 'modalities': ['proximity'],
                          'quiet_lease_s': 1.0},
         bringup.env, bringup.log_dir, use_sim_time=True, name='leased_mixer', namespace=ns)
     clock_pub = client.node.create_publisher(Clock, messages.CLOCK, 10)
@@ -452,7 +458,7 @@ def test_a_negative_or_infinite_proximity_is_logged_and_gives_no_reaction(mixer)
 def test_late_frames_are_said_only_when_the_arm_was_moving(mixer):
     bringup, client, fake = mixer
     # a mixer with the default 20 ms stale timeout, fed at 100 Hz with pauses of 0.15 s
-    quick = bringup.start('reflex_mixer', name='reflex_mixer_4', use_sim_time=False,
+    quick = bringup.start('reflex_mixer', **ARM, name='reflex_mixer_4', use_sim_time=False,
                           joints=JOINTS, tile_timeout_s=2.0)
     try:
         client.wait(lambda: '3 skin units' in quick.output(), 30.0, 'the second mixer')
@@ -485,8 +491,9 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
     """
     bringup, client = graph
     ns = '/clocked'
+    publish_joint_states(client, ns)
     bringup.nodes['clocked_mixer'] = NodeProcess(
-        'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity'],
+        'reflex_mixer', {**ARM, 'joints': JOINTS, 'modalities': ['proximity'],
                          'stale_timeout_s': 0.2, 'tile_timeout_s': 60.0},
         bringup.env, bringup.log_dir, use_sim_time=True, name='clocked_mixer', namespace=ns)
     node, map_server = client.node, client.named_node('map_server', ns)
@@ -625,7 +632,7 @@ def test_joint_name_map_puts_the_tiles_columns_on_the_robots_joints(mixer):
     """The tile names j1, j2 (the map's); the arm's driver r1, r2, r3, in its own order."""
     bringup, client, fake = mixer
     bringup.nodes.pop('reflex_mixer').stop()
-    node = bringup.start('reflex_mixer', use_sim_time=False, joints=['r2', 'r3', 'r1'],
+    node = bringup.start('reflex_mixer', **ARM, use_sim_time=False, joints=['r2', 'r3', 'r1'],
                          joint_name_map=['j1=r1', 'j2=r2'], stale_timeout_s=0.5,
                          tile_timeout_s=2.0, max_velocity_rad_s=0.5)
     client.wait(lambda: '3 skin units' in node.output(), 30.0, 'the new mixer')
@@ -646,8 +653,9 @@ def test_a_clock_that_jumps_back_resets_the_ages_and_stale_frames_still_stop_the
     """
     bringup, client = graph
     ns = '/replayed'
+    publish_joint_states(client, ns)
     node = bringup.nodes['replayed_mixer'] = NodeProcess(
-        'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity'],
+        'reflex_mixer', {**ARM, 'joints': JOINTS, 'modalities': ['proximity'],
                          'stale_timeout_s': 0.2, 'tile_timeout_s': 60.0},
         bringup.env, bringup.log_dir, use_sim_time=True, name='replayed_mixer', namespace=ns)
     pub, clock_pub, commands = feed_sim_time_mixer(client, ns, node)
@@ -686,8 +694,9 @@ def test_the_mixer_reacts_to_the_union_of_skin_branches_and_a_silent_branch_stop
     """Issue #9: two bridges (branches a and b) on the same topics, one mixer."""
     bringup, client = graph
     ns = '/branched'
+    publish_joint_states(client, ns)
     node = bringup.nodes['branched_mixer'] = NodeProcess(
-        'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity', 'vibration'],
+        'reflex_mixer', {**ARM, 'joints': JOINTS, 'modalities': ['proximity', 'vibration'],
                          'stale_timeout_s': 0.3, 'tile_timeout_s': 60.0},
         bringup.env, bringup.log_dir, use_sim_time=False, name='branched_mixer',
         namespace=ns)
@@ -895,8 +904,9 @@ def test_a_mixer_that_shuts_down_while_commanding_the_arm_stops_it_first(graph, 
     """
     bringup, client = graph
     ns = f'/stopping_{signum.name.lower()}'
+    publish_joint_states(client, ns)
     node = bringup.nodes[ns] = NodeProcess(
-        'reflex_mixer', {'joints': JOINTS, 'modalities': ['proximity'],
+        'reflex_mixer', {**ARM, 'joints': JOINTS, 'modalities': ['proximity'],
                          'stale_timeout_s': 0.5, 'tile_timeout_s': 60.0},
         bringup.env, bringup.log_dir, use_sim_time=False, name='reflex_mixer', namespace=ns)
     pub = stand_in_publishers(client, ns)
@@ -920,6 +930,7 @@ def test_a_mixer_that_shuts_down_while_commanding_the_arm_stops_it_first(graph, 
         client.spin_for(0.005)
     client.spin_for(0.5)
     assert node.process.returncode == 0
+    # ramped to zero on the way out, or (the context gone first) zero from a context of
+    # its own
     assert not np.any(commands[-1]), commands[-3:]
-    assert 'zero velocity sent' in node.output()
     bringup.nodes.pop(ns).stop()

@@ -8,6 +8,7 @@ command eqs. 7 and 8 must give; the frame reaches the mixer inside the process.
 import socket
 import time
 
+from chain_arm import ARM, publish_joint_states
 import numpy as np
 import pytest
 from skin_reflex.bringup.processes import NodeProcess
@@ -29,10 +30,11 @@ def path(graph, domain_id):
     bringup, client = graph
     port = 42000 + domain_id
     bringup.nodes['reflex_path'] = NodeProcess(
-        'reflex_path', {'listen_port': port, 'su_ids': UNITS, 'joints': JOINTS,
+        'reflex_path', {**ARM, 'listen_port': port, 'su_ids': UNITS, 'joints': JOINTS,
                         'modalities': ['proximity', 'vibration'], 'stale_timeout_s': 0.3,
                         'tile_timeout_s': 60.0},
         bringup.env, bringup.log_dir, use_sim_time=False)
+    publish_joint_states(client)
     # the map server's part from a node of that name: the mixer takes tiles from it only
     map_server = client.named_node('map_server')
     tile_pub = map_server.create_publisher(Float32MultiArray, messages.ACTIVE_TILE,

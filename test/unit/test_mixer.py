@@ -6,11 +6,14 @@ clock in the test's hand: eqs. 7 and 8, the clamp, the safety rules (no tile, a 
 far or too old, stale frames, a clock that stopped) and the quiet lease.
 """
 
+import time
+
 import numpy as np
 import pytest
 from skin_reflex.core.joint_names import JointNames
 from skin_reflex.core.mixer import (check_psi, check_tile, CLOCK_STOP_WALL_S, Mixer, MODALITIES,
                                     SKIN_GONE_S)
+from skin_reflex.wire.joint_limits import JointLimits
 from skin_reflex.wire.tile_message import tile_identity
 
 UNITS = [1, 2, 3]
@@ -36,7 +39,20 @@ DEFAULTS = {'max_velocity_rad_s': 0.5, 'proximity_threshold_ticks': 350.0,
             'tile_timeout_s': 0.5, 'max_tile_distance_rad': 0.6, 'keepalive_period_s': 0.05,
             'skin_rate_hz': 1000.0, 'clock_rate_hz': 100.0, 'react': True,
             'quiet_lease_s': 1.0, 'chill_threshold_k': 1.0, 'impact_threshold_m_s2': 40.0,
-            'chill_max_s': 3.0, 'impact_max_s': 2.0}
+            'chill_max_s': 3.0, 'impact_max_s': 2.0, 'joint_limit_margin_rad': 0.1,
+            'task_timeout_s': 0.1}
+# joints far from their bounds, an acceleration that makes every ramp one step: eqs. 7-8
+# and the safety rules alone (test_bounded_command.py and the tests below of the ramp
+# have the limits)
+STEP_ACCELERATION = 1e9
+
+
+def wide_limits(joints, acceleration=STEP_ACCELERATION, velocity=0.5):
+    """Return JointLimits of joints: bounds +-10 rad, a velocity, an acceleration."""
+    n = len(joints)
+    return JointLimits(tuple(joints), np.full(n, -10.0), np.full(n, 10.0),
+                       np.full(n, velocity), np.full(n, float(acceleration)),
+                       np.full(n, np.inf))
 
 
 class Lines:
@@ -57,6 +73,7 @@ def make_mixer(**changes):
     logger = Lines()
     mixer = Mixer(settings, MODALITIES, {m: [0.4] for m in MODALITIES}, JOINTS, JointNames(),
                   logger)
+    mixer.limits_for = wide_limits
     mixer.set_units(UNITS, [''], 10.0)
     mixer.set_tile_info(dict(INFO), 10.0)
     mixer.set_tile(TILE, 10.0)
@@ -71,6 +88,7 @@ def with_jacobian(info, jacobian, table=TILE):
 def frame(mixer, prox, now, wall=None):
     """Return the command of a proximity frame at now (the only branch heard then)."""
     mixer.heard('', now)
+    mixer.set_joint_state(JOINTS, [0.0] * len(JOINTS), now)
     return mixer.react(np.array(prox, dtype=float), now, wall=wall)
 
 
@@ -321,3 +339,118 @@ def test_a_hand_that_stays_a_minute_is_evaded_for_the_minute():
         if k % 10 == 0:
             mixer.set_tile(TILE, now)
         np.testing.assert_allclose(frame(mixer, [400, 0, 0], now), 0.4 * TILE[0])
+
+
+# --- the command a real arm accepts (issue #37) ---------------------------------------------
+
+def limited_mixer(**changes):
+    """Return (mixer, logger) whose joints accelerate at 2 rad/s^2 with bounds +-10 rad."""
+    mixer, logger = make_mixer(**changes)
+    mixer.limits_for = lambda joints: wide_limits(joints, acceleration=2.0)
+    return mixer, logger
+
+
+def run(mixer, prox, start_s, steps, wall0=100.0, positions=(0.0, 0.0), task=None):
+    """Return the commands of frames every 1 ms from start_s (wall time from wall0)."""
+    commands = []
+    for k in range(steps):
+        now, wall = start_s + 0.001 * k, wall0 + 0.001 * k
+        mixer.heard('', now)
+        mixer.set_joint_state(JOINTS, list(positions), now, wall=time.monotonic())
+        if task is not None:
+            mixer.set_task(task, now)
+        commands.append(mixer.react(np.array(prox, dtype=float), now, wall=wall))
+    return commands
+
+
+def steps_of(commands, start=(0.0, 0.0)):
+    """Return the largest change of any joint between consecutive commands sent."""
+    sent = [np.array(start)] + [c for c in commands if c is not None]
+    return np.abs(np.diff(np.array(sent), axis=0)).max()
+
+
+def test_a_touch_ramps_up_and_its_end_ramps_down_within_the_acceleration():
+    mixer, _ = limited_mixer()
+    up = run(mixer, [400, 0, 0], 10.0, 300)
+    np.testing.assert_allclose(up[-1], 0.4 * TILE[0])       # eqs. 7-8 once ramped
+    assert steps_of(up) <= 2.0 * 0.001 + 1e-12
+    # the touch's direction all the way: every command a share of the target
+    for c in up:
+        assert c[1] == pytest.approx(c[0] * TILE[0, 1] / TILE[0, 0])
+    down = run(mixer, [0, 0, 0], 10.3, 300, wall0=100.3)
+    assert steps_of(down, up[-1]) <= 2.0 * 0.001 + 1e-12
+    assert not np.any(down[-1])
+
+
+def test_stale_skin_data_and_quiet_ramp_to_a_stop_at_the_loops_pace():
+    mixer, _ = limited_mixer()
+    moving = run(mixer, [400, 0, 0], 10.0, 300)[-1]
+    # the frames stop: the loop's ticks after its wait ramp the arm down, 1 ms apart
+    commands = [mixer.no_frame(10.9 + 0.001 * k, wall=100.3 + 0.001 * k) for k in range(300)]
+    sent = [c for c in commands if c is not None]
+    assert steps_of(sent, moving) <= 2.0 * 0.001 + 1e-12
+    assert np.any(sent[0]) and not np.any(sent[-1])
+    # quiet while moving: the same ramp
+    mixer, _ = limited_mixer()
+    moving = run(mixer, [400, 0, 0], 10.0, 300)[-1]
+    first, _ = mixer.quiet(10.3, wall=100.3)
+    rest = [mixer.tick(10.3 + 0.001 * k, wall=100.301 + 0.001 * k) for k in range(300)]
+    sent = [first] + [c for c in rest if c is not None]
+    assert steps_of(sent, moving) <= 2.0 * 0.001 + 1e-12 and not np.any(sent[-1])
+
+
+def test_a_joint_at_its_bound_does_not_move_on_toward_it():
+    mixer, _ = limited_mixer()
+    # j1 0.05 rad below its upper bound: TILE[0] moves it up, so it stays, j2 evades
+    commands = run(mixer, [400, 0, 0], 10.0, 300, positions=(9.95, 0.0))
+    assert max(c[0] for c in commands) <= 1e-12
+    assert commands[-1][1] == pytest.approx(0.4 * TILE[0, 1])
+    assert mixer.status()['joints'] == ['j1'] and 'bound' in mixer.status()['limits']
+
+
+def test_without_fresh_joint_states_nothing_moves():
+    mixer, logger = limited_mixer()
+    mixer.heard('', 10.0)
+    assert not np.any(mixer.react(np.array([400.0, 0, 0]), 10.0))
+    assert any('no /joint_states' in line for line in logger.lines)
+    assert mixer.status()['why'] == 'joint states stale'
+
+
+def test_a_task_passes_untouched_evades_touched_and_times_out():
+    mixer, logger = limited_mixer()
+    task = [0.2, 0.1]
+    passed = run(mixer, [0, 0, 0], 10.0, 200, task=task)
+    np.testing.assert_allclose(passed[-1], task, atol=1e-9)
+    assert mixer.status()['state'] == 'task' and mixer.status()['task'] == 'passed'
+    touched = run(mixer, [400, 0, 0], 10.2, 300, wall0=100.2, task=task)
+    # eq. 8 plus the task without its part that moves unit 1 in (along its weights)
+    w = TILE[0]
+    along = np.dot(w, task) / np.dot(w, w)
+    expected = 0.4 * w + (np.array(task) - min(along, 0.0) * w)
+    np.testing.assert_allclose(touched[-1], expected, atol=1e-9)
+    assert steps_of(touched, passed[-1]) <= 2.0 * 0.001 + 1e-12
+    # the task goes silent: zero after task_timeout_s, ramped
+    silent = run(mixer, [0, 0, 0], 10.5, 400, wall0=100.5)
+    assert not np.any(silent[-1]) and mixer.status()['task'] == 'timed out'
+    assert any('task_timeout_s' in line for line in logger.lines)
+
+
+def test_a_bad_task_is_refused_in_one_line_and_moves_nothing():
+    mixer, logger = limited_mixer()
+    for bad, says in (([0.1], '1 values for the 2 joints'), ([np.nan, 0.0], 'NaN'),
+                      ([3.0, 0.0], 'beyond their limits')):
+        commands = run(mixer, [0, 0, 0], 10.0, 5, task=bad)
+        assert not any(np.any(c) for c in commands if c is not None)
+        assert any(says in line and line.startswith('task command refused')
+                   for line in logger.lines), (says, logger.lines)
+        assert mixer.status()['task'].startswith('refused')
+
+
+def test_a_task_with_no_tile_never_moves_the_arm():
+    mixer, logger = limited_mixer()
+    mixer.set_tile_info(None, 10.0)
+    mixer.set_tile(None, 10.0)
+    mixer.tile = mixer.tile_info = None
+    commands = run(mixer, [0, 0, 0], 10.0, 50, task=[0.2, 0.1])
+    assert not any(np.any(c) for c in commands if c is not None)
+    assert mixer.status()['state'] == 'stopping'

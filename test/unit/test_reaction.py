@@ -172,8 +172,14 @@ def test_a_vibration_that_lasts_ends_at_the_bound_until_the_unit_is_quiet():
     assert IMPACT_MAX_S >= 1.0
 
 
-def test_normal_velocities_of_several_units_sum_each_ones():
+def test_normal_velocities_of_several_units_are_their_least_squares_compromise():
     rng = np.random.default_rng(3)
     jacobians, rho = rng.uniform(-1.0, 1.0, (4, 3, 7)), np.array([0.4, -0.4, 0.2, 1.0])
-    np.testing.assert_allclose(normal_velocities(jacobians, rho),
-                               sum(normal_velocities(c, r) for c, r in zip(jacobians, rho)))
+    target = np.zeros((4, 3))
+    target[:, 2] = -0.1 * rho
+    best = np.linalg.lstsq(jacobians.reshape(12, 7), target.reshape(-1), rcond=None)[0]
+    alone = max(np.linalg.norm(normal_velocities(c, r)) for c, r in zip(jacobians, rho))
+    omega = normal_velocities(jacobians, rho)
+    # the least squares, no faster than the fastest unit alone would be moved
+    np.testing.assert_allclose(omega, best * min(1.0, alone / np.linalg.norm(best)),
+                               atol=1e-7)

@@ -9,7 +9,7 @@ loads no node and no simulator.
 
 from skin_reflex.core import reaction
 from skin_reflex.core.frame_assembly import SENDER_TIMEOUT_S
-from skin_reflex.core.mixer import MODALITIES
+from skin_reflex.core.mixer import DEFAULT_ACCELERATION_RAD_S2, MODALITIES
 from skin_reflex.core.names import (EXCITATIONS, METHOD_PAPER, METHOD_REGRESSION, REACTIONS,
                                     SEQUENTIAL, WEIGHT_METHODS)
 from skin_reflex.core.pattern import WINDOWS
@@ -125,7 +125,21 @@ REFLEX_MIXER = (
           'order)', read_only=True, list_type=STRING_ARRAY),
     JOINT_NAME_MAP,
     *SCHEDULING,
-    Param('max_velocity_rad_s', 0.5, 'clamp on every joint velocity command', (0.0, 10.0)),
+    Param('max_velocity_rad_s', 0.5, 'clamp on every joint velocity command, below the '
+          "URDF's velocity limits", (0.0, 10.0)),
+    Param('robot_urdf', '', "the robot's URDF: each joint's position bounds and velocity limit "
+          "('': the installed urdf/kuka_lbr_skin.urdf)", read_only=True,
+          resolve=lambda node: default_urdf()),
+    Param('joint_limits_file', '', "acceleration and jerk limits per joint: a joint_limits.yaml "
+          "of ros2_control's and MoveIt's format ('': acceleration_limits_rad_s2, no jerk "
+          'limits)', read_only=True),
+    Param('acceleration_limits_rad_s2', [DEFAULT_ACCELERATION_RAD_S2], 'acceleration limit '
+          'of every joint (one value) or per joint, without a joint_limits_file',
+          read_only=True, list_type=DOUBLE_ARRAY),
+    Param('joint_limit_margin_rad', 0.1, 'inside this margin of a position bound no joint '
+          'moves toward it', (0.0, 1.0)),
+    Param('task_timeout_s', 0.1, 'a task command older than this counts as zero: the arm '
+          'ramps to a stop', (0.001, 10.0)),
     MODALITIES_PARAMETER,
 ) + tuple(
     Param(f'psi.{m}', [reaction.DEFAULT_PSI], f'{m} gain per unit in /skin/units order '

@@ -1,0 +1,304 @@
+"""
+The command a real arm accepts: joint bounds, acceleration, jerk, singular poses, a task.
+
+Every frame the mixer's wish (the reflex of the touched units, a task's joint
+velocities) becomes one command in three steps:
+
+1. **The box** (``velocity_box``): per joint, the velocities allowed at the joint's
+   position. Inside ``margin`` of a position bound no joint moves toward it; outside it,
+   no joint moves faster toward it than it can still brake at its acceleration limit
+   before the margin (``sqrt(2 a d)``); never beyond the velocity limit.
+2. **The target**, one small bounded problem (a QP, solved by DAQP, a dual active-set
+   solver for small dense problems):
+   - ``normal_command``: the joint velocities that move each touched unit along its
+     normal at its speed, by least squares over the touched units' Jacobians (3 x n
+     each, the unit's own frame), damped only near a singular pose (the damping follows
+     the smallest singular value), within the box. With a task: the command closest to
+     the task's that still moves every touched unit away (inverted: toward) at its
+     reflex speed, within the box.
+   - ``lateral_command``: eq. 8's command plus what of the task moves no touched unit
+     toward what it senses (along its lateral weights), per joint within the box.
+3. **The ramp** (``Ramp``): the change from the last command is scaled, as a whole
+   vector, until no joint's velocity changes by more than its acceleration limit times
+   the time since that command (counted as 1 to 3 ms: a real arm holds each command for
+   its 1 ms period), and, where jerk limits are given, no joint's acceleration by more
+   than its jerk limit times that time. A scaled change keeps the command on the way
+   from the last one to the target: it never turns toward what a unit senses. A joint
+   the ramp left outside its box is then brought back into it as far as its
+   acceleration allows (the bound wins over the direction).
+
+Each step says what bounded it (``LIMIT_KINDS``), for the mixer's status.
+"""
+
+from ctypes import c_int
+import math
+
+import daqp
+import numpy as np
+
+# what can bound a command, as the status names it
+LIMIT_KINDS = ('bound', 'acceleration', 'jerk', 'singular', 'conflict')
+# the time between two commands, as a ramp counts it: a real arm holds a command for its
+# control period (1 ms) until the next one comes; a longer gap counts as this at most
+MIN_PERIOD_S = 0.001
+MAX_PERIOD_S = 0.003
+# normal_dls: a unit's speed along its normal for rho_i = 1 (m/s); the damping of the
+# least squares (m/rad) at a singular pose, and the smallest singular value (m/rad) below
+# which it sets in (above it: none, the exact least squares)
+NORMAL_SPEED_M_S = 0.1
+MAX_DAMPING_M_PER_RAD = 0.05
+SINGULAR_BELOW_M_PER_RAD = 0.05
+_INEQUALITY, _SOFT = 0, 8
+_SOLVED = (1, 2)     # DAQP: optimal; optimal with soft constraints relaxed
+_NO_BOUND = 1e30
+
+
+def velocity_box(positions, limits, margin_rad):
+    """
+    Return (lower, upper) velocities allowed per joint at positions (rad), and the joints
+    whose position bound narrows them (bool mask).
+
+    A position that is NaN (not known) allows no motion.
+    """
+    q = np.asarray(positions, dtype=float)
+    room_up = limits.upper - margin_rad - q
+    room_down = q - (limits.lower + margin_rad)
+    with np.errstate(invalid='ignore'):
+        brake_up = np.sqrt(2.0 * limits.acceleration * np.maximum(room_up, 0.0))
+        brake_down = np.sqrt(2.0 * limits.acceleration * np.maximum(room_down, 0.0))
+    upper = np.minimum(limits.velocity, brake_up)
+    lower = -np.minimum(limits.velocity, brake_down)
+    unknown = ~np.isfinite(q)
+    upper[unknown] = lower[unknown] = 0.0
+    bounded = (upper < limits.velocity) | (lower > -limits.velocity)
+    return lower, upper, bounded
+
+
+def damping(jacobian):
+    """
+    Return the damping (m/rad) of the least squares on stacked Jacobians (rows x n).
+
+    Zero while the smallest singular value of the rows that can be met is at least
+    ``SINGULAR_BELOW_M_PER_RAD``; below it rising to ``MAX_DAMPING_M_PER_RAD``
+    (Nakamura and Hanafusa's, as Chiaverini's variable damping).
+    """
+    rows = min(jacobian.shape)
+    gram = jacobian @ jacobian.T if jacobian.shape[0] <= jacobian.shape[1] \
+        else jacobian.T @ jacobian
+    sigma = math.sqrt(max(float(np.linalg.eigvalsh(gram)[0]), 0.0)) if rows else 0.0
+    if sigma >= SINGULAR_BELOW_M_PER_RAD:
+        return 0.0
+    return MAX_DAMPING_M_PER_RAD * math.sqrt(1.0 - (sigma / SINGULAR_BELOW_M_PER_RAD) ** 2)
+
+
+def solve_qp(hessian, gradient, rows, upper, lower, soft, box_lower, box_upper):
+    """
+    Return the x minimising x'Hx/2 + g'x within the box and lower <= rows x <= upper.
+
+    ``soft``: the rows that may be broken if they cannot all be kept (DAQP's soft
+    constraints). Returns (x, whether every row was kept), or (None, False) when DAQP
+    finds no solution.
+    """
+    n = len(gradient)
+    box_lower = np.maximum(box_lower, -_NO_BOUND)
+    box_upper = np.minimum(box_upper, _NO_BOUND)
+    sense = np.zeros(n + len(rows), dtype=c_int)
+    sense[n:] = np.where(soft, _SOFT, _INEQUALITY)
+    x, _, flag, _ = daqp.solve(
+        np.ascontiguousarray(hessian), np.ascontiguousarray(gradient),
+        np.ascontiguousarray(rows.reshape(len(rows), n)),
+        np.concatenate([box_upper, upper]), np.concatenate([box_lower, lower]), sense)
+    if flag not in _SOLVED:
+        return None, False
+    return np.clip(x, box_lower, box_upper), flag == 1
+
+
+def normal_command(jacobians, unit_reaction, box, task=None, speed_m_s=NORMAL_SPEED_M_S):
+    """
+    Return (joint velocities, what bounded them) that move touched units along their normals.
+
+    ``jacobians``: the touched units' (k x 3 x n, each in its own frame, z its normal);
+    ``unit_reaction``: their rho_i (k; > 0 away from what each senses, < 0 toward it);
+    ``box``: (lower, upper, bounded) of ``velocity_box``; ``task``: joint velocities
+    (n) or None.
+
+    Without a task: least squares of every unit's velocity against (0, 0, -rho_i speed),
+    damped near a singular pose; no faster (in joint space) than the fastest unit alone
+    would be moved. With a task: the velocities closest to the task's that move every
+    unit along its normal at least at its speed (soft: as close as the box allows).
+    """
+    c = np.asarray(jacobians, dtype=float)
+    rho = np.asarray(unit_reaction, dtype=float).reshape(-1)
+    n = c.shape[2]
+    lower, upper, bounded = box
+    kinds = set()
+    if task is None:
+        stacked = c.reshape(-1, n)
+        target = np.zeros((len(rho), 3))
+        target[:, 2] = -rho * speed_m_s
+        d = damping(stacked)
+        if d > 0.0:
+            kinds.add('singular')
+        hessian = stacked.T @ stacked + (d * d + 1e-9) * np.eye(n)
+        gradient = -stacked.T @ target.reshape(-1)
+        omega, _ = solve_qp(hessian, gradient, np.zeros((0, n)), np.zeros(0), np.zeros(0),
+                            np.zeros(0, dtype=bool), lower, upper)
+        if omega is None:
+            return np.zeros(n), kinds | {'conflict'}
+        if len(rho) > 1:
+            alone = [np.linalg.norm(single_unit(c[k], target[k], d)) for k in range(len(rho))]
+            fastest, norm = max(alone), np.linalg.norm(omega)
+            if norm > fastest > 0.0:
+                omega = omega * (fastest / norm)
+                kinds.add('conflict')
+    else:
+        task = np.asarray(task, dtype=float)
+        # the speed along the normal, signed so that "away" (or, inverted, "toward") is
+        # at least |rho| speed: sign(rho) * (-z velocity) >= |rho| speed
+        rows = -np.sign(rho)[:, None] * c[:, 2, :]
+        omega, kept = solve_qp(np.eye(n), -task, rows, np.full(len(rho), _NO_BOUND),
+                               np.abs(rho) * speed_m_s, np.ones(len(rho), dtype=bool),
+                               lower, upper)
+        if omega is None:
+            return np.zeros(n), kinds | {'conflict'}
+        if not kept:
+            kinds.add('conflict')
+    if np.any(bounded & ((omega >= upper - 1e-9) | (omega <= lower + 1e-9))):
+        kinds.add('bound')
+    return omega, kinds
+
+
+def single_unit(jacobian, target, d):
+    """Return the damped least squares velocities of one unit (3 x n) toward target (3)."""
+    gram = jacobian @ jacobian.T + (d * d + 1e-9) * np.eye(3)
+    return jacobian.T @ np.linalg.solve(gram, target)
+
+
+def lateral_command(omega, weights, unit_reaction, box, task=None):
+    """
+    Return (joint velocities, what bounded them) of eq. 8's omega with a task beside it.
+
+    ``weights``: the touched units' rows of the tile (k x n, command order): joint j at
+    +1 rad/s moves unit i along its normal away from what it senses by w_ij (eq. 6).
+    Of the task only what moves no touched unit toward what it senses is kept (toward
+    for an inverted unit: what moves none away), the closest to it there is; then every
+    joint is brought into its box.
+    """
+    omega = np.asarray(omega, dtype=float)
+    lower, upper, bounded = box
+    kinds = set()
+    command = omega
+    if task is not None:
+        task = np.asarray(task, dtype=float)
+        w = np.asarray(weights, dtype=float)
+        rows = np.sign(np.asarray(unit_reaction, dtype=float))[:, None] * w
+        if np.any(rows @ task < 0.0):
+            n = len(task)
+            shaped, _ = solve_qp(np.eye(n), -task, rows, np.full(len(rows), _NO_BOUND),
+                                 np.zeros(len(rows)), np.zeros(len(rows), dtype=bool),
+                                 np.full(n, -_NO_BOUND), np.full(n, _NO_BOUND))
+            task = np.zeros(n) if shaped is None else shaped
+        command = omega + task
+    clipped = np.clip(command, lower, upper)
+    if np.any(bounded & (clipped != command)):
+        kinds.add('bound')
+    return clipped, kinds
+
+
+def passed_task(task, box):
+    """Return (the task within the box, what bounded it): nothing is touched."""
+    lower, upper, bounded = box
+    clipped = np.clip(task, lower, upper)
+    return clipped, ({'bound'} if np.any(bounded & (clipped != task)) else set())
+
+
+class Ramp:
+    """
+    The command's way from the last one sent to the target, within acceleration and jerk.
+
+    ``velocity`` is the last command (what the arm holds), ``acceleration`` the change
+    that led to it. ``step`` is called once for every command sent.
+    """
+
+    def __init__(self, acceleration, jerk):
+        self.acceleration_limit = np.asarray(acceleration, dtype=float)
+        self.jerk_limit = np.asarray(jerk, dtype=float)
+        self.has_jerk = bool(np.any(np.isfinite(self.jerk_limit)))
+        n = len(self.acceleration_limit)
+        self.velocity = np.zeros(n)
+        self.acceleration = np.zeros(n)
+        self.sent_s = None
+
+    def period(self, wall):
+        """Return the time since the last command, as a ramp counts it."""
+        if self.sent_s is None:
+            return MIN_PERIOD_S
+        return min(max(wall - self.sent_s, MIN_PERIOD_S), MAX_PERIOD_S)
+
+    def step(self, target, wall, box=None):
+        """
+        Return (the next command toward target, what bounded it), and take it as sent.
+
+        ``wall``: time.monotonic() now; ``box``: the velocity box, into which a joint
+        the ramp leaves outside it is brought as far as its acceleration allows.
+        """
+        dt = self.period(wall)
+        v = self.velocity
+        change = np.asarray(target, dtype=float) - v
+        kinds = set()
+        scale = 1.0
+        reach = self.acceleration_limit * dt
+        ratio = np.abs(change) / reach
+        worst = ratio.max() if ratio.size else 0.0
+        if worst > 1.0:
+            scale = 1.0 / worst
+            kinds.add('acceleration')
+        if self.has_jerk:
+            scale = self.jerk_scale(change, dt, scale, kinds)
+        command = v + scale * change
+        if box is not None:
+            lower, upper, _ = box
+            reachable_low, reachable_high = v - reach, v + reach
+            inside = np.clip(command, np.maximum(lower, reachable_low),
+                             np.minimum(upper, reachable_high))
+            fits = np.maximum(lower, reachable_low) <= np.minimum(upper, reachable_high)
+            moved = fits & (inside != command)
+            if np.any(moved):
+                command = np.where(moved, inside, command)
+                kinds.add('bound')
+        self.acceleration = (command - v) / dt
+        self.velocity = command
+        self.sent_s = wall
+        return command, kinds
+
+    def jerk_scale(self, change, dt, scale, kinds):
+        """Return the largest scale of the change up to scale that keeps the jerk limits."""
+        rate = change / dt        # the acceleration a scale of 1 asks
+        allowed = self.jerk_limit * dt
+        high, low = scale, 0.0
+        with np.errstate(divide='ignore', invalid='ignore'):
+            # |s rate - a| <= J  per joint, and, coming near the target, no faster than a
+            # jerk-limited approach can still end at it with what is left of the change
+            # after this step: a^2 <= 2 j (|change| - a dt), solved for a
+            up = (self.acceleration + np.sign(rate) * allowed) / rate
+            down = (self.acceleration - np.sign(rate) * allowed) / rate
+            approach = (np.sqrt(allowed ** 2 + 2.0 * self.jerk_limit * np.abs(change))
+                        - allowed) / np.abs(rate)
+        moving = (rate != 0.0) & np.isfinite(self.jerk_limit)
+        if np.any(moving):
+            high = min(high, float(np.min(up[moving])), float(np.min(approach[moving])))
+            low = max(low, float(np.max(down[moving])))
+        if high < scale:
+            kinds.add('jerk')
+        if low > high:
+            kinds.add('jerk')       # no scale keeps every joint's jerk: the nearest
+        return max(high, 0.0)
+
+    def moving(self):
+        """Return True while the last command moves a joint."""
+        return bool(np.count_nonzero(self.velocity))
+
+    def reset(self):
+        """The arm stands still (a command of zero held): the next ramp starts from rest."""
+        self.velocity = np.zeros_like(self.velocity)
+        self.acceleration = np.zeros_like(self.acceleration)

@@ -1,0 +1,25 @@
+"""
+The robot of the mixer's node tests: five joints far from their bounds.
+
+``ARM`` are the mixer's parameters for it: ``test/data/urdf/test_chain.urdf`` (joints
+j1, j2, r1, r2, r3, bounds +-10 rad) and an acceleration limit that makes every ramp one
+step, so that a command is eqs. 7-8's at once. The ramps and the bounds have tests of
+their own (test/unit/test_mixer.py, test/system/test_real_arm.py).
+"""
+
+import pathlib
+
+from sensor_msgs.msg import JointState
+from skin_reflex.ros import messages
+
+CHAIN_URDF = str(pathlib.Path(__file__).parent.parent / 'data' / 'urdf' / 'test_chain.urdf')
+CHAIN_JOINTS = ('j1', 'j2', 'r1', 'r2', 'r3')
+ARM = {'robot_urdf': CHAIN_URDF, 'acceleration_limits_rad_s2': [1e6]}
+
+
+def publish_joint_states(client, ns=''):
+    """Stand in for the arm's /joint_states (in ns), at 100 Hz while the client spins."""
+    pub = client.node.create_publisher(JointState, f'{ns}/{messages.JOINT_STATES}',
+                                       messages.RELIABLE)
+    state = JointState(name=list(CHAIN_JOINTS), position=[0.0] * len(CHAIN_JOINTS))
+    return client.node.create_timer(0.01, lambda: pub.publish(state))

@@ -1,0 +1,187 @@
+"""The command a real arm accepts: the box, the bounded solves, the ramp, the limits' files."""
+
+import math
+
+import numpy as np
+import pytest
+
+from skin_reflex.core import bounded_command as bc
+from skin_reflex.ros.paths import default_urdf
+from skin_reflex.wire.joint_limits import (joint_limits, JointLimitsError, limits_yaml,
+                                           read_limits_yaml, urdf_limits)
+
+URDF = """<robot name="two">
+  <link name="base"/><link name="a"/><link name="b"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="a"/>
+    <axis xyz="0 0 1"/><limit lower="-1.0" upper="1.0" velocity="2.0" effort="1"/></joint>
+  <joint name="j2" type="continuous"><parent link="a"/><child link="b"/>
+    <axis xyz="0 1 0"/><limit velocity="0.3" effort="1"/></joint>
+</robot>"""
+
+
+def limits(acceleration=2.0, jerk=None):
+    entries = None
+    if jerk is not None:
+        entries = read_limits_yaml(
+            'joint_limits:\n' + ''.join(
+                f'  {j}:\n    has_acceleration_limits: true\n    max_acceleration: '
+                f'{acceleration}\n    has_jerk_limits: true\n    max_jerk: {jerk}\n'
+                for j in ('j1', 'j2')))
+    return joint_limits(['j1', 'j2'], urdf_limits(URDF), entries, [acceleration], 1.0)
+
+
+def test_limits_come_from_the_urdf_and_the_file_and_bad_ones_say_why():
+    lim = limits()
+    assert lim.lower.tolist() == [-1.0, -math.inf] and lim.upper.tolist() == [1.0, math.inf]
+    # the URDF's velocity, below the node's cap; the parameter's acceleration; no jerk
+    assert lim.velocity.tolist() == [1.0, 0.3] and lim.acceleration.tolist() == [2.0, 2.0]
+    assert np.isinf(lim.jerk).all()
+    again = joint_limits(['j1', 'j2'], urdf_limits(URDF),
+                         read_limits_yaml(limits_yaml(limits(jerk=50.0))), [9.0], 1.0)
+    assert again.acceleration.tolist() == [2.0, 2.0] and again.jerk.tolist() == [50.0, 50.0]
+    with pytest.raises(JointLimitsError, match=r"joints \['j3'\] are not moving joints"):
+        joint_limits(['j1', 'j3'], urdf_limits(URDF), None, [2.0], 1.0)
+    with pytest.raises(JointLimitsError, match=r"names joints \['elbow'\]"):
+        joint_limits(['j1'], urdf_limits(URDF), read_limits_yaml(
+            'joint_limits:\n  elbow:\n    has_acceleration_limits: true\n'
+            '    max_acceleration: 1.0\n'), [2.0], 1.0)
+    with pytest.raises(JointLimitsError, match=r"no acceleration limit for \['j2'\]"):
+        joint_limits(['j1', 'j2'], urdf_limits(URDF), read_limits_yaml(
+            'joint_limits:\n  j1:\n    has_acceleration_limits: true\n'
+            '    max_acceleration: 1.0\n'), [2.0], 1.0)
+    for text, says in (('joint_limits: [1, 2]', 'no joint_limits: mapping'),
+                       ('joint_limits:\n  j1:\n    max_acceleration: .nan\n', 'finite number'),
+                       ('joint_limits:\n  j1:\n    speed: 1\n', "unknown keys \\['speed'\\]"),
+                       ('joint_limits:\n  j1:\n    has_jerk_limits: true\n', 'not above zero'),
+                       ('{{{', 'not valid YAML')):
+        with pytest.raises(JointLimitsError, match=says):
+            read_limits_yaml(text)
+    # a ROS parameter file of ros2_control's shape reads the same
+    assert read_limits_yaml('node:\n  ros__parameters:\n    joint_limits:\n      j1: {}\n') \
+        == {'j1': {}}
+
+
+def test_the_shipped_kuka_urdf_has_bounds_and_velocities_for_every_joint():
+    with open(default_urdf()) as f:
+        found = urdf_limits(f.read())
+    assert len(found) == 7
+    assert all(lo < 0 < hi and 0 < v < 10 for lo, hi, v in found.values())
+
+
+def test_the_box_stops_motion_toward_a_bound_inside_the_margin_and_brakes_before_it():
+    lim = limits()
+    lower, upper, bounded = bc.velocity_box([0.95, 0.0], lim, 0.1)
+    assert upper[0] == 0.0 and lower[0] == -1.0 and bounded[0]
+    assert (lower[1], upper[1], bounded[1]) == (-0.3, 0.3, False)
+    # 0.05 rad before the margin at 2 rad/s^2: sqrt(2 * 2 * 0.05) = 0.447 rad/s
+    lower, upper, _ = bc.velocity_box([0.85, 0.0], lim, 0.1)
+    assert upper[0] == pytest.approx(math.sqrt(0.2))
+    lower, upper, _ = bc.velocity_box([np.nan, 0.0], lim, 0.1)
+    assert lower[0] == upper[0] == 0.0
+
+
+def braking_run(positions, velocity, lim, margin, steps=2000):
+    """Follow the box at 1 ms steps from a velocity toward the upper bound."""
+    ramp = bc.Ramp(lim.acceleration, lim.jerk)
+    ramp.velocity = np.array(velocity, dtype=float)
+    q = np.array(positions, dtype=float)
+    for k in range(steps):
+        box = bc.velocity_box(q, lim, margin)
+        command, _ = ramp.step(np.clip(ramp.velocity + 1.0, box[0], box[1]), k * 0.001, box)
+        q = q + command * 0.001
+    return q
+
+
+def test_a_joint_driven_at_its_bound_stops_before_it():
+    lim = limits()
+    q = braking_run([0.0, 0.0], [1.0, 0.0], lim, 0.1)
+    assert q[0] <= 1.0 - 0.1 + 1e-3
+
+
+def test_the_ramp_keeps_the_acceleration_and_the_direction_of_the_change():
+    lim = limits(acceleration=2.0)
+    ramp = bc.Ramp(lim.acceleration, lim.jerk)
+    target = np.array([0.4, -0.2])
+    commands = []
+    for k in range(400):
+        command, kinds = ramp.step(target, k * 0.001)
+        commands.append(command)
+    steps = np.abs(np.diff(np.vstack([np.zeros(2)] + commands), axis=0))
+    assert steps.max() <= 2.0 * 0.001 + 1e-12
+    # scaled as a whole: every command on the way from rest to the target
+    for c in commands:
+        assert c[1] == pytest.approx(-0.5 * c[0])
+    np.testing.assert_allclose(commands[-1], target)
+    # a gap of 50 ms counts as 3 ms: no step beyond 3 ms of acceleration
+    command, kinds = ramp.step(np.zeros(2), 0.45)
+    assert np.abs(command - target).max() == pytest.approx(2.0 * 0.003)
+    assert kinds == {'acceleration'}
+
+
+def test_the_jerk_limited_ramp_keeps_the_jerk_and_lands_on_the_target():
+    lim = limits(acceleration=2.0, jerk=40.0)
+    ramp = bc.Ramp(lim.acceleration, lim.jerk)
+    accels, commands = [np.zeros(2)], []
+    for k in range(1500):
+        command, _ = ramp.step(np.array([0.3, 0.0]) if k < 700 else np.zeros(2), k * 0.001)
+        commands.append(command)
+        accels.append(ramp.acceleration.copy())
+    jerks = np.abs(np.diff(np.array(accels), axis=0)) / 0.001
+    assert jerks.max() <= 40.0 * 1.05
+    assert np.abs(np.array(accels)).max() <= 2.0 + 1e-9
+    assert commands[699][0] == pytest.approx(0.3, abs=1e-3)
+    assert np.abs(commands[-1]).max() < 1e-3
+
+
+def test_normal_command_moves_the_unit_along_its_normal_and_keeps_the_box():
+    rng = np.random.default_rng(1)
+    jacobian = rng.normal(scale=0.3, size=(1, 3, 7))
+    lim = bc.velocity_box(np.zeros(7), FakeLimits(7), 0.1)
+    omega, kinds = bc.normal_command(jacobian, [1.0], lim)
+    np.testing.assert_allclose(jacobian[0] @ omega, [0, 0, -0.1], atol=1e-6)
+    assert kinds == set()
+    # joint 0 at its bound: it does not move up, the others evade instead
+    box = bc.velocity_box(np.array([0.95] + [0] * 6), FakeLimits(7), 0.1)
+    omega, kinds = bc.normal_command(jacobian, [1.0], box)
+    assert omega[0] <= 1e-12
+    assert (jacobian[0] @ omega)[2] < -0.09
+
+
+def test_near_a_singular_pose_the_damping_sets_in_and_conflicting_units_compromise():
+    singular = np.zeros((1, 3, 3))
+    singular[0, 2] = [0.2, 0.0, 0.0]
+    singular[0, 0] = [0.0, 0.001, 0.0]
+    box = bc.velocity_box(np.zeros(3), FakeLimits(3), 0.1)
+    _, kinds = bc.normal_command(singular, [1.0], box)
+    assert 'singular' in kinds
+    # two units that pull joint 0 apart: the compromise is no faster than either alone
+    a = np.zeros((2, 3, 3))
+    a[0, 2, 0], a[1, 2, 0], a[0, 2, 1], a[1, 2, 2] = 0.2, -0.2, 0.1, 0.1
+    omega, _ = bc.normal_command(a, [1.0, 1.0], box)
+    alone = [np.linalg.norm(bc.single_unit(a[k], [0, 0, -0.1], 0.0)) for k in range(2)]
+    assert np.linalg.norm(omega) <= max(alone) + 1e-9
+
+
+def test_with_a_task_the_command_is_the_closest_that_still_evades():
+    jacobian = np.zeros((1, 3, 2))
+    jacobian[0, 2] = [0.2, 0.0]           # joint 0 moves the unit along its normal
+    box = bc.velocity_box(np.zeros(2), FakeLimits(2), 0.1)
+    omega, _ = bc.normal_command(jacobian, [1.0], box, task=[0.3, 0.25])
+    # joint 1 keeps the task, joint 0 evades at the speed: -0.1 m/s / 0.2 = -0.5 rad/s
+    np.testing.assert_allclose(omega, [-0.5, 0.25], atol=1e-6)
+    # inverted: toward the hand at least at the speed, the task kept where it does
+    omega, _ = bc.normal_command(jacobian, [-1.0], box, task=[0.9, 0.25])
+    np.testing.assert_allclose(omega, [0.9, 0.25], atol=1e-6)
+    # eq. 8: the task's part that moves the unit in is taken out
+    omega, _ = bc.lateral_command(np.array([0.1, 0.0]), np.array([[1.0, 0.0]]), [1.0], box,
+                                  task=[-0.3, 0.25])
+    np.testing.assert_allclose(omega, [0.1, 0.25], atol=1e-6)
+
+
+class FakeLimits:
+    """Limits of n joints: bounds +-1 rad, 1 rad/s, 2 rad/s^2."""
+
+    def __init__(self, n):
+        self.lower, self.upper = -np.ones(n), np.ones(n)
+        self.velocity, self.acceleration = np.ones(n), np.full(n, 2.0)
+        self.jerk = np.full(n, np.inf)
