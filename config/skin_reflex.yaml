@@ -71,6 +71,13 @@
     touch_script: ''
     # noise seed [0 to 2.14748e+09, read-only]
     seed: 0
+    # the limits every command is checked against, as a real arm's controller does: a
+    #   joint_limits.yaml ('': the installed config/kuka_joint_limits.yaml for the installed URDF,
+    #   else the URDF's bounds and velocities only) [read-only]
+    joint_limits_file: ''
+    # a command that breaks a limit stops the arm, as Franka's controller does, and commands are
+    #   refused until ~/recover (false: counted and said only) [live]
+    strict_limits: false
 
 /**/skin_bridge:
   ros__parameters:
@@ -134,8 +141,22 @@
   ros__parameters:
     # command order, the robot's names (empty: the active tile's joint order) [read-only]
     joints: []
-    # clamp on every joint velocity command [0 to 10, live]
+    # clamp on every joint velocity command, below the URDF's velocity limits [0 to 10, live]
     max_velocity_rad_s: 0.5
+    # the robot's URDF: each joint's position bounds and velocity limit ('': the installed
+    #   urdf/kuka_lbr_skin.urdf) [read-only]
+    robot_urdf: ''
+    # acceleration and jerk limits per joint: a joint_limits.yaml of ros2_control's and MoveIt's
+    #   format ('': the installed config/kuka_joint_limits.yaml for the installed URDF, else
+    #   acceleration_limits_rad_s2 and no jerk limits) [read-only]
+    joint_limits_file: ''
+    # acceleration limit of every joint (one value) or per joint, without a joint_limits_file
+    #   [read-only]
+    acceleration_limits_rad_s2: [2.0]
+    # inside this margin of a position bound no joint moves toward it [0 to 1, live]
+    joint_limit_margin_rad: 0.1
+    # a task command older than this counts as zero: the arm ramps to a stop [0.001 to 10, live]
+    task_timeout_s: 0.1
     # modalities to react to, of proximity, temperature, vibration [read-only]
     modalities: ['proximity', 'temperature', 'vibration']
     # proximity gain per unit in /skin/units order (+ activates, 0 inhibits, - inverts); one value:

@@ -11,7 +11,7 @@ server's skin model beside the map file, or the shipped URDF before any calibrat
 RViz with ``config/skin_reflex.rviz``), ``tile_source`` (the map server's: explored,
 skin_model, auto), ``reflex_path`` (true, the default: the skin bridge and the
 reflex mixer in one process, ``reflex_path``; false: two processes), and the robot's:
-``robot_urdf``, ``sim_urdf``, ``initial_positions``, ``key_poses_file`` (each one given
+``robot_urdf``, ``sim_urdf``, ``initial_positions``, ``key_poses_file``, ``joint_limits_file`` (each one given
 wins over the parameter file's entry; ``skin_reflex.bringup.plan.robot_parameters``).
 
 The node list and each node's parameters come from ``skin_reflex.bringup.plan.launch_plan``,
@@ -42,7 +42,8 @@ ARGUMENTS = {
                     '(empty: the parameter file\'s)'),
     'reflex_path': ('true', 'the skin bridge and the reflex mixer in one process (no DDS '
                     'hop between a skin frame and its command); false: two processes'),
-    'robot_urdf': ('', "your robot's URDF, for the calibration (its su_ links ignored there); "
+    'robot_urdf': ('', "your robot's URDF, for the calibration and the mixer's joint bounds (its "
+                   "su_ links ignored there); "
                    "with sim:=true and skin links in it, the sim's robot too (empty: the "
                    "parameter file's)"),
     'sim_urdf': ('', "the sim's robot with its skin (su_<id> links); alone, the robot too "
@@ -51,6 +52,9 @@ ARGUMENTS = {
                           "(empty: the parameter file's)"),
     'key_poses_file': ('', "the poses ~/explore_key_poses explores, a YAML list of {joint: "
                        "position} (empty: the parameter file's)"),
+    'joint_limits_file': ('', "the arm's acceleration and jerk limits, a joint_limits.yaml of "
+                          "ros2_control's and MoveIt's format, for the mixer and the sim's "
+                          "check (empty: the parameter file's)"),
 }
 
 

@@ -38,10 +38,12 @@ def node_names(executable):
 # the launch arguments of the robot, and the node parameters each one sets (an argument
 # that is given is passed after the parameter file, so it wins over the file's entry)
 ROBOT_ARGUMENTS = {
-    'robot_urdf': (('map_server', 'robot_urdf'),),
+    'robot_urdf': (('map_server', 'robot_urdf'), ('reflex_mixer', 'robot_urdf')),
     'sim_urdf': (('kuka_sim', 'urdf'),),
     'initial_positions': (('kuka_sim', 'initial_positions'),),
     'key_poses_file': (('pose_explorer', 'key_poses_file'),),
+    'joint_limits_file': (('reflex_mixer', 'joint_limits_file'),
+                          ('kuka_sim', 'joint_limits_file')),
 }
 
 
@@ -50,7 +52,7 @@ class LaunchRefusal(ValueError):
 
 
 def robot_parameters(sim=True, robot_urdf='', sim_urdf='', initial_positions='',
-                     key_poses_file=''):
+                     key_poses_file='', joint_limits_file=''):
     """
     Return {node: {parameter: value}} of the robot's launch arguments that are given.
 
@@ -61,7 +63,8 @@ def robot_parameters(sim=True, robot_urdf='', sim_urdf='', initial_positions='',
     skin links alone is the sim's robot too.
     """
     values = {'robot_urdf': robot_urdf, 'sim_urdf': sim_urdf,
-              'initial_positions': initial_positions, 'key_poses_file': key_poses_file}
+              'initial_positions': initial_positions, 'key_poses_file': key_poses_file,
+              'joint_limits_file': joint_limits_file}
     if values['initial_positions']:
         values['initial_positions'] = positions_argument(initial_positions)
     if sim and robot_urdf and not sim_urdf:

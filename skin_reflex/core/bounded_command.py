@@ -55,8 +55,9 @@ _NO_BOUND = 1e30
 
 def velocity_box(positions, limits, margin_rad):
     """
-    Return (lower, upper) velocities allowed per joint at positions (rad), and the joints
-    whose position bound narrows them (bool mask).
+    Return (lower, upper, bounded): the velocities allowed per joint at positions (rad).
+
+    ``bounded`` marks the joints whose position bound narrows them.
 
     A position that is NaN (not known) allows no motion.
     """
@@ -76,7 +77,7 @@ def velocity_box(positions, limits, margin_rad):
 
 def damping(jacobian):
     """
-    Return the damping (m/rad) of the least squares on stacked Jacobians (rows x n).
+    Return the damping of the least squares on stacked Jacobians (rows x n), m/rad.
 
     Zero while the smallest singular value of the rows that can be met is at least
     ``SINGULAR_BELOW_M_PER_RAD``; below it rising to ``MAX_DAMPING_M_PER_RAD``
@@ -299,6 +300,58 @@ class Ramp:
         return bool(np.count_nonzero(self.velocity))
 
     def reset(self):
-        """The arm stands still (a command of zero held): the next ramp starts from rest."""
+        """Start the next ramp from rest: the arm stands still (a command of zero held)."""
         self.velocity = np.zeros_like(self.velocity)
         self.acceleration = np.zeros_like(self.acceleration)
+
+
+# a command's time (its publisher's stamp) may differ from when the ramp that made it
+# read its clock by this much, as a real arm's controller's jitter allowance
+CHECK_SLACK_S = 0.0005
+VIOLATIONS = ('position', 'velocity', 'acceleration', 'jerk')
+
+
+class CommandCheck:
+    """
+    A real arm controller's check of every velocity command against the joints' limits.
+
+    ``check`` gives the kinds of ``VIOLATIONS`` a command breaks: into a position bound
+    (a joint at or past it, commanded on), beyond a velocity limit, a change from the last
+    command beyond the acceleration limit times the time between them (counted as 1 to 3
+    ms, as the ramp counts it, plus ``CHECK_SLACK_S``), or of the acceleration beyond the
+    jerk limit.
+    """
+
+    def __init__(self, limits):
+        self.limits = limits
+        self.last = self.last_s = None
+        self.last_acceleration = np.zeros(len(limits.names))
+
+    def check(self, command, stamp_s, positions):
+        """Return the set of violations of a command (joint velocities) at stamp_s."""
+        lim = self.limits
+        command = np.asarray(command, dtype=float)
+        q = np.asarray(positions, dtype=float)
+        broken = set()
+        if np.any(((q >= lim.upper) & (command > 0.0)) | ((q <= lim.lower) & (command < 0.0))):
+            broken.add('position')
+        if np.any(np.abs(command) > lim.velocity * (1.0 + 1e-9) + 1e-12):
+            broken.add('velocity')
+        if self.last is not None:
+            dt = min(max(stamp_s - self.last_s, MIN_PERIOD_S), MAX_PERIOD_S) + CHECK_SLACK_S
+            acceleration = (command - self.last) / dt
+            if np.any(np.abs(acceleration) > lim.acceleration * (1.0 + 1e-9)):
+                broken.add('acceleration')
+            finite = np.isfinite(lim.jerk)
+            if np.any(finite) and np.any(np.abs(acceleration - self.last_acceleration)[finite]
+                                         > lim.jerk[finite] * dt * 1.05):
+                broken.add('jerk')
+            self.last_acceleration = (command - self.last) / max(stamp_s - self.last_s,
+                                                                 MIN_PERIOD_S)
+        self.last, self.last_s = command, stamp_s
+        return broken
+
+    def held(self, command, stamp_s):
+        """Take a command as the last one without checking it (the arm stopped, recovered)."""
+        self.last, self.last_s = np.asarray(command, dtype=float), stamp_s
+        self.last_acceleration = np.zeros(len(self.limits.names))

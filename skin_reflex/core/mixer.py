@@ -340,7 +340,7 @@ class Mixer:
 
     def between_frames(self, now, wall=None):
         """
-        The loop's wait ended without a frame: the command, or None.
+        Return the command, or None, when the loop's wait ended without a frame.
 
         Soon after a frame, a tick (the ramp and the task go on at 1 kHz); once the loop
         has waited ``stale_wait_s`` of wall time, the ages are looked at (``no_frame``).
@@ -579,7 +579,7 @@ class Mixer:
         if limits is None:
             self.status_now['why'] = self.limits_problem or 'no joint limits'
             return None
-        age = time.monotonic() - self.positions_rx_s
+        age = self.wall_now - self.positions_rx_s
         if self.positions is None or age > JOINT_STATE_TIMEOUT_S:
             self.input_warnings('no /joint_states for {} s: no motion'.format(
                 'ever' if not np.isfinite(age) else f'{age:.3f}'))

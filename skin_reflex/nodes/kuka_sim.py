@@ -17,23 +17,27 @@ import threading
 import time
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 import rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from skin_reflex.core.bounded_command import CommandCheck, VIOLATIONS
 from skin_reflex.ros import messages
 from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.node_main import run, StartupError
 from skin_reflex.ros.parameters.schema import declare_table
 from skin_reflex.ros.parameters.tables import KUKA_SIM
-from skin_reflex.ros.paths import is_default_urdf
+from skin_reflex.ros.paths import default_joint_limits, is_default_urdf
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.sim.robot import SimError, SimulatedArm
 from skin_reflex.sim.skin import SimulatedSkin, TouchScriptPlayer
 from skin_reflex.wire import datagram
+from skin_reflex.wire.joint_limits import joint_limits, read_limits_yaml, urdf_limits
 from skin_reflex.wire.touch import load_touch_script, touch_result_yaml, TouchScriptError
 from skin_reflex.wire.udp import DatagramSender
+from skin_reflex.wire.untrusted import read_text
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
@@ -66,6 +70,9 @@ class KukaSim(Node):
         self.joints = joints
         self.command_index = np.array([self.arm.joint_names.index(j) for j in joints])
         self.command_limits = self.arm.velocity_limits[self.command_index]
+        self.check = self.limits_check(p, joints)
+        self.violations = dict.fromkeys(VIOLATIONS, 0)
+        self.tripped = None       # strict_limits: what stopped the arm, until ~/recover
         start = list(p.initial_positions)
         if not start:
             start = self.arm.start_pose(self.command_index, is_default_urdf(p.urdf))
@@ -123,6 +130,9 @@ class KukaSim(Node):
         self.touch_result_pub = self.create_publisher(String, '~/touch_result',
                                                       messages.LATCHED)
         self.release_srv = self.create_service(Trigger, '~/release_touch', self.on_release)
+        self.recover_srv = self.create_service(Trigger, '~/recover', self.on_recover)
+        self.diag_pub = self.create_publisher(DiagnosticArray, messages.DIAGNOSTICS, 10)
+        self.diag_timer = self.create_timer(1.0, self.publish_diagnostics)
         self.script_srv = self.create_service(Trigger, '~/play_touch_script', self.on_script)
         self.get_logger().info(
             f'from {p.urdf}: {len(joints)} joints {joints}, {len(self.skin.su_ids)} skin '
@@ -132,22 +142,39 @@ class KukaSim(Node):
         self.loop_thread = threading.Thread(target=self.loop, daemon=True)
         self.loop_thread.start()
 
+    def limits_check(self, p, joints):
+        """Return the CommandCheck of the arm's limits (its URDF, joint_limits_file)."""
+        path = p.joint_limits_file or default_joint_limits(p.urdf)
+        try:
+            entries = None if not path else read_limits_yaml(
+                read_text(path, 'joint_limits_file'), f'joint_limits_file {path}')
+            limits = joint_limits(joints, urdf_limits(read_text(p.urdf, 'urdf'), p.urdf),
+                                  entries, [float('inf')], float('inf'), 'urdf')
+        except ValueError as err:
+            self.arm.close()
+            raise StartupError(str(err)) from None
+        self.get_logger().info(f'every command is checked against {limits.describe()}'
+                               + ('' if path else ' (no acceleration limits: no '
+                                  'joint_limits_file)'))
+        return CommandCheck(limits)
+
     # --- inputs --------------------------------------------------------------------------
 
-    def on_command(self, raw):
+    def on_command(self, raw, info=None):
         """Take a command's CDR bytes: the usual layout directly, any other deserialized."""
+        stamp_s = None if info is None else info['source_timestamp'] * 1e-9
         fields = self.command_layout.decode(raw)
         if fields is not None:
-            self.on_command_values(fields['data'])
+            self.on_command_values(fields['data'], stamp_s)
             return
         try:
             msg = messages.deserialize(raw, Float64MultiArray)
         except ValueError as err:
             self.get_logger().warn(f'command rejected: {err}', throttle_duration_sec=1.0)
             return
-        self.on_command_values(np.asarray(msg.data, dtype=np.float64))
+        self.on_command_values(np.asarray(msg.data, dtype=np.float64), stamp_s)
 
-    def on_command_values(self, data):
+    def on_command_values(self, data, stamp_s=None):
         if data.shape != (len(self.joints),):
             self.get_logger().warn(
                 f'command of {data.size} values rejected: expected {len(self.joints)} for '
@@ -167,11 +194,56 @@ class KukaSim(Node):
                 f'command {np.round(data[over], 3).tolist()} for {names} beyond their '
                 f'velocity limits {limits[over].tolist()} rad/s: clamped',
                 throttle_duration_sec=1.0)
+        if not self.checked(data, time.time() if stamp_s is None else stamp_s):
+            data = np.zeros(len(self.joints))     # strict: stopped until ~/recover
         command = np.zeros(self.arm.n_joints)
         command[self.command_index] = data
         with self.lock:
             self.last_command = command
             self.last_command_s = self.arm.time_s
+
+    def checked(self, data, stamp_s):
+        """Check a command as a real arm's controller does; return False to refuse it."""
+        if self.tripped:
+            self.check.held(np.zeros(len(self.joints)), stamp_s)
+            return False
+        broken = self.check.check(data, stamp_s, self.arm.positions[self.command_index])
+        for kind in broken:
+            if not self.violations[kind]:
+                self.get_logger().warn(
+                    f'a command broke the {kind} limits: {np.round(data, 4).tolist()} at '
+                    f'{np.round(self.arm.positions[self.command_index], 3).tolist()} rad (said '
+                    'once; /diagnostics counts them)')
+            self.violations[kind] += 1
+        if broken and self.settings.strict_limits:
+            self.tripped = sorted(broken)
+            self.check.held(np.zeros(len(self.joints)), stamp_s)
+            self.get_logger().error(f'strict_limits: the arm stopped ({", ".join(self.tripped)} '
+                                    'limit broken); commands are refused until ~/recover')
+            return False
+        return True
+
+    def on_recover(self, request, response):
+        """~/recover: accept commands again after strict_limits stopped the arm."""
+        response.success = True
+        response.message = (f'recovered from {", ".join(self.tripped)}' if self.tripped
+                            else 'nothing to recover from')
+        self.tripped = None
+        self.get_logger().info(response.message)
+        return response
+
+    def publish_diagnostics(self):
+        """Publish the counts of commands that broke each limit."""
+        broken = sum(self.violations.values())
+        msg = DiagnosticArray(status=[DiagnosticStatus(
+            level=DiagnosticStatus.ERROR if self.tripped else
+            DiagnosticStatus.WARN if broken else DiagnosticStatus.OK,
+            name=f'{self.get_fully_qualified_name()}: command limits',
+            message=(f'stopped: {", ".join(self.tripped)}; ~/recover' if self.tripped else
+                     f'{broken} commands broke a limit'),
+            values=[KeyValue(key=k, value=str(v)) for k, v in self.violations.items()])])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
 
     def check_source(self, info):
         """Warn when the commands come from more than one publisher at once."""
@@ -304,7 +376,7 @@ class KukaSim(Node):
         while taken is not None:
             count += 1
             self.check_source(taken[1])
-            self.on_command(taken[0])   # in order: each bad one is rejected and logged
+            self.on_command(taken[0], taken[1])   # in order: each bad one is rejected and logged
             # in lockstep, a commander is waited for from now on
             self.commander_waited = self.settings.lockstep
             taken = self.command_sub.take_with_info()

@@ -32,6 +32,7 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 from skin_reflex.core import reaction
 from skin_reflex.core.frame_path import FramePath
 from skin_reflex.core.mixer import check_psi, check_tile, FRAME_WAIT_S, Mixer  # noqa: F401
@@ -41,10 +42,10 @@ from skin_reflex.ros.cdr import FixedLayout
 from skin_reflex.ros.node_main import last_words, run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.parameters.schema import declare_row, declare_table, joint_names
 from skin_reflex.ros.parameters.tables import MODALITIES_PARAMETER, REFLEX_MIXER
+from skin_reflex.ros.paths import default_joint_limits
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.ros.skin_branches import SkinBranches
 from skin_reflex.ros.sources import from_node, from_publisher_of, resolve_node, SourcedInputs
-from sensor_msgs.msg import JointState
 from skin_reflex.wire.joint_limits import joint_limits, read_limits_yaml, urdf_limits
 from skin_reflex.wire.tile_message import array_digest, parse_tile_info
 from skin_reflex.wire.untrusted import read_text
@@ -173,10 +174,10 @@ class ReflexMixer(Node):
         try:
             urdf = urdf_limits(read_text(p.robot_urdf, 'robot_urdf'),
                                f'robot_urdf {p.robot_urdf}')
-            entries = None
-            if p.joint_limits_file:
-                entries = read_limits_yaml(read_text(p.joint_limits_file, 'joint_limits_file'),
-                                           f'joint_limits_file {p.joint_limits_file}')
+            entries, path = None, p.joint_limits_file or default_joint_limits(p.robot_urdf)
+            if path:
+                entries = read_limits_yaml(read_text(path, 'joint_limits_file'),
+                                           f'joint_limits_file {path}')
         except ValueError as err:
             problem = str(err)
             self.get_logger().error(f'no motion: {problem}')

@@ -38,3 +38,8 @@ def default_urdf():
 def is_default_urdf(path):
     """Return True when a URDF path is the package's own KUKA (its poses are the defaults)."""
     return os.path.realpath(path) == os.path.realpath(default_urdf())
+
+
+def default_joint_limits(urdf_path):
+    """Return the installed joint_limits.yaml of a URDF: the KUKA's for its URDF, else ''."""
+    return share_path('config', 'kuka_joint_limits.yaml') if is_default_urdf(urdf_path) else ''

@@ -135,7 +135,7 @@ def joint_limits(joints, urdf, entries, acceleration, max_velocity,
     missing = [j for j in joints if j not in urdf]
     if missing:
         raise JointLimitsError(f'joints {missing} are not moving joints of {urdf_source} '
-                               f'({sorted(urdf)}): give the robot\'s URDF')
+                               f"({sorted(urdf)}): give the robot's URDF")
     if entries is not None:
         unknown = sorted(set(entries) - set(urdf))
         if unknown:

@@ -21,7 +21,7 @@ from skin_reflex.sim.random_touches import AMBIENT_C, random_touch_script
 from skin_reflex.sim.skin import (distance_to_ticks, TAP_AMPLITUDE_M_S2, TAP_DURATION_S,
                                   tap_vibration, unit_temperatures, WARMING_RANGE_M)
 from skin_reflex.wire.tile_message import tile_identity
-from test_mixer import DEFAULTS, Lines, Settings
+from test_mixer import DEFAULTS, Lines, Settings, wide_limits
 
 pytestmark = pytest.mark.sim
 
@@ -106,6 +106,7 @@ def batch_mixer(n_scripts, reaction, rng):
     n = n_scripts * len(SU_IDS)
     mixer = Mixer(settings, MODALITIES, {m: [0.4] for m in MODALITIES}, JOINTS, JointNames(),
                   Lines())
+    mixer.limits_for = wide_limits
     su_ids = list(range(1, n + 1))
     mixer.set_units(su_ids, [''], 0.0)
     tile = rng.uniform(-1.0, 1.0, (n, len(JOINTS)))
@@ -148,6 +149,7 @@ def play(n_scripts, length_s, reaction, seed, max_duration_s=60.0):
             mixer.update_chill(skin.temperature(FRAME_S * TEMPERATURE_EVERY), t)
         skin.step(t)
         mixer.heard('', t)
+        mixer.set_joint_state(JOINTS, [0.0] * len(JOINTS), t, wall=t)
         mixer.update_impact([skin.accel(t)], t)
         command = mixer.react(skin.proximity(), t, wall=t)
         # per script, as sums of blocks (a matrix product: any() along rows costs more)

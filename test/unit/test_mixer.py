@@ -6,7 +6,6 @@ clock in the test's hand: eqs. 7 and 8, the clamp, the safety rules (no tile, a 
 far or too old, stale frames, a clock that stopped) and the quiet lease.
 """
 
-import time
 
 import numpy as np
 import pytest
@@ -356,7 +355,7 @@ def run(mixer, prox, start_s, steps, wall0=100.0, positions=(0.0, 0.0), task=Non
     for k in range(steps):
         now, wall = start_s + 0.001 * k, wall0 + 0.001 * k
         mixer.heard('', now)
-        mixer.set_joint_state(JOINTS, list(positions), now, wall=time.monotonic())
+        mixer.set_joint_state(JOINTS, list(positions), now, wall=wall)
         if task is not None:
             mixer.set_task(task, now)
         commands.append(mixer.react(np.array(prox, dtype=float), now, wall=wall))

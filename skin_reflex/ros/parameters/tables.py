@@ -60,6 +60,13 @@ KUKA_SIM = (
     Param('accel_noise_m_s2', 0.05, 'accelerometer noise (rms)', (0.0, 5.0), read_only=True),
     Param('touch_script', '', 'YAML touch script that ~/play_touch_script plays'),
     Param('seed', 0, 'noise seed', (0, 2**31 - 1), read_only=True),
+    Param('joint_limits_file', '', 'the limits every command is checked against, as a real '
+          "arm's controller does: a joint_limits.yaml ('': the installed "
+          "config/kuka_joint_limits.yaml for the installed URDF, else the URDF's bounds and "
+          'velocities only)', read_only=True),
+    Param('strict_limits', False, "a command that breaks a limit stops the arm, as Franka's "
+          'controller does, and commands are refused until ~/recover (false: counted and '
+          'said only)'),
     *SCHEDULING,
 )
 
@@ -130,9 +137,10 @@ REFLEX_MIXER = (
     Param('robot_urdf', '', "the robot's URDF: each joint's position bounds and velocity limit "
           "('': the installed urdf/kuka_lbr_skin.urdf)", read_only=True,
           resolve=lambda node: default_urdf()),
-    Param('joint_limits_file', '', "acceleration and jerk limits per joint: a joint_limits.yaml "
-          "of ros2_control's and MoveIt's format ('': acceleration_limits_rad_s2, no jerk "
-          'limits)', read_only=True),
+    Param('joint_limits_file', '', 'acceleration and jerk limits per joint: a joint_limits.yaml '
+          "of ros2_control's and MoveIt's format ('': the installed config/kuka_joint_limits.yaml "
+          'for the installed URDF, else acceleration_limits_rad_s2 and no jerk limits)',
+          read_only=True),
     Param('acceleration_limits_rad_s2', [DEFAULT_ACCELERATION_RAD_S2], 'acceleration limit '
           'of every joint (one value) or per joint, without a joint_limits_file',
           read_only=True, list_type=DOUBLE_ARRAY),
