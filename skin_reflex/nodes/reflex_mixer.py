@@ -146,8 +146,9 @@ class ReflexMixer(Node):
                                      self.on_temperature, messages.RELIABLE)
         # the arm's positions and a task's joint velocities, the newest taken with each frame
         self.js_sub = self.reader.subscribe(JointState, messages.JOINT_STATES, messages.SENSOR)
-        self.task_sub = self.reader.subscribe(Float64MultiArray, '~/task_commands',
-                                              messages.RELIABLE)
+        # (~ of this node, not of the reader's own node)
+        self.task_sub = self.reader.subscribe(
+            Float64MultiArray, self.resolve_topic_name('~/task_commands'), messages.RELIABLE)
         self.status_pub = self.create_publisher(String, '~/status', messages.LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, messages.DIAGNOSTICS, 10)
         self.status_sent = None

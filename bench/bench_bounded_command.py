@@ -1,0 +1,55 @@
+"""
+The bounded command's solve time (core.bounded_command), per frame, on random Jacobians.
+
+    .venv/bin/python bench/bench_bounded_command.py [--frames N]
+
+For 7 joints with 3 touched units and for 50 joints with 10 touched, at random poses well
+inside the bounds and near them: normal_command without and with a task, and the ramp.
+Prints the median and p99 in microseconds.
+"""
+
+import argparse
+import time
+
+import numpy as np
+from skin_reflex.core import bounded_command as bc
+from skin_reflex.wire.joint_limits import JointLimits
+
+
+def limits(n):
+    return JointLimits(tuple(f'j{k}' for k in range(n)), np.full(n, -2.9), np.full(n, 2.9),
+                       np.full(n, 1.5), np.full(n, 10.0), np.full(n, np.inf))
+
+
+def measure(n, touched, frames, rng, task):
+    lim = limits(n)
+    ramp = bc.Ramp(lim.acceleration, lim.jerk)
+    times = []
+    for k in range(frames):
+        c = rng.normal(scale=0.3, size=(touched, 3, n))
+        q = rng.uniform(-2.9, 2.9, n)
+        t0 = time.perf_counter()
+        box = bc.velocity_box(q, lim, 0.1)
+        target, _ = bc.normal_command(c, np.full(touched, 0.4), box,
+                                      rng.uniform(-0.2, 0.2, n) if task else None)
+        ramp.step(target, k * 0.001, box)
+        times.append(time.perf_counter() - t0)
+    us = np.array(times[frames // 10:]) * 1e6
+    return np.median(us), np.percentile(us, 99)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--frames', type=int, default=5000)
+    args = parser.parse_args()
+    rng = np.random.default_rng(0)
+    print('| joints | touched | task | median us | p99 us |')
+    print('|---|---|---|---|---|')
+    for n, touched in ((7, 3), (50, 10)):
+        for task in (False, True):
+            median, p99 = measure(n, touched, args.frames, rng, task)
+            print(f'| {n} | {touched} | {"yes" if task else "no"} | {median:.0f} | {p99:.0f} |')
+
+
+if __name__ == '__main__':
+    main()
