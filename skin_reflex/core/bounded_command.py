@@ -20,9 +20,13 @@ velocities) becomes one command in three steps:
      toward what it senses (along its lateral weights), per joint within the box.
 3. **The ramp** (``Ramp``): the change from the last command is scaled, as a whole
    vector, until no joint's velocity changes by more than its acceleration limit times
-   the time since that command (counted as 1 to 3 ms: a real arm holds each command for
-   its 1 ms period), and, where jerk limits are given, no joint's acceleration by more
-   than its jerk limit times that time. A scaled change keeps the command on the way
+   1 ms, and, where jerk limits are given, no joint's acceleration by more than its
+   jerk limit times 1 ms. A real arm holds each command for its 1 ms control period
+   until the next one comes, and accepts a change of a times the time between two
+   commands, counted as 1 to 3 ms (``CommandCheck``); the ramp counts every command as
+   1 ms, the least, because the time the arm sees between two commands is when they were
+   sent, not when they were computed: a thread that is late between the two (a busy
+   machine) would otherwise send two steps of 3 ms a millisecond apart. A scaled change keeps the command on the way
    from the last one to the target: it never turns toward what a unit senses. A joint
    the ramp left outside its box is then brought back into it as far as its
    acceleration allows (the bound wins over the direction).
@@ -38,8 +42,9 @@ import numpy as np
 
 # what can bound a command, as the status names it
 LIMIT_KINDS = ('bound', 'acceleration', 'jerk', 'singular', 'conflict')
-# the time between two commands, as a ramp counts it: a real arm holds a command for its
-# control period (1 ms) until the next one comes; a longer gap counts as this at most
+# the time between two commands, as a real arm counts it: it holds a command for its
+# control period (1 ms) until the next one comes; a longer gap counts as MAX_PERIOD_S at
+# most. The ramp counts every command as MIN_PERIOD_S
 MIN_PERIOD_S = 0.001
 MAX_PERIOD_S = 0.003
 # normal_dls: a unit's speed along its normal for rho_i = 1 (m/s); the damping of the
@@ -231,10 +236,8 @@ class Ramp:
         self.sent_s = None
 
     def period(self, wall):
-        """Return the time since the last command, as a ramp counts it."""
-        if self.sent_s is None:
-            return MIN_PERIOD_S
-        return min(max(wall - self.sent_s, MIN_PERIOD_S), MAX_PERIOD_S)
+        """Return the time a ramp counts since the last command: the arm's period."""
+        return MIN_PERIOD_S
 
     def step(self, target, wall, box=None):
         """

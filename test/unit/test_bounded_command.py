@@ -112,9 +112,10 @@ def test_the_ramp_keeps_the_acceleration_and_the_direction_of_the_change():
     for c in commands:
         assert c[1] == pytest.approx(-0.5 * c[0])
     np.testing.assert_allclose(commands[-1], target)
-    # a gap of 50 ms counts as 3 ms: no step beyond 3 ms of acceleration
+    # every command counts as 1 ms, however long since the last one: a late thread's
+    # commands may reach the arm 1 ms apart
     command, kinds = ramp.step(np.zeros(2), 0.45)
-    assert np.abs(command - target).max() == pytest.approx(2.0 * 0.003)
+    assert np.abs(command - target).max() == pytest.approx(2.0 * 0.001)
     assert kinds == {'acceleration'}
 
 

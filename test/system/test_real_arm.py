@@ -1,0 +1,159 @@
+"""
+A reflex a real arm accepts, over DDS with the real nodes and a strict sim (issue #37).
+
+kuka_sim checks every command as a real arm's controller does (``strict_limits``: the
+first command into a position bound, beyond an acceleration limit or a velocity limit
+stops the arm until ``~/recover``), against the installed KUKA joint_limits.yaml. The
+mixer reads the same limits. Tiles come from the skin model of an ideal map
+(test_reflex_everywhere's), so that any pose has one.
+
+- Near a bound: joint 1 starts 0.05 rad below its upper bound, and the touched unit is
+  one whose unbounded evasion turns joint 1 up. Joint 1 does not move on toward its
+  bound, the other joints evade, and the arm never trips.
+- A task and a touch: a task turns joint 1 at 0.2 rad/s; a touch midway is evaded; the
+  task goes on after it; the arm never trips. The task then goes silent: the arm stops
+  within task_timeout_s and the ramp.
+"""
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from skin_reflex.core import reaction
+from skin_reflex.core.robot_model import RobotModel
+from skin_reflex.demo.trials import TouchTrials
+from skin_reflex.ros import messages
+from skin_reflex.core.bounded_command import normal_command, velocity_box
+from skin_reflex.wire.joint_limits import joint_limits, read_limits_yaml, urdf_limits
+from skin_reflex.wire.touch import touch_yaml
+from std_msgs.msg import Float64MultiArray, String
+from test_reflex_everywhere import ideal_map_and_model, KEY_POSES, URDF
+import yaml
+
+pytestmark = pytest.mark.sim
+
+MARGIN_RAD = 0.1
+KUKA_LIMITS = URDF.parents[1] / 'config' / 'kuka_joint_limits.yaml'
+KUKA_ACCELERATION = 10.0      # rad/s^2, every joint's in that file
+
+
+def limit_counts(client):
+    """Return kuka_sim's counts of commands that broke a limit (its /diagnostics)."""
+    status = client.sim_limits.get('status')
+    if status is None:
+        return None, None
+    return {kv.key: int(kv.value) for kv in status.values}, status.message
+
+
+def keep_sim_limits(client, msg):
+    """Keep kuka_sim's command limits status of a /diagnostics message (others publish too)."""
+    for status in msg.status:
+        if status.name.endswith('kuka_sim: command limits'):
+            client.sim_limits['status'] = status
+
+
+@pytest.fixture(scope='module')
+def strict_system(graph, domain_id, tmp_path_factory):
+    bringup, client = graph
+    map_file = ideal_map_and_model(tmp_path_factory.mktemp('map') / 'map.yaml')
+    upper = urdf_limits(URDF.read_text())['lbr_iiwa_joint_1'][1]
+    start = KEY_POSES[0].copy()
+    start[0] = upper - 0.05
+    port = 42000 + domain_id
+    bringup.start('kuka_sim', skin_port=port, initial_positions=start.tolist(),
+                  strict_limits=True)
+    bringup.start('skin_bridge', listen_port=port)
+    bringup.start('reflex_mixer', reaction='normal_dls')
+    bringup.start('map_server', map_file=map_file, tile_source='skin_model')
+    trials = TouchTrials(client, list(range(1, 16)))
+    client.subscribe(JointState, messages.JOINT_STATES, messages.SENSOR)
+    client.sim_limits = {}
+    client.subscribe(DiagnosticArray, messages.DIAGNOSTICS, 10,
+                     on_message=lambda msg: keep_sim_limits(client, msg))
+    client.statuses = []
+    client.subscribe(String, '/reflex_mixer/status', messages.LATCHED,
+                     on_message=lambda msg: client.statuses.append(msg.data))
+    client.commands = []       # every command, as a listener sees it
+    client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
+                     on_message=lambda msg: client.commands.append(np.array(msg.data)))
+    trials.wait_ready()
+    return bringup, client, trials, start, upper
+
+
+def positions(client):
+    return np.array(client.latest[messages.JOINT_STATES].position)
+
+
+def assert_ramped(client):
+    """No step between two consecutive commands beyond 1 ms of the acceleration limit."""
+    steps = np.abs(np.diff(np.array(client.commands), axis=0))
+    assert steps.max() <= KUKA_ACCELERATION * 0.001 + 1e-9, steps.max()
+
+
+def test_near_a_bound_the_other_joints_evade_and_the_arm_never_trips(strict_system):
+    bringup, client, trials, start, upper = strict_system
+    truth = RobotModel(URDF.read_text())
+    jacobians, _ = truth.unit_readings(truth.joint_names, positions(client))
+    # a unit whose unbounded evasion turns joint 1 up, and that the other joints can
+    # still move away (one on the first link cannot evade with joint 1 held)
+    limits = joint_limits(truth.joint_names, urdf_limits(URDF.read_text()), read_limits_yaml(
+        KUKA_LIMITS.read_text()), [1.0], 0.5)
+    box = velocity_box(positions(client), limits, MARGIN_RAD)
+    up = np.array([reaction.normal_velocities(c, reaction.DEFAULT_PSI)[0] for c in jacobians])
+    away = np.array([-(c @ normal_command(c[None], [reaction.DEFAULT_PSI], box)[0])[2]
+                     for c in jacobians])
+    candidates = np.flatnonzero((up > 0.05) & (away > 0.02))
+    assert len(candidates), (up, away)
+    unit = truth.su_ids[int(candidates[np.argmax(up[candidates])])]
+    client.wait(lambda: limit_counts(client)[0] is not None, 5.0, "kuka_sim's diagnostics")
+    moved = trials.touch([unit], duration_s=0.5)[unit]
+    q = positions(client)
+    assert q[0] <= upper - MARGIN_RAD + 0.05 + 1e-3, q      # not on toward the bound
+    assert moved * 1000.0 < -1.0, (moved, client.statuses[-6:])
+    counts, message = limit_counts(client)
+    assert not any(counts.values()), (counts, message, bringup.nodes['kuka_sim'].output())
+    assert_ramped(client)
+    status = yaml.safe_load(client.latest['/reflex_mixer/status'].data)
+    assert set(status) >= {'state', 'joints', 'units', 'task'}
+    bringup.check_alive()
+
+
+def test_a_task_goes_on_beside_a_touch_and_stops_when_it_goes_silent(strict_system):
+    bringup, client, trials, start, upper = strict_system
+    task_pub = client.node.create_publisher(Float64MultiArray, '/reflex_mixer/task_commands',
+                                            messages.RELIABLE)
+    task = np.zeros(7)
+    task[0] = -0.2           # away from the bound it starts near
+    before = positions(client)[0]
+
+    def drive(seconds):
+        end = trials.sim_time() + seconds
+        while trials.sim_time() < end:
+            task_pub.publish(Float64MultiArray(data=task.tolist()))
+            client.spin_for(0.01)
+    drive(0.5)
+    swept = before - positions(client)[0]
+    assert swept > 0.05, swept        # the task moves the arm (0.2 rad/s for 0.5 s)
+    status = yaml.safe_load(client.latest['/reflex_mixer/status'].data)
+    assert status['task'] == 'passed', status
+    # touched midway: the unit evades while the task goes on
+    unit = 15
+    row = trials.row[unit]
+    before_touch = trials.poses()[row]
+    trials.publisher.publish(String(data=touch_yaml([unit], 1.0, 0.3)))
+    drive(0.3)
+    moved = np.dot(trials.poses()[row, :3] - before_touch[:3], before_touch[3:])
+    assert moved * 1000.0 < -1.0, moved
+    # after the touch: the task's own command again
+    drive(0.4)
+    status = yaml.safe_load(client.latest['/reflex_mixer/status'].data)
+    assert status['task'] == 'passed' and status['state'] == 'task', status
+    assert abs(np.array(client.latest[messages.JOINT_STATES].velocity)[0] - task[0]) < 0.05
+    # silent: the arm stops within task_timeout_s and the ramp
+    client.spin_for(1.0)
+    js = client.latest[messages.JOINT_STATES]
+    assert np.max(np.abs(js.velocity)) < 0.01, js.velocity
+    counts, message = limit_counts(client)
+    assert not any(counts.values()), (counts, message, bringup.nodes['kuka_sim'].output())
+    assert_ramped(client)
+    bringup.check_alive()
