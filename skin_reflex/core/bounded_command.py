@@ -6,8 +6,10 @@ velocities) becomes one command in three steps:
 
 1. **The box** (``velocity_box``): per joint, the velocities allowed at the joint's
    position. Inside ``margin`` of a position bound no joint moves toward it; outside it,
-   no joint moves faster toward it than it can still brake at its acceleration limit
-   before the margin (``sqrt(2 a d)``); never beyond the velocity limit.
+   no joint moves faster toward it than it can still brake before the margin at
+   ``BRAKE_SHARE`` of its acceleration limit (``sqrt(2 a d)``: the rest is for a ramp that
+   lags behind the box, the whole command's change being scaled); never beyond the
+   velocity limit.
 2. **The target**, one small bounded problem (a QP, solved by DAQP, a dual active-set
    solver for small dense problems):
    - ``normal_command``: the joint velocities that move each touched unit along its
@@ -26,16 +28,15 @@ velocities) becomes one command in three steps:
    commands, counted as 1 to 3 ms (``CommandCheck``); the ramp counts every command as
    1 ms, the least, because the time the arm sees between two commands is when they were
    sent, not when they were computed: a thread that is late between the two (a busy
-   machine) would otherwise send two steps of 3 ms a millisecond apart. A scaled change keeps the command on the way
-   from the last one to the target: it never turns toward what a unit senses. A joint
-   the ramp left outside its box is then brought back into it as far as its
-   acceleration allows (the bound wins over the direction).
+   machine) would otherwise send two steps of 3 ms a millisecond apart. A scaled change
+   keeps the command on the way from the last one to the target: it never turns toward
+   what a unit senses. A joint the ramp left outside its box is then brought back into it
+   as far as its acceleration allows (the bound wins over the direction).
 
 Each step says what bounded it (``LIMIT_KINDS``), for the mixer's status.
 """
 
 from ctypes import c_int
-import math
 
 import daqp
 import numpy as np
@@ -48,11 +49,14 @@ LIMIT_KINDS = ('bound', 'acceleration', 'jerk', 'singular', 'conflict')
 MIN_PERIOD_S = 0.001
 MAX_PERIOD_S = 0.003
 # normal_dls: a unit's speed along its normal for rho_i = 1 (m/s); the damping of the
-# least squares (m/rad) at a singular pose, and the smallest singular value (m/rad) below
-# which it sets in (above it: none, the exact least squares)
+# least squares (m/rad) at a singular pose, and the singular value (m/rad) below which a
+# direction is damped. The box keeps the joints from racing near a singular pose; the
+# damping only keeps the problem well posed there, so it is small
 NORMAL_SPEED_M_S = 0.1
-MAX_DAMPING_M_PER_RAD = 0.05
-SINGULAR_BELOW_M_PER_RAD = 0.05
+MAX_DAMPING_M_PER_RAD = 0.01
+SINGULAR_BELOW_M_PER_RAD = 0.005
+# the share of the acceleration limit the box brakes at before a bound's margin
+BRAKE_SHARE = 0.5
 _INEQUALITY, _SOFT = 0, 8
 _SOLVED = (1, 2)     # DAQP: optimal; optimal with soft constraints relaxed
 _NO_BOUND = 1e30
@@ -69,9 +73,10 @@ def velocity_box(positions, limits, margin_rad):
     q = np.asarray(positions, dtype=float)
     room_up = limits.upper - margin_rad - q
     room_down = q - (limits.lower + margin_rad)
+    brake = 2.0 * BRAKE_SHARE * limits.acceleration
     with np.errstate(invalid='ignore'):
-        brake_up = np.sqrt(2.0 * limits.acceleration * np.maximum(room_up, 0.0))
-        brake_down = np.sqrt(2.0 * limits.acceleration * np.maximum(room_down, 0.0))
+        brake_up = np.sqrt(brake * np.maximum(room_up, 0.0))
+        brake_down = np.sqrt(brake * np.maximum(room_down, 0.0))
     upper = np.minimum(limits.velocity, brake_up)
     lower = -np.minimum(limits.velocity, brake_down)
     unknown = ~np.isfinite(q)
@@ -82,19 +87,22 @@ def velocity_box(positions, limits, margin_rad):
 
 def damping(jacobian):
     """
-    Return the damping of the least squares on stacked Jacobians (rows x n), m/rad.
+    Return the damping term (n x n) of the least squares on stacked Jacobians (rows x n).
 
-    Zero while the smallest singular value of the rows that can be met is at least
-    ``SINGULAR_BELOW_M_PER_RAD``; below it rising to ``MAX_DAMPING_M_PER_RAD``
-    (Nakamura and Hanafusa's, as Chiaverini's variable damping).
+    Each singular direction of the Jacobians is damped by itself (Buss and Kim's
+    selective damping): not at all while its singular value is at least
+    ``SINGULAR_BELOW_M_PER_RAD``, below it rising to ``MAX_DAMPING_M_PER_RAD`` (the
+    variable damping of Nakamura and Hanafusa, and of Chiaverini). A direction that
+    moves the units well is solved exactly, whatever the others do.
     """
-    rows = min(jacobian.shape)
-    gram = jacobian @ jacobian.T if jacobian.shape[0] <= jacobian.shape[1] \
-        else jacobian.T @ jacobian
-    sigma = math.sqrt(max(float(np.linalg.eigvalsh(gram)[0]), 0.0)) if rows else 0.0
-    if sigma >= SINGULAR_BELOW_M_PER_RAD:
-        return 0.0
-    return MAX_DAMPING_M_PER_RAD * math.sqrt(1.0 - (sigma / SINGULAR_BELOW_M_PER_RAD) ** 2)
+    if not min(jacobian.shape):
+        return np.zeros((jacobian.shape[1],) * 2)
+    _, sigma, vt = np.linalg.svd(jacobian, full_matrices=False)
+    low = sigma < SINGULAR_BELOW_M_PER_RAD
+    if not np.any(low):
+        return np.zeros((jacobian.shape[1],) * 2)
+    weight = MAX_DAMPING_M_PER_RAD ** 2 * (1.0 - (sigma[low] / SINGULAR_BELOW_M_PER_RAD) ** 2)
+    return (vt[low].T * weight) @ vt[low]
 
 
 def solve_qp(hessian, gradient, rows, upper, lower, soft, box_lower, box_upper):
@@ -142,18 +150,17 @@ def normal_command(jacobians, unit_reaction, box, task=None, speed_m_s=NORMAL_SP
         stacked = c.reshape(-1, n)
         target = np.zeros((len(rho), 3))
         target[:, 2] = -rho * speed_m_s
-        d = damping(stacked)
-        if d > 0.0:
+        damped = damping(stacked)
+        if np.any(damped):
             kinds.add('singular')
-        hessian = stacked.T @ stacked + (d * d + 1e-9) * np.eye(n)
+        hessian = stacked.T @ stacked + damped + 1e-9 * np.eye(n)
         gradient = -stacked.T @ target.reshape(-1)
         omega, _ = solve_qp(hessian, gradient, np.zeros((0, n)), np.zeros(0), np.zeros(0),
                             np.zeros(0, dtype=bool), lower, upper)
         if omega is None:
             return np.zeros(n), kinds | {'conflict'}
         if len(rho) > 1:
-            alone = [np.linalg.norm(single_unit(c[k], target[k], d)) for k in range(len(rho))]
-            fastest, norm = max(alone), np.linalg.norm(omega)
+            fastest, norm = float(np.max(alone_speeds(c, target))), np.linalg.norm(omega)
             if norm > fastest > 0.0:
                 omega = omega * (fastest / norm)
                 kinds.add('conflict')
@@ -174,10 +181,23 @@ def normal_command(jacobians, unit_reaction, box, task=None, speed_m_s=NORMAL_SP
     return omega, kinds
 
 
-def single_unit(jacobian, target, d):
-    """Return the damped least squares velocities of one unit (3 x n) toward target (3)."""
-    gram = jacobian @ jacobian.T + (d * d + 1e-9) * np.eye(3)
-    return jacobian.T @ np.linalg.solve(gram, target)
+def alone_speeds(jacobians, targets):
+    """
+    Return |omega| of each unit's own damped least squares toward its target (k,).
+
+    Units k x 3 x n, targets k x 3; the same damping as ``damping``, one unit at a time
+    (the singular values and left vectors from a batched eigendecomposition of each unit's
+    3 x 3 Gram matrix, cheaper than its SVD).
+    """
+    squares, u = np.linalg.eigh(jacobians @ jacobians.transpose(0, 2, 1))
+    sigma = np.sqrt(np.maximum(squares, 0.0))
+    low = sigma < SINGULAR_BELOW_M_PER_RAD
+    damped = np.where(low, MAX_DAMPING_M_PER_RAD ** 2
+                      * (1.0 - (sigma / SINGULAR_BELOW_M_PER_RAD) ** 2), 0.0)
+    along = np.einsum('kij,ki->kj', u, targets)          # u_i' t per singular direction
+    with np.errstate(divide='ignore', invalid='ignore'):
+        gain = np.where(sigma > 0.0, sigma / (sigma ** 2 + damped + 1e-9), 0.0)
+    return np.linalg.norm(gain * along, axis=1)
 
 
 def lateral_command(omega, weights, unit_reaction, box, task=None):
@@ -261,14 +281,12 @@ class Ramp:
             scale = self.jerk_scale(change, dt, scale, kinds)
         command = v + scale * change
         if box is not None:
+            # into the box, as far as the acceleration allows from the last command: a
+            # joint the box has left behind brakes at the limit
             lower, upper, _ = box
-            reachable_low, reachable_high = v - reach, v + reach
-            inside = np.clip(command, np.maximum(lower, reachable_low),
-                             np.minimum(upper, reachable_high))
-            fits = np.maximum(lower, reachable_low) <= np.minimum(upper, reachable_high)
-            moved = fits & (inside != command)
-            if np.any(moved):
-                command = np.where(moved, inside, command)
+            inside = np.clip(np.clip(command, lower, upper), v - reach, v + reach)
+            if np.any(inside != command):
+                command = inside
                 kinds.add('bound')
         self.acceleration = (command - v) / dt
         self.velocity = command

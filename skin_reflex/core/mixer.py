@@ -155,6 +155,7 @@ class Mixer:
         self.frame_wall_s = -math.inf
         self.box = None
         self.wall_now = -math.inf     # wall time of the call now (the ramp's clock)
+        self.status_touched = ()     # the rows of the units touched now
         self.ramping = False         # the last command was on its way, short of its target
         self.status_now = {'state': 'still', 'why': '', 'joints': [], 'units': [],
                            'task': 'none', 'limits': []}
@@ -487,7 +488,8 @@ class Mixer:
                                                                self.rho_matrix)  # eq. 7
         task = self.fresh_task(now)
         touched = np.flatnonzero(self.unit_reaction)
-        self.status_now.update(units=np.asarray(self.su_ids)[touched].tolist(), limits=[])
+        self.status_touched = touched
+        self.status_now['limits'] = []
         if not len(touched) and task is None:
             self.box = None
             return self.settle('still')    # no unit reacts and no task: eq. 8 gives zero
@@ -645,7 +647,10 @@ class Mixer:
 
     def status(self):
         """Return what bounds the command now: a dict for ~/status."""
-        return dict(self.status_now)
+        status = dict(self.status_now)
+        status['units'] = [self.su_ids[k] for k in self.status_touched
+                           if self.su_ids is not None and k < len(self.su_ids)]
+        return status
 
     def tile_jacobian(self):
         """

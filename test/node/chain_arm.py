@@ -18,8 +18,14 @@ ARM = {'robot_urdf': CHAIN_URDF, 'acceleration_limits_rad_s2': [1e6]}
 
 
 def publish_joint_states(client, ns=''):
-    """Stand in for the arm's /joint_states (in ns), at 100 Hz while the client spins."""
+    """
+    Stand in for the arm's /joint_states (in ns), at 100 Hz while the client spins.
+
+    Return the timer: destroy it (``client.node.destroy_timer``) before a test of the same
+    client needs the sim's /joint_states.
+    """
     pub = client.node.create_publisher(JointState, f'{ns}/{messages.JOINT_STATES}',
                                        messages.RELIABLE)
-    state = JointState(name=list(CHAIN_JOINTS), position=[0.0] * len(CHAIN_JOINTS))
+    zeros = [0.0] * len(CHAIN_JOINTS)
+    state = JointState(name=list(CHAIN_JOINTS), position=zeros, velocity=zeros, effort=zeros)
     return client.node.create_timer(0.01, lambda: pub.publish(state))

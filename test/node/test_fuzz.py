@@ -8,6 +8,7 @@ fixed: a failure comes back when the test runs again.
 
 import random
 import socket
+import time
 
 from chain_arm import ARM, publish_joint_states
 from diagnostic_msgs.msg import DiagnosticArray
@@ -49,8 +50,13 @@ def mutations(rng, good, count):
             yield body + datagram._CRC.pack(datagram._crc(body))
 
 
-def bridge_counters(msg):
-    return datagram_counters(msg)['skin_bridge']
+def bridge_counters(client, timeout_s=5.0):
+    """Return the bridge's counters of its next /diagnostics (kuka_sim publishes there too)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        counters = datagram_counters(client.wait_for_message(messages.DIAGNOSTICS, timeout_s))
+        if 'skin_bridge' in counters or time.monotonic() > deadline:
+            return counters['skin_bridge']
 
 
 def test_fuzzed_datagrams_are_each_counted_and_the_real_units_keep_coming(graph, domain_id):
@@ -61,9 +67,9 @@ def test_fuzzed_datagrams_are_each_counted_and_the_real_units_keep_coming(graph,
     bringup.start('skin_bridge', listen_port=port, sender_address='127.0.0.1')
     client.subscribe(DiagnosticArray, messages.DIAGNOSTICS)
     client.subscribe(Float32MultiArray, messages.SKIN_PROXIMITY, messages.RELIABLE)
-    client.wait(lambda: messages.DIAGNOSTICS in client.latest
-                and bridge_counters(client.latest[messages.DIAGNOSTICS])['frames'] > 500,
-                60.0, 'the real units')
+    client.wait(lambda: messages.DIAGNOSTICS in client.latest and datagram_counters(
+        client.latest[messages.DIAGNOSTICS]).get('skin_bridge', {}).get('frames', 0) > 500,
+        60.0, 'the real units')
     rng = random.Random(SEED)
     good = datagram.encode_fields(7, 1, 10**6, 10, -20, 256, 400, 2512)
     fuzzer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -78,7 +84,7 @@ def test_fuzzed_datagrams_are_each_counted_and_the_real_units_keep_coming(graph,
         fuzzer.close()
     frames = client.counts[messages.SKIN_PROXIMITY]
     client.spin_for(2.0)
-    counters = bridge_counters(client.wait_for_message(messages.DIAGNOSTICS, 5.0))
+    counters = bridge_counters(client)
     bad = sum(counters[k] for k in ('short', 'long', 'checksum', 'magic', 'version',
                                     'out_of_range', 'unknown_unit', 'out_of_order', 'jump',
                                     'foreign_sender'))
@@ -162,7 +168,7 @@ def test_fuzzed_skin_and_tile_messages_leave_the_mixers_commands_safe(graph):
     bringup, client = graph
     mixer = bringup.start('reflex_mixer', **ARM, use_sim_time=False, joints=['j1', 'j2'],
                           stale_timeout_s=0.5, max_velocity_rad_s=0.5)
-    publish_joint_states(client)
+    arm = publish_joint_states(client)
     node, map_server = client.node, client.named_node('map_server')
     pubs = {
         'prox': node.create_publisher(Float32MultiArray, messages.SKIN_PROXIMITY,
@@ -212,6 +218,7 @@ def test_fuzzed_skin_and_tile_messages_leave_the_mixers_commands_safe(graph):
         assert len(command) == 2 and np.all(np.isfinite(command)), command
         assert np.max(np.abs(command)) <= 0.5 + 1e-9, command
     bringup.nodes.pop('reflex_mixer').stop()
+    client.node.destroy_timer(arm)      # the next tests' /joint_states are the sim's
 
 
 def test_fuzzed_commands_and_touches_leave_the_arm_within_its_limits(graph, domain_id):

@@ -102,6 +102,8 @@ class Skin:
     def diagnostics(self):
         """Return ({counter: value}, {unit status name: message}) of the next diagnostics."""
         msg = self.client.wait_for_message('/diagnostics', 5.0)
+        while 'skin_bridge' not in datagram_counters(msg):    # another node's (the sim's)
+            msg = self.client.wait_for_message('/diagnostics', 5.0)
         units = {s.name: s.message for s in msg.status if 'unit' in s.name}
         return datagram_counters(msg)['skin_bridge'], units
 

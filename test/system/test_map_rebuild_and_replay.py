@@ -7,6 +7,7 @@ time, into a fresh map_server and reflex_mixer, which must select the same tile 
 command the same velocities as the live ones did.
 """
 
+from pathlib import Path
 import signal
 import subprocess
 import sys
@@ -23,6 +24,7 @@ from skin_reflex.ros import messages
 from skin_reflex.ros.paths import default_urdf
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.wire.bag import BagReader
+from skin_reflex.wire.joint_limits import read_limits_yaml
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 import yaml
@@ -31,6 +33,10 @@ pytestmark = pytest.mark.sim
 
 COMMANDS, TILE_INFO = '/' + messages.COMMANDS, '/' + messages.ACTIVE_TILE_INFO
 # what the fresh nodes are fed: what the sim and the bridge published
+# the shipped KUKA joint_limits.yaml's acceleration limit: what every ramp keeps
+KUKA_ACCELERATION = min(entry['max_acceleration'] for entry in read_limits_yaml(
+    (Path(__file__).resolve().parents[2] / 'config' / 'kuka_joint_limits.yaml').read_text())
+    .values())
 REPLAYED = ('/clock', '/joint_states', '/skin/units', '/skin/proximity', '/skin/accel')
 
 
@@ -200,11 +206,17 @@ def test_the_touches_replayed_into_fresh_nodes_select_the_tile_and_command_the_s
                       for _, _, _, data in bag.messages([TILE_INFO])}
     assert tiles == live_tiles == {0}
     live = commands_of(session.work / 'touching')
-    moving_live = np.array([c for c in live if np.any(c)])
-    moving = np.array([c for c in replayed if np.any(c)])
+    # every command is ramped (within 1 ms of the KUKA's acceleration limit from the one
+    # before), and once a ramp has reached its target the command holds it: a moving
+    # command that repeats the one before is eqs. 7 and 8's for one recorded frame
+    for commands in (live, replayed):
+        steps = np.abs(np.diff(np.array(commands), axis=0))
+        assert steps.max() <= KUKA_ACCELERATION * 0.001 + 1e-9, steps.max()
+    moving_live = settled(live)
+    moving = settled(replayed)
     # what eqs. 7 and 8 give for each recorded frame through the tile: each mixer reacts to
     # the newest frame when it wakes, so which frames it commands depends on the load;
-    # that every command it gives is one of these does not
+    # that every settled command it gives is one of these does not
     possible = possible_commands(session.work / 'touching',
                                  SensoryMotorMap.load(session.map_file).tiles[0])
     peak = np.max(np.linalg.norm(possible, axis=1))
@@ -217,6 +229,12 @@ def test_the_touches_replayed_into_fresh_nodes_select_the_tile_and_command_the_s
     assert off(moving_live).max() < 1e-5 * peak     # the check of the check: live as well
     assert off(moving).max() < 1e-5 * peak
     assert len(moving) > 100 and len(moving_live) > 100
+
+
+def settled(commands):
+    """Return the moving commands that repeat the one before: ramps that reached their target."""
+    return np.array([c for b, c in zip(commands, commands[1:])
+                     if np.any(c) and np.array_equal(b, c)])
 
 
 def possible_commands(path, tile):

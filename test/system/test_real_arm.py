@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 from skin_reflex.core import reaction
+from skin_reflex.core.bounded_command import normal_command, velocity_box
 from skin_reflex.core.robot_model import RobotModel
 from skin_reflex.demo.trials import TouchTrials
 from skin_reflex.ros import messages
-from skin_reflex.core.bounded_command import normal_command, velocity_box
 from skin_reflex.wire.joint_limits import joint_limits, read_limits_yaml, urdf_limits
 from skin_reflex.wire.touch import touch_yaml
 from std_msgs.msg import Float64MultiArray, String
@@ -34,7 +34,9 @@ pytestmark = pytest.mark.sim
 
 MARGIN_RAD = 0.1
 KUKA_LIMITS = URDF.parents[1] / 'config' / 'kuka_joint_limits.yaml'
-KUKA_ACCELERATION = 10.0      # rad/s^2, every joint's in that file
+# the acceleration limit every ramp keeps: the smallest in that file
+KUKA_ACCELERATION = min(entry['max_acceleration'] for entry in read_limits_yaml(
+    KUKA_LIMITS.read_text()).values())
 
 
 def limit_counts(client):
@@ -122,6 +124,7 @@ def test_a_task_goes_on_beside_a_touch_and_stops_when_it_goes_silent(strict_syst
     bringup, client, trials, start, upper = strict_system
     task_pub = client.node.create_publisher(Float64MultiArray, '/reflex_mixer/task_commands',
                                             messages.RELIABLE)
+    client.wait(lambda: task_pub.get_subscription_count() > 0, 30.0, "the mixer's task input")
     task = np.zeros(7)
     task[0] = -0.2           # away from the bound it starts near
     before = positions(client)[0]

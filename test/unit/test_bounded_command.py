@@ -73,9 +73,9 @@ def test_the_box_stops_motion_toward_a_bound_inside_the_margin_and_brakes_before
     lower, upper, bounded = bc.velocity_box([0.95, 0.0], lim, 0.1)
     assert upper[0] == 0.0 and lower[0] == -1.0 and bounded[0]
     assert (lower[1], upper[1], bounded[1]) == (-0.3, 0.3, False)
-    # 0.05 rad before the margin at 2 rad/s^2: sqrt(2 * 2 * 0.05) = 0.447 rad/s
+    # 0.05 rad before the margin, braking at half of 2 rad/s^2: sqrt(2 * 1 * 0.05) rad/s
     lower, upper, _ = bc.velocity_box([0.85, 0.0], lim, 0.1)
-    assert upper[0] == pytest.approx(math.sqrt(0.2))
+    assert upper[0] == pytest.approx(math.sqrt(0.1))
     lower, upper, _ = bc.velocity_box([np.nan, 0.0], lim, 0.1)
     assert lower[0] == upper[0] == 0.0
 
@@ -159,7 +159,7 @@ def test_near_a_singular_pose_the_damping_sets_in_and_conflicting_units_compromi
     a = np.zeros((2, 3, 3))
     a[0, 2, 0], a[1, 2, 0], a[0, 2, 1], a[1, 2, 2] = 0.2, -0.2, 0.1, 0.1
     omega, _ = bc.normal_command(a, [1.0, 1.0], box)
-    alone = [np.linalg.norm(bc.single_unit(a[k], [0, 0, -0.1], 0.0)) for k in range(2)]
+    alone = bc.alone_speeds(a, np.array([[0, 0, -0.1]] * 2))
     assert np.linalg.norm(omega) <= max(alone) + 1e-9
 
 
