@@ -71,6 +71,9 @@ ON_TIME_S = 0.5
 ON_TIME_WAIT_S = 10.0
 MOVE_GAIN = 3.0           # the moves' P-controller, rad/s per rad
 MOVE_TIMEOUT_S = 60.0     # sim time a move may take
+# a move whose joints have not moved this far in this long (sim time) while commanded has
+# stalled: the reflex mixer holds its task (no tile, stale data), or the arm does not answer
+STALL_RAD, STALL_S = 1e-3, 1.0
 REST_SHARE = 0.9          # of the frames before a pattern, those averaged for gravity
 
 
@@ -482,11 +485,19 @@ class Exploration:
         ramp = Ramp(settings['max_acceleration_rad_s2'], len(joints))
         t0, q = self.port.next_tick()
         t = t0
+        progress = (t0, np.array([q[j] for j in joints]))    # where and when it last moved
         while True:
             error = np.array([pose.get(j, q[j]) - q[j] for j in joints])
             there = np.max(np.abs(error)) < tolerance
             if there and not ramp.moving():
                 break
+            now_q = np.array([q[j] for j in joints])
+            if np.max(np.abs(now_q - progress[1])) > STALL_RAD or not ramp.moving():
+                progress = (t, now_q)
+            elif t - progress[0] > STALL_S:
+                self.ramp_down(ramp, t)
+                raise ExplorationAborted(f'the arm did not move for {STALL_S:g} s while '
+                                         f'commanded{self.port.why_still()}')
             units = self.touched_units()
             if units:
                 self.ramp_down(ramp, t)

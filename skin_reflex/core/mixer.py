@@ -141,6 +141,7 @@ class Mixer:
         self.tile_warnings = {}     # one state a kind of problem: its template -> warning
         self.clock_warning = CountedWarning(logger, **state)
         self.input_warnings = CountedWarnings(logger, **state)
+        self.task_began = CountedWarning(logger, level='info', **state)
         # the command a real arm accepts: the joints' limits (a JointLimits per command
         # order, from limits_for), their positions, the ramp, a task
         self.limits_for = None      # callable: robot joint names -> JointLimits (raises)
@@ -617,6 +618,10 @@ class Mixer:
             self.task, self.task_refused = None, why
             self.status_now['task'] = f'refused: {why}'
             return
+        if self.task is None:
+            self.task_began('task commands on ~/task_commands: they pass within the limits '
+                            'while nothing is touched, and are shaped by the reflex while a '
+                            'unit is')
         self.task, self.task_rx_s, self.task_refused = values, now, None
 
     def fresh_task(self, now):

@@ -105,6 +105,10 @@ class PoseExplorer(Node):
         self.data.create_subscription(String, messages.TILE_RESULT, self.on_tile_result, 10)
         self.mixer = p.mixer_node
         self.react_client = self.data.create_client(SetBool, f'{self.mixer}/react')
+        # ~/move_to and ~/return_to_pose move the arm as the mixer's task: its skin protects
+        # the arm on the way
+        self.task_pub = self.create_publisher(Float64MultiArray, f'{self.mixer}/task_commands',
+                                              messages.RELIABLE)
         # one session at a time; a request meanwhile is answered at once (another thread)
         self.session_lock = threading.Lock()
         self.activity = ''      # what the running session does, for those answers
@@ -226,10 +230,12 @@ class PoseExplorer(Node):
 
     # --- sessions ------------------------------------------------------------------------------
 
-    def session(self, body, activity):
+    def session(self, body, activity, as_task=False):
         """
         Run body(exploration, joints) with the mixer quiet; return (ok, its text).
 
+        ``as_task``: a move, sent to the reflex mixer as its task (the mixer reacts meanwhile)
+        where a mixer takes tasks; else the explorer alone commands the arm, the mixer quiet.
         One at a time: while one runs, another is answered at once, saying what this one
         does (``activity``, kept up to date in ``self.activity``).
         """
@@ -237,10 +243,21 @@ class PoseExplorer(Node):
             return False, f'already {self.activity}: one request at a time'
         try:
             self.activity = activity
+            if as_task and self.task_pub.get_subscription_count() > 0:
+                return self.task_session(body)
+            if as_task:
+                self.get_logger().info(f'no reflex mixer takes {self.task_pub.topic_name}: '
+                                       'moving the arm without one')
             return self.quiet_session(body)
         finally:
             self.activity = ''
             self.session_lock.release()
+
+    def task_session(self, body):
+        """Run body with the commands as the mixer's task; return (ok, text)."""
+        port = ExplorationPort(self, self.branches, self.units_lock, lambda: None,
+                               task_pub=self.task_pub)
+        return self.run_session(body, port, mixer_quiet=False)
 
     def quiet_session(self, body):
         """Run body with the skin subscribed and the mixer quiet; return (ok, text)."""
@@ -255,8 +272,12 @@ class PoseExplorer(Node):
                     'while it may command it')
             self.progress(aborted_line(text))
             return False, f'nothing stored: {text}'
-        joints = None
         port = ExplorationPort(self, self.branches, self.units_lock, self.keep_mixer_quiet)
+        return self.run_session(body, port, mixer_quiet)
+
+    def run_session(self, body, port, mixer_quiet):
+        """Run body over a port; return (ok, text); the mixer reacts again after."""
+        joints = None
         exploration = Exploration(port, self.settings, self.joint_names, self.get_logger())
         try:
             port.wait_for_skin(10.0)
@@ -317,7 +338,8 @@ class PoseExplorer(Node):
         def body(exploration, joints):
             exploration.move_to(joints, self.explored_pose)
             return 'back at the last explored pose'
-        response.success, response.message = self.session(body, 'returning to the pose')
+        response.success, response.message = self.session(body, 'returning to the pose',
+                                                          as_task=True)
         return response
 
     def on_move_to(self, request, response):
@@ -335,7 +357,8 @@ class PoseExplorer(Node):
                                          f'{len(joints)} joints {joints}')
             exploration.move_to(joints, dict(zip(joints, target)))
             return f'at the target pose {np.round(target, 3).tolist()}'
-        response.success, response.message = self.session(body, 'moving to the target pose')
+        response.success, response.message = self.session(body, 'moving to the target pose',
+                                                          as_task=True)
         return response
 
     def on_key_poses(self, request, response):

@@ -22,7 +22,8 @@ from skin_reflex.core.exploration import ExplorationAborted
 from skin_reflex.ros import messages
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.ros.sources import join_name, UNKNOWN_NODE
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
+import yaml
 
 # the publishers of /joint_states are counted this often (wall time) while a session runs
 JOINT_STATE_PUBLISHERS_S = 0.5
@@ -35,12 +36,14 @@ IDLE_S = 0.005          # a wait for frames still on their way looks this often
 class ExplorationPort:
     """One session's streams of an explorer node; ``close`` it when the session ends."""
 
-    def __init__(self, node, branches, units_lock, keep_alive):
+    def __init__(self, node, branches, units_lock, keep_alive, task_pub=None):
         """
         Subscribe the streams on a helper node of ``node``'s.
 
         ``branches``: the node's SkinBranches (its units, read under ``units_lock``);
-        ``keep_alive()`` is called on every wait (the mixer's quiet lease).
+        ``keep_alive()`` is called on every wait (the mixer's quiet lease); ``task_pub``:
+        the reflex mixer's ``~/task_commands``, which the commands go to instead of the
+        arm (a move the skin protects), or None.
         """
         self.node, self.branches, self.units_lock = node, branches, units_lock
         self.keep_alive = keep_alive
@@ -57,7 +60,11 @@ class ExplorationPort:
         self.highest = None              # the record's highest proximity of each unit
         self.last_js = None
         self.publishers_counted_s = -float('inf')
-        self.command_pub = node.command_pub
+        self.command_pub = node.command_pub if task_pub is None else task_pub
+        self.as_task = task_pub is not None
+        self.last_status = None
+        self.mixer_status = None if task_pub is None else self.reader.subscribe(
+            String, f'{node.mixer}/status', messages.LATCHED)
 
     def close(self):
         self.recording = None
@@ -228,12 +235,31 @@ class ExplorationPort:
 
     def command(self, velocities):
         # the node keeps it: a last command that moved the arm is stopped as it closes,
-        # and once it closes no exploration commands the arm any more
+        # and once it closes no exploration commands the arm any more. A task's: the
+        # mixer stops the arm once the task goes silent
         with self.node.command_lock:
             if self.node.closing:
                 raise ExplorationAborted('the node is shutting down')
-            self.node.last_command = [float(v) for v in velocities]
-            self.command_pub.publish(Float64MultiArray(data=self.node.last_command))
+            values = [float(v) for v in velocities]
+            if not self.as_task:
+                self.node.last_command = values
+            self.command_pub.publish(Float64MultiArray(data=values))
+
+    def why_still(self):
+        """Return why the arm may not move, as the reflex mixer's status says ('' if none)."""
+        newest = None if self.mixer_status is None else self.mixer_status.newest()
+        self.last_status = newest if newest is not None else self.last_status
+        status = self.last_status
+        if status is None:
+            return ''
+        try:
+            said = yaml.safe_load(status.data)
+        except yaml.YAMLError:
+            return ''
+        if not isinstance(said, dict):
+            return ''
+        why = f'{said.get("state")}' + (f': {said["why"]}' if said.get('why') else '')
+        return f' (the reflex mixer, whose task this move is: {why})'
 
     def progress(self, text):
         self.node.progress(text)

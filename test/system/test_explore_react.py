@@ -488,8 +488,8 @@ def fresh_reflex_path(system):
     that long may come back deaf, and the bridge that sent it frames may send no more.
     Seen in CI (after the first test below the mixer answered no request) and beside a
     busy loop (a new mixer alone heard no unit list in 60 s). Returned once the
-    explorer has quieted the new mixer (a ~/return_to_pose): an explorer that does not
-    see a mixer within 1 s moves without one.
+    explorer's ~/return_to_pose (a move the explorer sends as the mixer's task) reached the
+    new mixer: an explorer that does not see a mixer moves without one.
     """
     bringup, client = system.bringup, system.client
     bringup.nodes['reflex_mixer'].stop()
@@ -498,8 +498,8 @@ def fresh_reflex_path(system):
     mixer = bringup.start('reflex_mixer', joint_name_map=JOINT_NAME_MAP)
     client.wait(lambda: '15 skin units' in mixer.output(), 60.0, 'the new mixer')
     deadline = time.monotonic() + 60.0
-    while 'quiet: not commanding' not in mixer.output():
-        assert time.monotonic() < deadline, 'the explorer never quieted the new mixer'
+    while 'task commands on ~/task_commands' not in mixer.output():
+        assert time.monotonic() < deadline, "the explorer's task never reached the new mixer"
         back = client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
         assert back.success, back.message
 

@@ -105,6 +105,9 @@ class IdealArm:
     def max_proximity(self):
         return self.touched
 
+    def why_still(self):
+        return ''
+
     def idle(self):
         pass
 
@@ -295,3 +298,22 @@ def test_a_touch_on_the_way_stops_the_arm_ramped_and_says_which_unit():
     assert steps(arm).max() <= limit + 1e-9
     assert not np.any(arm.commands[-1][1])
     assert abs(arm.q[0] - 1.0) > 0.3             # it stopped on the way, not at the pose
+
+
+class HeldArm(RecordingArm):
+    """An arm whose commands go to a reflex mixer that holds them (no tile there)."""
+
+    def command(self, velocities):
+        super().command(velocities)
+        self.velocity = np.zeros(2)
+
+    def why_still(self):
+        return ' (stopping: no tile)'
+
+
+def test_a_move_the_arm_does_not_follow_stops_and_says_why():
+    arm = HeldArm()
+    with pytest.raises(ExplorationAborted, match=r'did not move for 1 s while commanded '
+                                                 r'\(stopping: no tile\)'):
+        move(arm, [1.0, -1.2])
+    assert arm.t < 2.0          # not the whole move's timeout
