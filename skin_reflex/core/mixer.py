@@ -643,8 +643,14 @@ class Mixer:
         return self.output(self.zeros(), now, force=self.moving())
 
     def stopping(self, now):
-        """Quiet: the ramp to a stop, while it lasts; then nothing."""
+        """Quiet: the ramp to a stop, while it lasts; then nothing (a task is ignored, said)."""
+        if self.fresh_task(now) is not None:
+            self.status_now['task'] = 'ignored: the mixer is quiet (exploring, or ~/react false)'
+            self.input_warnings('task command ignored: the mixer is quiet (an exploration, or '
+                                '~/react false), the arm stays still')
         if self.ramp is None or not self.ramp.moving():
+            if self.status_now['state'] != 'quiet':
+                self.settle('quiet', 'exploring, or ~/react false')
             return None
         self.box = None
         self.settle('stopping', 'quiet (~/react false or a lease)')

@@ -268,7 +268,7 @@ class ReflexMixer(Node):
         self.status_sent = status
         self.status_pub.publish(String(data=yaml.safe_dump(status, sort_keys=False)))
         if force:
-            calm = status['state'] in ('still', 'reflex', 'task', 'reflex and task')
+            calm = status['state'] in ('still', 'quiet', 'reflex', 'task', 'reflex and task')
             msg = DiagnosticArray(status=[DiagnosticStatus(
                 level=DiagnosticStatus.OK if calm else DiagnosticStatus.WARN,
                 name=f'{self.get_fully_qualified_name()}: command',

@@ -453,3 +453,15 @@ def test_a_task_with_no_tile_never_moves_the_arm():
     commands = run(mixer, [0, 0, 0], 10.0, 50, task=[0.2, 0.1])
     assert not any(np.any(c) for c in commands if c is not None)
     assert mixer.status()['state'] == 'stopping'
+
+
+def test_a_task_while_the_mixer_is_quiet_is_ignored_and_said():
+    mixer, logger = limited_mixer()
+    mixer.quiet(10.0, wall=100.0)
+    for k in range(20):
+        mixer.set_joint_state(JOINTS, [0.0, 0.0], 10.0 + 0.001 * k, wall=100.0 + 0.001 * k)
+        mixer.set_task([0.2, 0.1], 10.0 + 0.001 * k)
+        assert mixer.tick(10.0 + 0.001 * k, wall=100.0 + 0.001 * k) is None
+    assert mixer.status()['state'] == 'quiet'
+    assert mixer.status()['task'].startswith('ignored: the mixer is quiet')
+    assert any(line.startswith('task command ignored') for line in logger.lines)
