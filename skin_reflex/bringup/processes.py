@@ -130,15 +130,16 @@ def start_plan(bringup, plan, extra=None):
 
 def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace_dir='',
                  mixer=True, initial_positions=None, lockstep=False, reflex_path=True,
-                 weight_method=None, excitation=None, scheduling=None):
+                 weight_method=None, excitation=None, scheduling=None, strict_limits=False):
     """
     Start the whole system (or all but the mixer) in a Bringup; return the Bringup.
 
     ``reflex_path``: the skin bridge and the mixer in one process, as the launch file
     starts them by default (False: two processes).
     ``scheduling``: (nice, realtime_priority) of every node (None: the defaults, 0 and 0).
+    ``strict_limits``: kuka_sim stops the arm at the first command beyond a limit.
     """
-    sim = {'skin_port': port, 'lockstep': lockstep}
+    sim = {'skin_port': port, 'lockstep': lockstep, 'strict_limits': strict_limits}
     if urdf:
         sim['urdf'] = urdf
     if initial_positions:

@@ -6,7 +6,8 @@ Every node as a process, in a ROS domain of its own; the key poses of
 from the last explored pose, under eq. 8 and under ``normal_dls``, measured in the sim;
 the skin calibrated onto the robot (``~/calibrate``), a unit touched at a pose far
 from every tile and a warm hand left on it for 10 s, after which the arm must rest
-(``demo.far_touch``); the report written: the map, the tile tables (like
+(``demo.far_touch``); on a strict sim, a touch near a joint's bound and a task beside a
+touch (``demo.real_arm``, a plot each); the report written: the map, the tile tables (like
 the paper's Fig. 8), the exploration traces (Figs. 3 and 4), the touch table, the map
 against the URDF, the calibration's table and picture, summary.json and the nodes' logs.
 """
@@ -68,7 +69,7 @@ def run(out):
     """Run the demo, its report in the folder out; return the exit code."""
     from skin_reflex.bringup.system import running_system
     from skin_reflex.core.smmap import MapError, SensoryMotorMap
-    from skin_reflex.demo import report
+    from skin_reflex.demo import real_arm, report
     from skin_reflex.demo.far_touch import calibration_report, far_touches, STILL_MM
     from skin_reflex.demo.trials import STILL_AT_REST_MM
     from skin_reflex.ros.paths import default_urdf, share_path
@@ -86,6 +87,8 @@ def run(out):
                 'config', 'key_poses.yaml')) as (bringup, client):
             results = play_demo(bringup, client, scenarios)
         far = far_touches(map_file, os.path.join(out, 'far_pose'), running_system)
+        arm = real_arm.real_arm_scenes(map_file, os.path.join(out, 'real_arm'),
+                                       running_system)
     except (RuntimeError, TimeoutError) as err:
         print(f'demo failed: {err} (logs in {out}/logs)', file=sys.stderr)
         return 1
@@ -97,6 +100,8 @@ def run(out):
     pictures = report.tile_pictures(smmap, out) + report.exploration_traces(traces, out)
     mounts, picture = calibration_report(map_file, default_urdf(), out)
     pictures.append(picture)
+    pictures += [os.path.join(out, 'real_arm', name) for name in
+                 ('real_arm_near_bound.png', 'real_arm_task.png')]
     report.touch_table(results, out)
     # both methods against the sim's URDF, from the one exploration: the stored weights
     # (eq. 6) and those of the stored Jacobians (what weight_method regression stores)
@@ -133,10 +138,12 @@ def run(out):
                 and far['at_rest']['moved_mm'] < STILL_AT_REST_MM,
         },
         'far_touch': far,
+        'real_arm': arm,
         'calibration': mounts,
         'pictures': [os.path.basename(p) for p in pictures],
         'wall_time_s': round(time.monotonic() - started, 1),
     }
+    summary['checks'].update(real_arm.checks(arm))
     report.write_summary(summary, out)
     print(yaml.safe_dump({'checks': summary['checks'], 'wall_time_s': summary['wall_time_s']},
                          sort_keys=False).rstrip())

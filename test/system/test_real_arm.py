@@ -15,16 +15,15 @@ mixer reads the same limits. Tiles come from the skin model of an ideal map
   within task_timeout_s and the ramp.
 """
 
-from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
-from skin_reflex.core import reaction
-from skin_reflex.core.bounded_command import normal_command, velocity_box
 from skin_reflex.core.robot_model import RobotModel
+from skin_reflex.demo.real_arm import bound_evading_unit, kuka_limits, SimLimitCounts
 from skin_reflex.demo.trials import TouchTrials
 from skin_reflex.ros import messages
-from skin_reflex.wire.joint_limits import joint_limits, read_limits_yaml, urdf_limits
+from skin_reflex.wire.joint_limits import read_limits_yaml, urdf_limits
+from skin_reflex.wire.tile_message import parse_tile_info
 from skin_reflex.wire.touch import touch_yaml
 from std_msgs.msg import Float64MultiArray, String
 from test_reflex_everywhere import ideal_map_and_model, KEY_POSES, URDF
@@ -37,21 +36,6 @@ KUKA_LIMITS = URDF.parents[1] / 'config' / 'kuka_joint_limits.yaml'
 # the acceleration limit every ramp keeps: the smallest in that file
 KUKA_ACCELERATION = min(entry['max_acceleration'] for entry in read_limits_yaml(
     KUKA_LIMITS.read_text()).values())
-
-
-def limit_counts(client):
-    """Return kuka_sim's counts of commands that broke a limit (its /diagnostics)."""
-    status = client.sim_limits.get('status')
-    if status is None:
-        return None, None
-    return {kv.key: int(kv.value) for kv in status.values}, status.message
-
-
-def keep_sim_limits(client, msg):
-    """Keep kuka_sim's command limits status of a /diagnostics message (others publish too)."""
-    for status in msg.status:
-        if status.name.endswith('kuka_sim: command limits'):
-            client.sim_limits['status'] = status
 
 
 @pytest.fixture(scope='module')
@@ -69,16 +53,19 @@ def strict_system(graph, domain_id, tmp_path_factory):
     bringup.start('map_server', map_file=map_file, tile_source='skin_model')
     trials = TouchTrials(client, list(range(1, 16)))
     client.subscribe(JointState, messages.JOINT_STATES, messages.SENSOR)
-    client.sim_limits = {}
-    client.subscribe(DiagnosticArray, messages.DIAGNOSTICS, 10,
-                     on_message=lambda msg: keep_sim_limits(client, msg))
+    client.sim_limits = SimLimitCounts(client)
     client.statuses = []
     client.subscribe(String, '/reflex_mixer/status', messages.LATCHED,
                      on_message=lambda msg: client.statuses.append(msg.data))
-    client.commands = []       # every command, as a listener sees it
-    client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
+    client.commands = []       # every command, as a listener sees it (none dropped)
+    client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RECORDING,
                      on_message=lambda msg: client.commands.append(np.array(msg.data)))
     trials.wait_ready()
+    # a tile at every pose: the skin model's, once the map server has made it
+    client.subscribe(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
+    client.wait(lambda: messages.ACTIVE_TILE_INFO in client.latest and parse_tile_info(
+        client.latest[messages.ACTIVE_TILE_INFO].data).get('source') == 'skin_model', 60.0,
+        "the skin model's tile")
     return bringup, client, trials, start, upper
 
 
@@ -94,26 +81,18 @@ def assert_ramped(client):
 
 def test_near_a_bound_the_other_joints_evade_and_the_arm_never_trips(strict_system):
     bringup, client, trials, start, upper = strict_system
-    truth = RobotModel(URDF.read_text())
-    jacobians, _ = truth.unit_readings(truth.joint_names, positions(client))
     # a unit whose unbounded evasion turns joint 1 up, and that the other joints can
     # still move away (one on the first link cannot evade with joint 1 held)
-    limits = joint_limits(truth.joint_names, urdf_limits(URDF.read_text()), read_limits_yaml(
-        KUKA_LIMITS.read_text()), [1.0], 0.5)
-    box = velocity_box(positions(client), limits, MARGIN_RAD)
-    up = np.array([reaction.normal_velocities(c, reaction.DEFAULT_PSI)[0] for c in jacobians])
-    away = np.array([-(c @ normal_command(c[None], [reaction.DEFAULT_PSI], box)[0])[2]
-                     for c in jacobians])
-    candidates = np.flatnonzero((up > 0.05) & (away > 0.02))
-    assert len(candidates), (up, away)
-    unit = truth.su_ids[int(candidates[np.argmax(up[candidates])])]
-    client.wait(lambda: limit_counts(client)[0] is not None, 5.0, "kuka_sim's diagnostics")
+    unit = bound_evading_unit(RobotModel(URDF.read_text()), positions(client),
+                              kuka_limits(str(URDF)))
+    assert unit is not None
+    client.wait(lambda: client.sim_limits.counts() is not None, 5.0, "kuka_sim's diagnostics")
     moved = trials.touch([unit], duration_s=0.5)[unit]
     q = positions(client)
     assert q[0] <= upper - MARGIN_RAD + 0.05 + 1e-3, q      # not on toward the bound
     assert moved * 1000.0 < -1.0, (moved, client.statuses[-6:])
-    counts, message = limit_counts(client)
-    assert not any(counts.values()), (counts, message, bringup.nodes['kuka_sim'].output())
+    counts = client.sim_limits.counts()
+    assert not any(counts.values()), (counts, bringup.nodes['kuka_sim'].output()[-3000:])
     assert_ramped(client)
     status = yaml.safe_load(client.latest['/reflex_mixer/status'].data)
     assert set(status) >= {'state', 'joints', 'units', 'task'}
@@ -156,7 +135,7 @@ def test_a_task_goes_on_beside_a_touch_and_stops_when_it_goes_silent(strict_syst
     client.spin_for(1.0)
     js = client.latest[messages.JOINT_STATES]
     assert np.max(np.abs(js.velocity)) < 0.01, js.velocity
-    counts, message = limit_counts(client)
-    assert not any(counts.values()), (counts, message, bringup.nodes['kuka_sim'].output())
+    counts = client.sim_limits.counts()
+    assert not any(counts.values()), (counts, bringup.nodes['kuka_sim'].output()[-3000:])
     assert_ramped(client)
     bringup.check_alive()
