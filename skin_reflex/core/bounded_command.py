@@ -348,8 +348,13 @@ class CommandCheck:
         self.last = self.last_s = None
         self.last_acceleration = np.zeros(len(limits.names))
 
-    def check(self, command, stamp_s, positions):
-        """Return the set of violations of a command (joint velocities) at stamp_s."""
+    def check(self, command, stamp_s, positions, follows=True):
+        """
+        Return the set of violations of a command (joint velocities) at stamp_s.
+
+        ``follows``: the command is the one sent after the last one checked; else (one
+        lost between them, another sender's) its change from that one is not judged.
+        """
         lim = self.limits
         command = np.asarray(command, dtype=float)
         q = np.asarray(positions, dtype=float)
@@ -358,7 +363,7 @@ class CommandCheck:
             broken.add('position')
         if np.any(np.abs(command) > lim.velocity * (1.0 + 1e-9) + 1e-12):
             broken.add('velocity')
-        if self.last is not None:
+        if self.last is not None and follows:
             dt = min(max(stamp_s - self.last_s, MIN_PERIOD_S), MAX_PERIOD_S) + CHECK_SLACK_S
             acceleration = (command - self.last) / dt
             if np.any(np.abs(acceleration) > lim.acceleration * (1.0 + 1e-9)):
@@ -369,6 +374,8 @@ class CommandCheck:
                 broken.add('jerk')
             self.last_acceleration = (command - self.last) / max(stamp_s - self.last_s,
                                                                  MIN_PERIOD_S)
+        else:
+            self.last_acceleration = np.zeros(len(lim.names))
         self.last, self.last_s = command, stamp_s
         return broken
 

@@ -73,6 +73,7 @@ class KukaSim(Node):
         self.check = self.limits_check(p, joints)
         self.violations = dict.fromkeys(VIOLATIONS, 0)
         self.tripped = None       # strict_limits: what stopped the arm, until ~/recover
+        self.follows = True       # the command taken follows the last one of its publisher
         start = list(p.initial_positions)
         if not start:
             start = self.arm.start_pose(self.command_index, is_default_urdf(p.urdf))
@@ -116,10 +117,11 @@ class KukaSim(Node):
         self.clock_pub = self.create_publisher(Clock, messages.CLOCK, 10)
         self.poses_pub = self.create_publisher(messages.Float32MultiArray, '~/su_poses', 10)
         # the commands are taken by the physics loop before each step (no executor
-        # wake-up per command); the last valid one holds, as in ros2_control
+        # wake-up per command); the last valid one holds, as in ros2_control. A deep
+        # queue: every command is checked, in order, even after the loop was late
         self.reader = PolledReader(self, 'commands')
         self.command_sub = self.reader.subscribe(Float64MultiArray, messages.COMMANDS,
-                                                 messages.RELIABLE, raw=True)
+                                                 messages.RECORDING, raw=True)
         # 1 kHz both ways: the CDR bytes of the usual layouts are read and written directly
         self.command_layout = FixedLayout(Float64MultiArray(), {'data': ('<f8', len(joints))})
         self.state_layout = FixedLayout(JointState(name=list(joints)), {
@@ -207,7 +209,8 @@ class KukaSim(Node):
         if self.tripped:
             self.check.held(np.zeros(len(self.joints)), stamp_s)
             return False
-        broken = self.check.check(data, stamp_s, self.arm.positions[self.command_index])
+        broken = self.check.check(data, stamp_s, self.arm.positions[self.command_index],
+                                  follows=self.follows)
         for kind in broken:
             if not self.violations[kind]:
                 self.get_logger().warn(
@@ -253,6 +256,9 @@ class KukaSim(Node):
         number = info.get('publication_sequence_number')
         if number is None:
             return
+        # a command that does not follow the last one taken (one lost on the way, or
+        # another publisher's) is not judged against it
+        self.follows = self.last_publication is not None and number == self.last_publication + 1
         if self.last_publication is not None and number <= self.last_publication:
             if self.arm.time_s - self.last_reversal_s < 0.1:
                 self.get_logger().warn(

@@ -179,6 +179,18 @@ def test_with_a_task_the_command_is_the_closest_that_still_evades():
     np.testing.assert_allclose(omega, [0.1, 0.25], atol=1e-6)
 
 
+def test_the_arms_check_refuses_steps_and_bounds_and_takes_ramps():
+    check = bc.CommandCheck(limits(acceleration=2.0))
+    at_rest = [0.0, 0.0]
+    assert check.check([0.0, 0.0], 0.0, at_rest) == set()
+    assert check.check([0.002, 0.001], 0.001, at_rest) == set()          # 2 rad/s^2
+    assert check.check([0.02, 0.001], 0.002, at_rest) == {'acceleration'}    # a step
+    # a command that does not follow the last (one lost between) is not judged by it
+    assert check.check([0.3, 0.0], 0.05, at_rest, follows=False) == set()
+    assert check.check([0.3, 0.0], 0.051, [1.0, 0.0]) == {'position'}    # at the bound, on
+    assert check.check([0.3, 0.5], 0.052, at_rest) == {'velocity', 'acceleration'}
+
+
 class FakeLimits:
     """Limits of n joints: bounds +-1 rad, 1 rad/s, 2 rad/s^2."""
 
