@@ -5,8 +5,10 @@ Benchmark: the per-message work of the 1 kHz path, in this process, no DDS in be
 - skin_bridge: datagrams decoded per second of one core, 15 units' datagrams with the
   frames published as the node does: fed to ``on_datagram`` one at a time, and as the
   receive loop reads them (a frame's datagrams in the socket, one ``recvmmsg``);
-- reflex_mixer: the time of eqs. 7 and 8 with the tile mapping and clamping for one
-  frame (``compute``), p50 and p99, at 15 x 7, 100 x 7 and 1260 x 50 units x joints;
+- reflex_mixer: the time of one frame's command (``compute`` and ``output``: eqs. 7-8 or
+  normal_dls with the tile mapping, the joints' box, the bounded solve, the ramp), p50
+  and p99 in us, at 15 x 7, 100 x 7 and 1260 x 50 units x joints, nothing or some units
+  touched, at random poses;
 - pose_explorer, with ``--trace``: a pose's tile computed from the records of an
   exploration trace (``trace_dir``; ``make demo`` writes two to demo_report/traces), by
   each method: eq. 6 (paper_eq6) and the regression the explorer also runs for the
@@ -22,8 +24,6 @@ import time
 import numpy as np
 import rclpy
 from skin_reflex.wire import datagram
-
-SIZES = ((15, 7), (100, 7), (1260, 50))
 
 
 def bench_bridge(count):
@@ -74,33 +74,57 @@ def bench_bridge(count):
 
 
 def bench_mixer(frames):
-    """Time the mixer's computing of a frame (core.mixer, no ROS: eqs. 7, 8, mapping, clamp)."""
+    """
+    Time the mixer's command of a frame (core.mixer, no ROS).
+
+    Eqs. 7-8 or normal_dls, the joints' box, the bounded solve and the ramp
+    (``compute`` and ``output``).
+    """
     import logging
     from skin_reflex.core.joint_names import JointNames
     from skin_reflex.core.mixer import Mixer
     from skin_reflex.ros.parameters.tables import MODALITIES_PARAMETER, REFLEX_MIXER
     from skin_reflex.ros.parameters.schema import Settings
+    from skin_reflex.wire.joint_limits import JointLimits
+    from skin_reflex.wire.tile_message import tile_identity
     settings = Settings(**{row.name: row.default for row in REFLEX_MIXER})
     settings.max_tile_distance_rad = 100.0
     modalities = MODALITIES_PARAMETER.default
-    for n_units, n_joints in SIZES:
+    for (n_units, n_joints), reaction_name, touched in (
+            ((15, 7), 'lateral_eq8', 0), ((15, 7), 'lateral_eq8', 3),
+            ((15, 7), 'normal_dls', 3), ((100, 7), 'normal_dls', 10),
+            ((1260, 50), 'lateral_eq8', 0), ((1260, 50), 'lateral_eq8', 10),
+            ((1260, 50), 'normal_dls', 10)):
+        settings.reaction = reaction_name
         joints = [f'j{k}' for k in range(n_joints)]
         mixer = Mixer(settings, modalities, {m: settings[f'psi.{m}'] for m in modalities},
                       [], JointNames(), logging.getLogger('bench'))
+        mixer.limits_for = lambda names: JointLimits(
+            tuple(names), np.full(len(names), -2.9), np.full(len(names), 2.9),
+            np.full(len(names), 1.5), np.full(len(names), 10.0), np.full(len(names), np.inf))
         rng = np.random.default_rng(0)
         mixer.set_units(list(range(n_units)), [''], 0.0)    # as /skin/units comes
+        table = rng.uniform(-1, 1, (n_units, n_joints))
+        jacobian = rng.normal(scale=0.3, size=(n_units, 3, n_joints))
         mixer.set_tile_info({'su_ids': list(range(n_units)), 'dof_names': joints,
-                             'distance': 0.0})
-        mixer.set_tile(rng.uniform(-1, 1, (n_units, n_joints)), 1e18)   # never stale here
+                             'distance': 0.0, 'jacobian': True,
+                             **tile_identity(table, jacobian)}, 1e18)   # never stale here
+        mixer.set_tile(table, 1e18)
+        mixer.set_jacobian(jacobian, 1e18)
         times = []
-        for _ in range(frames):
-            mixer.rho['proximity'][:] = rng.random(n_units) > 0.9
+        for k in range(frames):
+            rho = np.zeros(n_units)
+            rho[rng.choice(n_units, touched, replace=False)] = 1.0
+            mixer.rho['proximity'][:] = rho
+            wall = time.monotonic()
+            mixer.set_joint_state(joints, rng.uniform(-2.9, 2.9, n_joints).tolist(), 0.0, wall)
+            mixer.wall_now = wall
             t = time.perf_counter()
-            mixer.compute(0.0)
+            mixer.output(mixer.compute(0.0), 0.0, wall=wall)
             times.append(time.perf_counter() - t)
-        us = np.array(times) * 1e6
-        print(f'reflex_mixer compute, {n_units} x {n_joints}: p50 {np.percentile(us, 50):.1f} '
-              f'us, p99 {np.percentile(us, 99):.1f} us')
+        us = np.array(times[frames // 10:]) * 1e6
+        print(f'| {n_units} x {n_joints} | {reaction_name} | {touched} | '
+              f'{np.percentile(us, 50):.0f} | {np.percentile(us, 99):.0f} |')
 
 
 def main():
@@ -110,6 +134,8 @@ def main():
     parser.add_argument('--trace', help="an explorer trace (.npz): time a pose's tile")
     args = parser.parse_args()
     bench_bridge(args.datagrams)
+    print('| units x joints | reaction | touched | p50 us | p99 us |')
+    print('|---|---|---|---|---|')
     bench_mixer(args.frames)
     if args.trace:
         bench_tile(args.trace)

@@ -157,6 +157,9 @@
     joint_limit_margin_rad: 0.1
     # a task command older than this counts as zero: the arm ramps to a stop [0.001 to 10, live]
     task_timeout_s: 0.1
+    # /joint_states older than this (wall time) allow no motion: the bounds need the joints'
+    #   positions [0.001 to 10, live]
+    joint_state_timeout_s: 0.1
     # modalities to react to, of proximity, temperature, vibration [read-only]
     modalities: ['proximity', 'temperature', 'vibration']
     # proximity gain per unit in /skin/units order (+ activates, 0 inhibits, - inverts); one value:

@@ -85,24 +85,27 @@ def velocity_box(positions, limits, margin_rad):
     return lower, upper, bounded
 
 
-def damping(jacobian):
+def damped_gram(jacobian):
     """
-    Return the damping term (n x n) of the least squares on stacked Jacobians (rows x n).
+    Return (J'J plus its damping, n x n; whether a singular direction was damped).
 
-    Each singular direction of the Jacobians is damped by itself (Buss and Kim's
-    selective damping): not at all while its singular value is at least
+    Each singular direction of the stacked Jacobians (rows x n) is damped by itself (Buss
+    and Kim's selective damping): not at all while its singular value is at least
     ``SINGULAR_BELOW_M_PER_RAD``, below it rising to ``MAX_DAMPING_M_PER_RAD`` (the
-    variable damping of Nakamura and Hanafusa, and of Chiaverini). A direction that
-    moves the units well is solved exactly, whatever the others do.
+    variable damping of Nakamura and Hanafusa, and of Chiaverini). A direction that moves
+    the units well is solved exactly, whatever the others do; the directions that move
+    no unit (more joints than rows) get the full damping, the least joint motion.
     """
-    if not min(jacobian.shape):
-        return np.zeros((jacobian.shape[1],) * 2)
-    _, sigma, vt = np.linalg.svd(jacobian, full_matrices=False)
-    low = sigma < SINGULAR_BELOW_M_PER_RAD
-    if not np.any(low):
-        return np.zeros((jacobian.shape[1],) * 2)
-    weight = MAX_DAMPING_M_PER_RAD ** 2 * (1.0 - (sigma[low] / SINGULAR_BELOW_M_PER_RAD) ** 2)
-    return (vt[low].T * weight) @ vt[low]
+    gram = jacobian.T @ jacobian
+    squares, vectors = np.linalg.eigh(gram)            # ascending: sigma^2 and V
+    low = squares < SINGULAR_BELOW_M_PER_RAD ** 2
+    if not np.count_nonzero(low):
+        return gram, False
+    rank_rows = min(jacobian.shape)           # the directions that can move a unit
+    singular = bool(np.count_nonzero(low[len(squares) - rank_rows:]))
+    sigma = np.sqrt(np.maximum(squares[low], 0.0))
+    weight = MAX_DAMPING_M_PER_RAD ** 2 * (1.0 - (sigma / SINGULAR_BELOW_M_PER_RAD) ** 2)
+    return gram + (vectors[:, low] * weight) @ vectors[:, low].T, singular
 
 
 def solve_qp(hessian, gradient, rows, upper, lower, soft, box_lower, box_upper):
@@ -150,17 +153,21 @@ def normal_command(jacobians, unit_reaction, box, task=None, speed_m_s=NORMAL_SP
         stacked = c.reshape(-1, n)
         target = np.zeros((len(rho), 3))
         target[:, 2] = -rho * speed_m_s
-        damped = damping(stacked)
-        if np.any(damped):
+        hessian, singular = damped_gram(stacked)
+        if singular:
             kinds.add('singular')
-        hessian = stacked.T @ stacked + damped + 1e-9 * np.eye(n)
+        hessian = hessian + 1e-9 * np.eye(n)
         gradient = -stacked.T @ target.reshape(-1)
         omega, _ = solve_qp(hessian, gradient, np.zeros((0, n)), np.zeros(0), np.zeros(0),
                             np.zeros(0, dtype=bool), lower, upper)
         if omega is None:
             return np.zeros(n), kinds | {'conflict'}
-        if len(rho) > 1:
-            fastest, norm = float(np.max(alone_speeds(c, target))), np.linalg.norm(omega)
+        norm = np.linalg.norm(omega)
+        # each unit alone moves the joints at least |t| / |C| (Frobenius): no faster than
+        # that, no unit alone needs looking at
+        if len(rho) > 1 and norm > float(np.max(np.linalg.norm(target, axis=1) / np.maximum(
+                np.linalg.norm(c, axis=(1, 2)), 1e-12))):
+            fastest = float(np.max(alone_speeds(c, target)))
             if norm > fastest > 0.0:
                 omega = omega * (fastest / norm)
                 kinds.add('conflict')

@@ -481,7 +481,9 @@ class Exploration:
         at the pose included, adds to ``moves_s``.
         """
         settings = self.settings
-        speed, tolerance = settings['move_speed_rad_s'], settings['move_tolerance_rad']
+        # (a move sent as the reflex mixer's task: no faster than the mixer passes a task)
+        speed = min(settings['move_speed_rad_s'], self.port.speed_limit())
+        tolerance = settings['move_tolerance_rad']
         ramp = Ramp(settings['max_acceleration_rad_s2'], len(joints))
         t0, q = self.port.next_tick()
         t = t0

@@ -64,9 +64,6 @@ FRAME_WAIT_S = 0.1
 # without a joint_limits_file: an acceleration any arm accepts (below what MoveIt's
 # configurations of common arms plan with)
 DEFAULT_ACCELERATION_RAD_S2 = 2.0
-# joint positions older than this (wall time: the arm's driver goes silent in wall time,
-# whatever the clock does) allow no motion; within it a joint moves less than the margin
-JOINT_STATE_TIMEOUT_S = 0.1
 
 
 def check_psi(name, values, n_units):
@@ -142,6 +139,7 @@ class Mixer:
         self.clock_warning = CountedWarning(logger, **state)
         self.input_warnings = CountedWarnings(logger, **state)
         self.task_began = CountedWarning(logger, level='info', **state)
+        self.joint_state_warning = CountedWarning(logger, **state)
         # the command a real arm accepts: the joints' limits (a JointLimits per command
         # order, from limits_for), their positions, the ramp, a task
         self.limits_for = None      # callable: robot joint names -> JointLimits (raises)
@@ -582,10 +580,13 @@ class Mixer:
         if limits is None:
             self.status_now['why'] = self.limits_problem or 'no joint limits'
             return None
+        # (wall time: the arm's driver goes silent in wall time, whatever the clock does)
         age = self.wall_now - self.positions_rx_s
-        if self.positions is None or age > JOINT_STATE_TIMEOUT_S:
-            self.input_warnings('no /joint_states for {} s: no motion'.format(
-                'ever' if not np.isfinite(age) else f'{age:.3f}'))
+        if self.positions is None or age > self.settings.joint_state_timeout_s:
+            if np.isfinite(age):
+                self.joint_state_warning('no /joint_states for {} s (wall time): no motion', age)
+            else:
+                self.joint_state_warning('no /joint_states yet: no motion')
             self.status_now['why'] = 'joint states stale'
             return None
         q = np.array([self.positions.get(n, np.nan) for n in limits.names], dtype=float)

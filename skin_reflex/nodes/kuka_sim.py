@@ -117,11 +117,11 @@ class KukaSim(Node):
         self.clock_pub = self.create_publisher(Clock, messages.CLOCK, 10)
         self.poses_pub = self.create_publisher(messages.Float32MultiArray, '~/su_poses', 10)
         # the commands are taken by the physics loop before each step (no executor
-        # wake-up per command); the last valid one holds, as in ros2_control. A deep
-        # queue: every command is checked, in order, even after the loop was late
+        # wake-up per command); the last valid one holds, as in ros2_control. Every
+        # command is checked, in order, also after a late step (a queue of COMMAND_QUEUE)
         self.reader = PolledReader(self, 'commands')
         self.command_sub = self.reader.subscribe(Float64MultiArray, messages.COMMANDS,
-                                                 messages.RECORDING, raw=True)
+                                                 messages.COMMAND_QUEUE, raw=True)
         # 1 kHz both ways: the CDR bytes of the usual layouts are read and written directly
         self.command_layout = FixedLayout(Float64MultiArray(), {'data': ('<f8', len(joints))})
         self.state_layout = FixedLayout(JointState(name=list(joints)), {

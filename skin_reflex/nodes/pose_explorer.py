@@ -28,7 +28,8 @@ import time
 import uuid
 
 import numpy as np
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import ParameterType, SetParametersResult
+from rcl_interfaces.srv import GetParameters
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -59,6 +60,8 @@ MIXER_RENEWAL_S = 0.2
 # heard it would send its zero commands among the patterns
 MIXER_TRIES = 3
 MIXER_ANSWER_S = 2.0
+# a move sent as the mixer's task asks at most this share of the mixer's max_velocity_rad_s
+TASK_SPEED_SHARE = 0.95
 TILE_ANSWER_S = 5.0     # the map server's answer to a tile, at the most
 
 
@@ -109,6 +112,8 @@ class PoseExplorer(Node):
         # the arm on the way
         self.task_pub = self.create_publisher(Float64MultiArray, f'{self.mixer}/task_commands',
                                               messages.RELIABLE)
+        self.mixer_params = self.data.create_client(GetParameters,
+                                                    f'{self.mixer}/get_parameters')
         # one session at a time; a request meanwhile is answered at once (another thread)
         self.session_lock = threading.Lock()
         self.activity = ''      # what the running session does, for those answers
@@ -255,9 +260,26 @@ class PoseExplorer(Node):
 
     def task_session(self, body):
         """Run body with the commands as the mixer's task; return (ok, text)."""
+        speed = self.mixer_speed()
         port = ExplorationPort(self, self.branches, self.units_lock, lambda: None,
-                               task_pub=self.task_pub)
+                               task_pub=self.task_pub,
+                               task_speed=TASK_SPEED_SHARE * speed if speed else float('inf'))
         return self.run_session(body, port, mixer_quiet=False)
+
+    def mixer_speed(self):
+        """Return the mixer's max_velocity_rad_s (what it passes of a task), or None."""
+        if not self.mixer_params.wait_for_service(timeout_sec=1.0):
+            return None
+        done = threading.Event()
+        future = self.mixer_params.call_async(GetParameters.Request(
+            names=['max_velocity_rad_s']))
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(MIXER_ANSWER_S) or future.result() is None:
+            self.mixer_params.remove_pending_request(future)
+            return None
+        values = future.result().values
+        return values[0].double_value if values and \
+            values[0].type == ParameterType.PARAMETER_DOUBLE else None
 
     def quiet_session(self, body):
         """Run body with the skin subscribed and the mixer quiet; return (ok, text)."""

@@ -36,14 +36,16 @@ IDLE_S = 0.005          # a wait for frames still on their way looks this often
 class ExplorationPort:
     """One session's streams of an explorer node; ``close`` it when the session ends."""
 
-    def __init__(self, node, branches, units_lock, keep_alive, task_pub=None):
+    def __init__(self, node, branches, units_lock, keep_alive, task_pub=None,
+                 task_speed=float('inf')):
         """
         Subscribe the streams on a helper node of ``node``'s.
 
         ``branches``: the node's SkinBranches (its units, read under ``units_lock``);
         ``keep_alive()`` is called on every wait (the mixer's quiet lease); ``task_pub``:
         the reflex mixer's ``~/task_commands``, which the commands go to instead of the
-        arm (a move the skin protects), or None.
+        arm (a move the skin protects), or None; ``task_speed``: the fastest joint velocity
+        the mixer passes as a task (its max_velocity_rad_s).
         """
         self.node, self.branches, self.units_lock = node, branches, units_lock
         self.keep_alive = keep_alive
@@ -62,6 +64,7 @@ class ExplorationPort:
         self.publishers_counted_s = -float('inf')
         self.command_pub = node.command_pub if task_pub is None else task_pub
         self.as_task = task_pub is not None
+        self.task_speed = task_speed
         self.last_status = None
         self.mixer_status = None if task_pub is None else self.reader.subscribe(
             String, f'{node.mixer}/status', messages.LATCHED)
@@ -245,6 +248,10 @@ class ExplorationPort:
                 self.node.last_command = values
             self.command_pub.publish(Float64MultiArray(data=values))
 
+    def speed_limit(self):
+        """Return the fastest joint velocity a command may ask (a task's: the mixer's)."""
+        return self.task_speed
+
     def why_still(self):
         """Return why the arm may not move, as the reflex mixer's status says ('' if none)."""
         newest = None if self.mixer_status is None else self.mixer_status.newest()
@@ -259,6 +266,8 @@ class ExplorationPort:
         if not isinstance(said, dict):
             return ''
         why = f'{said.get("state")}' + (f': {said["why"]}' if said.get('why') else '')
+        if said.get('task') not in (None, 'none', 'passed'):
+            why += f'; the task {said["task"]}'
         return f' (the reflex mixer, whose task this move is: {why})'
 
     def progress(self, text):

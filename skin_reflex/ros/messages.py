@@ -58,6 +58,9 @@ RELIABLE = _keep_last(10)
 LATEST = _keep_last(1)
 # every message of a few seconds matters (recording at 1 kHz)
 RECORDING = _keep_last(5000)
+# every command of a tenth of a second matters (the sim's check of each): a loop late
+# by more takes the newest, and a flood of commands costs it no more than that
+COMMAND_QUEUE = _keep_last(100)
 # a 1 kHz stream read for its newest messages (the map server's joint states, the
 # mixer's skin frames): best effort, as sensor data are read (rclpy's
 # qos_profile_sensor_data). It takes a reliable publisher's messages as well, and the

@@ -14,7 +14,9 @@ from skin_reflex.ros import messages
 
 CHAIN_URDF = str(pathlib.Path(__file__).parent.parent / 'data' / 'urdf' / 'test_chain.urdf')
 CHAIN_JOINTS = ('j1', 'j2', 'r1', 'r2', 'r3')
-ARM = {'robot_urdf': CHAIN_URDF, 'acceleration_limits_rad_s2': [1e6]}
+# (joint states that a busy test process sends late are no stale arm here)
+ARM = {'robot_urdf': CHAIN_URDF, 'acceleration_limits_rad_s2': [1e6],
+       'joint_state_timeout_s': 5.0}
 
 
 def publish_joint_states(client, ns=''):

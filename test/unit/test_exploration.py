@@ -108,6 +108,9 @@ class IdealArm:
     def why_still(self):
         return ''
 
+    def speed_limit(self):
+        return float('inf')
+
     def idle(self):
         pass
 

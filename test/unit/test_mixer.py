@@ -39,7 +39,7 @@ DEFAULTS = {'max_velocity_rad_s': 0.5, 'proximity_threshold_ticks': 350.0,
             'skin_rate_hz': 1000.0, 'clock_rate_hz': 100.0, 'react': True,
             'quiet_lease_s': 1.0, 'chill_threshold_k': 1.0, 'impact_threshold_m_s2': 40.0,
             'chill_max_s': 3.0, 'impact_max_s': 2.0, 'joint_limit_margin_rad': 0.1,
-            'task_timeout_s': 0.1}
+            'task_timeout_s': 0.1, 'joint_state_timeout_s': 0.1}
 # joints far from their bounds, an acceleration that makes every ramp one step: eqs. 7-8
 # and the safety rules alone (test_bounded_command.py and the tests below of the ramp
 # have the limits)

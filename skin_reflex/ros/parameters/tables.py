@@ -148,6 +148,8 @@ REFLEX_MIXER = (
           'moves toward it', (0.0, 1.0)),
     Param('task_timeout_s', 0.1, 'a task command older than this counts as zero: the arm '
           'ramps to a stop', (0.001, 10.0)),
+    Param('joint_state_timeout_s', 0.1, '/joint_states older than this (wall time) allow no '
+          "motion: the bounds need the joints' positions", (0.001, 10.0)),
     MODALITIES_PARAMETER,
 ) + tuple(
     Param(f'psi.{m}', [reaction.DEFAULT_PSI], f'{m} gain per unit in /skin/units order '
