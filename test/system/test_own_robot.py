@@ -98,9 +98,9 @@ def test_the_readme_shows_the_steps_this_test_takes():
     assert [s.split(' std_srvs')[0] for s in steps[2:]] == [
         'ros2 service call /pose_explorer/explore_key_poses',
         'ros2 service call /map_server/calibrate',
-        steps[4], 'ros2 service call /pose_explorer/move_to',
-        'ros2 param set /map_server tile_source auto']
-    assert steps[4].startswith('ros2 param set /pose_explorer target_pose "[')
+        'ros2 param set /map_server tile_source auto',
+        steps[5], 'ros2 service call /pose_explorer/move_to']
+    assert steps[5].startswith('ros2 param set /pose_explorer target_pose "[')
 
 
 def call(client, service, timeout_s=30.0):
@@ -123,11 +123,13 @@ def test_the_panda_explores_calibrates_moves_far_and_evades_a_touch(panda):
     joints = [f'panda_joint{k}' for k in range(1, 8)]
     target, distance = far_pose(model, joints, [[p[j] for j in joints] for p in poses])
     assert distance > 1.0
+    # the move is the mixer's task: the skin protects the arm all the way, so it needs a
+    # tile beyond the explored ones, the calibrated skin's
+    assert client.set_parameters('map_server', tile_source='auto')[0].successful
     assert client.set_parameters('pose_explorer',
                                  target_pose=[float(q) for q in target])[0].successful
     answer = call(client, '/pose_explorer/move_to', timeout_s=300.0)
     assert answer.success and 'at the target pose' in answer.message, answer.message
-    assert client.set_parameters('map_server', tile_source='auto')[0].successful
     client.wait(lambda: parse_tile_info(client.latest[messages.ACTIVE_TILE_INFO].data)
                 .get('source') == 'skin_model', 30.0, "the skin model's tile")
     unit = reachable_unit(model, joints, target)
