@@ -274,5 +274,9 @@
     # the reflex mixer to keep quiet while exploring (relative: in this node's namespace)
     #   [read-only]
     mixer_node: 'reflex_mixer'
+    # the arm's joint_limits.yaml (ros2_control's and MoveIt's format): a pattern beyond one of its
+    #   acceleration or jerk limits is refused before it starts, saying what to change ('': none)
+    #   [read-only]
+    joint_limits_file: ''
     # where to write each exploration's records (npz), for reports; '': none [live]
     trace_dir: ''

@@ -43,7 +43,8 @@ ROBOT_ARGUMENTS = {
     'initial_positions': (('kuka_sim', 'initial_positions'),),
     'key_poses_file': (('pose_explorer', 'key_poses_file'),),
     'joint_limits_file': (('reflex_mixer', 'joint_limits_file'),
-                          ('kuka_sim', 'joint_limits_file')),
+                          ('kuka_sim', 'joint_limits_file'),
+                          ('pose_explorer', 'joint_limits_file')),
 }
 
 

@@ -92,7 +92,8 @@ def robot_files(robot, sim_urdf, out):
     values = {'map_server': {'robot_urdf': os.path.abspath(robot)},
               'reflex_mixer': {'joints': joints, 'robot_urdf': os.path.abspath(robot),
                                'joint_limits_file': limits_file},
-              'pose_explorer': {'joints': joints, 'key_poses_file': os.path.abspath(poses_file)}}
+              'pose_explorer': {'joints': joints, 'key_poses_file': os.path.abspath(poses_file),
+                                'joint_limits_file': limits_file}}
     if sim_urdf:
         values['kuka_sim'] = {'urdf': os.path.abspath(sim_urdf), 'joints': joints,
                               'joint_limits_file': limits_file,

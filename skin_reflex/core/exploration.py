@@ -243,6 +243,9 @@ class Exploration:
         """
         self.port, self.settings, self.joint_names = port, settings, joint_names
         self.logger = logger
+        # the arm's own limits, {robot joint: (max acceleration or None, max jerk or None)}
+        # of its joint_limits.yaml: the paper's pattern is checked against them first
+        self.arm_limits = {}
         self.moves_s = 0.0         # sim time of the moves to the pose and the waits
         self.explored_pose = None
 
@@ -257,6 +260,9 @@ class Exploration:
         try:
             check_weight_method(method)     # live: set since the start
             check_excitation(excitation, method)
+            if excitation != SIMULTANEOUS:
+                pattern.check_arm({j: self.arm_limits[j] for j in joints
+                                   if j in self.arm_limits})
         except ValueError as err:
             raise ExplorationAborted(str(err)) from None
         # sim time from the arm's joint states: what a stray /clock says counts for nothing

@@ -115,6 +115,35 @@ class ExplorationPattern:
                                f'{max_acceleration_rad_s2:g} rad/s^2 {where}')
         return self
 
+    def check_arm(self, limits, period_s=0.001):
+        """
+        Return self, or raise PatternError for an arm's joint whose limits it breaks.
+
+        ``limits``: {joint: (max acceleration or None, max jerk or None)} of the arm's
+        joint_limits.yaml. The pattern is sent a command every ``period_s``: its
+        acceleration is the change of two commands over it, its jerk the change of that,
+        the edges included (the arm is at rest before and after).
+        """
+        t = np.arange(-2, int(round(self.duration_s / period_s)) + 3) * period_s
+        acceleration = np.diff(self.velocity(t)) / period_s
+        peak_acceleration = float(np.max(np.abs(acceleration)))
+        peak_jerk = float(np.max(np.abs(np.diff(acceleration)))) / period_s
+        where = (f'A={self.amplitude_rad_s:g} rad/s, f={self.frequency_hz:g} Hz, '
+                 f'{self.window} window')
+        for joint, (max_acceleration, max_jerk) in limits.items():
+            if max_acceleration is not None and peak_acceleration > max_acceleration:
+                raise PatternError(
+                    f'the pattern ({where}) asks {peak_acceleration:.3g} rad/s^2 of {joint}, '
+                    f'beyond its acceleration limit {max_acceleration:g} (joint_limits_file): '
+                    'a smaller amplitude_rad_s or frequency_hz')
+            if max_jerk is not None and peak_jerk > max_jerk:
+                raise PatternError(
+                    f'the pattern ({where}) asks a jerk of {peak_jerk:.3g} rad/s^3 of {joint}'
+                    f', beyond its jerk limit {max_jerk:g} (joint_limits_file): '
+                    + ('window hann, whose edges are smooth, or ' if self.window != 'hann'
+                       else '') + 'a smaller amplitude_rad_s or frequency_hz')
+        return self
+
 
 # simultaneous excitation (beyond the paper, issue #10): every joint at once
 SIMULTANEOUS_S = 1.6          # the patterns' duration

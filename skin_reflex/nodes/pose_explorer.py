@@ -45,9 +45,11 @@ from skin_reflex.ros.polling import helper_arguments, helper_name, HELPER_OPTION
 from skin_reflex.ros.skin_branches import SkinBranches
 from skin_reflex.ros.sources import from_publisher_of, SourcedInputs
 from skin_reflex.wire.exploration_trace import write_trace
+from skin_reflex.wire.joint_limits import read_limits_yaml
 from skin_reflex.wire.poses import load_poses
 from skin_reflex.wire.progress import aborted_line
 from skin_reflex.wire.tile_message import parse_tile_result, tile_to_yaml
+from skin_reflex.wire.untrusted import read_text
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
 
@@ -75,6 +77,7 @@ class PoseExplorer(Node):
         super().__init__('pose_explorer')
         clock_source = use_sim_time_by_default(self)
         self.settings = p = declare_table(self, POSE_EXPLORER)
+        self.arm_limits = self.read_arm_limits(p.joint_limits_file)
         self.joint_names = joint_names(self, p.joint_name_map)
         # a pattern or method it could not explore with is refused at `ros2 param set`
         self.add_on_set_parameters_callback(self.validate_parameters)
@@ -199,6 +202,20 @@ class PoseExplorer(Node):
         self.get_logger().info(text)
         self.progress_pub.publish(String(data=text))
 
+    def read_arm_limits(self, path):
+        """Return {joint: (max acceleration, max jerk)} of a joint_limits.yaml (None: none)."""
+        if not path:
+            return {}
+        try:
+            entries = read_limits_yaml(read_text(path, 'joint_limits_file'),
+                                       f'joint_limits_file {path}')
+        except ValueError as err:
+            raise StartupError(str(err)) from None
+        return {joint: (entry.get('max_acceleration') if entry.get('has_acceleration_limits')
+                        else None,
+                        entry.get('max_jerk') if entry.get('has_jerk_limits') else None)
+                for joint, entry in entries.items()}
+
     # --- the mixer, kept quiet while a session runs ------------------------------------------
 
     def set_mixer(self, react):
@@ -301,6 +318,7 @@ class PoseExplorer(Node):
         """Run body over a port; return (ok, text); the mixer reacts again after."""
         joints = None
         exploration = Exploration(port, self.settings, self.joint_names, self.get_logger())
+        exploration.arm_limits = self.arm_limits
         try:
             port.wait_for_skin(10.0)
             port.next_tick(10.0)

@@ -91,3 +91,16 @@ def test_simultaneous_patterns_are_apart_in_frequency_and_each_returns_to_the_po
     neighbours = np.abs(np.subtract.outer(range(7), range(7))) == 1
     assert np.all(correlation[neighbours] < 0.2)
     assert np.all(correlation[~neighbours & ~np.eye(7, dtype=bool)] < 0.01)
+
+
+def test_a_pattern_beyond_an_arms_jerk_or_acceleration_limit_says_what_to_change():
+    rectangular = ExplorationPattern(0.4, 2.0, 0.5, 'rectangular')
+    # its edges: the acceleration jumps from 0 to 2 pi f A within one command
+    with pytest.raises(PatternError, match=r'jerk of 5\.0\de\+03 rad/s\^3 of j1.*window hann'):
+        rectangular.check_arm({'j1': (10.0, 1000.0)})
+    with pytest.raises(PatternError, match=r'asks 5\.0\d rad/s\^2 of j2, beyond its '
+                                           r'acceleration limit 4'):
+        rectangular.check_arm({'j2': (4.0, None)})
+    assert rectangular.check_arm({'j1': (10.0, None)}) is rectangular
+    # the hann window's edges are smooth: the same jerk limit holds
+    assert ExplorationPattern(0.4, 2.0, 0.5, 'hann').check_arm({'j1': (10.0, 1000.0)})

@@ -247,6 +247,9 @@ POSE_EXPLORER = (
           '(the joints parameter, else those of /joint_states); live', list_type=DOUBLE_ARRAY),
     Param('mixer_node', 'reflex_mixer', 'the reflex mixer to keep quiet while exploring '
           "(relative: in this node's namespace)", read_only=True),
+    Param('joint_limits_file', '', "the arm's joint_limits.yaml (ros2_control's and MoveIt's "
+          'format): a pattern beyond one of its acceleration or jerk limits is refused '
+          "before it starts, saying what to change ('': none)", read_only=True),
     Param('trace_dir', '', "where to write each exploration's records (npz), for reports; "
           "'': none"),
 )
