@@ -154,6 +154,7 @@ class Mixer:
         self.frame_wall_s = -math.inf
         self.box = None
         self.wall_now = -math.inf     # wall time of the call now (the ramp's clock)
+        self.halted = None           # why the arm stops until the next good frame
         self.status_touched = ()     # the rows of the units touched now
         self.ramping = False         # the last command was on its way, short of its target
         self.status_now = {'state': 'still', 'why': '', 'joints': [], 'units': [],
@@ -278,6 +279,7 @@ class Mixer:
         self.rho['proximity'][:] = reaction.proximity_reaction(
             prox, self.settings.proximity_threshold_ticks, self.settings.proximity_mode)
         self.forget_stale_reactions(now)
+        self.halted = None
         return self.output(self.compute(now), now)
 
     def clock_stopped(self, now, frames, wall):
@@ -358,6 +360,10 @@ class Mixer:
             return self.stopping(now)
         if not self.active() or self.su_ids is None or self.rho_matrix is None:
             return None
+        if self.halted:
+            # a stop the last frame began (stale data, a stopped clock) goes on between
+            # frames: the reactions it left in rho are none the arm may follow
+            return self.stop(now, self.halted)
         return self.output(self.compute(now), now, wall=wall)
 
     def no_frame(self, now, wall=None):
@@ -639,6 +645,7 @@ class Mixer:
 
     def stop(self, now, why):
         """Ramp to a stop, saying why (stale data, a stopped clock, ...); the command or None."""
+        self.halted = why       # until a frame is reacted to again
         self.box = None
         self.settle('stopping', why)
         return self.output(self.zeros(), now, force=self.moving())

@@ -514,7 +514,9 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
     clock_pub.publish(Clock(clock=Time(sec=100)))
     publishers[messages.SKIN_UNITS].publish(
         to_multiarray(np.array(UNITS), ('unit',), UInt16MultiArray))
-    client.wait(lambda: publishers[messages.SKIN_PROXIMITY].get_subscription_count() > 0
+    # (every input matched: a tile sent before the mixer's reader of it is lost, and a
+    # burst of frames that finds no tile gives no reaction)
+    client.wait(lambda: all(p.get_subscription_count() > 0 for p in publishers.values())
                 and '3 skin units' in bringup.nodes['clocked_mixer'].output(), 30.0,
                 'the clocked mixer')
     touched = to_multiarray(np.array([400.0, 0.0, 0.0]), ('unit',))

@@ -465,3 +465,22 @@ def test_a_task_while_the_mixer_is_quiet_is_ignored_and_said():
     assert mixer.status()['state'] == 'quiet'
     assert mixer.status()['task'].startswith('ignored: the mixer is quiet')
     assert any(line.startswith('task command ignored') for line in logger.lines)
+
+
+def test_a_stop_goes_on_between_frames_and_no_tick_brings_the_reaction_back():
+    """
+    A branch gone silent stops the arm while the other's frames come, ramped.
+
+    The ramp goes on between the frames (the loop's ticks at 1 kHz); a tick had computed
+    the reactions the last good frame left in rho, and brought the motion back.
+    """
+    mixer, _ = limited_mixer(tile_timeout_s=60.0)
+    moving = run(mixer, [400, 0, 0], 10.0, 300)[-1]
+    assert np.any(moving)
+    # the skin goes stale (its newest frame 0.6 s old), the frames stop reaching the mixer
+    commands = [mixer.no_frame(10.9, wall=100.3)]
+    commands += [mixer.tick(10.9 + 0.001 * k, wall=100.301 + 0.001 * k) for k in range(300)]
+    sent = [c for c in commands if c is not None]
+    norms = [np.linalg.norm(c) for c in sent]
+    assert all(b <= a + 1e-12 for a, b in zip(norms, norms[1:])), norms    # down, only
+    assert not np.any(sent[-1])
