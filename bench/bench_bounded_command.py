@@ -1,11 +1,13 @@
 """
 The bounded command's solve time (core.bounded_command), per frame, on random Jacobians.
 
-    .venv/bin/python bench/bench_bounded_command.py [--frames N]
+    .venv/bin/python bench/bench_bounded_command.py [--frames N] [--solvers]
 
 For 7 joints with 3 touched units and for 50 joints with 10 touched, at random poses well
-inside the bounds and near them: normal_command without and with a task, and the ramp.
-Prints the median and p99 in microseconds.
+inside the bounds and near them: the box, normal_command without and with a task, and the
+ramp. Prints the median and p99 in microseconds. ``--solvers``: the QP alone (a box and k
+rows, as the task's), by DAQP (the one used) and by ProxQP (``proxsuite``, if installed:
+pip install proxsuite==0.8.0).
 """
 
 import argparse
@@ -38,9 +40,48 @@ def measure(n, touched, frames, rng, task):
     return np.median(us), np.percentile(us, 99)
 
 
+def solvers(reps, rng):
+    """Print the QP alone, by DAQP and by ProxQP, for (7 joints, 3 rows) and (50, 10)."""
+    try:
+        import proxsuite
+    except ImportError:
+        proxsuite = None
+        print('proxsuite is not installed: DAQP alone (pip install proxsuite==0.8.0)')
+    print('| variables | rows | solver | median us | p99 us |')
+    print('|---|---|---|---|---|')
+    for n, k in ((7, 3), (50, 10)):
+        rows = rng.normal(size=(k, n))
+        hessian, gradient = np.eye(n), -rng.normal(size=n)
+        lower, upper = np.full(n, -0.5), np.full(n, 0.5)
+        times = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            bc.solve_qp(hessian, gradient, rows, np.full(k, 1e30), np.full(k, 0.05),
+                        np.zeros(k, dtype=bool), lower, upper)
+            times.append(time.perf_counter() - t0)
+        us = np.array(times) * 1e6
+        print(f'| {n} | {k} | DAQP | {np.median(us):.1f} | {np.percentile(us, 99):.1f} |')
+        if proxsuite is None:
+            continue
+        qp = proxsuite.proxqp.dense.QP(n, 0, k, True)
+        qp.init(hessian, gradient, None, None, rows, np.full(k, 0.05), np.full(k, 1e30),
+                lower, upper)
+        times = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            qp.update(hessian, gradient, None, None, rows, np.full(k, 0.05), np.full(k, 1e30),
+                      lower, upper)
+            qp.solve()
+            times.append(time.perf_counter() - t0)
+        us = np.array(times) * 1e6
+        print(f'| {n} | {k} | ProxQP | {np.median(us):.1f} | {np.percentile(us, 99):.1f} |')
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--frames', type=int, default=5000)
+    parser.add_argument('--solvers', action='store_true',
+                        help='the QP alone, by DAQP and by ProxQP')
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     print('| joints | touched | task | median us | p99 us |')
@@ -49,6 +90,9 @@ def main():
         for task in (False, True):
             median, p99 = measure(n, touched, args.frames, rng, task)
             print(f'| {n} | {touched} | {"yes" if task else "no"} | {median:.0f} | {p99:.0f} |')
+    if args.solvers:
+        print()
+        solvers(args.frames, rng)
 
 
 if __name__ == '__main__':

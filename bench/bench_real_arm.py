@@ -80,7 +80,7 @@ def touch(c, q0, limits, bounded):
         past |= bool(np.any((q > limits.upper) | (q < limits.lower)))
         if k == int(STEADY_S / DT):
             steady = command.copy()
-            lower, upper, _ = bc.velocity_box(q, limits, MARGIN)
+            lower, upper, _, _ = bc.velocity_box(q, limits, MARGIN)
             free = bool(np.all((steady > lower + 1e-6) & (steady < upper - 1e-6)))
     return toward, past, biggest, steady, free
 

@@ -36,6 +36,7 @@ velocities) becomes one command in three steps:
 Each step says what bounded it (``LIMIT_KINDS``), for the mixer's status.
 """
 
+from collections import namedtuple
 from ctypes import c_int
 
 import daqp
@@ -53,8 +54,8 @@ MAX_PERIOD_S = 0.003
 # direction is damped. The box keeps the joints from racing near a singular pose; the
 # damping only keeps the problem well posed there, so it is small
 NORMAL_SPEED_M_S = 0.1
-MAX_DAMPING_M_PER_RAD = 0.01
-SINGULAR_BELOW_M_PER_RAD = 0.005
+MAX_DAMPING_M_PER_RAD = 0.02
+SINGULAR_BELOW_M_PER_RAD = 0.02
 # the share of the acceleration limit the box brakes at before a bound's margin
 BRAKE_SHARE = 0.5
 _INEQUALITY, _SOFT = 0, 8
@@ -62,9 +63,14 @@ _SOLVED = (1, 2)     # DAQP: optimal; optimal with soft constraints relaxed
 _NO_BOUND = 1e30
 
 
+# the velocities allowed per joint: lower and upper, the joints whose position bound
+# narrows them (bool), and the velocity limits alone
+Box = namedtuple('Box', 'lower upper bounded velocity')
+
+
 def velocity_box(positions, limits, margin_rad):
     """
-    Return (lower, upper, bounded): the velocities allowed per joint at positions (rad).
+    Return the Box of velocities allowed per joint at positions (rad).
 
     ``bounded`` marks the joints whose position bound narrows them.
 
@@ -82,7 +88,7 @@ def velocity_box(positions, limits, margin_rad):
     unknown = ~np.isfinite(q)
     upper[unknown] = lower[unknown] = 0.0
     bounded = (upper < limits.velocity) | (lower > -limits.velocity)
-    return lower, upper, bounded
+    return Box(lower, upper, bounded, limits.velocity)
 
 
 def damped_gram(jacobian):
@@ -136,18 +142,19 @@ def normal_command(jacobians, unit_reaction, box, task=None, speed_m_s=NORMAL_SP
 
     ``jacobians``: the touched units' (k x 3 x n, each in its own frame, z its normal);
     ``unit_reaction``: their rho_i (k; > 0 away from what each senses, < 0 toward it);
-    ``box``: (lower, upper, bounded) of ``velocity_box``; ``task``: joint velocities
-    (n) or None.
+    ``box``: the Box of ``velocity_box``; ``task``: joint velocities (n) or None.
 
     Without a task: least squares of every unit's velocity against (0, 0, -rho_i speed),
-    damped near a singular pose; no faster (in joint space) than the fastest unit alone
-    would be moved. With a task: the velocities closest to the task's that move every
-    unit along its normal at least at its speed (soft: as close as the box allows).
+    damped near a singular pose, within the joints' position bounds, then scaled as a
+    whole into the velocity limits (so that the unit still moves straight); no faster (in
+    joint space) than the fastest unit alone would be moved. With a task: the velocities
+    closest to the task's that move every unit along its normal at least at its speed
+    (soft: as close as the box allows).
     """
     c = np.asarray(jacobians, dtype=float)
     rho = np.asarray(unit_reaction, dtype=float).reshape(-1)
     n = c.shape[2]
-    lower, upper, bounded = box
+    lower, upper, bounded = box.lower, box.upper, box.bounded
     kinds = set()
     if task is None:
         stacked = c.reshape(-1, n)
@@ -158,10 +165,17 @@ def normal_command(jacobians, unit_reaction, box, task=None, speed_m_s=NORMAL_SP
             kinds.add('singular')
         hessian = hessian + 1e-9 * np.eye(n)
         gradient = -stacked.T @ target.reshape(-1)
+        # the position bounds in the problem, the velocity limits after it: a vector
+        # scaled as a whole keeps its direction, and stays inside a box that holds zero
         omega, _ = solve_qp(hessian, gradient, np.zeros((0, n)), np.zeros(0), np.zeros(0),
-                            np.zeros(0, dtype=bool), lower, upper)
+                            np.zeros(0, dtype=bool),
+                            np.where(lower > -box.velocity, lower, -np.inf),
+                            np.where(upper < box.velocity, upper, np.inf))
         if omega is None:
             return np.zeros(n), kinds | {'conflict'}
+        over = float(np.max(np.abs(omega) / box.velocity))
+        if over > 1.0:
+            omega = omega / over
         norm = np.linalg.norm(omega)
         # each unit alone moves the joints at least |t| / |C| (Frobenius): no faster than
         # that, no unit alone needs looking at
@@ -218,7 +232,7 @@ def lateral_command(omega, weights, unit_reaction, box, task=None):
     joint is brought into its box.
     """
     omega = np.asarray(omega, dtype=float)
-    lower, upper, bounded = box
+    lower, upper, bounded = box.lower, box.upper, box.bounded
     kinds = set()
     command = omega
     if task is not None:
@@ -240,7 +254,7 @@ def lateral_command(omega, weights, unit_reaction, box, task=None):
 
 def passed_task(task, box):
     """Return (the task within the box, what bounded it): nothing is touched."""
-    lower, upper, bounded = box
+    lower, upper, bounded = box.lower, box.upper, box.bounded
     clipped = np.clip(task, lower, upper)
     return clipped, ({'bound'} if np.any(bounded & (clipped != task)) else set())
 
@@ -290,7 +304,7 @@ class Ramp:
         if box is not None:
             # into the box, as far as the acceleration allows from the last command: a
             # joint the box has left behind brakes at the limit
-            lower, upper, _ = box
+            lower, upper = box.lower, box.upper
             inside = np.clip(np.clip(command, lower, upper), v - reach, v + reach)
             if np.any(inside != command):
                 command = inside

@@ -512,7 +512,10 @@ class Mixer:
             self.settle('task', limits=kinds, box=box)
             self.status_now['task'] = 'passed'
             return target
-        target, kinds = self.command_for(self.unit_reaction, touched, task, box)
+        # a task that stands still asks nothing the reflex must keep to: the reflex alone
+        # (each touched unit straight along its normal, not the least motion that evades)
+        shaping = task if task is not None and np.count_nonzero(task) else None
+        target, kinds = self.command_for(self.unit_reaction, touched, shaping, box)
         self.settle('reflex and task' if task is not None else 'reflex', limits=kinds, box=box)
         if task is not None:
             self.status_now['task'] = 'shaped by the reflex'
@@ -540,7 +543,7 @@ class Mixer:
         """Note the state of the command now (for status()); return zeros."""
         joints = []
         if box is not None and 'bound' in limits:
-            joints = np.asarray(self.limits.names)[box[2]].tolist()
+            joints = np.asarray(self.limits.names)[box.bounded].tolist()
         self.status_now.update(state=state, why=why, joints=joints, limits=sorted(limits))
         if state in ('still', 'stopping') and self.status_now['task'] in (
                 'passed', 'shaped by the reflex'):

@@ -232,7 +232,8 @@ def normal_velocities(jacobian, unit_reaction):
     c = np.asarray(jacobian, dtype=np.float64)
     c = c[None] if c.ndim == 2 else c
     n = c.shape[2]
-    free = (np.full(n, -np.inf), np.full(n, np.inf), np.zeros(n, dtype=bool))
+    free = bounded_command.Box(np.full(n, -np.inf), np.full(n, np.inf), np.zeros(n, dtype=bool),
+                               np.full(n, np.inf))
     return bounded_command.normal_command(c, np.asarray(unit_reaction, dtype=np.float64)
                                           .reshape(-1), free)[0]
 

@@ -70,13 +70,13 @@ def test_the_shipped_kuka_urdf_has_bounds_and_velocities_for_every_joint():
 
 def test_the_box_stops_motion_toward_a_bound_inside_the_margin_and_brakes_before_it():
     lim = limits()
-    lower, upper, bounded = bc.velocity_box([0.95, 0.0], lim, 0.1)
+    lower, upper, bounded, _ = bc.velocity_box([0.95, 0.0], lim, 0.1)
     assert upper[0] == 0.0 and lower[0] == -1.0 and bounded[0]
     assert (lower[1], upper[1], bounded[1]) == (-0.3, 0.3, False)
     # 0.05 rad before the margin, braking at half of 2 rad/s^2: sqrt(2 * 1 * 0.05) rad/s
-    lower, upper, _ = bc.velocity_box([0.85, 0.0], lim, 0.1)
+    lower, upper, _, _ = bc.velocity_box([0.85, 0.0], lim, 0.1)
     assert upper[0] == pytest.approx(math.sqrt(0.1))
-    lower, upper, _ = bc.velocity_box([np.nan, 0.0], lim, 0.1)
+    lower, upper, _, _ = bc.velocity_box([np.nan, 0.0], lim, 0.1)
     assert lower[0] == upper[0] == 0.0
 
 
@@ -87,7 +87,8 @@ def braking_run(positions, velocity, lim, margin, steps=2000):
     q = np.array(positions, dtype=float)
     for k in range(steps):
         box = bc.velocity_box(q, lim, margin)
-        command, _ = ramp.step(np.clip(ramp.velocity + 1.0, box[0], box[1]), k * 0.001, box)
+        command, _ = ramp.step(np.clip(ramp.velocity + 1.0, box.lower, box.upper), k * 0.001,
+                               box)
         q = q + command * 0.001
     return q
 
