@@ -39,8 +39,12 @@ Each step says what bounded it (``LIMIT_KINDS``), for the mixer's status.
 from collections import namedtuple
 from ctypes import c_int
 
-import daqp
 import numpy as np
+
+try:
+    import daqp
+except ImportError:          # said by missing_solver(), which the nodes ask at start
+    daqp = None
 
 # what can bound a command, as the status names it
 LIMIT_KINDS = ('bound', 'acceleration', 'jerk', 'singular', 'conflict')
@@ -114,6 +118,14 @@ def damped_gram(jacobian):
     return gram + (vectors[:, low] * weight) @ vectors[:, low].T, singular
 
 
+def missing_solver():
+    """Return why the QP solver cannot run (it is not installed), or None."""
+    if daqp is None:
+        return ('the QP solver daqp is not installed (it has no rosdep key): pip install '
+                'daqp==0.11.0')
+    return None
+
+
 def solve_qp(hessian, gradient, rows, upper, lower, soft, box_lower, box_upper):
     """
     Return the x minimising x'Hx/2 + g'x within the box and lower <= rows x <= upper.
@@ -122,6 +134,8 @@ def solve_qp(hessian, gradient, rows, upper, lower, soft, box_lower, box_upper):
     constraints). Returns (x, whether every row was kept), or (None, False) when DAQP
     finds no solution.
     """
+    if daqp is None:
+        raise RuntimeError(missing_solver())
     n = len(gradient)
     box_lower = np.maximum(box_lower, -_NO_BOUND)
     box_upper = np.minimum(box_upper, _NO_BOUND)

@@ -52,11 +52,12 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from skin_reflex.core import bounded_command
 from skin_reflex.core.counted_log import CountedWarning
 from skin_reflex.core.smmap import EXPLORED, MapError, SensoryMotorMap, SKIN_MODEL
 from skin_reflex.nodes import map_server_skin_model
 from skin_reflex.ros import messages
-from skin_reflex.ros.node_main import run, use_sim_time_by_default
+from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.parameters.schema import declare_table, joint_names
 from skin_reflex.ros.parameters.tables import MAP_SERVER
 from skin_reflex.ros.paths import default_map_file, default_urdf
@@ -85,6 +86,8 @@ class MapServer(Node):
 
     def __init__(self):
         super().__init__('map_server')
+        if bounded_command.missing_solver():    # the skin model is judged by normal_dls
+            raise StartupError(bounded_command.missing_solver())
         use_sim_time_by_default(self)
         self.settings = p = declare_table(self, MAP_SERVER)
         self.joint_names = joint_names(self, p.joint_name_map)

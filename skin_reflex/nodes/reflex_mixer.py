@@ -33,7 +33,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from skin_reflex.core import reaction
+from skin_reflex.core import bounded_command, reaction
 from skin_reflex.core.frame_path import FramePath
 from skin_reflex.core.mixer import check_psi, check_tile, FRAME_WAIT_S, Mixer  # noqa: F401
 from skin_reflex.nodes.reflex_mixer_markers import SkinMarkers
@@ -83,6 +83,8 @@ class ReflexMixer(Node):
         go to rclpy's Node (``context``, ``parameter_overrides``).
         """
         super().__init__('reflex_mixer', **node_options)
+        if bounded_command.missing_solver():
+            raise StartupError(bounded_command.missing_solver())
         self.in_process_skin = in_process_skin
         use_sim_time_by_default(self)
         modalities = list(declare_row(self, MODALITIES_PARAMETER))
