@@ -58,8 +58,8 @@ MAX_PERIOD_S = 0.003
 # direction is damped. The box keeps the joints from racing near a singular pose; the
 # damping only keeps the problem well posed there, so it is small
 NORMAL_SPEED_M_S = 0.1
-MAX_DAMPING_M_PER_RAD = 0.02
-SINGULAR_BELOW_M_PER_RAD = 0.02
+MAX_DAMPING_M_PER_RAD = 0.01
+SINGULAR_BELOW_M_PER_RAD = 0.005
 # the share of the acceleration limit the box brakes at before a bound's margin
 BRAKE_SHARE = 0.5
 _INEQUALITY, _SOFT = 0, 8
