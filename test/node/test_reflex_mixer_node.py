@@ -534,8 +534,16 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
             sent_at.append(time.monotonic())
             client.spin_for(0.001)
         # a busy machine hands the mixer the frames in bursts, and it reacts to a burst's
-        # newest: one reaction to these frames at least, before the clock jumps again
-        client.wait(lambda: any(np.any(c) for c in commands[count:]), 10.0, 'a reaction')
+        # newest: one reaction to these frames at least, before the clock jumps again. The
+        # tile goes again meanwhile: one that came before this jump of the clock is stamped
+        # with the time before it (a mixer that just started: 0 s), too old now
+
+        def reacted():
+            publishers[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
+            publishers[messages.ACTIVE_TILE_INFO].publish(String(data=info_yaml()))
+            publishers[messages.SKIN_PROXIMITY].publish(touched)
+            return any(np.any(c) for c in commands[count:])
+        client.wait(reacted, 10.0, 'a reaction')
     client.spin_for(0.5)
     moving = [k for k, c in enumerate(commands) if np.any(c)]
     assert len(moving) >= 40, f'only {len(moving)} reaction commands'
