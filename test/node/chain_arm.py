@@ -8,6 +8,7 @@ their own (test/unit/test_mixer.py, test/system/test_real_arm.py).
 """
 
 import pathlib
+import threading
 
 from sensor_msgs.msg import JointState
 from skin_reflex.ros import messages
@@ -21,13 +22,23 @@ ARM = {'robot_urdf': CHAIN_URDF, 'acceleration_limits_rad_s2': [1e6],
 
 def publish_joint_states(client, ns=''):
     """
-    Stand in for the arm's /joint_states (in ns), at 100 Hz while the client spins.
+    Stand in for the arm's /joint_states (in ns), at 200 Hz, from a thread of its own.
 
-    Return the timer: destroy it (``client.node.destroy_timer``) before a test of the same
-    client needs the sim's /joint_states.
+    Not a timer of the client's: its executor, busy with the commands of a moving mixer
+    and the timers of earlier tests, left a timer's joint states seconds late. Return an
+    Event: set it before a test of the same client needs the sim's /joint_states.
     """
     pub = client.node.create_publisher(JointState, f'{ns}/{messages.JOINT_STATES}',
                                        messages.RELIABLE)
     zeros = [0.0] * len(CHAIN_JOINTS)
     state = JointState(name=list(CHAIN_JOINTS), position=zeros, velocity=zeros, effort=zeros)
-    return client.node.create_timer(0.01, lambda: pub.publish(state))
+    stop = threading.Event()
+
+    def run():
+        while not stop.wait(0.005) and client.node.context.ok():
+            try:
+                pub.publish(state)
+            except Exception:  # noqa: B902  the client is closing
+                return
+    threading.Thread(target=run, daemon=True).start()
+    return stop

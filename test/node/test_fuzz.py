@@ -218,7 +218,7 @@ def test_fuzzed_skin_and_tile_messages_leave_the_mixers_commands_safe(graph):
         assert len(command) == 2 and np.all(np.isfinite(command)), command
         assert np.max(np.abs(command)) <= 0.5 + 1e-9, command
     bringup.nodes.pop('reflex_mixer').stop()
-    client.node.destroy_timer(arm)      # the next tests' /joint_states are the sim's
+    arm.set()      # the next tests' /joint_states are the sim's
 
 
 def test_fuzzed_commands_and_touches_leave_the_arm_within_its_limits(graph, domain_id):
