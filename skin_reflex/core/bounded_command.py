@@ -49,8 +49,8 @@ except ImportError:          # said by missing_solver(), which the nodes ask at 
 # what can bound a command, as the status names it
 LIMIT_KINDS = ('bound', 'acceleration', 'jerk', 'singular', 'conflict')
 # the time between two commands, as a real arm counts it: it holds a command for its
-# control period (1 ms) until the next one comes; a longer gap counts as MAX_PERIOD_S at
-# most. The ramp counts every command as MIN_PERIOD_S
+# control period (MIN_PERIOD_S) until the next one comes; a longer gap counts as
+# MAX_PERIOD_S at most. The ramp counts every command as MIN_PERIOD_S
 MIN_PERIOD_S = 0.001
 MAX_PERIOD_S = 0.003
 # normal_dls: a unit's speed along its normal for rho_i = 1 (m/s); the damping of the
