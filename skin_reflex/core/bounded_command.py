@@ -245,10 +245,7 @@ def lateral_command(omega, weights, unit_reaction, box, task=None):
     for an inverted unit: what moves none away), the closest to it there is; then every
     joint is brought into its box.
     """
-    omega = np.asarray(omega, dtype=float)
-    lower, upper, bounded = box.lower, box.upper, box.bounded
-    kinds = set()
-    command = omega
+    command = np.asarray(omega, dtype=float)
     if task is not None:
         task = np.asarray(task, dtype=float)
         w = np.asarray(weights, dtype=float)
@@ -259,18 +256,19 @@ def lateral_command(omega, weights, unit_reaction, box, task=None):
                                  np.zeros(len(rows)), np.zeros(len(rows), dtype=bool),
                                  np.full(n, -_NO_BOUND), np.full(n, _NO_BOUND))
             task = np.zeros(n) if shaped is None else shaped
-        command = omega + task
-    clipped = np.clip(command, lower, upper)
-    if np.any(bounded & (clipped != command)):
-        kinds.add('bound')
-    return clipped, kinds
+        command = command + task
+    return into_box(command, box)
 
 
 def passed_task(task, box):
     """Return (the task within the box, what bounded it): nothing is touched."""
-    lower, upper, bounded = box.lower, box.upper, box.bounded
-    clipped = np.clip(task, lower, upper)
-    return clipped, ({'bound'} if np.any(bounded & (clipped != task)) else set())
+    return into_box(task, box)
+
+
+def into_box(velocities, box):
+    """Return (each joint's velocity clipped into the box, {'bound'} if a bound clipped one)."""
+    clipped = np.clip(velocities, box.lower, box.upper)
+    return clipped, ({'bound'} if np.any(box.bounded & (clipped != velocities)) else set())
 
 
 class Ramp:
@@ -288,11 +286,6 @@ class Ramp:
         n = len(self.acceleration_limit)
         self.velocity = np.zeros(n)
         self.acceleration = np.zeros(n)
-        self.sent_s = None
-
-    def period(self, wall):
-        """Return the time a ramp counts since the last command: the arm's period."""
-        return MIN_PERIOD_S
 
     def step(self, target, wall, box=None):
         """
@@ -301,7 +294,7 @@ class Ramp:
         ``wall``: time.monotonic() now; ``box``: the velocity box, into which a joint
         the ramp leaves outside it is brought as far as its acceleration allows.
         """
-        dt = self.period(wall)
+        dt = MIN_PERIOD_S      # every command counts as the arm's period (the module's doc)
         v = self.velocity
         change = np.asarray(target, dtype=float) - v
         kinds = set()
@@ -325,7 +318,6 @@ class Ramp:
                 kinds.add('bound')
         self.acceleration = (command - v) / dt
         self.velocity = command
-        self.sent_s = wall
         return command, kinds
 
     def jerk_scale(self, change, dt, scale, kinds):
@@ -354,11 +346,6 @@ class Ramp:
     def moving(self):
         """Return True while the last command moves a joint."""
         return bool(np.count_nonzero(self.velocity))
-
-    def reset(self):
-        """Start the next ramp from rest: the arm stands still (a command of zero held)."""
-        self.velocity = np.zeros_like(self.velocity)
-        self.acceleration = np.zeros_like(self.acceleration)
 
 
 # a command's time (its publisher's stamp) may differ from when the ramp that made it
