@@ -198,12 +198,20 @@ class MapServerSkinModel:
 
     def on_calibrate(self, request, response):
         """~/calibrate: the skin onto robot_urdf from the map's tiles; answer with the summary."""
-        # imported when first asked: it brings scipy.spatial, which every start of a server
-        # that never calibrates would load for nothing
-        from skin_reflex.core.calibration import calibrate_isolated, CalibrationError, summary
         if not self.busy.acquire(blocking=False):
             response.success, response.message = False, 'busy: a calibration is running'
             return response
+        try:
+            return self.calibrate(response)
+        finally:
+            self.busy.release()
+
+    def calibrate(self, response):
+        """Calibrate (the busy lock held); fill in and return the response."""
+        # imported when first asked, after the busy check (a second call is not kept waiting
+        # on the first's import): it brings scipy.spatial, which every start of a server that
+        # never calibrates would load for nothing
+        from skin_reflex.core.calibration import calibrate_isolated, CalibrationError, summary
         node = self.node
         try:
             with node.state_lock:
@@ -229,8 +237,6 @@ class MapServerSkinModel:
         except (CalibrationError, IsolationError, MapError, OSError) as err:
             response.success, response.message = False, f'not calibrated: {err}'
             node.get_logger().error(response.message)
-        finally:
-            self.busy.release()
         return response
 
     def close(self):

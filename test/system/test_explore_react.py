@@ -535,9 +535,11 @@ def test_a_mixer_that_answers_late_is_asked_again_and_then_explored_beside(syste
     explore = client.node.create_client(Trigger, '/pose_explorer/explore')
     try:
         client.wait(explore.service_is_ready, 30.0, 'the explorer')
-        # the bridge too: its 1 kHz frames would fill the stopped mixer's shared-memory
-        # port in half a second, which sets off the health check (fresh_reflex_path)
-        stopped = (mixer, bringup.nodes['skin_bridge'])
+        # the bridge and the sim too: the bridge's 1 kHz frames and the sim's 1 kHz joint
+        # states would fill the stopped mixer's shared-memory port in half a second, which
+        # sets off the health check (fresh_reflex_path): the mixer came back deaf to the
+        # third request in CI once it read /joint_states. The explorer alone goes on
+        stopped = (mixer, bringup.nodes['skin_bridge'], bringup.nodes['kuka_sim'])
         for node in stopped:
             node.process.send_signal(signal.SIGSTOP)
         try:
