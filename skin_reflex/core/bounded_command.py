@@ -38,6 +38,7 @@ Each step says what bounded it (``LIMIT_KINDS``), for the mixer's status.
 
 from collections import namedtuple
 from ctypes import c_int
+import math
 
 import numpy as np
 
@@ -107,6 +108,15 @@ def damped_gram(jacobian):
     no unit (more joints than rows) get the full damping, the least joint motion.
     """
     gram = jacobian.T @ jacobian
+    n = len(gram)
+    if len(jacobian) >= n:
+        # every singular value above the threshold: G - s^2 I is positive definite, which
+        # a Cholesky factorisation tells at a third of an eigendecomposition's cost
+        try:
+            np.linalg.cholesky(gram - SINGULAR_BELOW_M_PER_RAD ** 2 * np.eye(n))
+            return gram, False
+        except np.linalg.LinAlgError:
+            pass
     squares, vectors = np.linalg.eigh(gram)            # ascending: sigma^2 and V
     low = squares < SINGULAR_BELOW_M_PER_RAD ** 2
     if not np.count_nonzero(low):
@@ -137,17 +147,18 @@ def solve_qp(hessian, gradient, rows, upper, lower, soft, box_lower, box_upper):
     if daqp is None:
         raise RuntimeError(missing_solver())
     n = len(gradient)
-    box_lower = np.maximum(box_lower, -_NO_BOUND)
-    box_upper = np.minimum(box_upper, _NO_BOUND)
+    # DAQP's bounds: the box's first, then the rows'; an infinite one as _NO_BOUND
+    all_upper = np.minimum(np.concatenate([box_upper, upper]), _NO_BOUND)
+    all_lower = np.maximum(np.concatenate([box_lower, lower]), -_NO_BOUND)
     sense = np.zeros(n + len(rows), dtype=c_int)
-    sense[n:] = np.where(soft, _SOFT, _INEQUALITY)
+    if len(rows):
+        sense[n:] = np.where(soft, _SOFT, _INEQUALITY)
     x, _, flag, _ = daqp.solve(
         np.ascontiguousarray(hessian), np.ascontiguousarray(gradient),
-        np.ascontiguousarray(rows.reshape(len(rows), n)),
-        np.concatenate([box_upper, upper]), np.concatenate([box_lower, lower]), sense)
+        np.ascontiguousarray(rows.reshape(len(rows), n)), all_upper, all_lower, sense)
     if flag not in _SOLVED:
         return None, False
-    return np.clip(x, box_lower, box_upper), flag == 1
+    return np.minimum(np.maximum(x, all_lower[:n]), all_upper[:n]), flag == 1
 
 
 def normal_command(jacobians, unit_reaction, box, task=None, speed_m_s=NORMAL_SPEED_M_S):
@@ -177,24 +188,25 @@ def normal_command(jacobians, unit_reaction, box, task=None, speed_m_s=NORMAL_SP
         hessian, singular = damped_gram(stacked)
         if singular:
             kinds.add('singular')
-        hessian = hessian + 1e-9 * np.eye(n)
+        hessian.flat[::n + 1] += 1e-9        # (a new array: damped_gram's own)
         gradient = -stacked.T @ target.reshape(-1)
         # the position bounds in the problem, the velocity limits after it: a vector
         # scaled as a whole keeps its direction, and stays inside a box that holds zero
-        omega, _ = solve_qp(hessian, gradient, np.zeros((0, n)), np.zeros(0), np.zeros(0),
-                            np.zeros(0, dtype=bool),
-                            np.where(lower > -box.velocity, lower, -np.inf),
-                            np.where(upper < box.velocity, upper, np.inf))
-        if omega is None:
-            return np.zeros(n), kinds | {'conflict'}
+        qp_lower = np.where(lower > -box.velocity, lower, -np.inf)
+        qp_upper = np.where(upper < box.velocity, upper, np.inf)
+        # the least squares unbounded first: inside the bounds it is the problem's
+        # solution (the Hessian is positive definite), and the solver is not needed
+        omega = np.linalg.solve(hessian, -gradient)
+        if np.count_nonzero(omega < qp_lower) or np.count_nonzero(omega > qp_upper):
+            omega, _ = solve_qp(hessian, gradient, np.zeros((0, n)), np.zeros(0),
+                                np.zeros(0), np.zeros(0, dtype=bool), qp_lower, qp_upper)
+            if omega is None:
+                return np.zeros(n), kinds | {'conflict'}
         over = float(np.max(np.abs(omega) / box.velocity))
         if over > 1.0:
             omega = omega / over
-        norm = np.linalg.norm(omega)
-        # each unit alone moves the joints at least |t| / |C| (Frobenius): no faster than
-        # that, no unit alone needs looking at
-        if len(rho) > 1 and norm > float(np.max(np.linalg.norm(target, axis=1) / np.maximum(
-                np.linalg.norm(c, axis=(1, 2)), 1e-12))):
+        if len(rho) > 1:
+            norm = np.linalg.norm(omega)
             fastest = float(np.max(alone_speeds(c, target)))
             if norm > fastest > 0.0:
                 omega = omega * (fastest / norm)
@@ -211,7 +223,7 @@ def normal_command(jacobians, unit_reaction, box, task=None, speed_m_s=NORMAL_SP
             return np.zeros(n), kinds | {'conflict'}
         if not kept:
             kinds.add('conflict')
-    if np.any(bounded & ((omega >= upper - 1e-9) | (omega <= lower + 1e-9))):
+    if np.count_nonzero(bounded & ((omega >= upper - 1e-9) | (omega <= lower + 1e-9))):
         kinds.add('bound')
     return omega, kinds
 
@@ -220,11 +232,36 @@ def alone_speeds(jacobians, targets):
     """
     Return |omega| of each unit's own damped least squares toward its target (k,).
 
-    Units k x 3 x n, targets k x 3; the same damping as ``damping``, one unit at a time
-    (the singular values and left vectors from a batched eigendecomposition of each unit's
-    3 x 3 Gram matrix, cheaper than its SVD).
+    Units k x 3 x n, targets k x 3; the same damping as ``damped_gram``, one unit at a
+    time. A unit whose 3 x 3 Gram matrix G = J J' has no singular value below
+    ``SINGULAR_BELOW_M_PER_RAD`` is not damped, and its |omega|^2 is t' G^-1 t, from
+    G's adjugate in closed form (plain floats: a few units' numbers, where numpy's cost
+    a call would be most of it); where that cannot be told from G's determinant and
+    trace, the singular values come from a batched eigendecomposition of G.
     """
-    squares, u = np.linalg.eigh(jacobians @ jacobians.transpose(0, 2, 1))
+    gram = jacobians @ jacobians.transpose(0, 2, 1)
+    speeds = []
+    floor = SINGULAR_BELOW_M_PER_RAD ** 2
+    for (a, b, c, _, d, e, _, _, f), (x, y, z) in zip(gram.reshape(-1, 9).tolist(),
+                                                        targets.tolist()):
+        # the adjugate of the symmetric [[a b c] [b d e] [c e f]]
+        a0, a1, a2 = d * f - e * e, c * e - b * f, b * e - c * d
+        a3, a4, a5 = a * f - c * c, b * c - a * e, a * d - b * b
+        det = a * a0 + b * a1 + c * a2
+        trace = a + d + f
+        # the smallest eigenvalue is at least det / (the other two's product), which is
+        # at least 4 det / trace^2
+        if 4.0 * det < floor * trace * trace:
+            return damped_alone_speeds(gram, targets)
+        quadratic = (a0 * x * x + a3 * y * y + a5 * z * z
+                     + 2.0 * (a1 * x * y + a2 * x * z + a4 * y * z))
+        speeds.append(math.sqrt(max(quadratic / det, 0.0)))
+    return np.array(speeds)
+
+
+def damped_alone_speeds(gram, targets):
+    """alone_speeds by the eigendecomposition of each unit's Gram matrix (k x 3 x 3)."""
+    squares, u = np.linalg.eigh(gram)
     sigma = np.sqrt(np.maximum(squares, 0.0))
     low = sigma < SINGULAR_BELOW_M_PER_RAD
     damped = np.where(low, MAX_DAMPING_M_PER_RAD ** 2
@@ -250,7 +287,7 @@ def lateral_command(omega, weights, unit_reaction, box, task=None):
         task = np.asarray(task, dtype=float)
         w = np.asarray(weights, dtype=float)
         rows = np.sign(np.asarray(unit_reaction, dtype=float))[:, None] * w
-        if np.any(rows @ task < 0.0):
+        if np.count_nonzero(rows @ task < 0.0):
             n = len(task)
             shaped, _ = solve_qp(np.eye(n), -task, rows, np.full(len(rows), _NO_BOUND),
                                  np.zeros(len(rows)), np.zeros(len(rows), dtype=bool),
@@ -268,7 +305,8 @@ def passed_task(task, box):
 def into_box(velocities, box):
     """Return (each joint's velocity clipped into the box, {'bound'} if a bound clipped one)."""
     clipped = np.clip(velocities, box.lower, box.upper)
-    return clipped, ({'bound'} if np.any(box.bounded & (clipped != velocities)) else set())
+    return clipped, ({'bound'} if np.count_nonzero(box.bounded & (clipped != velocities))
+                     else set())
 
 
 class Ramp:
@@ -284,6 +322,7 @@ class Ramp:
         self.jerk_limit = np.asarray(jerk, dtype=float)
         self.has_jerk = bool(np.any(np.isfinite(self.jerk_limit)))
         n = len(self.acceleration_limit)
+        self.reach = self.acceleration_limit * MIN_PERIOD_S     # a command's change, at most
         self.velocity = np.zeros(n)
         self.acceleration = np.zeros(n)
 
@@ -299,9 +338,8 @@ class Ramp:
         change = np.asarray(target, dtype=float) - v
         kinds = set()
         scale = 1.0
-        reach = self.acceleration_limit * dt
-        ratio = np.abs(change) / reach
-        worst = ratio.max() if ratio.size else 0.0
+        reach = self.reach
+        worst = (np.abs(change) / reach).max() if change.size else 0.0
         if worst > 1.0:
             scale = 1.0 / worst
             kinds.add('acceleration')
@@ -313,7 +351,7 @@ class Ramp:
             # joint the box has left behind brakes at the limit
             lower, upper = box.lower, box.upper
             inside = np.clip(np.clip(command, lower, upper), v - reach, v + reach)
-            if np.any(inside != command):
+            if np.count_nonzero(inside != command):
                 command = inside
                 kinds.add('bound')
         self.acceleration = (command - v) / dt
@@ -334,7 +372,7 @@ class Ramp:
             approach = (np.sqrt(allowed ** 2 + 2.0 * self.jerk_limit * np.abs(change))
                         - allowed) / np.abs(rate)
         moving = (rate != 0.0) & np.isfinite(self.jerk_limit)
-        if np.any(moving):
+        if np.count_nonzero(moving):
             high = min(high, float(np.min(up[moving])), float(np.min(approach[moving])))
             low = max(low, float(np.max(down[moving])))
         if high < scale:

@@ -149,6 +149,26 @@ def test_normal_command_moves_the_unit_along_its_normal_and_keeps_the_box():
     assert (jacobian[0] @ omega)[2] < -0.09
 
 
+def test_normal_command_is_the_bounded_least_squares_whether_a_bound_is_active_or_not():
+    # inside the position bounds the least squares is solved directly, the solver only
+    # when a bound is active: both are the QP's optimum, as the solver finds it
+    rng = np.random.default_rng(4)
+    active = 0
+    for _ in range(300):
+        jacobian = rng.normal(scale=0.3, size=(1, 3, 7))
+        rho = rng.uniform(-1.0, 1.0)
+        # velocity limits far away: no scaling after the solve, the position bounds alone
+        box = bc.velocity_box(rng.uniform(-1.0, 1.0, 7), FakeLimits(7, velocity=1e3), 0.1)
+        omega, _ = bc.normal_command(jacobian, [rho], box)
+        hessian = bc.damped_gram(jacobian[0])[0] + 1e-9 * np.eye(7)
+        gradient = -jacobian[0].T @ np.array([0.0, 0.0, -rho * bc.NORMAL_SPEED_M_S])
+        reference, _ = bc.solve_qp(hessian, gradient, np.zeros((0, 7)), np.zeros(0),
+                                   np.zeros(0), np.zeros(0, dtype=bool), box.lower, box.upper)
+        np.testing.assert_allclose(omega, reference, atol=1e-7)
+        active += bool(np.any(np.isclose(omega, box.lower) | np.isclose(omega, box.upper)))
+    assert 20 < active < 280, active     # both ways were taken
+
+
 def test_near_a_singular_pose_the_damping_sets_in_and_conflicting_units_compromise():
     singular = np.zeros((1, 3, 3))
     singular[0, 2] = [0.2, 0.0, 0.0]
@@ -193,9 +213,9 @@ def test_the_arms_check_refuses_steps_and_bounds_and_takes_ramps():
 
 
 class FakeLimits:
-    """Limits of n joints: bounds +-1 rad, 1 rad/s, 2 rad/s^2."""
+    """Limits of n joints: bounds +-1 rad, 1 rad/s (or velocity), 2 rad/s^2."""
 
-    def __init__(self, n):
+    def __init__(self, n, velocity=1.0):
         self.lower, self.upper = -np.ones(n), np.ones(n)
-        self.velocity, self.acceleration = np.ones(n), np.full(n, 2.0)
+        self.velocity, self.acceleration = np.full(n, velocity), np.full(n, 2.0)
         self.jerk = np.full(n, np.inf)
