@@ -242,8 +242,8 @@ def alone_speeds(jacobians, targets):
     gram = jacobians @ jacobians.transpose(0, 2, 1)
     speeds = []
     floor = SINGULAR_BELOW_M_PER_RAD ** 2
-    for (a, b, c, _, d, e, _, _, f), (x, y, z) in zip(gram.reshape(-1, 9).tolist(),
-                                                        targets.tolist()):
+    rows = zip(gram.reshape(-1, 9).tolist(), targets.tolist())
+    for (a, b, c, _, d, e, _, _, f), (x, y, z) in rows:
         # the adjugate of the symmetric [[a b c] [b d e] [c e f]]
         a0, a1, a2 = d * f - e * e, c * e - b * f, b * e - c * d
         a3, a4, a5 = a * f - c * c, b * c - a * e, a * d - b * b
