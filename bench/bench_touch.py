@@ -12,6 +12,10 @@ stamps, how many the system sent a command for before it sent the next frame), t
 zero commands that fell between the first and the last nonzero one (a stutter), the
 time from a touched frame's arrival to the next command's arrival (p50, p99, max) and
 the mixer's stale-data warnings.
+``--whole-body N`` gives the sim a whole-body skin of N units (``whole_body_units``, in
+``--sections`` section datagrams; ``--datagram-version 1``: one a unit) and touches the
+synthetic unit that rides on unit 11; it prints too the samples the bridge lost, the
+first touched frame to the first command, and the reflex path's CPU idle and touched.
 ``--second-system`` runs a complete second system (the default one) in another domain
 beside it; ``--busy`` adds a busy loop. ``--nice`` and ``--realtime-priority`` set the
 nodes' ``nice`` and ``realtime_priority`` (0 and 0, their defaults) and the listener's
@@ -30,10 +34,13 @@ import tempfile
 import threading
 import time
 
+from bench_sim_bridge import cpu_seconds
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.processes import Bringup, start_system
 from skin_reflex.clients.graph_client import GraphClient
+from skin_reflex.core.frame_assembly import BAD
 from skin_reflex.core.reaction import PROXIMITY_THRESHOLD_TICKS
 from skin_reflex.ros import messages, scheduling
 from skin_reflex.ros.cdr import FixedLayout
@@ -46,13 +53,13 @@ from std_srvs.srv import Trigger
 UNIT = 11
 
 
-def listen(domain, ready, stop, out, schedule):
+def listen(domain, ready, stop, out, schedule, unit=UNIT):
     """Record (arrival, touched?) of every proximity frame and (arrival, nonzero?) of commands."""
     client = GraphClient('touch_listener', env_domain_id=domain)
     client.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED)
     units = [int(u) for u in client.wait_for_message(messages.SKIN_UNITS, 30.0).data]
     frames = messages.SkinFrameReader(len(units))
-    column = units.index(UNIT)
+    column = units.index(unit)
     reader = PolledReader(client.node, 'streams')
     prox = reader.subscribe(Float32MultiArray, messages.SKIN_PROXIMITY, messages.RECORDING,
                             raw=True)
@@ -96,6 +103,17 @@ def listen(domain, ready, stop, out, schedule):
     out.put(events)
 
 
+def bridge_counts(client, name='skin_bridge'):
+    """Return a skin bridge's counters of its next /diagnostics."""
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline:
+        counters = messages.datagram_counters(
+            client.wait_for_message(messages.DIAGNOSTICS, 10.0)).get(name)
+        if counters:
+            return counters
+    return {}
+
+
 def analyse(events):
     """Return the figures of one trial's events (arrival time, kind, flag, source stamp)."""
     touched = [k for k, (_, kind, flag, _) in enumerate(events) if kind == 'frame' and flag]
@@ -116,7 +134,9 @@ def analyse(events):
     # a frame superseded by a newer one (no command of its own) from one whose command
     # only reached the listener late
     sent = sorted(events, key=lambda event: (event[3], event[1]))
+    first = [t for t, kind, flag, _ in events[touched[0]:] if kind == 'command' and flag]
     return {'touched': len(touched), 'commanded': answered_before_next(events),
+            'first_ms': (first[0] - events[touched[0]][0]) * 1e3 if first else np.nan,
             'zeros_between': zeros, 'sent_own': answered_before_next(sent),
             'p50_ms': np.percentile(delays, 50) if delays.size else np.nan,
             'p99_ms': np.percentile(delays, 99) if delays.size else np.nan,
@@ -145,15 +165,26 @@ def main():
     parser.add_argument('--busy', action='store_true', help='a busy loop beside the system')
     parser.add_argument('--separate', action='store_true',
                         help='the skin bridge and the mixer as two processes')
+    parser.add_argument('--whole-body', type=int, default=0, metavar='N',
+                        help="a whole-body skin of N units (kuka_sim's whole_body_units)")
+    parser.add_argument('--sections', type=int, default=4,
+                        help='with --whole-body: section datagrams a sample')
+    parser.add_argument('--datagram-version', type=int, default=2, choices=(1, 2))
     scheduling.add_arguments(parser, "the nodes' and the listener's")
     args = parser.parse_args()
+    sim_params = {'datagram_version': args.datagram_version}
+    unit = UNIT
+    if args.whole_body:
+        sim_params.update(whole_body_units=args.whole_body, skin_sections=args.sections)
+        unit = 16 + (UNIT - 1)        # the synthetic unit that rides on unit 11
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     domain = next_domain_id()   # held against every other run, as the tests' are
     work = tempfile.mkdtemp(prefix='bench_touch_')
     bringup = start_system(Bringup(domain, os.path.join(work, 'a')), SKIN_PORT_BASE + domain,
                            map_file=os.path.join(work, 'a.yaml'),
                            reflex_path=not args.separate,
-                           scheduling=(args.nice, args.realtime_priority))
+                           scheduling=(args.nice, args.realtime_priority),
+                           sim_params=sim_params)
     others = []
     if args.second_system:
         others.append(start_system(Bringup(domain + 50, os.path.join(work, 'b')),
@@ -163,23 +194,35 @@ def main():
             if args.busy else None)
     client = GraphClient(env_domain_id=domain)
     mixer_log = bringup.nodes['reflex_mixer' if args.separate else 'reflex_path']
+    bridge_pid = bringup.nodes['skin_bridge' if args.separate else 'reflex_path'].process.pid
+    client.subscribe(DiagnosticArray, messages.DIAGNOSTICS)
     try:
         answer = client.call(Trigger, '/pose_explorer/explore', timeout_s=600.0)
-        print(f'explore: {answer.message}', flush=True)
+        print(f'explore: {answer.message.splitlines()[0]}', flush=True)
+        client.spin_for(2.0)
+        lost0 = bridge_counts(client)
+        cpu0, wall0 = cpu_seconds(bridge_pid), time.monotonic()
+        client.spin_for(5.0)
+        print(f'idle: the reflex path process (pid {bridge_pid}) '
+              f'{100 * (cpu_seconds(bridge_pid) - cpu0) / (time.monotonic() - wall0):.0f} % '
+              'of a core', flush=True)
         touch_pub = client.node.create_publisher(String, '/kuka_sim/touch', 10)
         client.wait(lambda: touch_pub.get_subscription_count() > 0, 30.0, 'kuka_sim')
         for trial in range(1, args.trials + 1):
             ready, stop, out = (multiprocessing.Event(), multiprocessing.Event(),
                                 multiprocessing.Queue())
             listener = multiprocessing.Process(target=listen, args=(
-                domain, ready, stop, out, (args.nice, args.realtime_priority)))
+                domain, ready, stop, out, (args.nice, args.realtime_priority), unit))
             listener.start()
             ready.wait(60.0)
             client.spin_for(1.0)
             warnings0 = mixer_log.output().count('old: zero velocity')
-            touch_pub.publish(String(data=touch_yaml([UNIT], distance_mm=1.0,
+            cpu0, wall0 = cpu_seconds(bridge_pid), time.monotonic()
+            touch_pub.publish(String(data=touch_yaml([unit], distance_mm=1.0,
                                                      duration_s=args.touch_s)))
-            client.spin_for(3.0 * args.touch_s + 2.0)
+            client.spin_for(args.touch_s)
+            touched_cpu = 100 * (cpu_seconds(bridge_pid) - cpu0) / (time.monotonic() - wall0)
+            client.spin_for(2.0 * args.touch_s + 2.0)
             stop.set()
             events = out.get(timeout=60.0)
             listener.join()
@@ -195,10 +238,16 @@ def main():
                   'before the next frame was sent), '
                   f'{figures["zeros_between"]} zero commands between the nonzero ones, '
                   f'frame to next command p50 {figures["p50_ms"]:.2f} ms, p99 '
-                  f'{figures["p99_ms"]:.2f} ms, max {figures["max_ms"]:.2f} ms; '
-                  f'{warnings} stale-data warnings', flush=True)
+                  f'{figures["p99_ms"]:.2f} ms, max {figures["max_ms"]:.2f} ms; first '
+                  f'touched frame to first command {figures["first_ms"]:.2f} ms; '
+                  f'{warnings} stale-data warnings; the reflex path process '
+                  f'{touched_cpu:.0f} % of a core while touched', flush=True)
             client.call(Trigger, '/kuka_sim/release_touch')
             client.spin_for(2.0)
+        lost = {k: v - lost0.get(k, 0) for k, v in bridge_counts(client).items()}
+        print(f'the bridge over the trials: {lost.get("accepted", 0)} unit samples accepted, '
+              f'{lost.get("missing", 0)} missing, '
+              f'{sum(lost.get(k, 0) for k in BAD)} dropped', flush=True)
         bringup.check_alive()
     finally:
         if busy is not None:

@@ -65,6 +65,17 @@
     # a skin of several branches: the units (in id order) dealt out in equal blocks to these UDP
     #   ports, one skin bridge each (empty: all to skin_port) [read-only]
     skin_ports: []
+    # the skin datagrams sent: 2, a section datagram of each section's units a sample
+    #   (skin_sections); 1, a unit's own datagram, one a unit and sample (doc/datagram.md)
+    #   [read-only]
+    datagram_version: 2
+    # version 2: sections a skin_ports block is dealt into, in equal blocks of units, as a section
+    #   unit gathers a patch (0: one a port) [0 to 1000, read-only]
+    skin_sections: 0
+    # a whole-body skin of this many units: synthetic units after the URDF's, each riding on one of
+    #   them, with noise of its own (sim.whole_body; 0: the URDF's units alone) [0 to 65535,
+    #   read-only]
+    whole_body_units: 0
     # accelerometer noise (rms) [0 to 5, read-only]
     accel_noise_m_s2: 0.05
     # YAML touch script that ~/play_touch_script plays [live]

@@ -130,7 +130,8 @@ def start_plan(bringup, plan, extra=None):
 
 def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace_dir='',
                  mixer=True, initial_positions=None, lockstep=False, reflex_path=True,
-                 weight_method=None, excitation=None, scheduling=None, strict_limits=False):
+                 weight_method=None, excitation=None, scheduling=None, strict_limits=False,
+                 sim_params=None):
     """
     Start the whole system (or all but the mixer) in a Bringup; return the Bringup.
 
@@ -138,8 +139,10 @@ def start_system(bringup, port, map_file='', urdf=None, key_poses_file='', trace
     starts them by default (False: two processes).
     ``scheduling``: (nice, realtime_priority) of every node (None: the defaults, 0 and 0).
     ``strict_limits``: kuka_sim stops the arm at the first command beyond a limit.
+    ``sim_params``: more of kuka_sim's parameters (a whole-body skin, say).
     """
-    sim = {'skin_port': port, 'lockstep': lockstep, 'strict_limits': strict_limits}
+    sim = {'skin_port': port, 'lockstep': lockstep, 'strict_limits': strict_limits,
+           **(sim_params or {})}
     if urdf:
         sim['urdf'] = urdf
     if initial_positions:

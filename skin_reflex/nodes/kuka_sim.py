@@ -33,6 +33,7 @@ from skin_reflex.ros.paths import default_joint_limits, is_default_urdf
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.sim.robot import SimError, SimulatedArm
 from skin_reflex.sim.skin import SimulatedSkin, TouchScriptPlayer
+from skin_reflex.sim.whole_body import WholeBodySkin
 from skin_reflex.wire import datagram
 from skin_reflex.wire.joint_limits import joint_limits, read_limits_yaml, urdf_limits
 from skin_reflex.wire.touch import load_touch_script, touch_result_yaml, TouchScriptError
@@ -86,6 +87,12 @@ class KukaSim(Node):
         self.arm.reset(pose)
         self.skin = SimulatedSkin(self.arm, accel_noise_m_s2=p.accel_noise_m_s2,
                                   seed=p.seed)
+        if p.whole_body_units:
+            try:
+                self.skin = WholeBodySkin(self.skin, p.whole_body_units, p.seed)
+            except ValueError as err:
+                self.arm.close()
+                raise StartupError(f'whole_body_units: {err}') from None
         self.skin.update()
         self.lock = threading.Lock()
         self.last_command = np.zeros(self.arm.n_joints)
@@ -103,11 +110,27 @@ class KukaSim(Node):
         ports = list(p.skin_ports) or [p.skin_port]
         if not all(0 < port < 65536 for port in ports):
             raise StartupError(f'skin_ports must be UDP ports, got {ports}')
-        n_units = len(self.skin.su_ids)
-        skin_targets = [(p.skin_address, ports[k * len(ports) // n_units])
-                        for k in range(n_units)]
-        # one datagram a unit and step, all sent in one system call
-        self.datagrams = datagram.DatagramBatch(self.skin.su_ids)
+        su_ids = self.skin.su_ids
+        port_of = [ports[k * len(ports) // len(su_ids)] for k in range(len(su_ids))]
+        if p.datagram_version == 1:
+            # one datagram a unit and step
+            self.datagrams = datagram.DatagramBatch(su_ids)
+            skin_targets = [(p.skin_address, port) for port in port_of]
+        else:
+            # one section datagram a section and step, each section within one port's block
+            sections, skin_targets = [], []
+            for port in dict.fromkeys(ports):
+                block = [u for u, at in zip(su_ids, port_of) if at == port]
+                count = min(p.skin_sections or 1, len(block))
+                for k in range(count):
+                    part = block[k * len(block) // count:(k + 1) * len(block) // count]
+                    sections.append((len(sections), part))
+                    skin_targets.append((p.skin_address, port))
+            if any(len(units) > datagram.SECTION_MAX_UNITS for _, units in sections):
+                raise StartupError(f'a section holds at most {datagram.SECTION_MAX_UNITS} '
+                                   'units: give skin_sections')
+            self.datagrams = datagram.SectionBatch(sections)
+        # all sent in one system call
         try:
             self.sender = DatagramSender(self.socket, self.datagrams, skin_targets)
         except OSError as err:
@@ -136,10 +159,16 @@ class KukaSim(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, messages.DIAGNOSTICS, 10)
         self.diag_timer = self.create_timer(1.0, self.publish_diagnostics)
         self.script_srv = self.create_service(Trigger, '~/play_touch_script', self.on_script)
+        ids = self.skin.su_ids
+        units = (f'{ids}' if not p.whole_body_units else
+                 f'{ids[:self.skin.real]} and synthetic {ids[self.skin.real]}..{ids[-1]}')
+        sent = ('version 1, one a unit' if p.datagram_version == 1 else
+                f'version 2, {len(self.datagrams.rows)} section'
+                f'{"s" if len(self.datagrams.rows) > 1 else ""}')
         self.get_logger().info(
-            f'from {p.urdf}: {len(joints)} joints {joints}, {len(self.skin.su_ids)} skin '
-            f'units {self.skin.su_ids}, skin datagrams to {p.skin_address} port'
-            f'{"s" if len(ports) > 1 else ""} {", ".join(str(port) for port in ports)}')
+            f'from {p.urdf}: {len(joints)} joints {joints}, {len(ids)} skin units {units}, '
+            f'skin datagrams to {p.skin_address} port{"s" if len(ports) > 1 else ""} '
+            f'{", ".join(str(port) for port in ports)} ({sent})')
         self.running = True
         self.loop_thread = threading.Thread(target=self.loop, daemon=True)
         self.loop_thread.start()

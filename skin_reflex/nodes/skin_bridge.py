@@ -16,6 +16,7 @@ import select
 import socket
 import threading
 import time
+import traceback
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
@@ -36,6 +37,8 @@ from std_msgs.msg import UInt16MultiArray
 OTHERS_PER_SECOND = 10_000
 # the skin's datagrams read in one go before they are decoded (under the lock, once)
 MAX_BATCH = 256
+# the longest datagram read whole: UDP's largest (a section of 4000 units is 48,022 bytes)
+MAX_DATAGRAM = 65536
 
 
 class SkinBridge(Node):
@@ -83,7 +86,8 @@ class SkinBridge(Node):
         # sender fills that socket's queue, not the skin's (see others_loop)
         self.skin_socket = None
         # the skin's socket is read by recvmmsg where there is one: a batch a system call
-        self.receiver = DatagramReceiver(MAX_BATCH) if RECVMMSG is not None else None
+        self.receiver = DatagramReceiver(MAX_BATCH, MAX_DATAGRAM) if RECVMMSG is not None \
+            else None
         self.old_sockets = []
         self.listen_drops = 0
         self.diag_timer = self.create_timer(1.0, self.publish_diagnostics)
@@ -171,7 +175,7 @@ class SkinBridge(Node):
                 return [(self.receiver.datagram(k), self.sender) for k in range(count)]
             while len(batch) < limit:
                 try:
-                    batch.append(sock.recvfrom(256))
+                    batch.append(sock.recvfrom(MAX_DATAGRAM))
                 except BlockingIOError:     # none left
                     break
         except OSError:
@@ -207,23 +211,31 @@ class SkinBridge(Node):
         frames = self.frames
         try:
             with self.lock:
+                skin = []           # the skin's datagrams, taken together
                 for data, sender in batch:
-                    if sender != self.sender and self.foreign(sender, now):
-                        self.counters['received'] += 1
-                        self.counters['foreign_sender'] += 1
-                        continue
-                    fields = frames.decode(data)
-                    if fields is None:
-                        continue
                     if sender != self.sender:
-                        self.adopt_sender(sender)
-                    self.sender_seen_s = now
-                    frames.take(fields, now)
-        except Exception:  # noqa: B902  the context may go away while shutting down
-            if self.running and rclpy.ok():
-                raise
-            return False
+                        if self.foreign(sender, now):
+                            self.counters['received'] += 1
+                            self.counters['foreign_sender'] += 1
+                            continue
+                        if frames.readable(data):
+                            # a new skin from its first datagram that can be read
+                            self.take_skin(skin, now)
+                            skin = []
+                            self.adopt_sender(sender)
+                    skin.append(data)
+                self.take_skin(skin, now)
+        except Exception:  # noqa: B902  one bad read must not end the skin's frames
+            if not (self.running and rclpy.ok()):
+                return False      # the context went away while shutting down
+            self.get_logger().error(f'datagrams not taken:\n{traceback.format_exc()}',
+                                    throttle_duration_sec=2.0)
         return True
+
+    def take_skin(self, datagrams, now):
+        """Hand the skin's datagrams to the frames (lock held); one read is a sign of life."""
+        if self.frames.take_datagrams(datagrams, now):
+            self.sender_seen_s = now
 
     def foreign(self, sender, now):
         """Return True when a datagram from sender (not the skin's) is to be dropped."""

@@ -14,6 +14,7 @@ from chain_arm import ARM, publish_joint_states
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
+from skin_reflex.core.frame_assembly import BAD
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import datagram_counters
 from skin_reflex.ros.messages import to_multiarray
@@ -50,6 +51,25 @@ def mutations(rng, good, count):
             yield body + datagram._CRC.pack(datagram._crc(body))
 
 
+def section_mutations(rng, good, count):
+    """Yield count section datagrams: mutated as mutations() does, and good-CRC nonsense."""
+    for n, data in enumerate(mutations(rng, good, count)):
+        if n % 4 != 3:
+            yield data
+            continue
+        # a readable header with nonsense in it: N, ids (twice, unknown), values
+        units = rng.randrange(0, 40)
+        header = (datagram.MAGIC + bytes([rng.choice((2, 2, 3)), 0])
+                  + rng.getrandbits(16).to_bytes(2, 'little')
+                  + rng.getrandbits(32).to_bytes(4, 'little')
+                  + rng.getrandbits(64).to_bytes(8, 'little')
+                  + rng.choice((units, units, rng.getrandbits(16))).to_bytes(2, 'little'))
+        samples = b''.join(
+            rng.choice((3, 7, 11, 99, 7)).to_bytes(2, 'little')
+            + bytes(rng.getrandbits(8) for _ in range(10)) for _ in range(units))
+        yield header + samples + datagram._CRC.pack(datagram._crc(header + samples))
+
+
 def bridge_counters(client, timeout_s=5.0):
     """Return the bridge's counters of its next /diagnostics (kuka_sim publishes there too)."""
     deadline = time.monotonic() + timeout_s
@@ -72,10 +92,16 @@ def test_fuzzed_datagrams_are_each_counted_and_the_real_units_keep_coming(graph,
         60.0, 'the real units')
     rng = random.Random(SEED)
     good = datagram.encode_fields(7, 1, 10**6, 10, -20, 256, 400, 2512)
+    good_section = datagram.encode_section(0, 1, 10**6, [3, 7, 11],
+                                           np.tile([10, -20, 256], (3, 1)),
+                                           np.array([30, 400, 30]), np.full(3, 2512))
     fuzzer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sent = 0
     try:
-        for data in mutations(rng, good, 8000):
+        # both versions, one after the other, as a skin of both kinds would send them
+        for data in (d for pair in zip(mutations(rng, good, 4000),
+                                       section_mutations(rng, good_section, 4000))
+                     for d in pair):
             fuzzer.sendto(data, ('127.0.0.1', port))
             sent += 1
             if sent % 200 == 0:
@@ -85,12 +111,11 @@ def test_fuzzed_datagrams_are_each_counted_and_the_real_units_keep_coming(graph,
     frames = client.counts[messages.SKIN_PROXIMITY]
     client.spin_for(2.0)
     counters = bridge_counters(client)
-    bad = sum(counters[k] for k in ('short', 'long', 'checksum', 'magic', 'version',
-                                    'out_of_range', 'unknown_unit', 'out_of_order', 'jump',
-                                    'foreign_sender'))
-    # each datagram counted once: the sim's and the fuzzer's together
+    bad = sum(counters[k] for k in BAD)
+    # each unit sample counted once: the sim's and the fuzzer's together
     assert counters['received'] == counters['accepted'] + counters['discovery'] + bad
     assert bad >= 0.95 * sent, (bad, sent, counters)
+    assert counters['section_datagrams'] > 4000           # the sim's and the fuzzer's
     assert client.counts[messages.SKIN_PROXIMITY] > frames + 500     # real frames go on
     prox = messages.from_multiarray(client.latest[messages.SKIN_PROXIMITY], ('unit',))
     assert prox.shape == (15,)

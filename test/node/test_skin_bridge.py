@@ -11,6 +11,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
 from skin_reflex.bringup.processes import NodeProcess
+from skin_reflex.core.frame_assembly import SECTION_TIMEOUT_S
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import datagram_counters
 from skin_reflex.ros.messages import from_multiarray
@@ -262,8 +263,52 @@ def test_values_outside_the_sensors_range_and_other_versions_are_counted(bridge)
     stamp = int(time.monotonic() * 1e6)
     bridge.send(raw_sample(7, bridge.sequence[7] + 1, stamp, accel=(2000, 0, 0)))
     bridge.send(raw_sample(7, bridge.sequence[7] + 1, stamp, prox=65535))
-    bridge.send(raw_sample(7, bridge.sequence[7] + 1, stamp, version=2))
+    bridge.send(raw_sample(7, bridge.sequence[7] + 1, stamp, version=3))   # 2 is a section's
     bridge.client.wait(lambda: bridge.diagnostics()[0]['out_of_range']
                        - before['out_of_range'] == 2, 5.0, 'two out of range')
     after, _ = bridge.diagnostics()
     assert after['version'] - before['version'] == 1 and after['magic'] == before['magic']
+
+
+def test_a_section_datagram_and_version_1_on_one_port_make_one_frame_and_bad_ones_are_counted(
+        bridge):
+    # units 3 and 11 have sent version 1 so far: a section is followed once that has been
+    # quiet for SECTION_TIMEOUT_S (before, their samples in it are another section's)
+    bridge.client.spin_for(SECTION_TIMEOUT_S + 0.1)
+    before, _ = bridge.diagnostics()
+    count = bridge.client.counts[messages.SKIN_PROXIMITY]
+    start = max(bridge.sequence[3], bridge.sequence[11])
+    for k in range(1, 4):
+        sequence = start + k
+        # units 3 and 11 in section 5's datagram, 7 in its own, one after the other
+        section = datagram.encode_section(
+            5, sequence, int(time.monotonic() * 1e6), [3, 11],
+            np.array([[10 + k, -20, 256], [11, -20, 256 - k]]), np.array([600 + k, 700]),
+            np.array([2512, 2500]))
+        bridge.send(section)
+        bridge.send(bridge.sample(7, accel=(12 + k, -20, 256), prox=650))
+    bridge.client.wait_for_message(messages.SKIN_PROXIMITY, 10.0, after=count)
+    bridge.client.spin_for(0.1)
+    prox = from_multiarray(bridge.client.latest[messages.SKIN_PROXIMITY], ('unit',))
+    assert prox.tolist() == [603, 650, 700]           # rows 3, 7, 11
+    # a section datagram with a bad CRC: its 2 units' samples dropped as checksum
+    corrupt = bytearray(datagram.encode_section(5, 99, 0, [3, 11], np.zeros((2, 3)),
+                                                np.array([30, 30]), np.array([2500, 2500])))
+    corrupt[21] ^= 0x01
+    bridge.send(bytes(corrupt))
+    bridge.client.spin_for(0.2)
+    bridge.client.wait(lambda: bridge.diagnostics()[0]['checksum'] - before['checksum'] == 2,
+                       5.0, 'the two samples counted')
+    after, _ = bridge.diagnostics()
+    assert after['section_datagrams'] - before['section_datagrams'] == 4
+    changed = {k: after[k] - before[k] for k in after if after[k] != before[k]}
+    # (the first section's two samples may be a jump from what the tests above left of
+    # units 3 and 11: a clock and a counter of their own)
+    assert changed['accepted'] >= 7 and 'other_section' not in changed, str(changed)
+    assert changed['received'] == 3 * 2 + 3 + 2, str(changed)     # in unit samples
+    assert 'units [3, 11] now come in section 5 (were in version 1 datagrams' in \
+        bridge.bringup.nodes['skin_bridge'].output()
+    # and back to version 1, once section 5 has been quiet as long
+    bridge.sequence[3] = bridge.sequence[11] = start + 3
+    bridge.client.spin_for(SECTION_TIMEOUT_S + 0.1)
+    bridge.goes_on_working()

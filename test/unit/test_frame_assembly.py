@@ -115,3 +115,103 @@ def test_a_backlog_read_late_is_discovered_whole_not_from_its_first_datagrams():
     for k in range(10 * len(all_units)):
         send(assembly, all_units[k % 15], 2 + k // 15, 1.5)
     assert units == [all_units]
+
+
+# --- version 2: section datagrams -----------------------------------------------------------
+
+def section(number, sequence, now, units, prox=None, accel=None, temp=None, stamp_us=None):
+    """Return a section datagram of units (ids), every unit's sample as given or at rest."""
+    n = len(units)
+    return datagram.encode_section(
+        number, sequence, int(now * 1e6) if stamp_us is None else stamp_us, units,
+        np.tile([0, 0, 256], (n, 1)) if accel is None else np.asarray(accel),
+        np.full(n, 30) if prox is None else np.asarray(prox),
+        np.full(n, 2500) if temp is None else np.asarray(temp))
+
+
+def test_a_section_datagram_is_a_frame_of_its_units_counted_as_unit_samples():
+    assembly, frames, _ = assembler()
+    for k in range(1, 4):
+        assert assembly.take_datagrams([section(0, k, 1.0 + k * 1e-3, [11, 3, 7],
+                                                prox=[30, 30, 400])], 1.0 + k * 1e-3) == 1
+    assert len(frames) == 3
+    np.testing.assert_allclose(frames[-1][1], [30, 400, 30])      # rows in unit order
+    c = assembly.counters
+    assert (c['received'], c['accepted'], c['section_datagrams'], c['missing']) == (9, 9, 3, 0)
+
+
+def test_both_versions_on_one_port_make_one_frame():
+    assembly, frames, _ = assembler()
+    for k in range(1, 4):
+        now = 1.0 + k * 1e-3
+        v1 = datagram.encode_fields(11, k, int(now * 1e6), 0, 0, 256, 500, 2500)
+        assembly.take_datagrams([section(4, k, now, [3, 7]), v1], now)
+    assert len(frames) == 3 and frames[-1][1].tolist() == [30, 30, 500]
+    assert assembly.counters['accepted'] == 9 and assembly.counters['received'] == 9
+
+
+def test_what_is_wrong_with_one_unit_costs_that_units_sample_alone():
+    assembly, frames, _ = assembler()
+    assembly.take_datagrams([section(0, 1, 1.0, [3, 7, 11])], 1.0)
+    c = assembly.counters
+    # 7 beyond its proximity range, 99 unknown: 3 and 11 still taken
+    assembly.take_datagrams([section(0, 2, 1.001, [3, 7, 11, 99], prox=[30, 2000, 30, 30])],
+                            1.001)
+    assert (c['out_of_range'], c['unknown_unit'], c['accepted']) == (1, 1, 5)
+    # 3 twice: neither sample is trusted
+    assembly.take_datagrams([section(0, 3, 1.002, [3, 7, 3, 11])], 1.002)
+    assert c['duplicate_unit'] == 2 and c['accepted'] == 7
+    assembly.take_datagrams([section(0, 4, 1.003, [3, 7, 11])], 1.003)
+    # (7's sample of datagram 2, beyond its range, and 3's of datagram 3, twice, as in
+    # version 1: a dropped sample is one the unit's sequence then misses)
+    assert c['missing'] == 2
+    assert c['received'] == 3 + 4 + 4 + 3 == c['accepted'] + c['out_of_range'] + \
+        c['unknown_unit'] + c['duplicate_unit']
+    # a datagram that cannot be read whole: its 3 units' samples lost, counted as such
+    bad = bytearray(section(0, 5, 1.004, [3, 7, 11]))
+    bad[25] ^= 0x10
+    assert assembly.take_datagrams([bytes(bad)], 1.004) == 0
+    assert c['checksum'] == 3 and c['received'] == 17
+
+
+def test_a_unit_of_another_section_is_dropped_while_its_own_sends_and_followed_after():
+    assembly, frames, quiet = assembler()
+    logger = assembly.logger
+    assembly.take_datagrams([section(0, 1, 1.0, [3, 7]), section(1, 1, 1.0, [11])], 1.0)
+    assembly.take_datagrams([section(0, 2, 1.001, [3, 7]), section(1, 2, 1.001, [11, 7])],
+                            1.001)
+    assert assembly.counters['other_section'] == 1 and not logger.lines
+    # section 0 loses unit 7 for good (its TSU rewired): section 1's is followed once it was
+    # quiet in section 0 for SECTION_TIMEOUT_S
+    for k in range(3, 700):
+        now = 1.0 + k * 1e-3
+        assembly.take_datagrams([section(0, k, now, [3], prox=[30 + k % 2]),
+                                 section(1, k, now, [11, 7], prox=[30 + k % 2, 600 + k % 2])],
+                                now)
+    assert any('units [7] now come in section 1 (were in section 0' in line
+               for line in logger.lines)
+    # (its sample a frame behind the others': it came back after the frame had begun)
+    assert frames[-1][1].tolist() == [31, 600, 31]
+
+
+def test_a_silent_section_makes_its_units_rows_nan():
+    assembly, frames, _ = assembler()
+    for k in range(1, 200):
+        now = 1.0 + k * 1e-3
+        datagrams = [section(0, k, now, [3, 11])]
+        if k < 50:
+            datagrams.append(section(1, k, now, [7]))
+        assembly.take_datagrams(datagrams, now)
+    _, prox, _ = frames[-1]
+    assert np.isnan(prox[1]) and not np.isnan(prox[[0, 2]]).any()
+    health = {unit: dead for unit, dead, _ in assembly.unit_health(1.2)}
+    assert health == {3: False, 7: True, 11: False}
+
+
+def test_units_are_discovered_from_section_datagrams_too():
+    assembly, frames, units = assembler(su_ids=None)
+    for k in range(1, 20):
+        now = 1.0 + 0.02 * k
+        assembly.take_datagrams([section(0, k, now, [11, 3]), section(1, k, now, [7])], now)
+    assert units == [[3, 7, 11]] and frames
+    assert assembly.counters['discovery'] + assembly.counters['accepted'] == 3 * 19

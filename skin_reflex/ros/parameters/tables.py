@@ -57,6 +57,15 @@ KUKA_SIM = (
     Param('skin_ports', [], 'a skin of several branches: the units (in id order) dealt out '
           'in equal blocks to these UDP ports, one skin bridge each (empty: all to '
           'skin_port)', read_only=True, list_type=INTEGER_ARRAY),
+    Param('datagram_version', 2, 'the skin datagrams sent: 2, a section datagram of '
+          "each section's units a sample (skin_sections); 1, a unit's own datagram, one a "
+          'unit and sample (doc/datagram.md)', read_only=True, choices=(1, 2)),
+    Param('skin_sections', 0, 'version 2: sections a skin_ports block is dealt into, in '
+          'equal blocks of units, as a section unit gathers a patch (0: one a port)',
+          (0, 1000), read_only=True),
+    Param('whole_body_units', 0, 'a whole-body skin of this many units: synthetic units '
+          "after the URDF's, each riding on one of them, with noise of its own "
+          "(sim.whole_body; 0: the URDF's units alone)", (0, 65535), read_only=True),
     Param('accel_noise_m_s2', 0.05, 'accelerometer noise (rms)', (0.0, 5.0), read_only=True),
     Param('touch_script', '', 'YAML touch script that ~/play_touch_script plays'),
     Param('seed', 0, 'noise seed', (0, 2**31 - 1), read_only=True),
