@@ -143,6 +143,7 @@ class Mixer:
         # the command a real arm accepts: the joints' limits (a JointLimits per command
         # order, from limits_for), their positions, the ramp, a task
         self.limits_for = None      # callable: robot joint names -> JointLimits (raises)
+        self.limits_said = None     # the limits' problem the log has said already
         self.limits = self.limits_problem = None
         self.limits_names = None
         self.ramp = None
@@ -568,7 +569,9 @@ class Mixer:
                 self.limits = self.limits_for(list(names))
             except ValueError as err:
                 self.limits_problem = str(err)
-                self.logger.error(f'no motion: {err}')
+                if self.limits_problem != self.limits_said:     # said once
+                    self.logger.error(f'no motion: {err}')
+                    self.limits_said = self.limits_problem
             if self.limits is not None and (self.ramp is None or len(self.ramp.velocity)
                                             != len(names)):
                 self.ramp = bounded_command.Ramp(self.limits.acceleration, self.limits.jerk)

@@ -184,6 +184,7 @@ class ReflexMixer(Node):
         except ValueError as err:
             problem = str(err)
             self.get_logger().error(f'no motion: {problem}')
+            self.mixer.limits_said = problem
 
             def refuse(joints):
                 raise ValueError(problem)

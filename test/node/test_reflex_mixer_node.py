@@ -949,3 +949,49 @@ def test_a_mixer_that_shuts_down_while_commanding_the_arm_stops_it_first(graph, 
     # its own
     assert not np.any(commands[-1]), commands[-3:]
     bringup.nodes.pop(ns).stop()
+
+
+@pytest.mark.parametrize('case', ['missing', 'malformed', 'other_joints'])
+def test_a_joint_limits_file_that_cannot_serve_is_said_in_one_line_and_nothing_moves(
+        graph, tmp_path, case):
+    bringup, client = graph
+    path = tmp_path / 'joint_limits.yaml'
+    says = {'missing': f'cannot read joint_limits_file {path}: No such file',
+            'malformed': 'not valid YAML',
+            'other_joints': "names joints ['elbow']"}[case]
+    if case == 'malformed':
+        path.write_text('joint_limits: {{{\n')
+    elif case == 'other_joints':
+        path.write_text('joint_limits:\n  elbow:\n    has_acceleration_limits: true\n'
+                        '    max_acceleration: 1.0\n')
+    ns = f'/limits_{case}'
+    stop_states = publish_joint_states(client, ns)
+    node = bringup.nodes[ns] = NodeProcess(
+        'reflex_mixer', {**ARM, 'joints': JOINTS, 'modalities': ['proximity'],
+                         'joint_limits_file': str(path), 'stale_timeout_s': 0.5,
+                         'tile_timeout_s': 60.0},
+        bringup.env, bringup.log_dir, use_sim_time=False, name='reflex_mixer', namespace=ns)
+    pub = stand_in_publishers(client, ns)
+    commands = []
+    client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
+                     on_message=lambda msg: commands.append(np.array(msg.data)))
+    pub[messages.SKIN_UNITS].publish(to_multiarray(np.array(UNITS), ('unit',),
+                                                   UInt16MultiArray))
+    pub[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
+    pub[messages.ACTIVE_TILE_INFO].publish(String(data=info_yaml()))
+    touched = to_multiarray(np.array([400.0, 0.0, 0.0]), ('unit',))
+    try:
+        deadline = time.monotonic() + 30.0
+        while 'no motion: ' not in node.output() or says not in node.output():
+            assert time.monotonic() < deadline, node.output()
+            pub[messages.SKIN_PROXIMITY].publish(touched)
+            client.spin_for(0.005)
+        for _ in range(200):                 # a touch of 1 s more: still nothing moves
+            pub[messages.SKIN_PROXIMITY].publish(touched)
+            client.spin_for(0.005)
+        assert not any(np.any(c) for c in commands), commands[-3:]
+        assert node.output().count(says) == 1, node.output()
+        assert node.alive()
+    finally:
+        stop_states.set()
+        bringup.nodes.pop(ns).stop()

@@ -139,3 +139,31 @@ def test_a_task_goes_on_beside_a_touch_and_stops_when_it_goes_silent(strict_syst
     assert not any(counts.values()), (counts, bringup.nodes['kuka_sim'].output()[-3000:])
     assert_ramped(client)
     bringup.check_alive()
+
+
+def conflicting_pair(model, pose):
+    """Return the two units whose evasions alone turn the joints most against each other."""
+    jacobians, _ = model.unit_readings(model.joint_names, pose)
+    alone = {}
+    for unit, jacobian in zip(model.su_ids, jacobians):
+        omega = np.linalg.lstsq(jacobian, [0.0, 0.0, -1.0], rcond=None)[0]
+        if np.linalg.norm(jacobian[2]) > 0.05:          # a unit the joints can move away
+            alone[unit] = omega / np.linalg.norm(omega)
+    pairs = [(float(alone[a] @ alone[b]), a, b) for a in alone for b in alone if a < b]
+    return min(pairs)
+
+
+def test_two_touches_that_conflict_move_neither_unit_into_its_hand(strict_system):
+    bringup, client, trials, start, upper = strict_system
+    cosine, first, second = conflicting_pair(RobotModel(URDF.read_text()), positions(client))
+    assert cosine < -0.5, (cosine, first, second)      # their evasions pull apart
+    count = len(client.commands)
+    moved = trials.touch([first, second], duration_s=0.5)
+    # a compromise: neither moves toward its hand (each hand 1 mm away: it would be
+    # touched), and the command keeps every limit
+    assert max(moved.values()) * 1000.0 < 0.5, (moved, cosine)
+    assert np.any(np.array(client.commands[count:])), 'the touches were commanded'
+    counts = client.sim_limits.counts()
+    assert not any(counts.values()), (counts, bringup.nodes['kuka_sim'].output()[-3000:])
+    assert_ramped(client)
+    bringup.check_alive()
