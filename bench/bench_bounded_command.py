@@ -7,7 +7,8 @@ For 7 joints with 3 touched units and for 50 joints with 10 touched, at random p
 inside the bounds and near them: the box, normal_command without and with a task, and the
 ramp. Prints the median and p99 in microseconds. ``--solvers``: the QP alone (a box and k
 rows, as the task's), by DAQP (the one used) and by ProxQP (``proxsuite``, if installed:
-pip install proxsuite==0.8.0).
+pip install proxsuite==0.8.0); and the box QP of the no-task problem by DAQP and by a
+small active-set solver of our own (``box_qp``).
 """
 
 import argparse
@@ -77,6 +78,66 @@ def solvers(reps, rng):
         print(f'| {n} | {k} | ProxQP | {np.median(us):.1f} | {np.percentile(us, 99):.1f} |')
 
 
+def box_qp(hessian, gradient, lower, upper, iterations=50):
+    """
+    Return the x minimising x'Hx/2 + g'x within lower <= x <= upper (H > 0): our own solver.
+
+    A primal active set: solve on the free variables with the others at their bounds;
+    bound every variable that leaves its box; free the one bound variable whose gradient
+    pulls it inside the most; until neither happens (the KKT conditions hold).
+    """
+    n = len(gradient)
+    at_lower, at_upper = np.zeros(n, bool), np.zeros(n, bool)
+    x = np.zeros(n)
+    for _ in range(iterations):
+        fixed = at_lower | at_upper
+        x = np.where(at_lower, lower, np.where(at_upper, upper, 0.0))
+        free = ~fixed
+        if free.any():
+            rhs = -(gradient[free] + hessian[np.ix_(free, fixed)] @ x[fixed])
+            x[free] = np.linalg.solve(hessian[np.ix_(free, free)], rhs)
+        below, above = free & (x < lower - 1e-12), free & (x > upper + 1e-12)
+        if below.any() or above.any():
+            at_lower |= below
+            at_upper |= above
+            continue
+        pull = hessian @ x + gradient
+        inward = np.where(at_lower, -pull, 0.0) + np.where(at_upper, pull, 0.0)
+        if inward.max() <= 1e-12:
+            return x
+        k = int(np.argmax(inward))
+        at_lower[k] = at_upper[k] = False
+    return x
+
+
+def own_solver(reps, rng):
+    """Print the box QP (the no-task problem) by DAQP and by box_qp, and how they differ."""
+    print('| variables | solver | median us | p99 us | largest difference from DAQP |')
+    print('|---|---|---|---|---|')
+    for n in (7, 50):
+        problems = []
+        for _ in range(reps):
+            jacobian = rng.normal(scale=0.3, size=(3 * (3 if n == 7 else 10), n))
+            hessian = jacobian.T @ jacobian + 1e-4 * np.eye(n)
+            gradient = -jacobian.T @ rng.normal(scale=0.05, size=len(jacobian))
+            bound = rng.uniform(0.0, 0.5, n)
+            problems.append((hessian, gradient, -bound, bound))
+        for name, solve in (('DAQP', lambda h, g, lo, up: bc.solve_qp(
+                h, g, np.zeros((0, n)), np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool),
+                lo, up)[0]), ('own active set', box_qp)):
+            times, answers = [], []
+            for problem in problems:
+                t0 = time.perf_counter()
+                answers.append(solve(*problem))
+                times.append(time.perf_counter() - t0)
+            if name == 'DAQP':
+                reference = answers
+            worst = max(float(np.max(np.abs(a - b))) for a, b in zip(answers, reference))
+            us = np.array(times) * 1e6
+            print(f'| {n} | {name} | {np.median(us):.1f} | {np.percentile(us, 99):.1f} | '
+                  f'{worst:.1e} |')
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--frames', type=int, default=5000)
@@ -93,6 +154,8 @@ def main():
     if args.solvers:
         print()
         solvers(args.frames, rng)
+        print()
+        own_solver(args.frames, rng)
 
 
 if __name__ == '__main__':

@@ -18,7 +18,7 @@ import socket
 import tempfile
 import time
 
-from bench_sim_bridge import bridge_counters, cpu_seconds
+from bench_sim_bridge import bridge_counters, cpu_seconds, next_bridge_counters
 from diagnostic_msgs.msg import DiagnosticArray
 from skin_reflex.bringup.domains import next_domain_id
 from skin_reflex.bringup.processes import Bringup
@@ -52,10 +52,10 @@ def flood(port, seconds, rate, sent):
 
 def window(client, seconds):
     """Return the bridge's counter changes and the frames heard over a span of wall time."""
-    c0 = bridge_counters(client.wait_for_message(messages.DIAGNOSTICS, 5.0))
+    c0 = next_bridge_counters(client)
     frames0, t0 = client.counts[messages.SKIN_PROXIMITY], time.monotonic()
     client.spin_for(seconds)
-    c1 = bridge_counters(client.wait_for_message(messages.DIAGNOSTICS, 5.0))
+    c1 = next_bridge_counters(client)
     delta = {k: c1[k] - c0[k] for k in c0}
     delta['heard'] = client.counts[messages.SKIN_PROXIMITY] - frames0
     delta['wall_s'] = time.monotonic() - t0

@@ -50,6 +50,15 @@ def bridge_counters(msg):
     return datagram_counters(msg).get('skin_bridge')
 
 
+def next_bridge_counters(client, timeout_s=10.0):
+    """Return the skin bridge's counters of its next /diagnostics (other nodes' come too)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        counters = bridge_counters(client.wait_for_message('/diagnostics', timeout_s))
+        if counters is not None or time.monotonic() > deadline:
+            return counters
+
+
 def cpu_seconds(pid):
     """Return the CPU time (user + system, every thread) of a process, from /proc."""
     with open(f'/proc/{pid}/stat', encoding='ascii') as stream:
@@ -62,7 +71,7 @@ class Phase:
 
     def __init__(self, client, label, bringup):
         self.client, self.label, self.bringup = client, label, bringup
-        self.c0 = bridge_counters(client.wait_for_message('/diagnostics', 5.0))
+        self.c0 = next_bridge_counters(client)
         self.s0, self.t0 = stamp_to_s(client.latest['/clock'].clock), time.monotonic()
         self.cpu0 = self.cpu()
 
@@ -72,7 +81,7 @@ class Phase:
         return cpu
 
     def report(self):
-        c1 = bridge_counters(self.client.wait_for_message('/diagnostics', 5.0))
+        c1 = next_bridge_counters(self.client)
         s1, t1 = stamp_to_s(self.client.latest['/clock'].clock), time.monotonic()
         c0 = self.c0
         wall, sim = t1 - self.t0, s1 - self.s0
