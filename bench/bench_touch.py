@@ -56,9 +56,14 @@ UNIT = 11
 def listen(domain, ready, stop, out, schedule, unit=UNIT):
     """Record (arrival, touched?) of every proximity frame and (arrival, nonzero?) of commands."""
     client = GraphClient('touch_listener', env_domain_id=domain)
-    client.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED)
-    units = [int(u) for u in client.wait_for_message(messages.SKIN_UNITS, 30.0).data]
-    frames = messages.SkinFrameReader(len(units))
+    # the unit list of the bridge that has the unit (a skin of branches: one each)
+    lists = []
+    client.subscribe(UInt16MultiArray, messages.SKIN_UNITS, messages.LATCHED,
+                     on_message=lists.append)
+    client.wait(lambda: any(unit in msg.data for msg in lists), 30.0, f'unit {unit} listed')
+    msg = next(msg for msg in lists if unit in msg.data)
+    units = [int(u) for u in msg.data]
+    frames = messages.SkinFrameReader(len(units), msg.layout.dim[0].label)
     column = units.index(unit)
     reader = PolledReader(client.node, 'streams')
     prox = reader.subscribe(Float32MultiArray, messages.SKIN_PROXIMITY, messages.RECORDING,
@@ -77,11 +82,14 @@ def listen(domain, ready, stop, out, schedule, unit=UNIT):
                 now = time.monotonic()
                 taken = sub.take_with_info()
                 while taken is not None:
-                    events.append((now, kind, flag(taken[0]), taken[1]['source_timestamp']))
+                    value = flag(taken[0])
+                    if value is not None or kind == 'command':   # (another branch's frame)
+                        events.append((now, kind, value, taken[1]['source_timestamp']))
                     taken = sub.take_with_info()
 
     def touched(raw):
-        return bool(frames.read(raw, ('unit',))[column] > PROXIMITY_THRESHOLD_TICKS)
+        values = frames.decode(raw, ('unit',))     # None: a frame of another bridge
+        return None if values is None else bool(values[column] > PROXIMITY_THRESHOLD_TICKS)
 
     def moving(raw):
         fields = command_layout.decode(raw)

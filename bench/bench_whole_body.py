@@ -13,7 +13,8 @@ reflex_mixer. A listener process takes every proximity frame and every command a
 arrive. Printed per run: the samples the bridges lost (missing) and dropped, the reflex
 path's CPU (the process; with four bridges, the bridges' and the mixer's sum) idle and
 while a unit is touched, how many touched frames got a nonzero command before the next
-frame (at the listener), and the first touched frame to the first nonzero command.
+frame (at the listener, and by the publishers' source stamps: sent before the next frame
+was sent), and the first touched frame to the first nonzero command.
 
     .venv/bin/python bench/bench_whole_body.py [--units 1260] [--sections 4]
         [--versions 1 2] [--rounds 1] [--seconds 10] [--touch-s 0.5] [--bridges 1]
@@ -126,8 +127,10 @@ def run(args, version, work):
              else '1 section a bridge') \
         if version == 2 else 'one datagram a unit'
     answered = (f'{figures["commanded"]} of {figures["touched"]} touched frames commanded '
-                f'before the next ({100 * figures["commanded"] / figures["touched"]:.1f} %), '
-                f'first command {figures["first_ms"]:.2f} ms after the first touched frame'
+                f'before the next ({100 * figures["commanded"] / figures["touched"]:.1f} %; '
+                f'by the source stamps, {100 * figures["sent_own"] / figures["touched"]:.1f} % '
+                'sent a command before the next frame was sent), first command '
+                f'{figures["first_ms"]:.2f} ms after the first touched frame'
                 if figures else 'no touched frame reached the listener')
     print(f'{args.units} units, version {version} ({shape}), {layout}: {accepted} samples '
           f'accepted, {lost} missing, {dropped} dropped; CPU idle {idle:.0f} %, touched '

@@ -951,14 +951,16 @@ def test_a_mixer_that_shuts_down_while_commanding_the_arm_stops_it_first(graph, 
     bringup.nodes.pop(ns).stop()
 
 
-@pytest.mark.parametrize('case', ['missing', 'malformed', 'other_joints'])
+@pytest.mark.parametrize('case', ['missing', 'malformed', 'other_joints', 'other_robot'])
 def test_a_joint_limits_file_that_cannot_serve_is_said_in_one_line_and_nothing_moves(
         graph, tmp_path, case):
+    # (and a robot_urdf whose joints are not the arm's: the installed KUKA for j1, j2)
     bringup, client = graph
     path = tmp_path / 'joint_limits.yaml'
     says = {'missing': f'cannot read joint_limits_file {path}: No such file',
             'malformed': 'not valid YAML',
-            'other_joints': "names joints ['elbow']"}[case]
+            'other_joints': "names joints ['elbow']",
+            'other_robot': "joints ['j1', 'j2'] are not moving joints of robot_urdf"}[case]
     if case == 'malformed':
         path.write_text('joint_limits: {{{\n')
     elif case == 'other_joints':
@@ -968,8 +970,9 @@ def test_a_joint_limits_file_that_cannot_serve_is_said_in_one_line_and_nothing_m
     stop_states = publish_joint_states(client, ns)
     node = bringup.nodes[ns] = NodeProcess(
         'reflex_mixer', {**ARM, 'joints': JOINTS, 'modalities': ['proximity'],
-                         'joint_limits_file': str(path), 'stale_timeout_s': 0.5,
-                         'tile_timeout_s': 60.0},
+                         'stale_timeout_s': 0.5, 'tile_timeout_s': 60.0,
+                         **({'robot_urdf': ''} if case == 'other_robot' else
+                            {'joint_limits_file': str(path)})},
         bringup.env, bringup.log_dir, use_sim_time=False, name='reflex_mixer', namespace=ns)
     pub = stand_in_publishers(client, ns)
     commands = []
@@ -991,6 +994,57 @@ def test_a_joint_limits_file_that_cannot_serve_is_said_in_one_line_and_nothing_m
             client.spin_for(0.005)
         assert not any(np.any(c) for c in commands), commands[-3:]
         assert node.output().count(says) == 1, node.output()
+        assert node.alive()
+    finally:
+        stop_states.set()
+        bringup.nodes.pop(ns).stop()
+
+
+def test_bad_tasks_and_a_task_without_a_tile_are_said_in_one_line_each_and_move_nothing(graph):
+    bringup, client = graph
+    ns = '/task_inputs'
+    stop_states = publish_joint_states(client, ns)
+    node = bringup.nodes[ns] = NodeProcess(
+        'reflex_mixer', {**ARM, 'joints': JOINTS, 'modalities': ['proximity'],
+                         'stale_timeout_s': 0.5, 'tile_timeout_s': 60.0,
+                         'max_velocity_rad_s': 0.5},
+        bringup.env, bringup.log_dir, use_sim_time=False, name='reflex_mixer', namespace=ns)
+    pub = stand_in_publishers(client, ns)
+    task_pub = client.node.create_publisher(Float64MultiArray, f'{ns}/reflex_mixer/task_commands',
+                                            messages.RELIABLE)
+    commands = []
+    client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
+                     on_message=lambda msg: commands.append(np.array(msg.data)))
+    pub[messages.SKIN_UNITS].publish(to_multiarray(np.array(UNITS), ('unit',),
+                                                   UInt16MultiArray))
+    untouched = to_multiarray(np.array([30.0, 30.0, 30.0]), ('unit',))
+
+    def drive(task, says, seconds=30.0):
+        deadline = time.monotonic() + seconds
+        while says not in node.output():
+            assert time.monotonic() < deadline, (says, node.output()[-2000:])
+            task_pub.publish(Float64MultiArray(data=task))
+            pub[messages.SKIN_PROXIMITY].publish(untouched)
+            client.spin_for(0.005)
+    try:
+        client.wait(lambda: task_pub.get_subscription_count() > 0, 30.0, "the mixer's task")
+        # no tile yet: a task alone, without the skin's protection, moves nothing
+        drive([0.2, 0.1], 'no tile: no motion')
+        client.spin_for(0.3)
+        pub[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
+        pub[messages.ACTIVE_TILE_INFO].publish(String(data=info_yaml()))
+        for task, says in (([0.1], 'task command refused: 1 values for the 2 joints'),
+                           ([math.nan, 0.0], 'task command refused: NaN or infinite values'),
+                           ([3.0, 0.0], 'beyond their limits')):
+            drive(task, says)
+        assert not any(np.any(c) for c in commands), commands[-3:]
+        # a good one then passes: the inputs were refused, not the task input itself
+        deadline = time.monotonic() + 30.0
+        while not (commands and np.allclose(commands[-1], [0.2, 0.1], atol=1e-6)):
+            assert time.monotonic() < deadline, (commands[-3:], node.output()[-2000:])
+            task_pub.publish(Float64MultiArray(data=[0.2, 0.1]))
+            pub[messages.SKIN_PROXIMITY].publish(untouched)
+            client.spin_for(0.005)
         assert node.alive()
     finally:
         stop_states.set()
