@@ -908,6 +908,35 @@ def test_a_new_reader_gets_a_whole_skin_of_markers_a_hundred_at_a_time(lone_mixe
     assert len(sizes) == count, sizes[count:]
 
 
+def namespaced_mixer(graph, ns, tile=True, **params):
+    """
+    Start a reflex_mixer in ns beside this module's, its inputs stood in for; the tile too.
+
+    Return (the node, the stand-ins' publishers, the commands it sends, the Event that
+    ends its joint states).
+    """
+    bringup, client = graph
+    stop_states = publish_joint_states(client, ns)
+    node = bringup.nodes[ns] = NodeProcess(
+        'reflex_mixer', {**ARM, 'joints': JOINTS, 'modalities': ['proximity'],
+                         'stale_timeout_s': 0.5, 'tile_timeout_s': 60.0, **params},
+        bringup.env, bringup.log_dir, use_sim_time=False, name='reflex_mixer', namespace=ns)
+    pub = stand_in_publishers(client, ns)
+    commands = []
+    client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
+                     on_message=lambda msg: commands.append(np.array(msg.data)))
+    pub[messages.SKIN_UNITS].publish(to_multiarray(np.array(UNITS), ('unit',),
+                                                   UInt16MultiArray))
+    if tile:
+        publish_tile(pub)
+    return node, pub, commands, stop_states
+
+
+def publish_tile(pub):
+    pub[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
+    pub[messages.ACTIVE_TILE_INFO].publish(String(data=info_yaml()))
+
+
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
 def test_a_mixer_that_shuts_down_while_commanding_the_arm_stops_it_first(graph, signum):
     """
@@ -919,19 +948,7 @@ def test_a_mixer_that_shuts_down_while_commanding_the_arm_stops_it_first(graph, 
     """
     bringup, client = graph
     ns = f'/stopping_{signum.name.lower()}'
-    publish_joint_states(client, ns)
-    node = bringup.nodes[ns] = NodeProcess(
-        'reflex_mixer', {**ARM, 'joints': JOINTS, 'modalities': ['proximity'],
-                         'stale_timeout_s': 0.5, 'tile_timeout_s': 60.0},
-        bringup.env, bringup.log_dir, use_sim_time=False, name='reflex_mixer', namespace=ns)
-    pub = stand_in_publishers(client, ns)
-    commands = []
-    client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
-                     on_message=lambda msg: commands.append(np.array(msg.data)))
-    pub[messages.SKIN_UNITS].publish(to_multiarray(np.array(UNITS), ('unit',),
-                                                   UInt16MultiArray))
-    pub[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
-    pub[messages.ACTIVE_TILE_INFO].publish(String(data=info_yaml()))
+    node, pub, commands, _ = namespaced_mixer(graph, ns)
     touched = to_multiarray(np.array([400.0, 0.0, 0.0]), ('unit',))
     deadline = time.monotonic() + 30.0
     while not (commands and np.allclose(commands[-1], 0.4 * TILE[0], atol=1e-6)):
@@ -967,21 +984,9 @@ def test_a_joint_limits_file_that_cannot_serve_is_said_in_one_line_and_nothing_m
         path.write_text('joint_limits:\n  elbow:\n    has_acceleration_limits: true\n'
                         '    max_acceleration: 1.0\n')
     ns = f'/limits_{case}'
-    stop_states = publish_joint_states(client, ns)
-    node = bringup.nodes[ns] = NodeProcess(
-        'reflex_mixer', {**ARM, 'joints': JOINTS, 'modalities': ['proximity'],
-                         'stale_timeout_s': 0.5, 'tile_timeout_s': 60.0,
-                         **({'robot_urdf': ''} if case == 'other_robot' else
-                            {'joint_limits_file': str(path)})},
-        bringup.env, bringup.log_dir, use_sim_time=False, name='reflex_mixer', namespace=ns)
-    pub = stand_in_publishers(client, ns)
-    commands = []
-    client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
-                     on_message=lambda msg: commands.append(np.array(msg.data)))
-    pub[messages.SKIN_UNITS].publish(to_multiarray(np.array(UNITS), ('unit',),
-                                                   UInt16MultiArray))
-    pub[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
-    pub[messages.ACTIVE_TILE_INFO].publish(String(data=info_yaml()))
+    node, pub, commands, stop_states = namespaced_mixer(
+        graph, ns, **({'robot_urdf': ''} if case == 'other_robot' else
+                      {'joint_limits_file': str(path)}))
     touched = to_multiarray(np.array([400.0, 0.0, 0.0]), ('unit',))
     try:
         deadline = time.monotonic() + 30.0
@@ -1003,20 +1008,10 @@ def test_a_joint_limits_file_that_cannot_serve_is_said_in_one_line_and_nothing_m
 def test_bad_tasks_and_a_task_without_a_tile_are_said_in_one_line_each_and_move_nothing(graph):
     bringup, client = graph
     ns = '/task_inputs'
-    stop_states = publish_joint_states(client, ns)
-    node = bringup.nodes[ns] = NodeProcess(
-        'reflex_mixer', {**ARM, 'joints': JOINTS, 'modalities': ['proximity'],
-                         'stale_timeout_s': 0.5, 'tile_timeout_s': 60.0,
-                         'max_velocity_rad_s': 0.5},
-        bringup.env, bringup.log_dir, use_sim_time=False, name='reflex_mixer', namespace=ns)
-    pub = stand_in_publishers(client, ns)
+    node, pub, commands, stop_states = namespaced_mixer(graph, ns, tile=False,
+                                                        max_velocity_rad_s=0.5)
     task_pub = client.node.create_publisher(Float64MultiArray, f'{ns}/reflex_mixer/task_commands',
                                             messages.RELIABLE)
-    commands = []
-    client.subscribe(Float64MultiArray, f'{ns}/{messages.COMMANDS}', messages.RELIABLE,
-                     on_message=lambda msg: commands.append(np.array(msg.data)))
-    pub[messages.SKIN_UNITS].publish(to_multiarray(np.array(UNITS), ('unit',),
-                                                   UInt16MultiArray))
     untouched = to_multiarray(np.array([30.0, 30.0, 30.0]), ('unit',))
 
     def drive(task, says, seconds=30.0):
@@ -1031,8 +1026,7 @@ def test_bad_tasks_and_a_task_without_a_tile_are_said_in_one_line_each_and_move_
         # no tile yet: a task alone, without the skin's protection, moves nothing
         drive([0.2, 0.1], 'no tile: no motion')
         client.spin_for(0.3)
-        pub[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
-        pub[messages.ACTIVE_TILE_INFO].publish(String(data=info_yaml()))
+        publish_tile(pub)
         for task, says in (([0.1], 'task command refused: 1 values for the 2 joints'),
                            ([math.nan, 0.0], 'task command refused: NaN or infinite values'),
                            ([3.0, 0.0], 'beyond their limits')):

@@ -15,6 +15,8 @@ mixer reads the same limits. Tiles come from the skin model of an ideal map
   within task_timeout_s and the ramp.
 """
 
+import signal
+
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
@@ -26,6 +28,7 @@ from skin_reflex.wire.joint_limits import read_limits_yaml, urdf_limits
 from skin_reflex.wire.tile_message import parse_tile_info
 from skin_reflex.wire.touch import touch_yaml
 from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import SetBool
 from test_reflex_everywhere import ideal_map_and_model, KEY_POSES, URDF
 import yaml
 
@@ -163,6 +166,44 @@ def test_two_touches_that_conflict_move_neither_unit_into_its_hand(strict_system
     # touched), and the command keeps every limit
     assert max(moved.values()) * 1000.0 < 0.5, (moved, cosine)
     assert np.any(np.array(client.commands[count:])), 'the touches were commanded'
+    counts = client.sim_limits.counts()
+    assert not any(counts.values()), (counts, bringup.nodes['kuka_sim'].output()[-3000:])
+    assert_ramped(client)
+    bringup.check_alive()
+
+
+def test_a_task_stops_in_a_ramp_when_the_skin_goes_quiet_or_stale(strict_system):
+    bringup, client, trials, start, upper = strict_system
+    task_pub = client.node.create_publisher(Float64MultiArray, '/reflex_mixer/task_commands',
+                                            messages.RELIABLE)
+    client.wait(lambda: task_pub.get_subscription_count() > 0, 30.0, "the mixer's task input")
+    task = np.zeros(7)
+    task[0] = -0.2
+
+    def drive(seconds):
+        end = trials.sim_time() + seconds
+        while trials.sim_time() < end:
+            task_pub.publish(Float64MultiArray(data=task.tolist()))
+            client.spin_for(0.01)
+
+    def moving():
+        return np.max(np.abs(client.latest[messages.JOINT_STATES].velocity))
+    # the mixer told to be quiet (~/react false), and then its skin data stale (the
+    # bridge stopped): each time the task's motion ends in a ramp the strict arm takes
+    for stop, resume in (
+            (lambda: client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=False)),
+             lambda: client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=True))),
+            (lambda: bringup.nodes['skin_bridge'].process.send_signal(signal.SIGSTOP),
+             lambda: bringup.nodes['skin_bridge'].process.send_signal(signal.SIGCONT))):
+        drive(0.3)
+        assert moving() > 0.15, client.latest[messages.JOINT_STATES].velocity
+        stop()
+        try:
+            drive(0.6)                    # the task goes on asking
+            assert moving() < 0.01, client.latest[messages.JOINT_STATES].velocity
+        finally:
+            resume()
+        client.spin_for(0.5)
     counts = client.sim_limits.counts()
     assert not any(counts.values()), (counts, bringup.nodes['kuka_sim'].output()[-3000:])
     assert_ramped(client)
