@@ -544,7 +544,11 @@ def test_a_mixer_that_answers_late_is_asked_again_and_then_explored_beside(syste
             node.process.send_signal(signal.SIGSTOP)
         try:
             future = explore.call_async(Trigger.Request())
-            client.spin_for(3.0)     # the first request goes unanswered for 2 s
+            # the first request goes unanswered for its 2 s (it leaves the explorer within
+            # 0.5 s of this call); the mixer comes back after, and has what is left of the
+            # second's 2 s and the third's to answer (stopped for 3 s, it had 3 s: once in
+            # CI not enough, three test modules at once on the two cores)
+            client.spin_for(2.5)
         finally:
             for node in stopped:
                 node.process.send_signal(signal.SIGCONT)
