@@ -64,6 +64,9 @@ def strict_system(graph, domain_id, tmp_path_factory):
     client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RECORDING,
                      on_message=lambda msg: client.commands.append(np.array(msg.data)))
     trials.wait_ready()
+    # every command counted from here on: the listener matched the mixer's writer (once in
+    # CI its first commands came only after the first test's touch had ended)
+    client.wait(lambda: client.commands, 60.0, "the mixer's commands at the listener")
     # a tile at every pose: the skin model's, once the map server has made it
     client.subscribe(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
     client.wait(lambda: messages.ACTIVE_TILE_INFO in client.latest and parse_tile_info(
@@ -78,6 +81,7 @@ def positions(client):
 
 def assert_ramped(client):
     """No step between two consecutive commands beyond 1 ms of the acceleration limit."""
+    assert len(client.commands) > 1, 'no commands seen'
     steps = np.abs(np.diff(np.array(client.commands), axis=0))
     assert steps.max() <= KUKA_ACCELERATION * 0.001 + 1e-9, steps.max()
 
