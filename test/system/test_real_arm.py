@@ -86,6 +86,28 @@ def assert_ramped(client):
     assert steps.max() <= KUKA_ACCELERATION * 0.001 + 1e-9, steps.max()
 
 
+def task_driver(client, trials, task):
+    """Return drive(seconds): send the task every 10 ms of wall time for seconds of sim time."""
+    task_pub = client.node.create_publisher(Float64MultiArray, '/reflex_mixer/task_commands',
+                                            messages.RELIABLE)
+    client.wait(lambda: task_pub.get_subscription_count() > 0, 30.0, "the mixer's task input")
+
+    def drive(seconds):
+        end = trials.sim_time() + seconds
+        while trials.sim_time() < end:
+            task_pub.publish(Float64MultiArray(data=task.tolist()))
+            client.spin_for(0.01)
+    return drive
+
+
+def assert_the_arm_took_every_command(bringup, client):
+    """Assert the strict sim refused nothing, each step kept the ramp, every node is up."""
+    counts = client.sim_limits.counts()
+    assert not any(counts.values()), (counts, bringup.nodes['kuka_sim'].output()[-3000:])
+    assert_ramped(client)
+    bringup.check_alive()
+
+
 def test_near_a_bound_the_other_joints_evade_and_the_arm_never_trips(strict_system):
     bringup, client, trials, start, upper = strict_system
     # a unit whose unbounded evasion turns joint 1 up, and that the other joints can
@@ -98,28 +120,17 @@ def test_near_a_bound_the_other_joints_evade_and_the_arm_never_trips(strict_syst
     q = positions(client)
     assert q[0] <= upper - MARGIN_RAD + 0.05 + 1e-3, q      # not on toward the bound
     assert moved * 1000.0 < -1.0, (moved, client.statuses[-6:])
-    counts = client.sim_limits.counts()
-    assert not any(counts.values()), (counts, bringup.nodes['kuka_sim'].output()[-3000:])
-    assert_ramped(client)
+    assert_the_arm_took_every_command(bringup, client)
     status = yaml.safe_load(client.latest['/reflex_mixer/status'].data)
     assert set(status) >= {'state', 'joints', 'units', 'task'}
-    bringup.check_alive()
 
 
 def test_a_task_goes_on_beside_a_touch_and_stops_when_it_goes_silent(strict_system):
     bringup, client, trials, start, upper = strict_system
-    task_pub = client.node.create_publisher(Float64MultiArray, '/reflex_mixer/task_commands',
-                                            messages.RELIABLE)
-    client.wait(lambda: task_pub.get_subscription_count() > 0, 30.0, "the mixer's task input")
     task = np.zeros(7)
     task[0] = -0.2           # away from the bound it starts near
     before = positions(client)[0]
-
-    def drive(seconds):
-        end = trials.sim_time() + seconds
-        while trials.sim_time() < end:
-            task_pub.publish(Float64MultiArray(data=task.tolist()))
-            client.spin_for(0.01)
+    drive = task_driver(client, trials, task)
     drive(0.5)
     swept = before - positions(client)[0]
     assert swept > 0.05, swept        # the task moves the arm (0.2 rad/s for 0.5 s)
@@ -142,10 +153,7 @@ def test_a_task_goes_on_beside_a_touch_and_stops_when_it_goes_silent(strict_syst
     client.spin_for(1.0)
     js = client.latest[messages.JOINT_STATES]
     assert np.max(np.abs(js.velocity)) < 0.01, js.velocity
-    counts = client.sim_limits.counts()
-    assert not any(counts.values()), (counts, bringup.nodes['kuka_sim'].output()[-3000:])
-    assert_ramped(client)
-    bringup.check_alive()
+    assert_the_arm_took_every_command(bringup, client)
 
 
 def conflicting_pair(model, pose):
@@ -170,25 +178,14 @@ def test_two_touches_that_conflict_move_neither_unit_into_its_hand(strict_system
     # touched), and the command keeps every limit
     assert max(moved.values()) * 1000.0 < 0.5, (moved, cosine)
     assert np.any(np.array(client.commands[count:])), 'the touches were commanded'
-    counts = client.sim_limits.counts()
-    assert not any(counts.values()), (counts, bringup.nodes['kuka_sim'].output()[-3000:])
-    assert_ramped(client)
-    bringup.check_alive()
+    assert_the_arm_took_every_command(bringup, client)
 
 
 def test_a_task_stops_in_a_ramp_when_the_skin_goes_quiet_or_stale(strict_system):
     bringup, client, trials, start, upper = strict_system
-    task_pub = client.node.create_publisher(Float64MultiArray, '/reflex_mixer/task_commands',
-                                            messages.RELIABLE)
-    client.wait(lambda: task_pub.get_subscription_count() > 0, 30.0, "the mixer's task input")
     task = np.zeros(7)
     task[0] = -0.2
-
-    def drive(seconds):
-        end = trials.sim_time() + seconds
-        while trials.sim_time() < end:
-            task_pub.publish(Float64MultiArray(data=task.tolist()))
-            client.spin_for(0.01)
+    drive = task_driver(client, trials, task)
 
     def moving():
         return np.max(np.abs(client.latest[messages.JOINT_STATES].velocity))
@@ -208,7 +205,4 @@ def test_a_task_stops_in_a_ramp_when_the_skin_goes_quiet_or_stale(strict_system)
         finally:
             resume()
         client.spin_for(0.5)
-    counts = client.sim_limits.counts()
-    assert not any(counts.values()), (counts, bringup.nodes['kuka_sim'].output()[-3000:])
-    assert_ramped(client)
-    bringup.check_alive()
+    assert_the_arm_took_every_command(bringup, client)
