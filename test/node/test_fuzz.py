@@ -116,7 +116,9 @@ def test_fuzzed_datagrams_are_each_counted_and_the_real_units_keep_coming(graph,
     assert counters['received'] == counters['accepted'] + counters['discovery'] + bad
     assert bad >= 0.95 * sent, (bad, sent, counters)
     assert counters['section_datagrams'] > 4000           # the sim's and the fuzzer's
-    assert client.counts[messages.SKIN_PROXIMITY] > frames + 500     # real frames go on
+    # real frames go on (at the sim's pace: a busy machine's is slower)
+    client.wait(lambda: client.counts[messages.SKIN_PROXIMITY] > frames + 500, 30.0,
+                '500 real frames after the fuzzing')
     prox = messages.from_multiarray(client.latest[messages.SKIN_PROXIMITY], ('unit',))
     assert prox.shape == (15,)
     bringup.check_alive()
