@@ -99,6 +99,11 @@ class Bringup:
 
         ``params_file``: the parameter file before ``params`` (default: the shipped one).
         """
+        earlier = self.nodes.get(name or executable)
+        if earlier is not None:
+            # one of that name still held (a test that failed before it stopped its own):
+            # stopped first, or no stop() would ever reach it again and it would outlive us
+            earlier.stop()
         node = NodeProcess(executable, params, self.env, self.log_dir, use_sim_time, name,
                            params_file=params_file)
         self.nodes[node.name] = node
