@@ -126,10 +126,10 @@ class KukaSim(Node):
                     part = block[k * len(block) // count:(k + 1) * len(block) // count]
                     sections.append((len(sections), part))
                     skin_targets.append((p.skin_address, port))
-            if any(len(units) > datagram.SECTION_MAX_UNITS for _, units in sections):
-                raise StartupError(f'a section holds at most {datagram.SECTION_MAX_UNITS} '
-                                   'units: give skin_sections')
-            self.datagrams = datagram.SectionBatch(sections)
+            try:
+                self.datagrams = datagram.SectionBatch(sections)
+            except ValueError as err:          # more units than a section holds
+                raise StartupError(f'{err}: give skin_sections') from None
         # all sent in one system call
         try:
             self.sender = DatagramSender(self.socket, self.datagrams, skin_targets)
@@ -159,14 +159,14 @@ class KukaSim(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, messages.DIAGNOSTICS, 10)
         self.diag_timer = self.create_timer(1.0, self.publish_diagnostics)
         self.script_srv = self.create_service(Trigger, '~/play_touch_script', self.on_script)
-        ids = self.skin.su_ids
-        units = (f'{ids}' if not p.whole_body_units else
-                 f'{ids[:self.skin.real]} and synthetic {ids[self.skin.real]}..{ids[-1]}')
+        units = (f'{su_ids}' if not p.whole_body_units else
+                 f'{su_ids[:self.skin.real]} and synthetic {su_ids[self.skin.real]}..'
+                 f'{su_ids[-1]}')
         sent = ('version 1, one a unit' if p.datagram_version == 1 else
                 f'version 2, {len(self.datagrams.rows)} section'
                 f'{"s" if len(self.datagrams.rows) > 1 else ""}')
         self.get_logger().info(
-            f'from {p.urdf}: {len(joints)} joints {joints}, {len(ids)} skin units {units}, '
+            f'from {p.urdf}: {len(joints)} joints {joints}, {len(su_ids)} skin units {units}, '
             f'skin datagrams to {p.skin_address} port{"s" if len(ports) > 1 else ""} '
             f'{", ".join(str(port) for port in ports)} ({sent})')
         self.running = True
