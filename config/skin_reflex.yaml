@@ -78,6 +78,10 @@
     whole_body_units: 0
     # accelerometer noise (rms) [0 to 5, read-only]
     accel_noise_m_s2: 0.05
+    # the unit whose sensors are stuck: from when it is named here, it sends the sample it had
+    #   then, as a stuck sensor does (a bridge takes it for dead after its freeze_samples); 0: none
+    #   [0 to 65535, live]
+    stuck_unit: 0
     # YAML touch script that ~/play_touch_script plays [live]
     touch_script: ''
     # noise seed [0 to 2.14748e+09, read-only]

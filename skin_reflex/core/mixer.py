@@ -25,8 +25,9 @@ Jacobians (``normal_dls``); the command is scaled as a whole into the velocity l
   bounded problem, and ramped within the acceleration (and jerk) limits from the last
   one; every stop is that ramp to zero, published at the loop's 1 kHz;
 - a task's joint velocities (``set_task``) pass while nothing is touched and the skin can
-  protect the arm (a usable tile, fresh skin data and joint states, a clock that moves);
-  while a unit is touched the command is the one closest to the task that evades.
+  protect the arm (a usable tile, fresh skin data and joint states, a clock that moves,
+  a proximity from every unit); while a unit is touched the command is the one closest
+  to the task that evades.
 
 ``status()`` says what bounds the command now: the state, the joints at a bound, the
 touched units, the task, and the limits in force (``bounded_command.LIMIT_KINDS``).
@@ -156,6 +157,7 @@ class Mixer:
         self.box = None
         self.wall_now = -math.inf     # wall time of the call now (the ramp's clock)
         self.halted = None           # why the arm stops until the next good frame
+        self.blind = []              # the units of the newest frame with no proximity
         self.status_touched = ()     # the rows of the units touched now
         self.ramping = False         # the last command was on its way, short of its target
         self.status_now = {'state': 'still', 'why': '', 'joints': [], 'units': [],
@@ -275,6 +277,7 @@ class Mixer:
                                 f'{stale_timeout_s:g} s: zero velocity')
             return self.stop(now, f'skin branches {silent} silent')
         # NaN >= 0 is False: one comparison finds both
+        self.blind = []
         if np.count_nonzero(prox >= 0.0) != prox.size:
             prox = self.unusable_proximity(prox)
         self.rho['proximity'][:] = reaction.proximity_reaction(
@@ -317,6 +320,7 @@ class Mixer:
                 f'proximity of units {np.asarray(self.su_ids)[impossible].tolist()} is '
                 f'{prox[impossible].tolist()}, not a proximity: no reaction from them')
             prox = np.where(impossible, np.nan, prox)
+        self.blind = np.asarray(self.su_ids)[np.isnan(prox)].tolist()
         dead = np.isnan(prox) & ~impossible
         if dead.any():
             self.frame_warnings(
@@ -508,7 +512,19 @@ class Mixer:
         box = self.box = self.current_box(now)
         if box is None:
             return self.settle('stopping', self.status_now['why'])
+        blind = None
+        if task is not None and self.blind:
+            # a unit that senses nothing cannot protect the arm where the task takes it:
+            # the task stops (the touched units' reflex goes on)
+            blind = f'stopped: units {self.blind} send no proximity (a blind skin)'
+            self.input_warnings(f'task stopped: units {self.blind} send no proximity, the '
+                                'skin could not protect the arm where the task takes it')
+            task = None
         if not len(touched):
+            if blind is not None:
+                self.settle('stopping', f'units {self.blind} send no proximity')
+                self.status_now['task'] = blind
+                return self.zeros()
             target, kinds = bounded_command.passed_task(task, box)
             self.settle('task', limits=kinds, box=box)
             self.status_now['task'] = 'passed'
@@ -520,6 +536,8 @@ class Mixer:
         self.settle('reflex and task' if task is not None else 'reflex', limits=kinds, box=box)
         if task is not None:
             self.status_now['task'] = 'shaped by the reflex'
+        elif blind is not None:
+            self.status_now['task'] = blind
         return target
 
     def command_for(self, unit_reaction, touched, task, box):

@@ -32,7 +32,7 @@ from skin_reflex.ros.parameters.tables import KUKA_SIM
 from skin_reflex.ros.paths import default_joint_limits, is_default_urdf
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.sim.robot import SimError, SimulatedArm
-from skin_reflex.sim.skin import SimulatedSkin, TouchScriptPlayer
+from skin_reflex.sim.skin import SimulatedSkin, StuckSensors, TouchScriptPlayer
 from skin_reflex.sim.whole_body import WholeBodySkin
 from skin_reflex.wire import datagram
 from skin_reflex.wire.joint_limits import joint_limits, read_limits_yaml, urdf_limits
@@ -94,6 +94,7 @@ class KukaSim(Node):
                 self.arm.close()
                 raise StartupError(f'whole_body_units: {err}') from None
         self.skin.update()
+        self.stuck = StuckSensors(self.skin.su_ids)
         self.lock = threading.Lock()
         self.last_command = np.zeros(self.arm.n_joints)
         self.applied_command = None     # the last_command the arm has taken
@@ -445,6 +446,9 @@ class KukaSim(Node):
                     throttle_duration_sec=1.0)
             self.skin.update()
             frame = self.skin.sample()
+            stuck = self.settings.stuck_unit
+            if stuck or self.stuck.units:
+                self.stick(frame, (stuck,) if stuck else ())
         self.sequence += 1
         self.datagrams.encode(self.sequence, int(round(self.arm.time_s * 1e6)),
                               frame.accel_counts, frame.proximity_ticks, frame.temperature_counts)
@@ -452,6 +456,18 @@ class KukaSim(Node):
             self.sender.send()
         except OSError as err:
             self.get_logger().error(f'skin datagram not sent: {err}', throttle_duration_sec=5.0)
+
+    def stick(self, frame, units):
+        """Hold the stuck unit's samples in frame (stuck_unit); say a change once."""
+        if units != self.stuck.units:
+            unknown = self.stuck.unknown(units)
+            if unknown:
+                self.get_logger().warn(f'stuck_unit: {unknown[0]} is no unit of this skin')
+            elif units:
+                self.get_logger().info(f'stuck_unit: the sensors of unit {units[0]} are stuck')
+            else:
+                self.get_logger().info('stuck_unit: no sensor is stuck')
+        self.stuck.apply(frame, units)
 
     def close(self):
         self.running = False

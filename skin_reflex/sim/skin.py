@@ -319,6 +319,41 @@ def _quaternion_from_matrix(m):
     return (x, y, z, w)
 
 
+class StuckSensors:
+    """
+    Units whose sensors are stuck: each sends, from when it sticks, the sample it had then.
+
+    A stuck sensor (a hung unit, a cut bus line behind a repeating section unit) is one a
+    bridge must take for dead (its ``freeze_samples``); the sim's ``stuck_units`` rehearse
+    it on a running system.
+    """
+
+    def __init__(self, su_ids):
+        self.row_of = {unit: k for k, unit in enumerate(su_ids)}
+        self.units = ()
+        self.rows = np.zeros(0, dtype=int)
+        self.held = None
+
+    def unknown(self, units):
+        """Return the ids among units that are no unit of this skin."""
+        return [unit for unit in units if unit not in self.row_of]
+
+    def apply(self, frame, units):
+        """Hold the samples of the stuck units (ids) in frame; a new list sticks them now."""
+        units = tuple(units)
+        if units != self.units:
+            self.units = units
+            self.rows = np.array(sorted({self.row_of[u] for u in units if u in self.row_of}),
+                                 dtype=int)
+            self.held = (frame.accel_counts[self.rows].copy(),
+                         frame.proximity_ticks[self.rows].copy(),
+                         frame.temperature_counts[self.rows].copy())
+        if len(self.rows):
+            frame.accel_counts[self.rows], frame.proximity_ticks[self.rows], \
+                frame.temperature_counts[self.rows] = self.held
+        return frame
+
+
 class TouchScriptPlayer:
     """Plays TouchEvents on a SimulatedSkin against the sim clock."""
 

@@ -1005,7 +1005,8 @@ def test_a_joint_limits_file_that_cannot_serve_is_said_in_one_line_and_nothing_m
         bringup.nodes.pop(ns).stop()
 
 
-def test_bad_tasks_and_a_task_without_a_tile_are_said_in_one_line_each_and_move_nothing(graph):
+def test_bad_tasks_and_a_task_with_a_blind_skin_are_said_in_one_line_each_and_move_nothing(
+        graph):
     bringup, client = graph
     ns = '/task_inputs'
     node, pub, commands, stop_states = namespaced_mixer(graph, ns, tile=False,
@@ -1038,6 +1039,15 @@ def test_bad_tasks_and_a_task_without_a_tile_are_said_in_one_line_each_and_move_
             assert time.monotonic() < deadline, (commands[-3:], node.output()[-2000:])
             task_pub.publish(Float64MultiArray(data=[0.2, 0.1]))
             pub[messages.SKIN_PROXIMITY].publish(untouched)
+            client.spin_for(0.005)
+        # a dead unit (its row NaN, as the bridge sends it): the task ramps to a stop
+        dead = to_multiarray(np.array([30.0, math.nan, 30.0]), ('unit',))
+        deadline = time.monotonic() + 30.0
+        while not ('task stopped: units [2] send no proximity' in node.output()
+                   and commands and not np.any(commands[-1])):
+            assert time.monotonic() < deadline, (commands[-3:], node.output()[-2000:])
+            task_pub.publish(Float64MultiArray(data=[0.2, 0.1]))
+            pub[messages.SKIN_PROXIMITY].publish(dead)
             client.spin_for(0.005)
         assert node.alive()
     finally:

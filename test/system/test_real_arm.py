@@ -13,6 +13,8 @@ mixer reads the same limits. Tiles come from the skin model of an ideal map
 - A task and a touch: a task turns joint 1 at 0.2 rad/s; a touch midway is evaded; the
   task goes on after it; the arm never trips. The task then goes silent: the arm stops
   within task_timeout_s and the ramp.
+- A blind skin: a unit's sensors stuck (kuka_sim's ``stuck_unit``), the bridge takes it
+  for dead, and the task ramps to a stop until the unit senses again.
 """
 
 import signal
@@ -205,4 +207,33 @@ def test_a_task_stops_in_a_ramp_when_the_skin_goes_quiet_or_stale(strict_system)
         finally:
             resume()
         client.spin_for(0.5)
+    assert_the_arm_took_every_command(bringup, client)
+
+
+def test_a_task_stops_in_a_ramp_while_a_unit_is_dead_and_goes_on_once_it_is_back(
+        strict_system):
+    bringup, client, trials, start, upper = strict_system
+    task = np.zeros(7)
+    task[0] = -0.2
+    drive = task_driver(client, trials, task)
+
+    def moving():
+        return np.max(np.abs(client.latest[messages.JOINT_STATES].velocity))
+
+    def status():
+        return yaml.safe_load(client.latest['/reflex_mixer/status'].data)
+    drive(0.3)
+    assert moving() > 0.15, client.latest[messages.JOINT_STATES].velocity
+    # unit 5's sensors stuck: the bridge takes it for dead (freeze_samples, 0.5 s), and
+    # a skin that cannot sense there lets no task move the arm
+    assert client.set_parameters('kuka_sim', stuck_unit=5)[0].successful
+    try:
+        drive(1.2)
+        assert moving() < 0.01, (client.latest[messages.JOINT_STATES].velocity, status())
+        assert status()['task'].startswith('stopped: units [5] send no proximity'), status()
+    finally:
+        assert client.set_parameters('kuka_sim', stuck_unit=0)[0].successful
+    drive(0.5)
+    assert moving() > 0.15, (client.latest[messages.JOINT_STATES].velocity, status())
+    assert status()['task'] == 'passed', status()
     assert_the_arm_took_every_command(bringup, client)

@@ -455,6 +455,31 @@ def test_a_task_with_no_tile_never_moves_the_arm():
     assert mixer.status()['state'] == 'stopping'
 
 
+def test_a_task_stops_in_a_ramp_while_a_unit_is_dead_and_the_reflex_goes_on():
+    mixer, logger = limited_mixer(tile_timeout_s=5.0)
+    task = [0.2, 0.1]
+    passed = run(mixer, [0, 0, 0], 10.0, 200, task=task)
+    np.testing.assert_allclose(passed[-1], task, atol=1e-9)
+    # unit 3 dead (its row NaN, as the bridge gives it): the task ramps to a stop
+    blind = run(mixer, [0, 0, np.nan], 10.2, 300, wall0=100.2, task=task)
+    assert steps_of(blind, passed[-1]) <= 2.0 * 0.001 + 1e-12
+    assert not np.any(blind[-1])
+    status = mixer.status()
+    assert status['state'] == 'stopping' and status['task'].startswith('stopped: units [3]')
+    assert any(line.startswith('task stopped: units [3] send no proximity')
+               for line in logger.lines), logger.lines
+    # a touch of unit 1 meanwhile: its reflex alone (eq. 8), not shaped by the task
+    touched = [c for c in run(mixer, [400, 0, np.nan], 10.5, 300, wall0=100.5, task=task)
+               if c is not None]
+    np.testing.assert_allclose(touched[-1], 0.4 * TILE[0], atol=1e-9)
+    assert mixer.status()['task'].startswith('stopped: units [3]')
+    # unit 3 back: the task again, ramped
+    back = run(mixer, [0, 0, 0], 10.8, 400, wall0=100.8, task=task)
+    np.testing.assert_allclose(back[-1], task, atol=1e-9)
+    assert steps_of(back, touched[-1]) <= 2.0 * 0.001 + 1e-12
+    assert mixer.status()['task'] == 'passed'
+
+
 def test_a_task_while_the_mixer_is_quiet_is_ignored_and_said():
     mixer, logger = limited_mixer()
     mixer.quiet(10.0, wall=100.0)

@@ -17,7 +17,8 @@ import pytest
 from skin_reflex.ros.paths import default_urdf
 from skin_reflex.sim.random_skin import random_skin
 from skin_reflex.sim.robot import DEFAULT_POSE, rest_drift, SimError, SimulatedArm
-from skin_reflex.sim.skin import distance_to_ticks, SimulatedSkin, TouchScriptPlayer
+from skin_reflex.sim.skin import (distance_to_ticks, SimulatedSkin, SkinFrame, StuckSensors,
+                                  TouchScriptPlayer)
 from skin_reflex.wire.touch import load_touch_script, TouchScriptError
 
 pytestmark = pytest.mark.sim
@@ -276,3 +277,23 @@ def test_the_start_pose_is_the_kukas_default_only_on_the_kuka(tmp_path):
         assert not np.allclose(start, DEFAULT_POSE)
     finally:
         arm.close()
+
+
+def test_a_stuck_unit_sends_the_sample_it_had_when_it_stuck_until_it_is_released():
+    stuck = StuckSensors([1, 2, 3])
+    rng = np.random.default_rng(0)
+
+    def frame():
+        return SkinFrame(rng.integers(-500, 500, (3, 3)), rng.integers(30, 1000, 3),
+                         rng.integers(0, 1000, 3))
+    first = stuck.apply(frame(), (2,))
+    held = (first.accel_counts[1].copy(), first.proximity_ticks[1], first.temperature_counts[1])
+    for _ in range(5):
+        later = stuck.apply(frame(), (2,))
+        np.testing.assert_array_equal(later.accel_counts[1], held[0])
+        assert (later.proximity_ticks[1], later.temperature_counts[1]) == held[1:]
+        assert not np.array_equal(later.accel_counts[0], first.accel_counts[0])
+    fresh = frame()
+    expected = fresh.accel_counts.copy()
+    np.testing.assert_array_equal(stuck.apply(fresh, ()).accel_counts, expected)
+    assert stuck.unknown((2, 9)) == [9]

@@ -67,6 +67,9 @@ KUKA_SIM = (
           "after the URDF's, each riding on one of them, with noise of its own "
           "(sim.whole_body; 0: the URDF's units alone)", (0, 65535), read_only=True),
     Param('accel_noise_m_s2', 0.05, 'accelerometer noise (rms)', (0.0, 5.0), read_only=True),
+    Param('stuck_unit', 0, 'the unit whose sensors are stuck: from when it is named here, '
+          'it sends the sample it had then, as a stuck sensor does (a bridge takes it for '
+          'dead after its freeze_samples); 0: none', (0, 65535)),
     Param('touch_script', '', 'YAML touch script that ~/play_touch_script plays'),
     Param('seed', 0, 'noise seed', (0, 2**31 - 1), read_only=True),
     Param('joint_limits_file', '', 'the limits every command is checked against, as a real '
