@@ -61,6 +61,9 @@ MAX_PERIOD_S = 0.003
 NORMAL_SPEED_M_S = 0.1
 MAX_DAMPING_M_PER_RAD = 0.01
 SINGULAR_BELOW_M_PER_RAD = 0.005
+# alone_speeds of up to this many units in plain floats; of more, as arrays (numpy's cost
+# a call is then shared by enough units to pay)
+ALONE_LOOP_UNITS = 24
 # the share of the acceleration limit the box brakes at before a bound's margin
 BRAKE_SHARE = 0.5
 _INEQUALITY, _SOFT = 0, 8
@@ -240,8 +243,10 @@ def alone_speeds(jacobians, targets):
     trace, the singular values come from a batched eigendecomposition of G.
     """
     gram = jacobians @ jacobians.transpose(0, 2, 1)
-    speeds = []
     floor = SINGULAR_BELOW_M_PER_RAD ** 2
+    if len(gram) > ALONE_LOOP_UNITS:
+        return many_alone_speeds(gram, targets)
+    speeds = []
     rows = zip(gram.reshape(-1, 9).tolist(), targets.tolist())
     for (a, b, c, _, d, e, _, _, f), (x, y, z) in rows:
         # the adjugate of the symmetric [[a b c] [b d e] [c e f]]
@@ -257,6 +262,22 @@ def alone_speeds(jacobians, targets):
                      + 2.0 * (a1 * x * y + a2 * x * z + a4 * y * z))
         speeds.append(math.sqrt(max(quadratic / det, 0.0)))
     return np.array(speeds)
+
+
+def many_alone_speeds(gram, targets):
+    """alone_speeds of many units (k x 3 x 3 Gram matrices): the same closed form, as arrays."""
+    a, b, c = gram[:, 0, 0], gram[:, 0, 1], gram[:, 0, 2]
+    d, e, f = gram[:, 1, 1], gram[:, 1, 2], gram[:, 2, 2]
+    a0, a1, a2 = d * f - e * e, c * e - b * f, b * e - c * d
+    a3, a4, a5 = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * a0 + b * a1 + c * a2
+    trace = a + d + f
+    if np.count_nonzero(4.0 * det < SINGULAR_BELOW_M_PER_RAD ** 2 * trace * trace):
+        return damped_alone_speeds(gram, targets)
+    x, y, z = targets[:, 0], targets[:, 1], targets[:, 2]
+    quadratic = (a0 * x * x + a3 * y * y + a5 * z * z
+                 + 2.0 * (a1 * x * y + a2 * x * z + a4 * y * z))
+    return np.sqrt(np.maximum(quadratic / det, 0.0))
 
 
 def damped_alone_speeds(gram, targets):

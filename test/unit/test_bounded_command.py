@@ -184,6 +184,22 @@ def test_near_a_singular_pose_the_damping_sets_in_and_conflicting_units_compromi
     assert np.linalg.norm(omega) <= max(alone) + 1e-9
 
 
+@pytest.mark.parametrize('singular', [False, True])
+def test_alone_speeds_of_many_units_are_those_of_each_unit_alone(singular):
+    rng = np.random.default_rng(3)
+    jacobians = rng.normal(size=(bc.ALONE_LOOP_UNITS + 9, 3, 7)) * 0.3
+    if singular:
+        jacobians[4, 0] = 1e-4 * jacobians[4, 1]      # one unit near a singular pose
+    targets = rng.normal(size=(len(jacobians), 3)) * 0.1
+    speeds = bc.alone_speeds(jacobians, targets)
+    for unit, (jacobian, target) in enumerate(zip(jacobians, targets)):
+        alone = bc.alone_speeds(jacobian[None], target[None])[0]
+        assert speeds[unit] == pytest.approx(alone, rel=1e-6), unit
+    # each one the norm of its own damped least squares (undamped where it is regular)
+    regular = np.linalg.lstsq(jacobians[0], targets[0], rcond=None)[0]
+    assert speeds[0] == pytest.approx(np.linalg.norm(regular), rel=1e-6)
+
+
 def test_with_a_task_the_command_is_the_closest_that_still_evades():
     jacobian = np.zeros((1, 3, 2))
     jacobian[0, 2] = [0.2, 0.0]           # joint 0 moves the unit along its normal
