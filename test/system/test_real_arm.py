@@ -183,35 +183,7 @@ def test_two_touches_that_conflict_move_neither_unit_into_its_hand(strict_system
     assert_the_arm_took_every_command(bringup, client)
 
 
-def test_a_task_stops_in_a_ramp_when_the_skin_goes_quiet_or_stale(strict_system):
-    bringup, client, trials, start, upper = strict_system
-    task = np.zeros(7)
-    task[0] = -0.2
-    drive = task_driver(client, trials, task)
-
-    def moving():
-        return np.max(np.abs(client.latest[messages.JOINT_STATES].velocity))
-    # the mixer told to be quiet (~/react false), and then its skin data stale (the
-    # bridge stopped): each time the task's motion ends in a ramp the strict arm takes
-    for stop, resume in (
-            (lambda: client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=False)),
-             lambda: client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=True))),
-            (lambda: bringup.nodes['skin_bridge'].process.send_signal(signal.SIGSTOP),
-             lambda: bringup.nodes['skin_bridge'].process.send_signal(signal.SIGCONT))):
-        drive(0.3)
-        assert moving() > 0.15, client.latest[messages.JOINT_STATES].velocity
-        stop()
-        try:
-            drive(0.6)                    # the task goes on asking
-            assert moving() < 0.01, client.latest[messages.JOINT_STATES].velocity
-        finally:
-            resume()
-        client.spin_for(0.5)
-    assert_the_arm_took_every_command(bringup, client)
-
-
-def test_a_task_stops_in_a_ramp_while_a_unit_is_dead_and_goes_on_once_it_is_back(
-        strict_system):
+def test_a_task_stops_in_a_ramp_when_the_skin_goes_quiet_stale_or_blind(strict_system):
     bringup, client, trials, start, upper = strict_system
     task = np.zeros(7)
     task[0] = -0.2
@@ -222,17 +194,31 @@ def test_a_task_stops_in_a_ramp_while_a_unit_is_dead_and_goes_on_once_it_is_back
 
     def status():
         return yaml.safe_load(client.latest['/reflex_mixer/status'].data)
-    drive(0.3)
-    assert moving() > 0.15, client.latest[messages.JOINT_STATES].velocity
-    # unit 5's sensors stuck: the bridge takes it for dead (freeze_samples, 0.5 s), and
-    # a skin that cannot sense there lets no task move the arm
-    assert client.set_parameters('kuka_sim', stuck_unit=5)[0].successful
-    try:
-        drive(1.2)
-        assert moving() < 0.01, (client.latest[messages.JOINT_STATES].velocity, status())
-        assert status()['task'].startswith('stopped: units [5] send no proximity'), status()
-    finally:
-        assert client.set_parameters('kuka_sim', stuck_unit=0)[0].successful
+
+    def stick(unit):
+        assert client.set_parameters('kuka_sim', stuck_unit=unit)[0].successful
+    # the mixer told to be quiet (~/react false), its skin data stale (the bridge
+    # stopped), and a unit dead (its sensors stuck, kuka_sim's stuck_unit: the bridge
+    # takes it for dead after freeze_samples, 0.5 s): each time the task's motion ends in
+    # a ramp the strict arm takes, and goes on once the skin can protect the arm again
+    for stop, resume, seconds, says in (
+            (lambda: client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=False)),
+             lambda: client.call(SetBool, '/reflex_mixer/react', SetBool.Request(data=True)),
+             0.6, None),
+            (lambda: bringup.nodes['skin_bridge'].process.send_signal(signal.SIGSTOP),
+             lambda: bringup.nodes['skin_bridge'].process.send_signal(signal.SIGCONT),
+             0.6, None),
+            (lambda: stick(5), lambda: stick(0), 1.2, 'stopped: units [5] send no proximity')):
+        drive(0.3)
+        assert moving() > 0.15, (client.latest[messages.JOINT_STATES].velocity, status())
+        stop()
+        try:
+            drive(seconds)                    # the task goes on asking
+            assert moving() < 0.01, (client.latest[messages.JOINT_STATES].velocity, status())
+            assert says is None or status()['task'].startswith(says), status()
+        finally:
+            resume()
+        client.spin_for(0.5)
     drive(0.5)
     assert moving() > 0.15, (client.latest[messages.JOINT_STATES].velocity, status())
     assert status()['task'] == 'passed', status()
