@@ -7,8 +7,9 @@ Starts the default system (four executables, the bridge and the mixer in one pro
 then touches unit 11 for ``--touch-s`` of sim time, ``--trials`` times. A listener
 process takes every proximity frame and every command as they arrive; per trial it
 prints the touched frames (unit 11 above the threshold), how many of them got a nonzero
-command before the next frame came (at the listener; and by the publishers' source
-stamps, how many the system sent a command for before it sent the next frame), the
+command before the next frame came (at the listener, by its middleware's reception
+stamps; and by the publishers' source stamps, how many the system sent a command for
+before it sent the next frame), the
 zero commands that fell between the first and the last nonzero one (a stutter), the
 time from a touched frame's arrival to the next command's arrival (p50, p99, max) and
 the mixer's stale-data warnings.
@@ -74,17 +75,20 @@ def listen(domain, ready, stop, out, schedule, unit=UNIT):
     events = []
 
     def read(sub, kind, flag):
-        # each stream in a thread of its own that waits on it: the time it wakes is the
-        # message's arrival (the middleware's own stamps use another clock); the
-        # publisher's source stamp says in which order the system sent them
+        # each stream in a thread of its own that waits on it. A message's arrival is
+        # when the listener's middleware received it (its reception stamp, on the clock
+        # of the source stamps), not when this thread woke: the two threads share one
+        # GIL, and a thread that wakes late takes a burst at once. The publisher's
+        # source stamp says in which order the system sent them
         while not stop.is_set():
             if sub.wait(0.05):
-                now = time.monotonic()
                 taken = sub.take_with_info()
                 while taken is not None:
                     value = flag(taken[0])
+                    info = taken[1]
                     if value is not None or kind == 'command':   # (another branch's frame)
-                        events.append((now, kind, value, taken[1]['source_timestamp']))
+                        events.append((info['received_timestamp'] * 1e-9, kind, value,
+                                       info['source_timestamp']))
                     taken = sub.take_with_info()
 
     def touched(raw):
@@ -123,7 +127,7 @@ def bridge_counts(client, name='skin_bridge'):
 
 
 def analyse(events):
-    """Return the figures of one trial's events (arrival time, kind, flag, source stamp)."""
+    """Return the figures of one trial's events (reception time, kind, flag, source stamp)."""
     touched = [k for k, (_, kind, flag, _) in enumerate(events) if kind == 'frame' and flag]
     if not touched:
         return None
