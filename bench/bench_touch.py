@@ -110,9 +110,19 @@ def listen(domain, ready, stop, out, schedule, unit=UNIT):
     for thread in threads:
         thread.join()
     events.sort(key=lambda event: event[0])
+    # handed on before the client is closed: Fast DDS's participant deletion can hang
+    # (eProsima/Fast-DDS#6513), and the parent ends this process then (end_listener)
+    out.put(events)
     reader.close()
     client.close()
-    out.put(events)
+
+
+def end_listener(listener, timeout_s=10.0):
+    """Wait for the listener process to end; kill it if its close hangs."""
+    listener.join(timeout_s)
+    if listener.is_alive():
+        listener.kill()
+        listener.join()
 
 
 def bridge_counts(client, name='skin_bridge'):
@@ -148,6 +158,7 @@ def analyse(events):
     sent = sorted(events, key=lambda event: (event[3], event[1]))
     first = [t for t, kind, flag, _ in events[touched[0]:] if kind == 'command' and flag]
     return {'touched': len(touched), 'commanded': answered_before_next(events),
+            'moving_commands': len(moving),
             'first_ms': (first[0] - events[touched[0]][0]) * 1e3 if first else np.nan,
             'zeros_between': zeros, 'sent_own': answered_before_next(sent),
             'p50_ms': np.percentile(delays, 50) if delays.size else np.nan,
@@ -224,7 +235,8 @@ def main():
             ready, stop, out = (multiprocessing.Event(), multiprocessing.Event(),
                                 multiprocessing.Queue())
             listener = multiprocessing.Process(target=listen, args=(
-                domain, ready, stop, out, (args.nice, args.realtime_priority), unit))
+                domain, ready, stop, out, (args.nice, args.realtime_priority), unit),
+                daemon=True)
             listener.start()
             ready.wait(60.0)
             client.spin_for(1.0)
@@ -237,7 +249,7 @@ def main():
             client.spin_for(2.0 * args.touch_s + 2.0)
             stop.set()
             events = out.get(timeout=60.0)
-            listener.join()
+            end_listener(listener)
             figures = analyse(events)
             warnings = mixer_log.output().count('old: zero velocity') - warnings0
             if figures is None:

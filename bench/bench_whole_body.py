@@ -14,10 +14,13 @@ arrive. Printed per run: the samples the bridges lost (missing) and dropped, the
 path's CPU (the process; with four bridges, the bridges' and the mixer's sum) idle and
 while a unit is touched, how many touched frames got a nonzero command before the next
 frame (at the listener, and by the publishers' source stamps: sent before the next frame
-was sent), and the first touched frame to the first nonzero command.
+was sent), the first touched frame to the first nonzero command, and how many nonzero
+commands came. ``--skin-topic-decimation N``: the reflex path's bridge publishes the skin
+topics every Nth frame (the frames the listener sees); its mixer takes every frame.
 
     .venv/bin/python bench/bench_whole_body.py [--units 1260] [--sections 4]
         [--versions 1 2] [--rounds 1] [--seconds 10] [--touch-s 0.5] [--bridges 1]
+        [--skin-topic-decimation 1]
 """
 
 import argparse
@@ -28,7 +31,7 @@ import tempfile
 import time
 
 from bench_sim_bridge import cpu_seconds
-from bench_touch import analyse, bridge_counts, listen
+from bench_touch import analyse, bridge_counts, end_listener, listen
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from skin_reflex.bringup.domains import next_domain_id
@@ -77,7 +80,8 @@ def run(args, version, work):
     unit = TWIN_OF if args.units <= real else real + TWIN_OF
     bringup.start('kuka_sim', **sim)
     if args.bridges == 1:
-        path = [bringup.start('reflex_path', listen_port=ports[0], reaction='lateral_eq8')]
+        path = [bringup.start('reflex_path', listen_port=ports[0], reaction='lateral_eq8',
+                              skin_topic_decimation=args.skin_topic_decimation)]
     else:
         path = [bringup.start('skin_bridge', name=f'skin_bridge_s{k}', branch=f's{k}',
                               listen_port=port) for k, port in enumerate(ports)]
@@ -93,7 +97,8 @@ def run(args, version, work):
         ready, stop = multiprocessing.Event(), multiprocessing.Event()
         out = multiprocessing.Queue()
         listener = multiprocessing.Process(target=listen, args=(domain, ready, stop, out,
-                                                                (0, 0), unit))
+                                                                (0, 0), unit),
+                                           daemon=True)
         listener.start()
         ready.wait(60.0)
         client.spin_for(2.0)
@@ -110,7 +115,7 @@ def run(args, version, work):
         client.spin_for(args.touch_s + 1.0)
         stop.set()
         figures = analyse(out.get(timeout=60.0))
-        listener.join()
+        end_listener(listener)
         client.call(Trigger, '/kuka_sim/release_touch')
         lost, dropped, accepted = 0, 0, 0
         for name in bridge_names(args):
@@ -123,6 +128,8 @@ def run(args, version, work):
         client.close()
         bringup.stop()
     layout = 'reflex_path' if args.bridges == 1 else f'{args.bridges} bridges + reflex_mixer'
+    if args.skin_topic_decimation > 1:
+        layout += f', /skin/* every {args.skin_topic_decimation}th frame'
     shape = (f'{args.sections if args.units > 15 else 1} sections' if args.bridges == 1
              else '1 section a bridge') \
         if version == 2 else 'one datagram a unit'
@@ -130,7 +137,8 @@ def run(args, version, work):
                 f'before the next ({100 * figures["commanded"] / figures["touched"]:.1f} %; '
                 f'by the source stamps, {100 * figures["sent_own"] / figures["touched"]:.1f} % '
                 'sent a command before the next frame was sent), first command '
-                f'{figures["first_ms"]:.2f} ms after the first touched frame'
+                f'{figures["first_ms"]:.2f} ms after the first touched frame, '
+                f'{figures["moving_commands"]} nonzero commands'
                 if figures else 'no touched frame reached the listener')
     print(f'{args.units} units, version {version} ({shape}), {layout}: {accepted} samples '
           f'accepted, {lost} missing, {dropped} dropped; CPU idle {idle:.0f} %, touched '
@@ -151,6 +159,8 @@ def main():
     parser.add_argument('--seconds', type=float, default=10.0, help='idle, measured')
     parser.add_argument('--touch-s', type=float, default=0.5)
     parser.add_argument('--bridges', type=int, default=1, choices=(1, 2, 4))
+    parser.add_argument('--skin-topic-decimation', type=int, default=1,
+                        help="reflex_path's bridge publishes /skin/* every Nth frame")
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     work = tempfile.mkdtemp(prefix='bench_whole_body_')

@@ -460,7 +460,8 @@ class Exploration:
         record = port.end_record(got)
         if got < MIN_FRAME_SHARE * expected:
             raise ExplorationAborted(f'skin frames stopped: only {got} of {expected} in '
-                                     f'{total:g} s')
+                                     f'{total:g} s (a skin_topic_decimation above 1 on '
+                                     'the bridge?)')
         record['command'], record['q_end'] = commands, q
         return record
 

@@ -69,6 +69,7 @@ class SkinBridge(Node):
         self.frame_listeners = []
         self.unit_listeners = []
         self.units_msg = None
+        self.frame_number = 0         # frames since the last one published on /skin/*
         self.frames = FrameAssembler(p, self.get_logger(), self.publish_units,
                                      self.publish_frame)
         self.counters = self.frames.counters
@@ -118,9 +119,12 @@ class SkinBridge(Node):
         self.unit_layout = messages.skin_frame_layout(n, (self.unit_label,))
 
     def publish_frame(self, accel, prox, temp):
-        """Publish a complete frame, and hand it to the nodes of this process."""
-        self.accel_pub.publish(self.accel_layout.encode(data=accel.reshape(-1)))
-        self.prox_pub.publish(self.unit_layout.encode(data=prox))
+        """Publish a complete frame (every skin_topic_decimation-th), hand on every one."""
+        self.frame_number += 1
+        if self.frame_number >= self.settings.skin_topic_decimation:
+            self.frame_number = 0
+            self.accel_pub.publish(self.accel_layout.encode(data=accel.reshape(-1)))
+            self.prox_pub.publish(self.unit_layout.encode(data=prox))
         for listener in self.frame_listeners:
             listener(accel, prox)     # a node of this process (reflex_path): no DDS hop
         if temp is not None:

@@ -114,6 +114,24 @@ def test_frames_that_stop_stop_the_arm(path):
                      'a zero command after the frames stopped')
 
 
+def test_the_skin_topics_every_nth_frame_and_every_frame_to_the_reflex(path):
+    assert path.client.set_parameters('skin_bridge', skin_topic_decimation=10)[0].successful
+    try:
+        path.settle(0.4 * TILE[0], proximity=[400, 30, 30])
+        path.client.spin_for(0.3)
+        published, sequence = path.client.counts.get(messages.SKIN_PROXIMITY, 0), path.sequence
+        path.commands.clear()
+        path.play(1.0, proximity=[400, 30, 30])
+        path.client.spin_for(0.3)
+        frames = path.sequence - sequence
+        published = path.client.counts[messages.SKIN_PROXIMITY] - published
+        # a tenth of the frames on /skin/proximity, each frame a command of the reflex
+        assert 0 < published <= frames / 10 + 2, (published, frames)
+        assert len(path.commands) > 3 * published, (len(path.commands), published, frames)
+    finally:
+        path.client.set_parameters('skin_bridge', skin_topic_decimation=1)
+
+
 def test_a_second_bridge_stops_the_arm_and_says_to_run_two_processes(path):
     # last in this module: the other branch's unit list stays known to the mixer
     path.settle(0.4 * TILE[0], proximity=[400, 30, 30])
