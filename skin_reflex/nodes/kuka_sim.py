@@ -19,6 +19,7 @@ import time
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -95,6 +96,10 @@ class KukaSim(Node):
                 raise StartupError(f'whole_body_units: {err}') from None
         self.skin.update()
         self.stuck = StuckSensors(self.skin.su_ids)
+        if p.stuck_unit and self.stuck.unknown([p.stuck_unit]):
+            self.arm.close()
+            raise StartupError(f'stuck_unit {p.stuck_unit} is no unit of this skin')
+        self.add_on_set_parameters_callback(self.check_stuck_unit)
         self.lock = threading.Lock()
         self.last_command = np.zeros(self.arm.n_joints)
         self.applied_command = None     # the last_command the arm has taken
@@ -457,16 +462,21 @@ class KukaSim(Node):
         except OSError as err:
             self.get_logger().error(f'skin datagram not sent: {err}', throttle_duration_sec=5.0)
 
+    def check_stuck_unit(self, parameters):
+        """Refuse a stuck_unit that is no unit of this skin (0: none)."""
+        for parameter in parameters:
+            if parameter.name == 'stuck_unit' and parameter.value and self.stuck.unknown(
+                    [parameter.value]):
+                return SetParametersResult(
+                    successful=False, reason=f'stuck_unit {parameter.value} is no unit of '
+                    f'this skin (units {self.skin.su_ids[0]}..{self.skin.su_ids[-1]}; 0: none)')
+        return SetParametersResult(successful=True)
+
     def stick(self, frame, units):
         """Hold the stuck unit's samples in frame (stuck_unit); say a change once."""
         if units != self.stuck.units:
-            unknown = self.stuck.unknown(units)
-            if unknown:
-                self.get_logger().warn(f'stuck_unit: {unknown[0]} is no unit of this skin')
-            elif units:
-                self.get_logger().info(f'stuck_unit: the sensors of unit {units[0]} are stuck')
-            else:
-                self.get_logger().info('stuck_unit: no sensor is stuck')
+            self.get_logger().info(f'stuck_unit: the sensors of unit {units[0]} are stuck'
+                                   if units else 'stuck_unit: no sensor is stuck')
         self.stuck.apply(frame, units)
 
     def close(self):

@@ -161,6 +161,19 @@ def test_a_touch_of_a_unit_the_robot_lacks_is_answered_on_touch_result(sim):
         'accepted'], 10.0, 'the touch taken')
 
 
+def test_a_stuck_unit_the_robot_lacks_is_refused_and_one_it_has_is_said(sim):
+    bringup, client, _ = sim
+    node = bringup.nodes['kuka_sim']
+    refused = client.set_parameters('kuka_sim', stuck_unit=99)[0]
+    assert not refused.successful and 'stuck_unit 99 is no unit of this skin' in refused.reason
+    # each said once the sim's loop has taken it (a step after the parameter is set)
+    assert client.set_parameters('kuka_sim', stuck_unit=11)[0].successful
+    client.wait(lambda: 'the sensors of unit 11 are stuck' in node.output(), 10.0,
+                'the stuck unit said')
+    assert client.set_parameters('kuka_sim', stuck_unit=0)[0].successful
+    client.wait(lambda: 'no sensor is stuck' in node.output(), 10.0, 'the release said')
+
+
 @pytest.mark.parametrize('t_s, expected', [
     (12.0 - 1e-10, (12, 0)), (11.9999999, (11, 999999900)), (0.0015, (0, 1500000))])
 def test_sim_time_stamps_never_lose_a_second_to_rounding(t_s, expected):
