@@ -17,10 +17,12 @@ frame (at the listener, and by the publishers' source stamps: sent before the ne
 was sent), the first touched frame to the first nonzero command, and how many nonzero
 commands came. ``--skin-topic-decimation N``: the reflex path's bridge publishes the skin
 topics every Nth frame (the frames the listener sees); its mixer takes every frame.
+``--nice N``: the reflex path's processes (and the listener, where the robot's driver
+would be) at that nice, the sim at 0, as a robot's computer would favour its reflex.
 
     .venv/bin/python bench/bench_whole_body.py [--units 1260] [--sections 4]
         [--versions 1 2] [--rounds 1] [--seconds 10] [--touch-s 0.5] [--bridges 1]
-        [--skin-topic-decimation 1]
+        [--skin-topic-decimation 1] [--nice 0]
 """
 
 import argparse
@@ -81,11 +83,13 @@ def run(args, version, work):
     bringup.start('kuka_sim', **sim)
     if args.bridges == 1:
         path = [bringup.start('reflex_path', listen_port=ports[0], reaction='lateral_eq8',
-                              skin_topic_decimation=args.skin_topic_decimation)]
+                              skin_topic_decimation=args.skin_topic_decimation,
+                              nice=args.nice)]
     else:
         path = [bringup.start('skin_bridge', name=f'skin_bridge_s{k}', branch=f's{k}',
-                              listen_port=port) for k, port in enumerate(ports)]
-        path.append(bringup.start('reflex_mixer', reaction='lateral_eq8'))
+                              listen_port=port, nice=args.nice)
+                for k, port in enumerate(ports)]
+        path.append(bringup.start('reflex_mixer', reaction='lateral_eq8', nice=args.nice))
     bringup.start('map_server', map_file=str(Path(work) / 'map.yaml'), tile_source='explored')
     client = GraphClient(env_domain_id=domain)
     client.subscribe(DiagnosticArray, messages.DIAGNOSTICS)
@@ -97,7 +101,7 @@ def run(args, version, work):
         ready, stop = multiprocessing.Event(), multiprocessing.Event()
         out = multiprocessing.Queue()
         listener = multiprocessing.Process(target=listen, args=(domain, ready, stop, out,
-                                                                (0, 0), unit),
+                                                                (args.nice, 0), unit),
                                            daemon=True)
         listener.start()
         ready.wait(60.0)
@@ -128,6 +132,8 @@ def run(args, version, work):
         client.close()
         bringup.stop()
     layout = 'reflex_path' if args.bridges == 1 else f'{args.bridges} bridges + reflex_mixer'
+    if args.nice:
+        layout += f', nice {args.nice}'
     if args.skin_topic_decimation > 1:
         layout += f', /skin/* every {args.skin_topic_decimation}th frame'
     shape = (f'{args.sections if args.units > 15 else 1} sections' if args.bridges == 1
@@ -159,6 +165,8 @@ def main():
     parser.add_argument('--seconds', type=float, default=10.0, help='idle, measured')
     parser.add_argument('--touch-s', type=float, default=0.5)
     parser.add_argument('--bridges', type=int, default=1, choices=(1, 2, 4))
+    parser.add_argument('--nice', type=int, default=0,
+                        help="the reflex path's (and the listener's) nice; the sim keeps 0")
     parser.add_argument('--skin-topic-decimation', type=int, default=1,
                         help="reflex_path's bridge publishes /skin/* every Nth frame")
     args = parser.parse_args()
