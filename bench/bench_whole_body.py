@@ -22,7 +22,7 @@ would be) at that nice, the sim at 0, as a robot's computer would favour its ref
 
     .venv/bin/python bench/bench_whole_body.py [--units 1260] [--sections 4]
         [--versions 1 2] [--rounds 1] [--seconds 10] [--touch-s 0.5] [--bridges 1]
-        [--skin-topic-decimation 1] [--nice 0]
+        [--skin-topic-decimation 1] [--nice 0] [--receive-buffer-bytes 4194304]
 """
 
 import argparse
@@ -84,10 +84,11 @@ def run(args, version, work):
     if args.bridges == 1:
         path = [bringup.start('reflex_path', listen_port=ports[0], reaction='lateral_eq8',
                               skin_topic_decimation=args.skin_topic_decimation,
-                              nice=args.nice)]
+                              nice=args.nice, receive_buffer_bytes=args.receive_buffer_bytes)]
     else:
         path = [bringup.start('skin_bridge', name=f'skin_bridge_s{k}', branch=f's{k}',
-                              listen_port=port, nice=args.nice)
+                              listen_port=port, nice=args.nice,
+                              receive_buffer_bytes=args.receive_buffer_bytes)
                 for k, port in enumerate(ports)]
         path.append(bringup.start('reflex_mixer', reaction='lateral_eq8', nice=args.nice))
     bringup.start('map_server', map_file=str(Path(work) / 'map.yaml'), tile_source='explored')
@@ -134,6 +135,8 @@ def run(args, version, work):
     layout = 'reflex_path' if args.bridges == 1 else f'{args.bridges} bridges + reflex_mixer'
     if args.nice:
         layout += f', nice {args.nice}'
+    if args.receive_buffer_bytes != 4 * 1024 * 1024:
+        layout += f', a socket buffer of {args.receive_buffer_bytes} bytes asked'
     if args.skin_topic_decimation > 1:
         layout += f', /skin/* every {args.skin_topic_decimation}th frame'
     shape = (f'{args.sections if args.units > 15 else 1} sections' if args.bridges == 1
@@ -165,6 +168,8 @@ def main():
     parser.add_argument('--seconds', type=float, default=10.0, help='idle, measured')
     parser.add_argument('--touch-s', type=float, default=0.5)
     parser.add_argument('--bridges', type=int, default=1, choices=(1, 2, 4))
+    parser.add_argument('--receive-buffer-bytes', type=int, default=4 * 1024 * 1024,
+                        help="the bridges' socket buffer asked (net.core.rmem_max caps it)")
     parser.add_argument('--nice', type=int, default=0,
                         help="the reflex path's (and the listener's) nice; the sim keeps 0")
     parser.add_argument('--skin-topic-decimation', type=int, default=1,

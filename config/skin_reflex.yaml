@@ -109,6 +109,10 @@
     silence_timeout_s: 0.05
     # a unit whose raw values do not change for this many samples is dead [2 to 1e+06, live]
     freeze_samples: 500
+    # the skin socket's kernel receive buffer asked: what waits there while the bridge is held up
+    #   (the kernel caps it at net.core.rmem_max; less granted is said at start) [65536 to
+    #   2.14748e+09, read-only]
+    receive_buffer_bytes: 4194304
     # publish temperature every N frames [1 to 100000, read-only]
     temperature_decimation: 100
     # publish /skin/accel and /skin/proximity every N frames (1: every frame). The reflex mixer of

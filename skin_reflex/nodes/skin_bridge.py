@@ -29,7 +29,7 @@ from skin_reflex.ros.node_main import run, StartupError, use_sim_time_by_default
 from skin_reflex.ros.parameters.schema import declare_table
 from skin_reflex.ros.parameters.tables import SKIN_BRIDGE
 from skin_reflex.ros.skin_branches import unit_label
-from skin_reflex.wire.udp import DatagramReceiver, RECVMMSG
+from skin_reflex.wire.udp import DatagramReceiver, RECVMMSG, set_receive_buffer
 from std_msgs.msg import UInt16MultiArray
 
 # the other senders' datagrams are read at this pace at the most; the rest, dropped by
@@ -143,7 +143,14 @@ class SkinBridge(Node):
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         # the connected socket shares the port with the first: both allow it
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
+        asked = self.settings.receive_buffer_bytes
+        granted = set_receive_buffer(sock, asked)
+        if granted < asked and peer is None:
+            self.get_logger().warn(
+                f'the skin socket has a receive buffer of {granted} bytes, not the {asked} '
+                'asked (receive_buffer_bytes; the kernel caps it at net.core.rmem_max): a '
+                'stall of the bridge longer than the buffer holds loses samples (sudo sysctl '
+                f'-w net.core.rmem_max={asked})')
         sock.bind((self.address, self.port))
         if peer is not None:
             sock.connect(peer)

@@ -14,6 +14,7 @@ import ctypes.util
 import errno
 import os
 import socket
+import sys
 
 import numpy as np
 
@@ -158,3 +159,16 @@ class DatagramReceiver:
     def datagram(self, k):
         """Return the bytes of datagram k of the last receive."""
         return self.buffer[k, :self.lengths[k]].tobytes()
+
+
+def set_receive_buffer(sock, size_bytes):
+    """
+    Ask a socket's kernel receive buffer of size_bytes; return what the kernel granted.
+
+    The kernel caps the request at ``net.core.rmem_max``. Linux reports twice what it
+    granted (the other half is its bookkeeping): the figure returned is the granted one,
+    to be held against the request.
+    """
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, int(size_bytes))
+    granted = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+    return granted // 2 if sys.platform.startswith('linux') else granted

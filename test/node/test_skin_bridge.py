@@ -22,6 +22,12 @@ from std_msgs.msg import Float32MultiArray, UInt16MultiArray
 UNITS = [3, 7, 11]
 
 
+def rmem_max():
+    """Return the kernel's cap of a socket's receive buffer (net.core.rmem_max)."""
+    with open('/proc/sys/net/core/rmem_max', encoding='ascii') as stream:
+        return int(stream.read())
+
+
 @pytest.fixture(scope='module')
 def bridge(graph, domain_id):
     bringup, client = graph
@@ -29,7 +35,9 @@ def bridge(graph, domain_id):
     # wall time: there is no sim, hence no /clock
     bringup.nodes['skin_bridge'] = NodeProcess(
         'skin_bridge', {'listen_port': port, 'su_ids': UNITS, 'freeze_samples': 30,
-                        'temperature_decimation': 1, 'silence_timeout_s': 0.05},
+                        'temperature_decimation': 1, 'silence_timeout_s': 0.05,
+                        # more than the kernel grants: the shortfall is said at start
+                        'receive_buffer_bytes': rmem_max() + 1024 * 1024},
         bringup.env, bringup.log_dir, use_sim_time=False)
     for topic in (messages.SKIN_ACCEL, messages.SKIN_PROXIMITY, messages.SKIN_TEMPERATURE):
         client.subscribe(Float32MultiArray, topic, messages.RELIABLE)
@@ -107,6 +115,15 @@ class Skin:
             msg = self.client.wait_for_message('/diagnostics', 5.0)
         units = {s.name: s.message for s in msg.status if 'unit' in s.name}
         return datagram_counters(msg)['skin_bridge'], units
+
+
+def test_a_receive_buffer_the_kernel_caps_is_said_at_start_with_the_cure(bridge):
+    output = bridge.bringup.nodes['skin_bridge'].output()
+    asked = rmem_max() + 1024 * 1024
+    assert (f'the skin socket has a receive buffer of {rmem_max()} bytes, not the {asked} '
+            'asked') in output, output
+    assert f'sudo sysctl -w net.core.rmem_max={asked}' in output
+    assert output.count('receive buffer of') == 1, output
 
 
 def test_every_field_of_a_datagram_arrives_decoded(bridge):

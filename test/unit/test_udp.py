@@ -1,11 +1,15 @@
 """Many datagrams a system call: the sim's batches (sendmmsg) and the bridge's reads (recvmmsg)."""
 
+import os
 import socket
 
 import numpy as np
 import pytest
 from skin_reflex.wire import datagram
-from skin_reflex.wire.udp import DatagramReceiver, DatagramSender, RECVMMSG, SENDMMSG
+from skin_reflex.wire.udp import (DatagramReceiver, DatagramSender, RECVMMSG, SENDMMSG,
+                                  set_receive_buffer)
+
+RMEM_MAX = '/proc/sys/net/core/rmem_max'
 
 UNITS = np.array([1, 2, 3, 7, 300])
 
@@ -108,3 +112,11 @@ def test_one_receive_reads_every_waiting_datagram_up_to_its_capacity():
     with pytest.raises(OSError):
         receiver.receive(rx)
     tx.close()
+
+
+@pytest.mark.skipif(not os.path.exists(RMEM_MAX), reason='Linux: net.core.rmem_max')
+def test_the_receive_buffer_granted_is_the_one_asked_up_to_the_kernels_cap():
+    cap = int(open(RMEM_MAX, encoding='ascii').read())
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        assert set_receive_buffer(sock, 65536) == 65536
+        assert set_receive_buffer(sock, cap + 1024 * 1024) == cap

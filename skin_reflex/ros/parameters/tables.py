@@ -93,6 +93,10 @@ SKIN_BRIDGE = (
     Param('silence_timeout_s', 0.05, 'a unit silent for this long is dead', (0.001, 10.0)),
     Param('freeze_samples', 500, 'a unit whose raw values do not change for this many '
           'samples is dead', (2, 1_000_000)),
+    Param('receive_buffer_bytes', 4 * 1024 * 1024, "the skin socket's kernel receive buffer "
+          'asked: what waits there while the bridge is held up (the kernel caps it at '
+          'net.core.rmem_max; less granted is said at start)', (65536, 2**31 - 1),
+          read_only=True),
     Param('temperature_decimation', 100, 'publish temperature every N frames', (1, 100000),
           read_only=True),
     Param('skin_topic_decimation', 1, 'publish /skin/accel and /skin/proximity every N '
