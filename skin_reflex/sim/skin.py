@@ -324,7 +324,7 @@ class StuckSensors:
     Units whose sensors are stuck: each sends, from when it sticks, the sample it had then.
 
     A stuck sensor (a hung unit, a cut bus line behind a repeating section unit) is one a
-    bridge must take for dead (its ``freeze_samples``); the sim's ``stuck_units`` rehearse
+    bridge must take for dead (its ``freeze_samples``); kuka_sim's ``stuck_unit`` rehearses
     it on a running system.
     """
 
