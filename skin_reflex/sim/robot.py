@@ -21,8 +21,6 @@ from skin_reflex.wire.skin_urdf import parse, SkinUrdfError
 from skin_reflex.wire.untrusted import read_text
 
 SU_LINK = re.compile(r'^su_(\d+)$')
-ROBOT_COLLISION_GROUP = 1
-HAND_COLLISION_GROUP = 2
 
 # the default robot's pose for the demo and the tests: elbow bent, gripper frame level
 DEFAULT_POSE = (0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0)
@@ -74,9 +72,6 @@ class SimulatedArm:
                 upper.append(hi)
                 vmax.append(info[11] if info[11] > 0 else 1.0)
                 effort.append(info[10] if info[10] > 0 else 100.0)
-            pybullet.setCollisionFilterGroupMask(self.body, j, ROBOT_COLLISION_GROUP,
-                                                 ROBOT_COLLISION_GROUP,
-                                                 physicsClientId=self.client)
         if not self.joint_indices:
             self.close()
             raise SimError(f'URDF {urdf_path} has no movable joint')

@@ -7,9 +7,8 @@ link velocities are those of the link's centre of mass, so the velocity of the u
 origin is v_com + omega x (p_origin - p_com), and its acceleration the change of that
 velocity over one time step.
 
-Proximity (like the GP2SD60): a ray along the unit's +z against the hands in the scene
-(never the robot: the ray's collision mask only sees the hand group). Raw ticks from
-the distance d::
+Proximity (like the GP2SD60): a ray along the unit's +z against the hands (never the
+robot). Raw ticks from the distance d::
 
     ticks(d) = 30 + 970 exp(-d / 1.856 mm)
 
@@ -20,7 +19,11 @@ Temperature: each unit relaxes to the ambient temperature, and towards a hand's
 temperature while one is within 10 mm.
 
 Touch: a virtual hand (a flat box) held at a given distance in front of a unit, either
-following the unit (a person keeping a hand near the skin) or fixed in the world.
+following the unit (a person keeping a hand near the skin) or fixed in the world. A hand
+is seen, not felt: each unit's proximity is the distance along its normal to the nearest
+hand's box (``ray_box_distances``), and the hand's body in the pybullet world is only
+drawn (in the GUI), never collides: a hand that reaches into a link beside its unit (a
+curved link) does not strike the arm.
 """
 
 from dataclasses import dataclass
@@ -28,7 +31,6 @@ import math
 
 import numpy as np
 import pybullet
-from skin_reflex.sim.robot import HAND_COLLISION_GROUP
 from skin_reflex.wire import datagram
 
 
@@ -42,10 +44,6 @@ WARMING_RANGE_M = 0.010
 # how fast a unit's temperature follows the air, and a hand within WARMING_RANGE_M
 AMBIENT_TIME_CONSTANT_S = 5.0
 HAND_TIME_CONSTANT_S = 1.0
-# a hand's mask admits only group 1, which is what a ray belongs to (Bullet's default
-# filter group): rays see hands, while the robot's mask (group 1 only) and the hands'
-# own group 2 keep hands from colliding with the robot or with each other
-HAND_RAY_MASK = 1
 
 
 def distance_to_ticks(distance_m):
@@ -107,6 +105,8 @@ class Hand:
     temperature_c: float
     until_s: float
     anchor: tuple = None   # world position and orientation when fixed
+    centre: np.ndarray = None     # the box's centre and rotation in the world, as placed
+    rotation: np.ndarray = None
 
 
 @dataclass
@@ -139,8 +139,6 @@ class SimulatedSkin:
         self.distances_m = np.full(len(self.su_ids), np.inf)
         self._ticks = None     # the noise-free proximity of distances_m
         self._hands_seen = False
-        self._hand_shape = pybullet.createCollisionShape(
-            pybullet.GEOM_BOX, halfExtents=HAND_HALF_EXTENTS, physicsClientId=arm.client)
         self._hand_visual = pybullet.createVisualShape(
             pybullet.GEOM_BOX, halfExtents=HAND_HALF_EXTENTS, rgbaColor=(0.95, 0.75, 0.6, 0.8),
             physicsClientId=arm.client)
@@ -217,14 +215,11 @@ class SimulatedSkin:
         """Return the distance along each unit's +z to the nearest hand, inf if none."""
         if not self.hands:
             return np.full(len(self.su_ids), np.inf)
-        normals = self.normals()
-        start = self.positions + 1e-4 * normals
-        end = self.positions + PROXIMITY_RANGE_M * normals
-        hits = pybullet.rayTestBatch(start.tolist(), end.tolist(),
-                                     collisionFilterMask=HAND_COLLISION_GROUP,
-                                     physicsClientId=self.arm.client)
-        fractions = np.array([h[2] if h[0] >= 0 else np.inf for h in hits])
-        return 1e-4 + fractions * (PROXIMITY_RANGE_M - 1e-4)
+        hands = list(self.hands.values())
+        return ray_box_distances(self.positions, self.normals(),
+                                 np.array([h.centre for h in hands]),
+                                 np.array([h.rotation for h in hands]),
+                                 np.array(HAND_HALF_EXTENTS), PROXIMITY_RANGE_M)
 
     # --- touch -------------------------------------------------------------------------
 
@@ -242,12 +237,10 @@ class SimulatedSkin:
         if not (math.isfinite(distance_m) and 0.0 <= distance_m <= PROXIMITY_RANGE_M):
             raise ValueError(f'touch distance {distance_m} m is outside 0..{PROXIMITY_RANGE_M}')
         self.release(unit_id)
+        # drawn only: no collision shape, so it collides with nothing
         body = self._spare_hands.pop() if self._spare_hands else pybullet.createMultiBody(
-            baseMass=0.0, baseCollisionShapeIndex=self._hand_shape,
-            baseVisualShapeIndex=self._hand_visual, physicsClientId=self.arm.client)
-        # the hand is seen by the rays and collides with nothing
-        pybullet.setCollisionFilterGroupMask(body, -1, HAND_COLLISION_GROUP, HAND_RAY_MASK,
-                                             physicsClientId=self.arm.client)
+            baseMass=0.0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=self._hand_visual,
+            physicsClientId=self.arm.client)
         hand = Hand(body, float(distance_m), bool(follow), float(temperature_c),
                     self.arm.time_s + duration_s)
         self.hands[self.su_ids[index]] = hand
@@ -284,6 +277,7 @@ class SimulatedSkin:
     def _place_hand(self, index, hand):
         normal = self.rotations[index][:, 2]
         centre = self.positions[index] + (hand.distance_m + HAND_HALF_EXTENTS[2]) * normal
+        hand.centre, hand.rotation = centre, self.rotations[index].copy()
         quat = _quaternion_from_matrix(self.rotations[index])
         pybullet.resetBasePositionAndOrientation(hand.body, centre.tolist(), quat,
                                                  physicsClientId=self.arm.client)
@@ -306,6 +300,32 @@ class SimulatedSkin:
             if self.distances_m[i] < WARMING_RANGE_M:
                 hand_c[i] = hand.temperature_c
         self.temperature_c = unit_temperatures(self.temperature_c, self.ambient_c, hand_c, dt)
+
+
+def ray_box_distances(origins, directions, centres, rotations, half_extents, range_m):
+    """
+    Return each ray's distance to the nearest box it meets within range_m, inf if none.
+
+    ``origins`` and ``directions`` (unit vectors): n x 3, the units' positions and
+    normals; ``centres`` (k x 3), ``rotations`` (k x 3 x 3, box to world) and
+    ``half_extents`` (3) the boxes. The slab test in each box's frame: a ray that starts
+    inside a box is at 0 from it.
+    """
+    if not len(centres):
+        return np.full(len(origins), np.inf)
+    # every ray in every box's frame: k x n x 3
+    o = np.einsum('kji,knj->kni', rotations, origins[None] - centres[:, None])
+    d = np.einsum('kji,nj->kni', rotations, directions)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        t1, t2 = (-half_extents - o) / d, (half_extents - o) / d
+    # a ray parallel to a slab: inside it for every t, or outside it for every t
+    parallel = d == 0.0
+    inside = np.abs(o) <= half_extents
+    near = np.where(parallel, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
+    far = np.where(parallel, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
+    enter, leave = near.max(axis=2), far.min(axis=2)
+    hit = (leave >= np.maximum(enter, 0.0)) & (enter <= range_m)
+    return np.where(hit, np.maximum(enter, 0.0), np.inf).min(axis=0)
 
 
 def _quaternion_from_matrix(m):

@@ -11,8 +11,8 @@ system runs at the scale of a whole body.
 
 A hand on a synthetic unit is held at its distance in front of it, following it: its
 proximity is the sim's curve of that distance, with the sim's noise; its temperature
-follows the hand's as the sim's units do. A hand on a URDF unit is the sim's own (a body
-in the world, seen by rays). A tap gives either its vibration.
+follows the hand's as the sim's units do. A hand on a URDF unit is the sim's own (a box
+in the world, seen along the units' normals). A tap gives either its vibration.
 """
 
 import math

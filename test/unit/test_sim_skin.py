@@ -12,13 +12,14 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pybullet
+import pybullet_data
 import pytest
 
 from skin_reflex.ros.paths import default_urdf
 from skin_reflex.sim.random_skin import random_skin
 from skin_reflex.sim.robot import DEFAULT_POSE, rest_drift, SimError, SimulatedArm
-from skin_reflex.sim.skin import (distance_to_ticks, SimulatedSkin, SkinFrame, StuckSensors,
-                                  TouchScriptPlayer)
+from skin_reflex.sim.skin import (distance_to_ticks, ray_box_distances, SimulatedSkin,
+                                  SkinFrame, StuckSensors, TouchScriptPlayer)
 from skin_reflex.wire.touch import load_touch_script, TouchScriptError
 
 pytestmark = pytest.mark.sim
@@ -153,6 +154,82 @@ def test_a_hand_at_2_mm_is_seen_by_that_unit_alone_and_follows_it(world):
     arm.step()
     skin.update()
     assert skin.sample().proximity_ticks[skin.su_ids.index(11)] < 60
+
+
+def test_a_hand_that_overlaps_a_link_leaves_the_arm_still(world):
+    # a hand on a curved link can reach into the link beside its unit (the Panda's, seen:
+    # it struck the arm, and the unit moved though the mixer commanded nothing)
+    arm, skin = world
+    for _ in range(300):
+        arm.step()
+        skin.update()
+    pose = arm.positions.copy()
+    skin.touch(11, 0.001)
+    row = skin.su_ids.index(11)
+    hand = skin.hands[11].body
+    skin.hands[11].follow = False       # left where it is put: 15 mm inside the arm
+    inside = skin.positions[row] - 0.015 * skin.rotations[row][:, 2]
+    pybullet.resetBasePositionAndOrientation(hand, inside.tolist(), (0, 0, 0, 1),
+                                             physicsClientId=arm.client)
+    for _ in range(200):
+        arm.step()
+        skin.update()
+    assert not pybullet.getContactPoints(arm.body, hand, physicsClientId=arm.client)
+    assert np.max(np.abs(arm.positions - pose)) < 1e-4, arm.positions - pose
+
+
+def panda_skin(folder):
+    """Write the Panda of pybullet_data (fingers fixed) with a random skin of 15 units."""
+    source = Path(pybullet_data.getDataPath(), 'franka_panda')
+    text = (source / 'panda.urdf').read_text().replace('package://', f'{source}/')
+    for finger in ('panda_finger_joint1', 'panda_finger_joint2'):
+        text = text.replace(f'<joint name="{finger}" type="prismatic">',
+                            f'<joint name="{finger}" type="fixed">')
+    path = folder / 'panda_skin.urdf'
+    path.write_text(random_skin(text, 15, np.random.default_rng(4))[0])
+    return path
+
+
+@pytest.mark.parametrize('robot', ['kuka', 'panda'])
+def test_a_hand_is_seen_by_its_unit_at_its_distance_on_every_unit(robot, tmp_path):
+    # on the Panda's curved links the rays of pybullet missed a hand at 1 mm, or saw it
+    # at 0.1 mm: the distance is the box's, from the unit along its normal
+    arm = SimulatedArm(default_urdf() if robot == 'kuka' else panda_skin(tmp_path))
+    low, high = arm.lower_limits, arm.upper_limits
+    pose = np.where(np.isfinite(low) & np.isfinite(high), 0.3 * low + 0.7 * high, 0.5)
+    arm.reset(pose)
+    skin = SimulatedSkin(arm)
+    skin.update()
+    for distance_mm in (0.0, 1.0, 2.0, 5.0, 29.0):
+        for unit in skin.su_ids:
+            skin.touch(unit, distance_mm / 1000.0)
+            skin.update()
+            seen = skin.proximity_distances()[skin.su_ids.index(unit)]
+            assert seen == pytest.approx(distance_mm / 1000.0, abs=1e-9), (unit, seen)
+            skin.release(unit)
+    arm.close()
+
+
+def test_ray_box_distances_meet_a_face_start_inside_and_miss_beside_or_beyond():
+    rotation = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    centres, rotations = np.array([[0.0, 0.0, 0.006]]), rotation[None]
+    half = np.array([0.012, 0.012, 0.005])
+    origins = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.004], [0.03, 0.0, 0.0],
+                        [0.0, 0.0, -0.05], [0.011, 0.0, 0.0]])
+    up = np.tile([0.0, 0.0, 1.0], (5, 1))
+    distances = ray_box_distances(origins, up, centres, rotations, half, 0.03)
+    np.testing.assert_allclose(distances[[0, 1, 4]], [0.001, 0.0, 0.001])
+    assert np.isinf(distances[2]) and np.isinf(distances[3])    # beside, beyond range
+    # tilted 45 degrees about x: the face is met further along the ray
+    tilted = np.array([[0.0, np.sqrt(0.5), np.sqrt(0.5)]])
+    assert ray_box_distances(origins[:1], tilted, centres, rotations, half, 0.03)[0] \
+        == pytest.approx(0.001 / np.sqrt(0.5))
+    # no box: nothing seen; two boxes: the nearest
+    assert np.isinf(ray_box_distances(origins, up, np.zeros((0, 3)), np.zeros((0, 3, 3)),
+                                      half, 0.03)).all()
+    two = ray_box_distances(origins[:1], up[:1], np.array([[0.0, 0.0, 0.02], [0.0, 0.0, 0.008]]),
+                            np.stack([rotation, rotation]), half, 0.03)
+    assert two[0] == pytest.approx(0.003)
 
 
 def test_the_robot_itself_is_never_seen(world):
