@@ -330,6 +330,20 @@ def into_box(velocities, box):
                      else set())
 
 
+def within_reach(last, target, acceleration, gap_s):
+    """
+    Return the command nearest target that the arm accepts gap_s after the last one.
+
+    The arm counts the gap as MIN_PERIOD_S to MAX_PERIOD_S (``CommandCheck``): after a
+    longer one (a stalled sender) a command that follows a trajectory by the clock
+    would jump, and is brought within one period's acceleration of the last instead.
+    """
+    reach = np.asarray(acceleration, dtype=float) * min(max(gap_s, MIN_PERIOD_S),
+                                                        MAX_PERIOD_S)
+    last = np.asarray(last, dtype=float)
+    return last + np.clip(np.asarray(target, dtype=float) - last, -reach, reach)
+
+
 class Ramp:
     """
     The command's way from the last one sent to the target, within acceleration and jerk.

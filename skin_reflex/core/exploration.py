@@ -36,6 +36,9 @@ keeps the rules:
 - a joint that does not come back to the pose within ``return_tolerance_rad`` is played
   again; each of these is played up to ``max_retries`` times more.
 
+Where the arm stops while it moves (a pattern stopped half-way, a move aborted), it is
+ramped to rest at the move's limits (``stop_from``, ``ramp_down``), never stepped.
+
 It hands back the tile (``explore_pose``). ``settings`` holds the explorer's parameters
 by their names, read when an exploration begins.
 """
@@ -45,6 +48,7 @@ import gc
 import time
 
 import numpy as np
+from skin_reflex.core.bounded_command import Ramp, within_reach
 from skin_reflex.core.names import EXCITATIONS, METHOD_REGRESSION, SIMULTANEOUS, WEIGHT_METHODS
 from skin_reflex.core.pattern import ExplorationPattern, SIMULTANEOUS_EDGE_S, simultaneous_patterns
 from skin_reflex.core.regression import MAX_LAG_S, regress_jacobians, regress_simultaneous
@@ -207,26 +211,6 @@ def check_explained(result, what, max_unexplained):
             f'{result.unexplained:.0%} of what it should explain, over max_unexplained '
             f'{max_unexplained:.0%}): frames that lagged the joint states by over '
             f'{1000 * MAX_LAG_S:.0f} ms (a busy machine?): the pattern is played again')
-
-
-class Ramp:
-    """A velocity command that changes by at most ``max_acceleration`` a second."""
-
-    def __init__(self, max_acceleration, n):
-        self.max_acceleration = max_acceleration
-        self.velocity = np.zeros(n)
-        self.t = None
-
-    def toward(self, target, t):
-        """Return the command at sim time t on its way to ``target``."""
-        dt = 0.001 if self.t is None else max(t - self.t, 0.0)
-        self.t = t
-        step = self.max_acceleration * dt
-        self.velocity = self.velocity + np.clip(np.asarray(target) - self.velocity, -step, step)
-        return self.velocity.copy()
-
-    def moving(self):
-        return bool(np.count_nonzero(self.velocity))
 
 
 class Exploration:
@@ -417,12 +401,16 @@ class Exploration:
         playing = (pre_s, pre_s + max(p.duration_s for p in patterns.values()))
         total = playing[1] + post_s
         velocity = np.zeros(len(joints))
+        reach = self.move_ramp(joints).acceleration_limit
         moving = ', '.join(joints[d] for d in patterns)
         last_frame_t, frames = t0, port.frame_count()
+        commanded_t = t0
         while t - t0 < total:
-            velocity[:] = 0.0
+            target = np.zeros(len(joints))
             for d, pattern in patterns.items():
-                velocity[d] = pattern.velocity(t - t0 - pre_s)
+                target[d] = pattern.velocity(t - t0 - pre_s)
+            # the pattern by the clock, as far as the arm accepts after a stall
+            velocity = within_reach(velocity, target, reach, t - commanded_t)
             port.command(velocity)
             commands.append((t, *velocity[list(patterns)].tolist()))
             commanded_t = t
@@ -430,7 +418,7 @@ class Exploration:
             # the arm ran on that command until this one: too long while a pattern plays?
             if t - commanded_t > settings['max_command_gap_s'] and \
                     commanded_t - t0 < playing[1] and t - t0 > playing[0]:
-                self.stop_arm(joints)
+                self.stop_from(joints, velocity, t)
                 port.end_record(0)
                 raise FellBehind(
                     f'the arm ran {1000 * (t - commanded_t):.0f} ms of sim time on one command '
@@ -440,7 +428,7 @@ class Exploration:
             if port.frame_count() > frames:
                 last_frame_t, frames = t, port.frame_count()
             elif t - last_frame_t > settings['skin_timeout_s']:
-                self.stop_arm(joints)
+                self.stop_from(joints, velocity, t)
                 port.end_record(0)
                 stopped = (f'skin frames stopped: none for {t - last_frame_t:.2f} s of sim '
                            f'time while {moving} moved')
@@ -450,6 +438,8 @@ class Exploration:
                                          'played again')
             units = self.touched_units()
             if units:
+                self.stop_from(joints, velocity, t)
+                port.end_record(0)
                 raise ExplorationAborted(f'units {units} were touched while exploring')
         self.stop_arm(joints)
         expected = int(round(total * settings['skin_rate_hz']))
@@ -482,8 +472,11 @@ class Exploration:
         """
         Drive the joints to a pose ({name: position}) with a clamped P-controller.
 
-        Its velocity changes by at most ``max_acceleration_rad_s2`` a second, starting
-        and stopping alike. A unit touched on the way (``touch_threshold_ticks``) stops
+        Its velocity changes by at most ``max_acceleration_rad_s2`` a second (or the
+        arm's own limit, if lower) and within the arm's jerk limits, starting and stopping
+        alike: the mixer's ramp (``core.bounded_command.Ramp``), which counts every
+        command as the arm's period, so that a command sent after a stall is one the arm
+        still accepts. A unit touched on the way (``touch_threshold_ticks``) stops
         the arm, ramped, and aborts the move saying which. The sim time it took, the hold
         at the pose included, adds to ``moves_s``.
         """
@@ -491,7 +484,7 @@ class Exploration:
         # (a move sent as the reflex mixer's task: no faster than the mixer passes a task)
         speed = min(settings['move_speed_rad_s'], self.port.speed_limit())
         tolerance = settings['move_tolerance_rad']
-        ramp = Ramp(settings['max_acceleration_rad_s2'], len(joints))
+        ramp = self.move_ramp(joints)
         t0, q = self.port.next_tick()
         t = t0
         progress = (t0, np.array([q[j] for j in joints]))    # where and when it last moved
@@ -513,7 +506,7 @@ class Exploration:
                 raise ExplorationAborted(f'units {units} were touched on the way to the '
                                          'pose: the arm stopped there')
             goal = np.zeros(len(joints)) if there else np.clip(MOVE_GAIN * error, -speed, speed)
-            self.port.command(ramp.toward(goal, t))
+            self.port.command(ramp.step(goal, t)[0])
             t, q = self.port.next_tick()
             if t - t0 > timeout_s:
                 self.ramp_down(ramp, t)
@@ -529,10 +522,28 @@ class Exploration:
             return []
         return [u for u, p in zip(self.port.su_ids(), touched) if p > threshold]
 
+    def move_ramp(self, joints):
+        """Return the Ramp of a move: the explorer's acceleration, the arm's own limits."""
+        acceleration = np.full(len(joints), float(self.settings['max_acceleration_rad_s2']))
+        jerk = np.full(len(joints), np.inf)
+        for k, joint in enumerate(joints):
+            max_acceleration, max_jerk = self.arm_limits.get(joint, (None, None))
+            if max_acceleration is not None:
+                acceleration[k] = min(acceleration[k], max_acceleration)
+            if max_jerk is not None:
+                jerk[k] = max_jerk
+        return Ramp(acceleration, jerk)
+
+    def stop_from(self, joints, velocity, t):
+        """Stop the arm from the last command (velocity) at the move's limits, ramped."""
+        ramp = self.move_ramp(joints)
+        ramp.velocity = np.array(velocity, dtype=float)
+        self.ramp_down(ramp, t)
+
     def ramp_down(self, ramp, t):
         """Bring the arm to a stop at the acceleration limit (sim time t now)."""
         while ramp.moving():
-            self.port.command(ramp.toward(np.zeros_like(ramp.velocity), t))
+            self.port.command(ramp.step(np.zeros_like(ramp.velocity), t)[0])
             t, _ = self.port.next_tick()
         self.port.command(ramp.velocity)
 

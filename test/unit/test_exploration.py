@@ -11,14 +11,17 @@ that lag the joint states are aligned or, beyond the search, played again, and t
 garbage collector is held off while a pattern plays.
 """
 
+import contextlib
 import gc
 import logging
 
 import numpy as np
 import pytest
+from skin_reflex.core.bounded_command import CommandCheck, MAX_PERIOD_S
 from skin_reflex.core.compare import ideal_lateral
 from skin_reflex.core.exploration import Exploration, ExplorationAborted
 from skin_reflex.core.joint_names import JointNames
+from skin_reflex.wire.joint_limits import JointLimits
 
 JOINTS = ['j1', 'j2']
 UNITS = [1, 2, 3]
@@ -282,6 +285,58 @@ def steps(arm):
     return np.abs(np.diff(np.vstack([np.zeros(2), velocities]), axis=0))
 
 
+def refused(arm):
+    """Return what a real arm's check (CommandCheck) finds in the commands, by sim time."""
+    inf = np.full(2, np.inf)
+    check = CommandCheck(JointLimits(tuple(JOINTS), -inf, inf, inf,
+                                     np.full(2, DEFAULTS['max_acceleration_rad_s2']), inf))
+    broken = set()
+    for t, velocity in arm.commands:
+        broken |= check.check(velocity, t, np.zeros(2))
+    return broken
+
+
+class TouchedArm(RecordingArm):
+    """Unit 2 touched from touch_at_s, as the explorer reads the skin while a pattern plays."""
+
+    def max_proximity(self):
+        touched = self.touch_at_s is not None and self.t >= self.touch_at_s
+        return np.array([30.0, 900.0 if touched else 30.0, 30.0])
+
+
+@pytest.mark.parametrize('why, stop_s', [('touched', 0.72), ('fell behind', 0.72),
+                                         ('frames stopped', 0.8)])
+def test_a_pattern_stopped_half_way_ramps_the_arm_to_a_stop(why, stop_s):
+    # mid-pattern of j1 (its pattern plays 0.5 to 1.0 s of its record): the arm is at
+    # speed, and is brought to rest at the acceleration limit, not by a step to zero
+    arm = TouchedArm(touch_at_s=stop_s if why == 'touched' else None)
+    if why == 'fell behind':
+        arm.stalls = [(stop_s, 0.08)]
+    if why == 'frames stopped':
+        arm.frames_stop_at = stop_s - DEFAULTS['skin_timeout_s']
+    with contextlib.suppress(ExplorationAborted):
+        explore(arm)
+    t = np.array([t for t, _ in arm.commands])
+    stop = np.flatnonzero(t >= stop_s)[0]
+    assert np.abs(arm.commands[stop][1]).max() > 0.1     # at speed when it came
+    assert steps(arm)[:stop + 200].max() <= DEFAULTS['max_acceleration_rad_s2'] * DT + 1e-9
+
+
+def test_a_pattern_after_a_short_stall_catches_up_within_what_the_arm_accepts():
+    # 20 ms (within max_command_gap_s) on one command while j1's pattern plays near its
+    # peak speed: the pattern by the clock is 0.1 rad/s on, a step the arm refuses; the
+    # command catches up at the acceleration limit, counted as the arm counts the gap
+    arm = RecordingArm()
+    arm.stalls = [(0.5 + 0.3, 0.02)]
+    tile, _ = explore(arm)
+    assert not arm.stalls and arm.lines == ['pose: dof 1/2 j1', 'pose: dof 2/2 j2']
+    assert steps(arm).max() <= DEFAULTS['max_acceleration_rad_s2'] * MAX_PERIOD_S + 1e-9
+    assert not refused(arm)
+    ideal = np.array([ideal_lateral(c) for c in C])
+    strong = np.abs(ideal) >= 0.1
+    assert np.all(np.sign(tile.lateral[strong]) == np.sign(ideal[strong])), tile.lateral
+
+
 def test_a_move_starts_and_stops_at_the_acceleration_limit():
     arm = RecordingArm()
     move(arm, [1.0, -1.2])
@@ -291,6 +346,32 @@ def test_a_move_starts_and_stops_at_the_acceleration_limit():
     peak = max(np.abs(v).max() for _, v in arm.commands)
     assert peak == pytest.approx(DEFAULTS['move_speed_rad_s'])
     assert not np.any(arm.commands[-1][1])      # it ends at rest
+
+
+def test_a_move_after_a_stall_changes_its_command_no_more_than_the_arm_accepts():
+    # the explorer starved for 40 ms while the arm sped up: the arm holds the last command
+    # meanwhile, and the next one may change it by one period's acceleration, no more
+    arm = RecordingArm()
+    arm.stalls = [(0.02, 0.04), (0.3, 0.05)]
+    move(arm, [1.0, -1.2])
+    np.testing.assert_allclose(arm.q, [1.0, -1.2], atol=DEFAULTS['move_tolerance_rad'])
+    assert not arm.stalls                        # both stalls came
+    assert steps(arm).max() <= DEFAULTS['max_acceleration_rad_s2'] * DT + 1e-9
+    assert not refused(arm)
+
+
+def test_a_move_keeps_the_arms_own_acceleration_and_jerk_limits():
+    arm = RecordingArm()
+    exploration = Exploration(arm, DEFAULTS, JointNames(), logging.getLogger('test'))
+    exploration.arm_limits = {'j1': (2.0, 100.0), 'j2': (None, None)}
+    exploration.move_to(JOINTS, {'j1': 0.8, 'j2': -0.9})
+    np.testing.assert_allclose(arm.q, [0.8, -0.9], atol=DEFAULTS['move_tolerance_rad'])
+    acceleration = np.diff(np.vstack([np.zeros(2)] + [v for _, v in arm.commands]),
+                           axis=0) / DT
+    assert np.abs(acceleration[:, 0]).max() <= 2.0 + 1e-9
+    assert np.abs(acceleration[:, 1]).max() <= DEFAULTS['max_acceleration_rad_s2'] + 1e-9
+    assert np.abs(np.diff(acceleration[:, 0])).max() / DT <= 100.0 * 1.05
+    assert not np.any(arm.commands[-1][1])
 
 
 def test_a_touch_on_the_way_stops_the_arm_ramped_and_says_which_unit():
