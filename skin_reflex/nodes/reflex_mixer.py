@@ -5,7 +5,7 @@ On every ``/skin/proximity`` frame (1 kHz) the mixer (``core.mixer``: rho per un
 modality, psi, eq. 7, eq. 8 or ``normal_dls``, the clamp and the safety rules) gives the
 command published on ``/velocity_controller/commands``. A thread of its own waits on the
 frames (``skin_reflex.ros.polling``) and reacts to the newest good one; in
-``reflex_path`` the bridge of the process hands each frame over instead. The unit list
+``reflex_path`` the bridge of the process hands the newest frame over instead. The unit list
 and the tiles come through a thread that takes each with its publisher
 (``skin_reflex.ros.sources``): the list only from the bridge whose frames the mixer
 reads, the tile only from ``map_server_node``. The executor serves parameters
@@ -78,7 +78,7 @@ class ReflexMixer(Node):
         """
         Create the mixer, its subscriptions and its reaction loop.
 
-        ``in_process_skin``: the skin bridge of the same process hands each frame over
+        ``in_process_skin``: the skin bridge of the same process hands the frames over
         (``reflex_path``'s InProcessMixer); no skin frame subscription. ``node_options``
         go to rclpy's Node (``context``, ``parameter_overrides``).
         """

@@ -3,15 +3,17 @@ reflex_path: the skin bridge and the reflex mixer as two nodes of one process.
 
 As a component container holds several nodes, this executable runs ``skin_bridge`` and
 ``reflex_mixer`` (their names, parameters and topics unchanged) with one executor, and
-the bridge hands each complete skin frame straight to the mixer in its receive thread:
-a datagram becomes a velocity command without the two DDS hops and two Python
-processes between them. The frames are still published on ``/skin/*`` for the explorer,
-the recorder and everyone else. ``ros2 launch skin_reflex skin_reflex.launch.py`` starts
-it (``reflex_path:=false``: the two executables instead), or ``ros2 run skin_reflex
-reflex_path``. Its mixer reacts to its own bridge's skin only, and takes its unit list
-from it, not from ``/skin/units``: several bridges (skin branches) need the two
-executables. Rename its nodes each by its name (``-r skin_bridge:__node:=skin``), not
-with a ``__node:=`` for the process, which would give both nodes one name.
+the bridge hands its newest complete skin frame straight to the mixer in its receive
+thread, once it has read every datagram waiting: a datagram becomes a velocity command
+without the two DDS hops and two Python processes between them, and after a stall the
+reflex acts on the skin as it is now, not on the frames queued meanwhile. The frames
+are still published on ``/skin/*`` for the explorer, the recorder and everyone else.
+``ros2 launch skin_reflex skin_reflex.launch.py`` starts it (``reflex_path:=false``: the
+two executables instead), or ``ros2 run skin_reflex reflex_path``. Its mixer reacts to
+its own bridge's skin only, and takes its unit list from it, not from ``/skin/units``:
+several bridges (skin branches) need the two executables. Rename its nodes each by its
+name (``-r skin_bridge:__node:=skin``), not with a ``__node:=`` for the process, which
+would give both nodes one name.
 """
 
 import time
@@ -40,12 +42,13 @@ class InProcessMixer(ReflexMixer):
         if time.monotonic() - self.frame_wall_s > timeout_s:
             self.no_frame()
 
-    def on_skin_frame(self, accel, prox):
+    def on_skin_frame(self, accel, prox, frames=1):
         """
-        React to a frame of the bridge, as soon as it is complete: no DDS hop.
+        React to the bridge's newest frame, as soon as its socket is drained: no DDS hop.
 
         ``accel`` is units x 3 (m/s^2), ``prox`` the ticks, in /skin/units order, NaN for
-        a dead unit.
+        a dead unit; ``frames``: how many frames came since the last call (this one the
+        newest).
         """
         try:
             with self.lock:
@@ -56,7 +59,7 @@ class InProcessMixer(ReflexMixer):
                     self.frame_wall_s = time.monotonic()
                 self.publish_command(self.path.on_frames(
                     messages.clock_s(self), lambda: self.own_frames(own, foreign, prox),
-                    lambda: [(own, accel)]))
+                    lambda: [(own, accel)], frames))
         except Exception:  # noqa: B902  the bridge must go on whatever the mixer does
             if self.running and self.context.ok():
                 self.get_logger().error(f'reaction failed:\n{traceback.format_exc()}',

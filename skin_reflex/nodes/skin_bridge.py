@@ -20,7 +20,6 @@ import traceback
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
-import rclpy
 from rclpy.node import Node
 from skin_reflex.core.frame_assembly import BAD, FrameAssembler, SENDER_TIMEOUT_S
 from skin_reflex.ros import messages
@@ -44,8 +43,8 @@ MAX_DATAGRAM = 65536
 class SkinBridge(Node):
     """Decodes skin datagrams and publishes skin frames."""
 
-    def __init__(self):
-        super().__init__('skin_bridge')
+    def __init__(self, **node_options):
+        super().__init__('skin_bridge', **node_options)
         use_sim_time_by_default(self)
         self.settings = p = declare_table(self, SKIN_BRIDGE)
         self.address, self.port = p.listen_address, p.listen_port
@@ -64,9 +63,12 @@ class SkinBridge(Node):
         self.temp_pub = self.create_publisher(messages.Float32MultiArray,
                                               messages.SKIN_TEMPERATURE, messages.RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, messages.DIAGNOSTICS, 10)
-        # called with (accel, prox) of every frame, in the receive thread, and with the unit
-        # list when it is set: the reflex mixer when both run in one process (reflex_path)
+        # called in the receive thread with (accel, prox, frames) of the newest frame once
+        # the skin's socket is drained (frames: how many came since the last call), and
+        # with the unit list when it is set: the reflex mixer when both run in one process
+        # (reflex_path)
         self.frame_listeners = []
+        self.newest, self.frames_since = None, 0
         self.unit_listeners = []
         self.units_msg = None
         self.frame_number = 0         # frames since the last one published on /skin/*
@@ -119,16 +121,32 @@ class SkinBridge(Node):
         self.unit_layout = messages.skin_frame_layout(n, (self.unit_label,))
 
     def publish_frame(self, accel, prox, temp):
-        """Publish a complete frame (every skin_topic_decimation-th), hand on every one."""
+        """Publish a complete frame (every skin_topic_decimation-th); keep it as the newest."""
         self.frame_number += 1
         if self.frame_number >= self.settings.skin_topic_decimation:
             self.frame_number = 0
             self.accel_pub.publish(self.accel_layout.encode(data=accel.reshape(-1)))
             self.prox_pub.publish(self.unit_layout.encode(data=prox))
-        for listener in self.frame_listeners:
-            listener(accel, prox)     # a node of this process (reflex_path): no DDS hop
         if temp is not None:
             self.temp_pub.publish(self.unit_layout.encode(data=temp))
+        self.newest = (accel, prox)
+        self.frames_since += 1
+
+    def hand_newest(self):
+        """
+        Hand the newest frame to the frame listeners (a node of this process: no DDS hop).
+
+        Called once the skin's socket is drained: after a stall the frames queued in the
+        kernel are published in order, and the reflex is given only the newest of them.
+        A reflex that took each in turn would act on the skin of seconds before, and never
+        catch up on a busy machine.
+        """
+        if self.newest is None:
+            return
+        (accel, prox), frames = self.newest, self.frames_since
+        self.newest, self.frames_since = None, 0
+        for listener in self.frame_listeners:
+            listener(accel, prox, frames)
 
     # --- receiving -----------------------------------------------------------------------
 
@@ -161,7 +179,7 @@ class SkinBridge(Node):
     def receive_loop(self):
         """Take the skin's datagrams: from the listening socket until its sender is known."""
         poller, polled = None, None
-        while self.running and rclpy.ok():
+        while self.running and self.context.ok():
             sock = self.skin_socket or self.socket
             if sock is not polled:
                 poller, polled = select.poll(), sock
@@ -169,8 +187,11 @@ class SkinBridge(Node):
             if not poller.poll(100):
                 continue
             # what came since the last wake-up, at once (a frame is a burst of datagrams)
-            if not self.take(self.read_batch(sock, MAX_BATCH)):
+            batch = self.read_batch(sock, MAX_BATCH)
+            if not self.take(batch):
                 return
+            if len(batch) < MAX_BATCH:      # none left waiting: the newest frame is fresh
+                self.hand_newest()
 
     def read_batch(self, sock, limit):
         """
@@ -202,7 +223,7 @@ class SkinBridge(Node):
         drops from their queue meanwhile is counted too (``/proc/net/udp``), so a flood
         costs the bridge little CPU and the skin's socket loses nothing to it.
         """
-        while self.running and rclpy.ok():
+        while self.running and self.context.ok():
             if self.skin_socket is None:
                 time.sleep(0.05)
                 continue
@@ -237,7 +258,7 @@ class SkinBridge(Node):
                     skin.append(data)
                 self.take_skin(skin, now)
         except Exception:  # noqa: B902  one bad read must not end the skin's frames
-            if not (self.running and rclpy.ok()):
+            if not (self.running and self.context.ok()):
                 return False      # the context went away while shutting down
             self.get_logger().error(f'datagrams not taken:\n{traceback.format_exc()}',
                                     throttle_duration_sec=2.0)
