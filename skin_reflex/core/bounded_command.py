@@ -330,16 +330,16 @@ def into_box(velocities, box):
                      else set())
 
 
-def within_reach(last, target, acceleration, gap_s):
+def within_reach(last, target, acceleration):
     """
-    Return the command nearest target that the arm accepts gap_s after the last one.
+    Return the command nearest target that the arm accepts after the last one.
 
-    The arm counts the gap as MIN_PERIOD_S to MAX_PERIOD_S (``CommandCheck``): after a
-    longer one (a stalled sender) a command that follows a trajectory by the clock
-    would jump, and is brought within one period's acceleration of the last instead.
+    One period's acceleration (MIN_PERIOD_S), as ``Ramp`` counts every command: the arm
+    judges a change by the time between the commands as they reach it, which a sender
+    that stalled and then sends two at once cannot know. A command that follows a
+    trajectory by the clock would jump after a stall; it catches up instead.
     """
-    reach = np.asarray(acceleration, dtype=float) * min(max(gap_s, MIN_PERIOD_S),
-                                                        MAX_PERIOD_S)
+    reach = np.asarray(acceleration, dtype=float) * MIN_PERIOD_S
     last = np.asarray(last, dtype=float)
     return last + np.clip(np.asarray(target, dtype=float) - last, -reach, reach)
 

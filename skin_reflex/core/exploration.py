@@ -270,8 +270,9 @@ class Exploration:
     def explore_at_once(self, joints, pose, su_ids, label):
         """Every joint at once, each at its own frequency: one record, every column."""
         settings = self.settings
+        # within the explorer's acceleration and each joint's own (joint_limits_file)
         patterns = simultaneous_patterns(len(joints), settings['amplitude_rad_s'],
-                                         settings['max_acceleration_rad_s2'])
+                                         self.move_ramp(joints).acceleration_limit)
         rate = settings['skin_rate_hz']
 
         def regress(record):
@@ -404,13 +405,12 @@ class Exploration:
         reach = self.move_ramp(joints).acceleration_limit
         moving = ', '.join(joints[d] for d in patterns)
         last_frame_t, frames = t0, port.frame_count()
-        commanded_t = t0
         while t - t0 < total:
             target = np.zeros(len(joints))
             for d, pattern in patterns.items():
                 target[d] = pattern.velocity(t - t0 - pre_s)
             # the pattern by the clock, as far as the arm accepts after a stall
-            velocity = within_reach(velocity, target, reach, t - commanded_t)
+            velocity = within_reach(velocity, target, reach)
             port.command(velocity)
             commands.append((t, *velocity[list(patterns)].tolist()))
             commanded_t = t

@@ -161,13 +161,13 @@ def simultaneous_patterns(n_joints, amplitude_rad_s, max_acceleration_rad_s2,
     frequencies the tangential acceleration C q'' outweighs what gravity's turning and
     the centripetal terms add (their share of C goes as 1 / (2 pi f)^2: under 2 % at 3.75
     Hz), which lets the regression fit C alone. The amplitude is ``amplitude_rad_s``, or
-    less where the acceleration limit asks for it.
+    less where the acceleration limit (one for all, or one a joint) asks for it.
     """
+    limits = np.broadcast_to(np.asarray(max_acceleration_rad_s2, dtype=float), (n_joints,))
     patterns = []
     for j in range(n_joints):
         frequency = (2 * j + 6) / duration_s
         unit = ExplorationPattern(1.0, frequency, duration_s, 'hann')
-        amplitude = min(amplitude_rad_s, 0.98 * max_acceleration_rad_s2
-                        / unit.peak_acceleration())
+        amplitude = min(amplitude_rad_s, 0.98 * float(limits[j]) / unit.peak_acceleration())
         patterns.append(ExplorationPattern(amplitude, frequency, duration_s, 'hann'))
     return patterns

@@ -17,7 +17,7 @@ import logging
 
 import numpy as np
 import pytest
-from skin_reflex.core.bounded_command import CommandCheck, MAX_PERIOD_S
+from skin_reflex.core.bounded_command import CommandCheck
 from skin_reflex.core.compare import ideal_lateral
 from skin_reflex.core.exploration import Exploration, ExplorationAborted
 from skin_reflex.core.joint_names import JointNames
@@ -325,12 +325,12 @@ def test_a_pattern_stopped_half_way_ramps_the_arm_to_a_stop(why, stop_s):
 def test_a_pattern_after_a_short_stall_catches_up_within_what_the_arm_accepts():
     # 20 ms (within max_command_gap_s) on one command while j1's pattern plays near its
     # peak speed: the pattern by the clock is 0.1 rad/s on, a step the arm refuses; the
-    # command catches up at the acceleration limit, counted as the arm counts the gap
+    # command catches up at the acceleration limit, a period's worth a command
     arm = RecordingArm()
     arm.stalls = [(0.5 + 0.3, 0.02)]
     tile, _ = explore(arm)
     assert not arm.stalls and arm.lines == ['pose: dof 1/2 j1', 'pose: dof 2/2 j2']
-    assert steps(arm).max() <= DEFAULTS['max_acceleration_rad_s2'] * MAX_PERIOD_S + 1e-9
+    assert steps(arm).max() <= DEFAULTS['max_acceleration_rad_s2'] * DT + 1e-9
     assert not refused(arm)
     ideal = np.array([ideal_lateral(c) for c in C])
     strong = np.abs(ideal) >= 0.1
@@ -358,6 +358,21 @@ def test_a_move_after_a_stall_changes_its_command_no_more_than_the_arm_accepts()
     assert not arm.stalls                        # both stalls came
     assert steps(arm).max() <= DEFAULTS['max_acceleration_rad_s2'] * DT + 1e-9
     assert not refused(arm)
+
+
+def test_every_joint_at_once_keeps_each_joints_own_acceleration_limit():
+    arm = RecordingArm()
+    settings = dict(DEFAULTS, weight_method='regression', excitation='simultaneous')
+    exploration = Exploration(arm, settings, JointNames(), logging.getLogger('test'))
+    exploration.arm_limits = {'j1': (2.0, None)}
+    exploration.explore_pose(JOINTS, 'pose')
+    acceleration = np.abs(np.diff(np.vstack([np.zeros(2)] + [v for _, v in arm.commands]),
+                                  axis=0)) / DT
+    # j1's pattern is made for its limit (98 % of it at its peak) and played as it is, not
+    # one made for 10 rad/s^2 cut down at the limit (which leaves the joint short of its
+    # pose: the pattern is played again)
+    assert acceleration[:, 0].max() <= 0.99 * 2.0
+    assert 2.0 < acceleration[:, 1].max() <= DEFAULTS['max_acceleration_rad_s2'] + 1e-9
 
 
 def test_a_move_keeps_the_arms_own_acceleration_and_jerk_limits():
