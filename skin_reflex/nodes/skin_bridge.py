@@ -63,17 +63,18 @@ class SkinBridge(Node):
         self.temp_pub = self.create_publisher(messages.Float32MultiArray,
                                               messages.SKIN_TEMPERATURE, messages.RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, messages.DIAGNOSTICS, 10)
-        # called in the receive thread with (accel, prox, frames) of the newest frame once
-        # the skin's socket is drained (frames: how many came since the last call), and
-        # with the unit list when it is set: the reflex mixer when both run in one process
-        # (reflex_path)
+        # called in the receive thread with (accel, prox, frames) of the newest frame of a
+        # read that drained the socket (frames: how many came since the one handed before),
+        # and with the unit list when it is set: the reflex mixer when both run in one
+        # process (reflex_path)
         self.frame_listeners = []
-        self.newest, self.frames_since = None, 0
+        self.emitted = []        # the frames of the datagrams being taken: (accel, prox, temp)
+        self.unhanded = 0        # frames since the last one handed on
         self.unit_listeners = []
         self.units_msg = None
         self.frame_number = 0         # frames since the last one published on /skin/*
         self.frames = FrameAssembler(p, self.get_logger(), self.publish_units,
-                                     self.publish_frame)
+                                     self.keep_frame)
         self.counters = self.frames.counters
         su_ids = list(p.su_ids)
         if su_ids:
@@ -120,33 +121,37 @@ class SkinBridge(Node):
         self.accel_layout = messages.skin_frame_layout(n, (self.unit_label, 'axis'))
         self.unit_layout = messages.skin_frame_layout(n, (self.unit_label,))
 
-    def publish_frame(self, accel, prox, temp):
-        """Publish a complete frame (every skin_topic_decimation-th); keep it as the newest."""
-        self.frame_number += 1
-        if self.frame_number >= self.settings.skin_topic_decimation:
-            self.frame_number = 0
-            self.accel_pub.publish(self.accel_layout.encode(data=accel.reshape(-1)))
-            self.prox_pub.publish(self.unit_layout.encode(data=prox))
-        if temp is not None:
-            self.temp_pub.publish(self.unit_layout.encode(data=temp))
-        self.newest = (accel, prox)
-        self.frames_since += 1
+    def keep_frame(self, accel, prox, temp):
+        """Keep a complete frame of the datagrams being taken (``emit`` sends it on)."""
+        self.emitted.append((accel, prox, temp))
 
-    def hand_newest(self):
+    def emit(self, drained):
         """
-        Hand the newest frame to the frame listeners (a node of this process: no DDS hop).
+        Publish the frames of a read in order, and hand the newest on as it goes out.
 
-        Called once the skin's socket is drained: after a stall the frames queued in the
-        kernel are published in order, and the reflex is given only the newest of them.
-        A reflex that took each in turn would act on the skin of seconds before, and never
-        catch up on a busy machine.
+        Every frame is published (every skin_topic_decimation-th on /skin/accel and
+        /skin/proximity). A read that ``drained`` the socket hands its newest frame on,
+        right after it is published (a node of this process: no DDS hop); one that left
+        datagrams waiting hands none. The reflex reacts to the newest frame of those that
+        came, as the mixer on DDS does: after a stall the frames queued in the kernel are
+        all published, but a reflex that took each in turn acted on the skin of seconds
+        before (a touch reacted to 1.4 s late) and sent its commands in a burst.
         """
-        if self.newest is None:
-            return
-        (accel, prox), frames = self.newest, self.frames_since
-        self.newest, self.frames_since = None, 0
-        for listener in self.frame_listeners:
-            listener(accel, prox, frames)
+        frames, self.emitted = self.emitted, []
+        handed_from = len(frames) - 1 if drained else len(frames)
+        for k, (accel, prox, temp) in enumerate(frames):
+            self.frame_number += 1
+            if self.frame_number >= self.settings.skin_topic_decimation:
+                self.frame_number = 0
+                self.accel_pub.publish(self.accel_layout.encode(data=accel.reshape(-1)))
+                self.prox_pub.publish(self.unit_layout.encode(data=prox))
+            self.unhanded += 1
+            if k >= handed_from and self.frame_listeners:
+                for listener in self.frame_listeners:
+                    listener(accel, prox, self.unhanded)
+                self.unhanded = 0
+            if temp is not None:
+                self.temp_pub.publish(self.unit_layout.encode(data=temp))
 
     # --- receiving -----------------------------------------------------------------------
 
@@ -188,10 +193,9 @@ class SkinBridge(Node):
                 continue
             # what came since the last wake-up, at once (a frame is a burst of datagrams)
             batch = self.read_batch(sock, MAX_BATCH)
-            if not self.take(batch):
+            # fewer than a full read: none left waiting, the newest frames are fresh
+            if not self.take(batch, drained=len(batch) < MAX_BATCH):
                 return
-            if len(batch) < MAX_BATCH:      # none left waiting: the newest frame is fresh
-                self.hand_newest()
 
     def read_batch(self, sock, limit):
         """
@@ -233,11 +237,13 @@ class SkinBridge(Node):
                 return
             time.sleep(0.01)
 
-    def take(self, batch):
+    def take(self, batch, drained=False):
         """
         Decode the skin's datagrams of a batch, count and drop other senders'.
 
-        ``batch`` is a list of (datagram, sender); returns False when shutting down.
+        ``batch`` is a list of (datagram, sender); ``drained``: no datagram of the skin
+        waits after it (its newest frames go to the reflex, ``emit``). Returns False when
+        shutting down.
         """
         now = time.monotonic()
         frames = self.frames
@@ -257,6 +263,7 @@ class SkinBridge(Node):
                             self.adopt_sender(sender)
                     skin.append(data)
                 self.take_skin(skin, now)
+                self.emit(drained)
         except Exception:  # noqa: B902  one bad read must not end the skin's frames
             if not (self.running and self.context.ok()):
                 return False      # the context went away while shutting down

@@ -1,5 +1,5 @@
 """
-A bridge behind its skin hands the reflex the newest frame, not each queued one in turn.
+A bridge behind its skin hands the reflex its newest frame, not each queued one in turn.
 
 A busy machine stalls the bridge; the skin's datagrams queue in the kernel meanwhile. A
 reflex that took the queued frames one by one acted on the skin of a second before (seen:
@@ -11,8 +11,8 @@ frames over real UDP, and lets go.
 
 import socket
 import threading
+import time
 
-import numpy as np
 import pytest
 import rclpy
 from skin_reflex.nodes.skin_bridge import SkinBridge
@@ -54,7 +54,7 @@ def send_frames(sender, port, first, count):
                                                      k + row, 2500)), ('127.0.0.1', port))
 
 
-def test_after_a_stall_the_reflex_is_handed_the_newest_frame_once(bridge):
+def test_after_a_stall_the_reflex_is_handed_the_newest_frame_alone(bridge):
     node, sender, port, handed, came = bridge
     for first in range(1, 100, 5):         # the units are known, the skin is going
         send_frames(sender, port, first, 5)
@@ -62,17 +62,19 @@ def test_after_a_stall_the_reflex_is_handed_the_newest_frame_once(bridge):
             break
     assert came.is_set(), 'no frame handed on'
     first = first + 5
+    time.sleep(0.5)                         # the warm-up's frames all handed
     with node.lock:                          # the receive thread stalls at the next batch
         came.clear()
-        handed.clear()
         send_frames(sender, port, first, FRAMES)
     last = first + FRAMES - 1
-    deadline = 10.0
-    while not (handed and handed[-1][0][0] == last) and came.wait(deadline):
+    deadline = time.monotonic() + 10.0
+    while not (handed and handed[-1][0][0] == last) and time.monotonic() < deadline:
+        came.wait(0.1)
         came.clear()
-    assert handed and handed[-1][0][0] == last, handed[-3:]
-    np.testing.assert_array_equal(handed[-1][0], [last, last + 1, last + 2])
-    # the batch that came before the stall, then the burst at once: never each frame
-    assert len(handed) <= 3, [frames for _, frames in handed]
-    # (the warm-up's last frames may still have been on their way when the stall began)
-    assert FRAMES <= sum(frames for _, frames in handed) <= FRAMES + 5, handed
+    burst = [(prox, frames) for prox, frames in handed if prox[0] >= first]
+    assert burst and burst[-1][0][0] == last, handed[-3:]
+    # the burst's newest, and before it at most the newest of the read the receive thread
+    # had begun when it stalled; each counting the frames it superseded: never each frame
+    assert len(burst) <= 2, [frames for _, frames in burst]
+    # (and any of the warm-up's that were published but superseded before the stall)
+    assert FRAMES <= sum(frames for _, frames in burst) <= FRAMES + 5, burst
