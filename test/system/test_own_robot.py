@@ -16,7 +16,7 @@ import subprocess
 import sys
 
 import numpy as np
-import pybullet_data
+from panda_robot import panda_urdf_text
 import pytest
 from skin_reflex.bringup.plan import launch_plan
 from skin_reflex.bringup.processes import start_plan
@@ -38,11 +38,7 @@ UNITS = list(range(1, 16))
 
 def panda_urdfs(folder):
     """Write the bare Panda (fingers fixed, meshes found) and the Panda with its skin."""
-    source = Path(pybullet_data.getDataPath(), 'franka_panda')
-    text = (source / 'panda.urdf').read_text().replace('package://', f'{source}/')
-    for finger in ('panda_finger_joint1', 'panda_finger_joint2'):
-        text = text.replace(f'<joint name="{finger}" type="prismatic">',
-                            f'<joint name="{finger}" type="fixed">')
+    text = panda_urdf_text()
     bare, skin = folder / 'panda.urdf', folder / 'panda_skin.urdf'
     bare.write_text(text)
     skin.write_text(random_skin(text, len(UNITS), np.random.default_rng(4))[0])

@@ -11,8 +11,8 @@ from pathlib import Path
 import xml.etree.ElementTree as ET
 
 import numpy as np
+from panda_robot import panda_urdf_text
 import pybullet
-import pybullet_data
 import pytest
 
 from skin_reflex.ros.paths import default_urdf
@@ -180,13 +180,8 @@ def test_a_hand_that_overlaps_a_link_leaves_the_arm_still(world):
 
 def panda_skin(folder):
     """Write the Panda of pybullet_data (fingers fixed) with a random skin of 15 units."""
-    source = Path(pybullet_data.getDataPath(), 'franka_panda')
-    text = (source / 'panda.urdf').read_text().replace('package://', f'{source}/')
-    for finger in ('panda_finger_joint1', 'panda_finger_joint2'):
-        text = text.replace(f'<joint name="{finger}" type="prismatic">',
-                            f'<joint name="{finger}" type="fixed">')
     path = folder / 'panda_skin.urdf'
-    path.write_text(random_skin(text, 15, np.random.default_rng(4))[0])
+    path.write_text(random_skin(panda_urdf_text(), 15, np.random.default_rng(4))[0])
     return path
 
 
