@@ -138,7 +138,7 @@ class SkinBridge(Node):
         before (a touch reacted to 1.4 s late) and sent its commands in a burst.
         """
         frames, self.emitted = self.emitted, []
-        handed_from = len(frames) - 1 if drained else len(frames)
+        newest = len(frames) - 1 if drained and self.frame_listeners else None
         for k, (accel, prox, temp) in enumerate(frames):
             self.frame_number += 1
             if self.frame_number >= self.settings.skin_topic_decimation:
@@ -146,7 +146,7 @@ class SkinBridge(Node):
                 self.accel_pub.publish(self.accel_layout.encode(data=accel.reshape(-1)))
                 self.prox_pub.publish(self.unit_layout.encode(data=prox))
             self.unhanded += 1
-            if k >= handed_from and self.frame_listeners:
+            if k == newest:
                 for listener in self.frame_listeners:
                     listener(accel, prox, self.unhanded)
                 self.unhanded = 0
@@ -193,7 +193,7 @@ class SkinBridge(Node):
                 continue
             # what came since the last wake-up, at once (a frame is a burst of datagrams)
             batch = self.read_batch(sock, MAX_BATCH)
-            # fewer than a full read: none left waiting, the newest frames are fresh
+            # fewer than a full read: none left waiting, the newest frame is fresh
             if not self.take(batch, drained=len(batch) < MAX_BATCH):
                 return
 
@@ -242,7 +242,7 @@ class SkinBridge(Node):
         Decode the skin's datagrams of a batch, count and drop other senders'.
 
         ``batch`` is a list of (datagram, sender); ``drained``: no datagram of the skin
-        waits after it (its newest frames go to the reflex, ``emit``). Returns False when
+        waits after it (its newest frame goes to the reflex, ``emit``). Returns False when
         shutting down.
         """
         now = time.monotonic()
