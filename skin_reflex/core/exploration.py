@@ -418,7 +418,7 @@ class Exploration:
             # the arm ran on that command until this one: too long while a pattern plays?
             if t - commanded_t > settings['max_command_gap_s'] and \
                     commanded_t - t0 < playing[1] and t - t0 > playing[0]:
-                self.stop_from(joints, velocity, t)
+                self.stop_from(joints, velocity)
                 port.end_record(0)
                 raise FellBehind(
                     f'the arm ran {1000 * (t - commanded_t):.0f} ms of sim time on one command '
@@ -428,7 +428,7 @@ class Exploration:
             if port.frame_count() > frames:
                 last_frame_t, frames = t, port.frame_count()
             elif t - last_frame_t > settings['skin_timeout_s']:
-                self.stop_from(joints, velocity, t)
+                self.stop_from(joints, velocity)
                 port.end_record(0)
                 stopped = (f'skin frames stopped: none for {t - last_frame_t:.2f} s of sim '
                            f'time while {moving} moved')
@@ -438,7 +438,7 @@ class Exploration:
                                          'played again')
             units = self.touched_units()
             if units:
-                self.stop_from(joints, velocity, t)
+                self.stop_from(joints, velocity)
                 port.end_record(0)
                 raise ExplorationAborted(f'units {units} were touched while exploring')
         self.stop_arm(joints)
@@ -497,19 +497,19 @@ class Exploration:
             if np.max(np.abs(now_q - progress[1])) > STALL_RAD or not ramp.moving():
                 progress = (t, now_q)
             elif t - progress[0] > STALL_S:
-                self.ramp_down(ramp, t)
+                self.ramp_down(ramp)
                 raise ExplorationAborted(f'the arm did not move for {STALL_S:g} s while '
                                          f'commanded{self.port.why_still()}')
             units = self.touched_units()
             if units:
-                self.ramp_down(ramp, t)
+                self.ramp_down(ramp)
                 raise ExplorationAborted(f'units {units} were touched on the way to the '
                                          'pose: the arm stopped there')
             goal = np.zeros(len(joints)) if there else np.clip(MOVE_GAIN * error, -speed, speed)
-            self.port.command(ramp.step(goal, t)[0])
+            self.port.command(ramp.step(goal, time.monotonic())[0])
             t, q = self.port.next_tick()
             if t - t0 > timeout_s:
-                self.ramp_down(ramp, t)
+                self.ramp_down(ramp)
                 raise ExplorationAborted(f'did not reach the pose in {timeout_s:g} s '
                                          f'(error {np.max(np.abs(error)):.3f} rad)')
         self.moves_s += self.hold(joints, HOLD_S) - t0
@@ -534,17 +534,17 @@ class Exploration:
                 jerk[k] = max_jerk
         return Ramp(acceleration, jerk)
 
-    def stop_from(self, joints, velocity, t):
+    def stop_from(self, joints, velocity):
         """Stop the arm from the last command (velocity) at the move's limits, ramped."""
         ramp = self.move_ramp(joints)
         ramp.velocity = np.array(velocity, dtype=float)
-        self.ramp_down(ramp, t)
+        self.ramp_down(ramp)
 
-    def ramp_down(self, ramp, t):
-        """Bring the arm to a stop at the acceleration limit (sim time t now)."""
+    def ramp_down(self, ramp):
+        """Bring the arm to a stop at the acceleration limit, a command a tick."""
         while ramp.moving():
-            self.port.command(ramp.step(np.zeros_like(ramp.velocity), t)[0])
-            t, _ = self.port.next_tick()
+            self.port.command(ramp.step(np.zeros_like(ramp.velocity), time.monotonic())[0])
+            self.port.next_tick()
         self.port.command(ramp.velocity)
 
     def hold(self, joints, duration_s):
