@@ -16,7 +16,8 @@ while a unit is touched, how many touched frames got a nonzero command before th
 frame (at the listener, and by the publishers' source stamps: sent before the next frame
 was sent), the first touched frame to the first nonzero command, and how many nonzero
 commands came. ``--skin-topic-decimation N``: the reflex path's bridge publishes the skin
-topics every Nth frame (the frames the listener sees); its mixer takes every frame.
+topics every Nth frame (the frames the listener sees); its mixer is still handed the
+newest frame of every read.
 ``--nice N``: the reflex path's processes (and the listener, where the robot's driver
 would be) at that nice, the sim at 0, as a robot's computer would favour its reflex.
 

@@ -116,9 +116,9 @@
     # publish temperature every N frames [1 to 100000, read-only]
     temperature_decimation: 100
     # publish /skin/accel and /skin/proximity every N frames (1: every frame). The reflex mixer of
-    #   this process (reflex_path) takes every frame whatever N; what reads the topics (the
-    #   explorer, a recording, a reflex_mixer of its own) gets every Nth: explore at 1 [1 to
-    #   100000, live]
+    #   this process (reflex_path) is handed the newest frame of every read whatever N; what reads
+    #   the topics (the explorer, a recording, a reflex_mixer of its own) gets every Nth: explore
+    #   at 1 [1 to 100000, live]
     skin_topic_decimation: 1
     # take datagrams from this IP address only ('': from the first sender of a good datagram;
     #   another one is adopted when it has been silent for 0.5 s) [read-only]

@@ -125,7 +125,8 @@ def test_the_skin_topics_every_nth_frame_and_every_frame_to_the_reflex(path):
         path.client.spin_for(0.3)
         frames = path.sequence - sequence
         published = path.client.counts[messages.SKIN_PROXIMITY] - published
-        # a tenth of the frames on /skin/proximity, each frame a command of the reflex
+        # a tenth of the frames on /skin/proximity; the reflex is handed the newest frame of
+        # every read of the bridge whatever the decimation: a command for most of them
         assert 0 < published <= frames / 10 + 2, (published, frames)
         assert len(path.commands) > 3 * published, (len(path.commands), published, frames)
     finally:

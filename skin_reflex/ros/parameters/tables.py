@@ -100,9 +100,10 @@ SKIN_BRIDGE = (
     Param('temperature_decimation', 100, 'publish temperature every N frames', (1, 100000),
           read_only=True),
     Param('skin_topic_decimation', 1, 'publish /skin/accel and /skin/proximity every N '
-          'frames (1: every frame). The reflex mixer of this process (reflex_path) takes '
-          'every frame whatever N; what reads the topics (the explorer, a recording, a '
-          'reflex_mixer of its own) gets every Nth: explore at 1', (1, 100000)),
+          'frames (1: every frame). The reflex mixer of this process (reflex_path) is '
+          'handed the newest frame of every read whatever N; what reads the topics (the '
+          'explorer, a recording, a reflex_mixer of its own) gets every Nth: explore at 1',
+          (1, 100000)),
     Param('sender_address', '', "take datagrams from this IP address only ('': from the "
           'first sender of a good datagram; another one is adopted when it has been silent '
           f'for {SENDER_TIMEOUT_S:g} s)', read_only=True),
