@@ -344,6 +344,10 @@ def within_reach(last, target, acceleration):
     return last + np.clip(np.asarray(target, dtype=float) - last, -reach, reach)
 
 
+# what is left of a jerk-limited ramp's way to its target when it takes the rest at once
+LAND_RAD_S = 1e-9
+
+
 class Ramp:
     """
     The command's way from the last one sent to the target, within acceleration and jerk.
@@ -380,6 +384,9 @@ class Ramp:
             kinds.add('acceleration')
         if self.has_jerk:
             scale = self.jerk_scale(change, dt, scale, kinds)
+            if worst <= 1.0 and (1.0 - scale) * np.abs(change).max() <= LAND_RAD_S:
+                # a jerk-limited approach nears its target geometrically, never there
+                scale = 1.0
         command = v + scale * change
         if box is not None:
             # into the box, as far as the acceleration allows from the last command: a
@@ -394,10 +401,17 @@ class Ramp:
         return command, kinds
 
     def jerk_scale(self, change, dt, scale, kinds):
-        """Return the largest scale of the change up to scale that keeps the jerk limits."""
+        """
+        Return the largest scale of the change up to scale that keeps the jerk limits.
+
+        Below zero when the command still accelerates away from a target that turned
+        back: it goes on a little further while its acceleration comes down at the jerk
+        limit, as a jerk-limited arm's own motion does, rather than stop accelerating at
+        once.
+        """
         rate = change / dt        # the acceleration a scale of 1 asks
         allowed = self.jerk_limit * dt
-        high, low = scale, 0.0
+        high, low = scale, -scale
         with np.errstate(divide='ignore', invalid='ignore'):
             # |s rate - a| <= J  per joint, and, coming near the target, no faster than a
             # jerk-limited approach can still end at it with what is left of the change
@@ -414,7 +428,8 @@ class Ramp:
             kinds.add('jerk')
         if low > high:
             kinds.add('jerk')       # no scale keeps every joint's jerk: the nearest
-        return max(high, 0.0)
+            return max(high, 0.0)
+        return high
 
     def moving(self):
         """Return True while the last command moves a joint."""
@@ -459,16 +474,17 @@ class CommandCheck:
         if np.any(np.abs(command) > lim.velocity * (1.0 + 1e-9) + 1e-12):
             broken.add('velocity')
         if self.last is not None and follows:
-            dt = min(max(stamp_s - self.last_s, MIN_PERIOD_S), MAX_PERIOD_S) + CHECK_SLACK_S
-            acceleration = (command - self.last) / dt
-            if np.any(np.abs(acceleration) > lim.acceleration * (1.0 + 1e-9)):
+            period = min(max(stamp_s - self.last_s, MIN_PERIOD_S), MAX_PERIOD_S)
+            dt = period + CHECK_SLACK_S
+            if np.any(np.abs(command - self.last) > lim.acceleration * dt * (1.0 + 1e-9)):
                 broken.add('acceleration')
+            # the jerk: two accelerations over the same period, the slack on their change
+            acceleration = (command - self.last) / period
             finite = np.isfinite(lim.jerk)
             if np.any(finite) and np.any(np.abs(acceleration - self.last_acceleration)[finite]
                                          > lim.jerk[finite] * dt * 1.05):
                 broken.add('jerk')
-            self.last_acceleration = (command - self.last) / max(stamp_s - self.last_s,
-                                                                 MIN_PERIOD_S)
+            self.last_acceleration = acceleration
         else:
             self.last_acceleration = np.zeros(len(lim.names))
         self.last, self.last_s = command, stamp_s

@@ -48,7 +48,7 @@ import gc
 import time
 
 import numpy as np
-from skin_reflex.core.bounded_command import Ramp, within_reach
+from skin_reflex.core.bounded_command import MIN_PERIOD_S, Ramp, within_reach
 from skin_reflex.core.names import EXCITATIONS, METHOD_REGRESSION, SIMULTANEOUS, WEIGHT_METHODS
 from skin_reflex.core.pattern import ExplorationPattern, SIMULTANEOUS_EDGE_S, simultaneous_patterns
 from skin_reflex.core.regression import MAX_LAG_S, regress_jacobians, regress_simultaneous
@@ -401,7 +401,7 @@ class Exploration:
         t = t0
         playing = (pre_s, pre_s + max(p.duration_s for p in patterns.values()))
         total = playing[1] + post_s
-        velocity = np.zeros(len(joints))
+        velocity = previous = np.zeros(len(joints))
         reach = self.move_ramp(joints).acceleration_limit
         moving = ', '.join(joints[d] for d in patterns)
         last_frame_t, frames = t0, port.frame_count()
@@ -410,7 +410,7 @@ class Exploration:
             for d, pattern in patterns.items():
                 target[d] = pattern.velocity(t - t0 - pre_s)
             # the pattern by the clock, as far as the arm accepts after a stall
-            velocity = within_reach(velocity, target, reach)
+            previous, velocity = velocity, within_reach(velocity, target, reach)
             port.command(velocity)
             commands.append((t, *velocity[list(patterns)].tolist()))
             commanded_t = t
@@ -418,7 +418,7 @@ class Exploration:
             # the arm ran on that command until this one: too long while a pattern plays?
             if t - commanded_t > settings['max_command_gap_s'] and \
                     commanded_t - t0 < playing[1] and t - t0 > playing[0]:
-                self.stop_from(joints, velocity)
+                self.stop_from(joints, velocity)     # the arm held it: no acceleration left
                 port.end_record(0)
                 raise FellBehind(
                     f'the arm ran {1000 * (t - commanded_t):.0f} ms of sim time on one command '
@@ -428,7 +428,7 @@ class Exploration:
             if port.frame_count() > frames:
                 last_frame_t, frames = t, port.frame_count()
             elif t - last_frame_t > settings['skin_timeout_s']:
-                self.stop_from(joints, velocity)
+                self.stop_from(joints, velocity, previous)
                 port.end_record(0)
                 stopped = (f'skin frames stopped: none for {t - last_frame_t:.2f} s of sim '
                            f'time while {moving} moved')
@@ -438,7 +438,7 @@ class Exploration:
                                          'played again')
             units = self.touched_units()
             if units:
-                self.stop_from(joints, velocity)
+                self.stop_from(joints, velocity, previous)
                 port.end_record(0)
                 raise ExplorationAborted(f'units {units} were touched while exploring')
         self.stop_arm(joints)
@@ -534,10 +534,19 @@ class Exploration:
                 jerk[k] = max_jerk
         return Ramp(acceleration, jerk)
 
-    def stop_from(self, joints, velocity):
-        """Stop the arm from the last command (velocity) at the move's limits, ramped."""
+    def stop_from(self, joints, velocity, previous=None):
+        """
+        Stop the arm from the last command (velocity) at the move's limits, ramped.
+
+        ``previous``: the command before it, a period earlier. The ramp goes on from the
+        acceleration between the two, so that a jerk-limited arm's acceleration changes
+        by no more than its jerk allows; None: the arm has held the last command (no
+        acceleration left).
+        """
         ramp = self.move_ramp(joints)
         ramp.velocity = np.array(velocity, dtype=float)
+        if previous is not None:
+            ramp.acceleration = (ramp.velocity - np.asarray(previous, dtype=float)) / MIN_PERIOD_S
         self.ramp_down(ramp)
 
     def ramp_down(self, ramp):

@@ -135,6 +135,40 @@ def test_the_jerk_limited_ramp_keeps_the_jerk_and_lands_on_the_target():
     assert np.abs(commands[-1]).max() < 1e-3
 
 
+@pytest.mark.parametrize('turn_at', [60, 150, 400])
+def test_a_target_that_turns_back_while_the_ramp_accelerates_keeps_the_jerk(turn_at):
+    # the target drops to zero while the command still speeds up toward 0.3: the
+    # acceleration comes down at the jerk limit (the command goes on rising a little)
+    # before it turns, not in a step to a held command
+    lim = limits(acceleration=2.0, jerk=40.0)
+    ramp = bc.Ramp(lim.acceleration, lim.jerk)
+    accels, commands = [np.zeros(2)], []
+    for k in range(2500):
+        command, _ = ramp.step(np.array([0.3, 0.0]) if k < turn_at else np.zeros(2), k * 1e-3)
+        commands.append(command)
+        accels.append(ramp.acceleration.copy())
+    jerks = np.abs(np.diff(np.array(accels), axis=0)) / 0.001
+    assert jerks.max() <= 40.0 * 1.05, (jerks.max(), int(np.argmax(jerks.max(axis=1))))
+    assert np.abs(np.array(accels)).max() <= 2.0 + 1e-9
+    assert max(c[0] for c in commands) <= 0.3 + 1e-9
+    assert np.abs(commands[-1]).max() < 1e-3
+
+
+@pytest.mark.parametrize('acceleration', [4.0, -4.0, 0.0])
+def test_a_jerk_limited_stop_from_any_acceleration_ends_at_zero_exactly(acceleration):
+    # a ramp down that only neared zero would never stop commanding (Ramp.moving)
+    ramp = bc.Ramp(np.full(2, 10.0), np.full(2, 400.0))
+    ramp.velocity, ramp.acceleration = np.array([0.3, 0.0]), np.array([acceleration, 0.0])
+    accels = [ramp.acceleration.copy()]
+    for k in range(1000):
+        ramp.step(np.zeros(2), k * 1e-3)
+        accels.append(ramp.acceleration.copy())
+        if not ramp.moving():
+            break
+    assert not ramp.moving() and k < 100, k
+    assert np.abs(np.diff(np.array(accels), axis=0)).max() / 1e-3 <= 400.0 * 1.05
+
+
 def test_normal_command_moves_the_unit_along_its_normal_and_keeps_the_box():
     rng = np.random.default_rng(1)
     jacobian = rng.normal(scale=0.3, size=(1, 3, 7))
@@ -226,6 +260,23 @@ def test_the_arms_check_refuses_steps_and_bounds_and_takes_ramps():
     assert check.check([0.3, 0.0], 0.05, at_rest, follows=False) == set()
     assert check.check([0.3, 0.0], 0.051, [1.0, 0.0]) == {'position'}    # at the bound, on
     assert check.check([0.3, 0.5], 0.052, at_rest) == {'velocity', 'acceleration'}
+
+
+@pytest.mark.parametrize('period_s', [0.001, 0.002])
+def test_the_arms_check_takes_a_smooth_motion_within_its_jerk_at_any_acceleration(period_s):
+    # from rest and back at 2 Hz: 2.5 rad/s^2 and 32 rad/s^3 at their peaks, within 10
+    # and 100. The jerk is judged on two accelerations over the same period: judged on
+    # one with the slack in its period against one without, the motion looked 0.8
+    # rad/s^2 a command off at its peak acceleration
+    check = bc.CommandCheck(limits(acceleration=10.0, jerk=100.0))
+    t = np.arange(0.0, 1.0, period_s)
+    velocity = 0.2 * (1.0 - np.cos(2 * np.pi * 2.0 * t))
+    broken = set()
+    for stamp, v in zip(t, velocity):
+        broken |= check.check([v, 0.0], stamp, [0.0, 0.0])
+    assert broken == set()
+    # and a step of the acceleration is still a jerk it refuses
+    assert check.check([velocity[-1] + 0.009, 0.0], t[-1] + period_s, [0.0, 0.0]) == {'jerk'}
 
 
 class FakeLimits:

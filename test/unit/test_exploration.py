@@ -285,11 +285,12 @@ def steps(arm):
     return np.abs(np.diff(np.vstack([np.zeros(2), velocities]), axis=0))
 
 
-def refused(arm):
+def refused(arm, jerk=np.inf):
     """Return what a real arm's check (CommandCheck) finds in the commands, by sim time."""
     inf = np.full(2, np.inf)
     check = CommandCheck(JointLimits(tuple(JOINTS), -inf, inf, inf,
-                                     np.full(2, DEFAULTS['max_acceleration_rad_s2']), inf))
+                                     np.full(2, DEFAULTS['max_acceleration_rad_s2']),
+                                     np.full(2, jerk)))
     broken = set()
     for t, velocity in arm.commands:
         broken |= check.check(velocity, t, np.zeros(2))
@@ -320,6 +321,28 @@ def test_a_pattern_stopped_half_way_ramps_the_arm_to_a_stop(why, stop_s):
     stop = np.flatnonzero(t >= stop_s)[0]
     assert np.abs(arm.commands[stop][1]).max() > 0.1     # at speed when it came
     assert steps(arm)[:stop + 200].max() <= DEFAULTS['max_acceleration_rad_s2'] * DT + 1e-9
+
+
+@pytest.mark.parametrize('why, stop_s', [('touched', 0.62), ('touched', 0.72),
+                                         ('frames stopped', 0.8)])
+def test_a_pattern_stopped_half_way_on_a_jerk_limited_arm_keeps_its_jerk(why, stop_s):
+    # a Hann pattern (its jerk within the arm's) stopped while j1 accelerates or slows:
+    # the stop goes on from the pattern's acceleration, which comes down at the jerk
+    # limit, not in a step from the pattern's acceleration to the ramp's
+    jerk = 400.0
+    arm = TouchedArm(touch_at_s=stop_s if why == 'touched' else None)
+    if why == 'frames stopped':
+        arm.frames_stop_at = stop_s - DEFAULTS['skin_timeout_s']
+    settings = dict(DEFAULTS, window='hann')
+    exploration = Exploration(arm, settings, JointNames(), logging.getLogger('test'))
+    exploration.arm_limits = {j: (DEFAULTS['max_acceleration_rad_s2'], jerk) for j in JOINTS}
+    with contextlib.suppress(ExplorationAborted):
+        exploration.explore_pose(JOINTS, 'pose')
+    t = np.array([t for t, _ in arm.commands])
+    stop = np.flatnonzero(t >= stop_s)[0]
+    assert np.abs(arm.commands[stop][1]).max() > 0.1     # at speed when it came
+    assert not refused(arm, jerk=jerk)
+    assert not np.any(arm.commands[-1][1])
 
 
 def test_a_pattern_after_a_short_stall_catches_up_within_what_the_arm_accepts():
