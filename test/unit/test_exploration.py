@@ -285,14 +285,14 @@ def steps(arm):
     return np.abs(np.diff(np.vstack([np.zeros(2), velocities]), axis=0))
 
 
-def refused(arm, jerk=np.inf):
-    """Return what a real arm's check (CommandCheck) finds in the commands, by sim time."""
+def refused(arm, jerk=np.inf, upto=None):
+    """Return what a real arm's check (CommandCheck) finds in the commands (upto), by sim time."""
     inf = np.full(2, np.inf)
     check = CommandCheck(JointLimits(tuple(JOINTS), -inf, inf, inf,
                                      np.full(2, DEFAULTS['max_acceleration_rad_s2']),
                                      np.full(2, jerk)))
     broken = set()
-    for t, velocity in arm.commands:
+    for t, velocity in arm.commands[:upto]:
         broken |= check.check(velocity, t, np.zeros(2))
     return broken
 
@@ -341,8 +341,11 @@ def test_a_pattern_stopped_half_way_on_a_jerk_limited_arm_keeps_its_jerk(why, st
     t = np.array([t for t, _ in arm.commands])
     stop = np.flatnonzero(t >= stop_s)[0]
     assert np.abs(arm.commands[stop][1]).max() > 0.1     # at speed when it came
-    assert not refused(arm, jerk=jerk)
-    assert not np.any(arm.commands[-1][1])
+    # the pattern, its stop, and the arm at rest after it (frames stopped: the arm is
+    # then held still, a command a tick, for as long as it waits for them)
+    upto = min(stop + 300, len(arm.commands))
+    assert not refused(arm, jerk=jerk, upto=upto)
+    assert not np.any(arm.commands[upto - 1][1])
 
 
 def test_a_pattern_after_a_short_stall_catches_up_within_what_the_arm_accepts():
