@@ -81,6 +81,7 @@ def test_exploring_a_pose_gives_the_papers_fig8_result(system):
 def test_touching_unit_11_moves_it_away_inverted_toward_inhibited_not(system):
     """The hand is on the unit's +z side: evading is a motion along -normal."""
     bringup, client, trials = system.bringup, system.client, system.trials
+    psi = client.get_parameters('reflex_mixer', 'psi.proximity')[0]
     away = touch(client, trials, [11])
     assert away < -0.005, away
     client.call(Trigger, '/reflex_mixer/proximity/invert')
@@ -91,8 +92,13 @@ def test_touching_unit_11_moves_it_away_inverted_toward_inhibited_not(system):
     # what is left is the velocity-controlled arm settling at rest, not a reaction
     assert abs(still) < 0.1 * abs(away), (still, away)
     client.call(Trigger, '/reflex_mixer/proximity/activate')
+    # the gain inhibiting kept is the one activating gives back; how far a touch of 0.15
+    # s of sim time moves the unit is no measure of it: the ramp gains a period's
+    # acceleration a command, and a busy machine (the suite's other workers) gives
+    # fewer commands in it (-13 mm away, -25 mm again in one CI run)
+    assert client.get_parameters('reflex_mixer', 'psi.proximity')[0] == psi
     again = touch(client, trials, [11])
-    assert again == pytest.approx(away, rel=0.5)
+    assert again < -0.005, (again, away)
     bringup.check_alive()
 
 
