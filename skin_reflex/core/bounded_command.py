@@ -29,9 +29,12 @@ velocities) becomes one command in three steps:
    1 ms, the least, because the time the arm sees between two commands is when they were
    sent, not when they were computed: a thread that is late between the two (a busy
    machine) would otherwise send two steps of 3 ms a millisecond apart. A scaled change
-   keeps the command on the way from the last one to the target: it never turns toward
-   what a unit senses. A joint the ramp left outside its box is then brought back into it
-   as far as its acceleration allows (the bound wins over the direction).
+   keeps the command on the line from the last one to the target: it never turns toward
+   what a unit senses. Only a jerk-limited arm's command may go on a little beyond the
+   last one, away from a target that turned back, while its acceleration comes down at
+   the jerk limit (the arm's own motion would, and a held command is an acceleration
+   step). A joint the ramp left outside its box is then brought back into it as far as
+   its acceleration allows (the bound wins over the direction).
 
 Each step says what bounded it (``LIMIT_KINDS``), for the mixer's status.
 """
