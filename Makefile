@@ -17,10 +17,6 @@ PYTEST := ROS_PYTHON_CHECK_FIELDS=1 $(PY) -m pytest
 # node and system modules three at a time on the two cores: two left the cores idle while
 # their tests waited on processes, discovery and the sim's pace (doc/benchmarks.md)
 PARALLEL := -n 3 --dist loadfile
-# the whole suite's modules in the order given, the system tier's (the longest) first, so
-# that the short node and lint modules fill in at the end; xdist's own order (by the count
-# of tests a module holds) left the longest, which hold few tests, to the end
-SUITE_ORDER := --no-loadscope-reorder test/system test/node test/lint
 
 .PHONY: demo test unit unit-noble node system lint bench clean
 
@@ -54,7 +50,7 @@ demo: $(STAMP)
 test:
 	$(MAKE) --no-print-directory -j2 $(STAMP) $(NOBLE_STAMP)
 	$(MAKE) --no-print-directory -j2 --output-sync=target unit unit-noble
-	$(PYTEST) $(PARALLEL) $(SUITE_ORDER)
+	$(PYTEST) $(PARALLEL) test/lint test/node test/system
 
 unit: $(STAMP)
 	SKIN_REFLEX_NO_ROS=1 $(PYTEST) test/unit
