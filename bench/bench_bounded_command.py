@@ -35,7 +35,7 @@ def measure(n, touched, frames, rng, task):
         box = bc.velocity_box(q, lim, 0.1)
         target, _ = bc.normal_command(c, np.full(touched, 0.4), box,
                                       rng.uniform(-0.2, 0.2, n) if task else None)
-        ramp.step(target, k * 0.001, box)
+        ramp.step(target, box)
         times.append(time.perf_counter() - t0)
     us = np.array(times[frames // 10:]) * 1e6
     return np.median(us), np.percentile(us, 99)

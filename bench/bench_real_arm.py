@@ -66,7 +66,7 @@ def touch(c, q0, limits, bounded):
             box = bc.velocity_box(q, limits, MARGIN)
             target = (bc.normal_command(c[None], [PSI], box)[0] if touched
                       else np.zeros(len(q)))
-            command, _ = ramp.step(target, k * DT, box)
+            command, _ = ramp.step(target, box)
         else:
             command = (reaction.clamp_velocities(reaction.normal_velocities(c, PSI),
                                                  limits.velocity)

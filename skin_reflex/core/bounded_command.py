@@ -368,12 +368,12 @@ class Ramp:
         self.velocity = np.zeros(n)
         self.acceleration = np.zeros(n)
 
-    def step(self, target, wall, box=None):
+    def step(self, target, box=None):
         """
         Return (the next command toward target, what bounded it), and take it as sent.
 
-        ``wall``: time.monotonic() now; ``box``: the velocity box, into which a joint
-        the ramp leaves outside it is brought as far as its acceleration allows.
+        ``box``: the velocity box, into which a joint the ramp leaves outside it is
+        brought as far as its acceleration allows.
         """
         dt = MIN_PERIOD_S      # every command counts as the arm's period (the module's doc)
         v = self.velocity

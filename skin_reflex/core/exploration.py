@@ -506,7 +506,7 @@ class Exploration:
                 raise ExplorationAborted(f'units {units} were touched on the way to the '
                                          'pose: the arm stopped there')
             goal = np.zeros(len(joints)) if there else np.clip(MOVE_GAIN * error, -speed, speed)
-            self.port.command(ramp.step(goal, time.monotonic())[0])
+            self.port.command(ramp.step(goal)[0])
             t, q = self.port.next_tick()
             if t - t0 > timeout_s:
                 self.ramp_down(ramp)
@@ -552,7 +552,7 @@ class Exploration:
     def ramp_down(self, ramp):
         """Bring the arm to a stop at the acceleration limit, a command a tick."""
         while ramp.moving():
-            self.port.command(ramp.step(np.zeros_like(ramp.velocity), time.monotonic())[0])
+            self.port.command(ramp.step(np.zeros_like(ramp.velocity))[0])
             self.port.next_tick()
         self.port.command(ramp.velocity)
 

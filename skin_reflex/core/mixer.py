@@ -155,7 +155,7 @@ class Mixer:
         self.task_refused = None     # why the newest task command was refused
         self.frame_wall_s = -math.inf
         self.box = None
-        self.wall_now = -math.inf     # wall time of the call now (the ramp's clock)
+        self.wall_now = -math.inf     # wall time of the call now (the joint states' age)
         self.halted = None           # why the arm stops until the next good frame
         self.blind = []              # the units of the newest frame with no proximity
         self.status_touched = ()     # the rows of the units touched now
@@ -369,7 +369,7 @@ class Mixer:
             # a stop the last frame began (stale data, a stopped clock) goes on between
             # frames: the reactions it left in rho are none the arm may follow
             return self.stop(now, self.halted)
-        return self.output(self.compute(now), now, wall=wall)
+        return self.output(self.compute(now), now)
 
     def no_frame(self, now, wall=None):
         """No proximity frame for a while (the reaction loop): the command, or None."""
@@ -773,7 +773,7 @@ class Mixer:
         """Return True when the last command sent moved the arm."""
         return self.last_command is not None and bool(np.count_nonzero(self.last_command))
 
-    def output(self, target, now, force=False, wall=None):
+    def output(self, target, now, force=False):
         """
         Return the command to publish now on the way to target (the ramp), or None.
 
@@ -788,8 +788,7 @@ class Mixer:
         idle = not (np.count_nonzero(target) or self.ramp.moving())
         if idle and not force and now - self.last_publish_s < self.settings.keepalive_period_s:
             return None
-        command, kinds = self.ramp.step(target, self.wall_now if wall is None else wall,
-                                        self.box)
+        command, kinds = self.ramp.step(target, self.box)
         self.ramping = not np.array_equal(command, target)
         if kinds:
             self.status_now['limits'] = sorted(set(self.status_now['limits']) | kinds)

@@ -87,8 +87,7 @@ def braking_run(positions, velocity, lim, margin, steps=2000):
     q = np.array(positions, dtype=float)
     for k in range(steps):
         box = bc.velocity_box(q, lim, margin)
-        command, _ = ramp.step(np.clip(ramp.velocity + 1.0, box.lower, box.upper), k * 0.001,
-                               box)
+        command, _ = ramp.step(np.clip(ramp.velocity + 1.0, box.lower, box.upper), box)
         q = q + command * 0.001
     return q
 
@@ -105,7 +104,7 @@ def test_the_ramp_keeps_the_acceleration_and_the_direction_of_the_change():
     target = np.array([0.4, -0.2])
     commands = []
     for k in range(400):
-        command, kinds = ramp.step(target, k * 0.001)
+        command, kinds = ramp.step(target)
         commands.append(command)
     steps = np.abs(np.diff(np.vstack([np.zeros(2)] + commands), axis=0))
     assert steps.max() <= 2.0 * 0.001 + 1e-12
@@ -115,7 +114,7 @@ def test_the_ramp_keeps_the_acceleration_and_the_direction_of_the_change():
     np.testing.assert_allclose(commands[-1], target)
     # every command counts as 1 ms, however long since the last one: a late thread's
     # commands may reach the arm 1 ms apart
-    command, kinds = ramp.step(np.zeros(2), 0.45)
+    command, kinds = ramp.step(np.zeros(2))
     assert np.abs(command - target).max() == pytest.approx(2.0 * 0.001)
     assert kinds == {'acceleration'}
 
@@ -125,7 +124,7 @@ def test_the_jerk_limited_ramp_keeps_the_jerk_and_lands_on_the_target():
     ramp = bc.Ramp(lim.acceleration, lim.jerk)
     accels, commands = [np.zeros(2)], []
     for k in range(1500):
-        command, _ = ramp.step(np.array([0.3, 0.0]) if k < 700 else np.zeros(2), k * 0.001)
+        command, _ = ramp.step(np.array([0.3, 0.0]) if k < 700 else np.zeros(2))
         commands.append(command)
         accels.append(ramp.acceleration.copy())
     jerks = np.abs(np.diff(np.array(accels), axis=0)) / 0.001
@@ -144,7 +143,7 @@ def test_a_target_that_turns_back_while_the_ramp_accelerates_keeps_the_jerk(turn
     ramp = bc.Ramp(lim.acceleration, lim.jerk)
     accels, commands = [np.zeros(2)], []
     for k in range(2500):
-        command, _ = ramp.step(np.array([0.3, 0.0]) if k < turn_at else np.zeros(2), k * 1e-3)
+        command, _ = ramp.step(np.array([0.3, 0.0]) if k < turn_at else np.zeros(2))
         commands.append(command)
         accels.append(ramp.acceleration.copy())
     jerks = np.abs(np.diff(np.array(accels), axis=0)) / 0.001
@@ -161,7 +160,7 @@ def test_a_jerk_limited_stop_from_any_acceleration_ends_at_zero_exactly(accelera
     ramp.velocity, ramp.acceleration = np.array([0.3, 0.0]), np.array([acceleration, 0.0])
     accels = [ramp.acceleration.copy()]
     for k in range(1000):
-        ramp.step(np.zeros(2), k * 1e-3)
+        ramp.step(np.zeros(2))
         accels.append(ramp.acceleration.copy())
         if not ramp.moving():
             break
