@@ -120,7 +120,7 @@ def bench_mixer(frames):
             mixer.set_joint_state(joints, rng.uniform(-2.9, 2.9, n_joints).tolist(), 0.0, wall)
             mixer.wall_now = wall
             t = time.perf_counter()
-            mixer.output(mixer.compute(0.0), 0.0, wall=wall)
+            mixer.output(mixer.compute(0.0), 0.0)
             times.append(time.perf_counter() - t)
         us = np.array(times[frames // 10:]) * 1e6
         print(f'| {n_units} x {n_joints} | {reaction_name} | {touched} | '

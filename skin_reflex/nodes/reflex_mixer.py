@@ -446,7 +446,7 @@ class ReflexMixer(Node):
                 self.mixer.settle('stopping', 'shutting down')
                 self.mixer.box = None
                 self.publish_command(self.mixer.output(self.mixer.zeros(), messages.clock_s(self),
-                                                       force=True, wall=time.monotonic()))
+                                                       force=True))
             time.sleep(0.001)
 
 
