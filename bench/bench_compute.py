@@ -9,6 +9,10 @@ Benchmark: the per-message work of the 1 kHz path, in this process, no DDS in be
   normal_dls with the tile mapping, the joints' box, the bounded solve, the ramp), p50
   and p99 in us, at 15 x 7, 100 x 7 and 1260 x 50 units x joints, nothing or some units
   touched, at random poses;
+- the active tile's info (a YAML text with every unit's id, ten times a second): the map
+  server's text written and the mixer's read (``parse_tile_info``), at 15 and 1260
+  units, with libyaml's parser and emitter (the default where PyYAML has them) and with
+  PyYAML's pure-Python ones;
 - pose_explorer, with ``--trace``: a pose's tile computed from the records of an
   exploration trace (``trace_dir``; ``make demo`` writes two to demo_report/traces), by
   each method: eq. 6 (paper_eq6) and the regression the explorer also runs for the
@@ -137,8 +141,39 @@ def main():
     print('| units x joints | reaction | touched | p50 us | p99 us |')
     print('|---|---|---|---|---|')
     bench_mixer(args.frames)
+    bench_tile_info()
     if args.trace:
         bench_tile(args.trace)
+
+
+def bench_tile_info(repeats=20):
+    """Time the active tile info's text, written and read, by YAML implementation."""
+    from skin_reflex.core.smmap import Tile
+    from skin_reflex.wire import tile_message, yaml_text
+    implementations = [('libyaml', True)] if yaml_text.LIBYAML else []
+    for n_units in (15, 1260):
+        tile = Tile(tuple(range(1, n_units + 1)), tuple(f'joint_{k}' for k in range(7)),
+                    np.zeros(7), np.zeros((n_units, 7)), method='regression')
+        for name, libyaml in implementations + [('PyYAML alone', False)]:
+            yaml_text.LIBYAML, kept = libyaml, yaml_text.LIBYAML
+            try:
+                text = tile_message.tile_info_text(0, 0.0123, tile, tile.su_ids,
+                                                   tile.dof_names, 1, tile.lateral, None)
+                tile_message.parse_tile_info(text)
+                times = {}
+                for what, work in (
+                        ('written', lambda: tile_message.tile_info_text(
+                            0, 0.0123, tile, tile.su_ids, tile.dof_names, 1, tile.lateral,
+                            None)),
+                        ('read', lambda: tile_message.parse_tile_info(text))):
+                    t = time.perf_counter()
+                    for _ in range(repeats):
+                        work()
+                    times[what] = 1000 * (time.perf_counter() - t) / repeats
+            finally:
+                yaml_text.LIBYAML = kept
+            print(f'tile info of {n_units} units ({len(text)} characters), {name}: written '
+                  f'{times["written"]:.2f} ms, read {times["read"]:.2f} ms')
 
 
 def bench_tile(path, repeats=5):

@@ -35,8 +35,7 @@ import os
 
 import numpy as np
 from skin_reflex.wire.atomic import write_text
-from skin_reflex.wire.yaml_text import read_yaml_file
-import yaml
+from skin_reflex.wire.yaml_text import dump_yaml_text, read_yaml_file
 
 FILE_FORMAT = 'skin_reflex/sensory_motor_map'
 FILE_VERSION = 3
@@ -349,7 +348,7 @@ class SensoryMotorMap:
 
     def save(self, path):
         """Write the map file atomically: a temporary file beside it, then a rename."""
-        text = yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
+        text = dump_yaml_text(self.to_dict(), sort_keys=False, default_flow_style=None)
         write_text(path, text)
 
     @staticmethod

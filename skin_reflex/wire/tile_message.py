@@ -20,8 +20,7 @@ import zlib
 
 import numpy as np
 from skin_reflex.core.smmap import MapError, Tile, tile_dict
-from skin_reflex.wire.yaml_text import load_yaml_text
-import yaml
+from skin_reflex.wire.yaml_text import dump_yaml_text, load_yaml_text
 
 
 class TileRefused(MapError):
@@ -34,7 +33,7 @@ class TileRefused(MapError):
 
 def tile_to_yaml(tile, request_id=''):
     """Return the new_tile message text of a tile."""
-    return yaml.safe_dump({'id': request_id, 'su_ids': list(tile.su_ids),
+    return dump_yaml_text({'id': request_id, 'su_ids': list(tile.su_ids),
                            'dof_names': list(tile.dof_names), **tile_dict(tile)},
                           default_flow_style=None)
 
@@ -65,7 +64,7 @@ def tile_from_yaml(text):
 
 def tile_result_text(request_id, stored, message):
     """Return the tile_result message text: the answer to a new tile."""
-    return yaml.safe_dump({'id': request_id, 'stored': stored, 'message': message})
+    return dump_yaml_text({'id': request_id, 'stored': stored, 'message': message})
 
 
 def parse_tile_result(text):
@@ -98,7 +97,7 @@ def tile_identity(lateral, jacobian=None):
 def tile_info_text(index, distance, tile, su_ids, dof_names, tiles, lateral, jacobian,
                    **extra):
     """Return the active_tile_info text of a map's active tile (the arrays it goes with)."""
-    return yaml.safe_dump({
+    return dump_yaml_text({
         'index': index, 'distance': distance, 'pose': tile.pose_by_name(),
         'su_ids': list(su_ids), 'dof_names': list(dof_names), 'tiles': tiles,
         'method': tile.method, 'jacobian': jacobian is not None,

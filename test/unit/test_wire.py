@@ -1,9 +1,9 @@
-"""The formats of wire/: the explorer's progress lines and the tile's texts on the graph."""
+"""The formats of wire/: the explorer's progress lines, the tile's texts, the YAML reader."""
 
 import numpy as np
 import pytest
-from skin_reflex.core.smmap import Tile
-from skin_reflex.wire import progress
+from skin_reflex.core.smmap import SensoryMotorMap, Tile
+from skin_reflex.wire import progress, yaml_text
 from skin_reflex.wire.tile_message import (parse_tile_info, parse_tile_result, tile_from_yaml,
                                            tile_identity, tile_info_text, tile_result_text,
                                            tile_to_yaml, TileRefused)
@@ -50,3 +50,68 @@ def test_a_tile_result_and_a_tile_info_are_read_back_and_checked():
         parse_tile_info('{index: 0, distance: 0.0, su_ids: [1], dof_names: [a]}')
     with pytest.raises(ValueError, match='lacks or mistypes'):
         parse_tile_info('[1, 2]')
+
+
+def a_whole_body_tile(n_units=1260):
+    rng = np.random.default_rng(3)
+    return Tile(tuple(range(1, n_units + 1)), tuple(f'joint_{k}' for k in range(7)),
+                rng.uniform(-2.0, 2.0, 7), rng.uniform(-1.0, 1.0, (n_units, 7)),
+                method='regression', jacobian=rng.normal(0.0, 0.1, (n_units, 3, 7)))
+
+
+def with_each_yaml(monkeypatch, work):
+    """Return [work() with libyaml, work() with PyYAML alone]: a result, or why it failed."""
+    results = []
+    for libyaml in (True, False):
+        monkeypatch.setattr(yaml_text, 'LIBYAML', libyaml)
+        try:
+            results.append(work())
+        except ValueError as err:
+            # the reason, not libyaml's and PyYAML's wording of where the YAML broke
+            results.append(('refused', str(err).split(':')[0]))
+    return results
+
+
+@pytest.mark.skipif(not yaml_text.LIBYAML, reason='PyYAML without libyaml: one reader only')
+def test_libyaml_reads_and_refuses_every_text_as_pyyaml_alone_does(monkeypatch):
+    tile = a_whole_body_tile()
+    smmap = SensoryMotorMap()
+    smmap.add(a_whole_body_tile(100))
+    laughs = ('a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]\n' + ''.join(
+        f'{chr(98 + k)}: &{chr(98 + k)} [' + ','.join([f'*{chr(97 + k)}'] * 9) + ']\n'
+        for k in range(8)))
+    texts = [
+        smmap_text := yaml_text.dump_yaml_text(smmap.to_dict(), sort_keys=False,
+                                               default_flow_style=None),
+        tile_info_text(3, 0.0123, tile, tile.su_ids, tile.dof_names, 4, tile.lateral,
+                       tile.jacobian, source='explored', blend=[{'index': 3, 'weight': 0.5}]),
+        tile_to_yaml(tile, 'r1'), '', '# nothing', 'a: 1\na: 2',
+        'x: [1, 2.5, .nan, -.inf, ~, yes]',
+        "{'quoted [': \"[[[\", b: 'it''s'}", laughs, 'a: &x [1]\nb: *x\n',
+        '- ' * 17 + '1', '- ' * 16 + '1', '[' * 17 + ']' * 17, 'a: [1, 2',
+        smmap_text[:len(smmap_text) // 2], 'a: 1\n---\nb: 2\n',
+        'x: !!python/object/apply:os.system [ls]', 'a: 1\n\tb: 2', 'a: b: c', '\u00ff: \u2603']
+    for text in texts:
+        read, alone = with_each_yaml(monkeypatch,
+                                     lambda: yaml_text.load_yaml_text(text, 'the text'))
+        assert read == alone, text[:80]
+    assert with_each_yaml(monkeypatch, lambda: yaml_text.load_yaml_text(
+        laughs, 'the text'))[0] == ('refused', 'the text uses YAML aliases (*a), which are '
+                                    'not accepted here')
+    assert with_each_yaml(monkeypatch, lambda: parse_tile_info(texts[1]))[0]['su_ids'] == list(
+        tile.su_ids)
+
+
+@pytest.mark.skipif(not yaml_text.LIBYAML, reason='PyYAML without libyaml: one writer only')
+def test_libyaml_writes_the_text_pyyaml_alone_does(monkeypatch):
+    tile = a_whole_body_tile(100)
+    smmap = SensoryMotorMap()
+    smmap.add(tile)
+    for work in (lambda: yaml_text.dump_yaml_text(smmap.to_dict(), sort_keys=False,
+                                                  default_flow_style=None),
+                 lambda: tile_info_text(0, 1e-5, tile, tile.su_ids, tile.dof_names, 1,
+                                        tile.lateral, tile.jacobian, source='explored'),
+                 lambda: tile_to_yaml(tile, 'r1'),
+                 lambda: tile_result_text('r1', False, 'tile refused: \u2603 "quoted"')):
+        written, alone = with_each_yaml(monkeypatch, work)
+        assert written == alone
