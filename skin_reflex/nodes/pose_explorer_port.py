@@ -22,8 +22,8 @@ from skin_reflex.core.exploration import ExplorationAborted
 from skin_reflex.ros import messages
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.ros.sources import join_name, UNKNOWN_NODE
+from skin_reflex.wire import mixer_status
 from std_msgs.msg import Float64MultiArray, String
-import yaml
 
 # the publishers of /joint_states are counted this often (wall time) while a session runs
 JOINT_STATE_PUBLISHERS_S = 0.5
@@ -256,19 +256,8 @@ class ExplorationPort:
         """Return why the arm may not move, as the reflex mixer's status says ('' if none)."""
         newest = None if self.mixer_status is None else self.mixer_status.newest()
         self.last_status = newest if newest is not None else self.last_status
-        status = self.last_status
-        if status is None:
-            return ''
-        try:
-            said = yaml.safe_load(status.data)
-        except yaml.YAMLError:
-            return ''
-        if not isinstance(said, dict):
-            return ''
-        why = f'{said.get("state")}' + (f': {said["why"]}' if said.get('why') else '')
-        if said.get('task') not in (None, 'none', 'passed'):
-            why += f'; the task {said["task"]}'
-        return f' (the reflex mixer, whose task this move is: {why})'
+        why = '' if self.last_status is None else mixer_status.why_still(self.last_status.data)
+        return f' (the reflex mixer, whose task this move is: {why})' if why else ''
 
     def progress(self, text):
         self.node.progress(text)

@@ -46,12 +46,12 @@ from skin_reflex.ros.paths import default_joint_limits
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.ros.skin_branches import SkinBranches
 from skin_reflex.ros.sources import from_node, from_publisher_of, resolve_node, SourcedInputs
+from skin_reflex.wire import mixer_status
 from skin_reflex.wire.joint_limits import joint_limits, read_limits_yaml, urdf_limits
 from skin_reflex.wire.tile_message import array_digest, parse_tile_info
 from skin_reflex.wire.untrusted import read_text
 from std_msgs.msg import Float64MultiArray, String, UInt16MultiArray
 from std_srvs.srv import SetBool, Trigger
-import yaml
 
 LOOP_HUNG_S = 0.5    # the reaction loop silent this long (sim time): the executor stops the arm
 STATUS_PERIOD_S = 1.0
@@ -269,7 +269,7 @@ class ReflexMixer(Node):
         if status == self.status_sent and not force:
             return
         self.status_sent = status
-        self.status_pub.publish(String(data=yaml.safe_dump(status, sort_keys=False)))
+        self.status_pub.publish(String(data=mixer_status.status_text(status)))
         if force:
             calm = status['state'] in ('still', 'quiet', 'reflex', 'task', 'reflex and task')
             msg = DiagnosticArray(status=[DiagnosticStatus(

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from skin_reflex.core.smmap import SensoryMotorMap, Tile
-from skin_reflex.wire import progress, yaml_text
+from skin_reflex.wire import mixer_status, progress, yaml_text
 from skin_reflex.wire.tile_message import (parse_tile_info, parse_tile_result, tile_from_yaml,
                                            tile_identity, tile_info_text, tile_result_text,
                                            tile_to_yaml, TileRefused)
@@ -115,3 +115,17 @@ def test_libyaml_writes_the_text_pyyaml_alone_does(monkeypatch):
                  lambda: tile_result_text('r1', False, 'tile refused: \u2603 "quoted"')):
         written, alone = with_each_yaml(monkeypatch, work)
         assert written == alone
+
+
+def test_the_mixers_status_says_why_the_arm_is_held_and_a_hostile_one_says_nothing():
+    text = mixer_status.status_text({'state': 'stopping', 'why': 'skin data stale',
+                                     'joints': [], 'units': [3], 'task': 'stopped'})
+    assert text.startswith('state: stopping\n')     # in the status's own order
+    assert mixer_status.why_still(text) == 'stopping: skin data stale; the task stopped'
+    assert mixer_status.why_still(mixer_status.status_text(
+        {'state': 'reflex', 'why': '', 'task': 'passed'})) == 'reflex'
+    # another publisher on the topic: a nest that ended PyYAML's composer in a
+    # RecursionError, aliases, no mapping, no YAML
+    for hostile in ('[' * 2000 + ']' * 2000, '- ' * 2000 + 'x', 'a: &x [1]\nb: *x',
+                    '[state, why]', 'state: [', '\x00'):
+        assert mixer_status.why_still(hostile) == ''
