@@ -62,8 +62,7 @@ class _Refused(yaml.YAMLError):
 class _Limits:
     """A composer's limits: aliases and nests deeper than max_depth refused as it goes."""
 
-    max_depth = MAX_DEPTH
-    depth = 0
+    depth = 0        # how deep the composer is now (each loader sets max_depth)
 
     def compose_node(self, parent, index):
         if self.check_event(yaml.AliasEvent):
