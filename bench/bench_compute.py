@@ -12,7 +12,8 @@ Benchmark: the per-message work of the 1 kHz path, in this process, no DDS in be
 - the active tile's info (a YAML text with every unit's id, ten times a second): the map
   server's text written and the mixer's read (``parse_tile_info``), at 15 and 1260
   units, with libyaml's parser and emitter (the default where PyYAML has them) and with
-  PyYAML's pure-Python ones;
+  PyYAML's pure-Python ones, and the map server's text of the same info again (the arm
+  at rest: ``TileInfoTexts``);
 - pose_explorer, with ``--trace``: a pose's tile computed from the records of an
   exploration trace (``trace_dir``; ``make demo`` writes two to demo_report/traces), by
   each method: eq. 6 (paper_eq6) and the regression the explorer also runs for the
@@ -147,7 +148,7 @@ def main():
 
 
 def bench_tile_info(repeats=20):
-    """Time the active tile info's text, written and read, by YAML implementation."""
+    """Time the active tile info's text, written, read and repeated, by YAML implementation."""
     from skin_reflex.core.smmap import Tile
     from skin_reflex.wire import tile_message, yaml_text
     implementations = [('libyaml', True)] if yaml_text.LIBYAML else []
@@ -160,12 +161,18 @@ def bench_tile_info(repeats=20):
                 text = tile_message.tile_info_text(0, 0.0123, tile, tile.su_ids,
                                                    tile.dof_names, 1, tile.lateral, None)
                 tile_message.parse_tile_info(text)
+                # the map server's: the same info as the period before is not written again
+                texts = tile_message.TileInfoTexts()
+                texts.text(0, 0.0123, tile, tile.su_ids, tile.dof_names, 1, tile.lateral, None)
                 times = {}
                 for what, work in (
                         ('written', lambda: tile_message.tile_info_text(
                             0, 0.0123, tile, tile.su_ids, tile.dof_names, 1, tile.lateral,
                             None)),
-                        ('read', lambda: tile_message.parse_tile_info(text))):
+                        ('read', lambda: tile_message.parse_tile_info(text)),
+                        ('repeated', lambda: texts.text(
+                            0, 0.0123, tile, tile.su_ids, tile.dof_names, 1, tile.lateral,
+                            None))):
                     t = time.perf_counter()
                     for _ in range(repeats):
                         work()
@@ -173,7 +180,8 @@ def bench_tile_info(repeats=20):
             finally:
                 yaml_text.LIBYAML = kept
             print(f'tile info of {n_units} units ({len(text)} characters), {name}: written '
-                  f'{times["written"]:.2f} ms, read {times["read"]:.2f} ms')
+                  f'{times["written"]:.2f} ms, read {times["read"]:.2f} ms, the same info again '
+                  f'{times["repeated"]:.2f} ms')
 
 
 def bench_tile(path, repeats=5):

@@ -9,10 +9,11 @@ in phases: ``idle`` (``--seconds`` of wall time, nothing moves); with ``--busy``
 ``exploring`` (one whole ~/explore of the current pose), ``reacting`` (unit 11 touched
 for ``--seconds``: the mixer commands the arm at 1 kHz) and ``recording`` (``python -m
 skin_reflex record``'s recorder, run in this process, takes every session topic into an
-mcap bag for ``--seconds``). Per phase it
-prints sim seconds per wall second, datagrams sent by the sim and received by the bridge
-per wall second, the loss (samples missing from the units' sequence numbers, as the
-bridge counts them) and each process's CPU (Linux /proc).
+mcap bag for ``--seconds``). Per phase it prints sim seconds per wall second, unit
+samples sent by the sim and received by the bridge per wall second (the bridge's
+counters: a section datagram of N units is N samples), the loss (samples missing from
+the units' sequence numbers, as the bridge counts them) and each process's CPU (Linux
+/proc).
 
 ``--busy-loop`` adds a process spinning one core beside the system; ``--nice`` and
 ``--realtime-priority`` set every node's scheduling (their parameters; 0 and 0 by default).
@@ -95,10 +96,10 @@ class Phase:
         loss = missing / sent if sent else float('nan')
         print(f'--- {self.label}: {wall:.1f} s of wall time')
         print(f'real-time factor (sim s / wall s): {sim / wall:.3f}')
-        print(f'datagrams sent by the sim: {sent / wall:.0f}/s of wall time '
+        print(f'unit samples sent by the sim: {sent / wall:.0f}/s of wall time '
               f'({sent / sim:.0f}/s of sim time)')
         print(f'samples missing (sequence gaps): {missing}')
-        print(f'datagrams received by the bridge: {received / wall:.0f}/s, dropped as bad: '
+        print(f'unit samples received by the bridge: {received / wall:.0f}/s, dropped as bad: '
               f'{dropped}')
         print(f'frames published: {(c1["frames"] - c0["frames"]) / wall:.0f}/s of wall time')
         print(f'loss: {100 * loss:.3f} % (target < 0.1 %)')

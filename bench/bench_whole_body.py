@@ -12,12 +12,12 @@ default (``reflex_path``, the bridge and the mixer in one process, one port) or,
 reflex_mixer. A listener process takes every proximity frame and every command as they
 arrive. Printed per run: the samples the bridges lost (missing) and dropped, the reflex
 path's CPU (the process; with four bridges, the bridges' and the mixer's sum) idle and
-while a unit is touched, how many touched frames got a nonzero command before the next
-frame (at the listener, and by the publishers' source stamps: sent before the next frame
-was sent), the first touched frame to the first nonzero command, and how many nonzero
-commands came. ``--skin-topic-decimation N``: the reflex path's bridge publishes the skin
-topics every Nth frame (the frames the listener sees); its mixer is still handed the
-newest frame of every read.
+while a unit is touched (and the map server's idle), how many touched frames got a
+nonzero command before the next frame (at the listener, and by the publishers' source
+stamps: sent before the next frame was sent), the first touched frame to the first
+nonzero command, and how many nonzero commands came. ``--skin-topic-decimation N``: the
+reflex path's bridge publishes the skin topics every Nth frame (the frames the listener
+sees); its mixer is still handed the newest frame of every read.
 ``--nice N``: the reflex path's processes (and the listener, where the robot's driver
 would be) at that nice, the sim at 0, as a robot's computer would favour its reflex.
 
@@ -92,7 +92,8 @@ def run(args, version, work):
                               receive_buffer_bytes=args.receive_buffer_bytes)
                 for k, port in enumerate(ports)]
         path.append(bringup.start('reflex_mixer', reaction='lateral_eq8', nice=args.nice))
-    bringup.start('map_server', map_file=str(Path(work) / 'map.yaml'), tile_source='explored')
+    map_server = bringup.start('map_server', map_file=str(Path(work) / 'map.yaml'),
+                               tile_source='explored')
     client = GraphClient(env_domain_id=domain)
     client.subscribe(DiagnosticArray, messages.DIAGNOSTICS)
     touch_pub = client.node.create_publisher(String, '/kuka_sim/touch', 10)
@@ -111,8 +112,11 @@ def run(args, version, work):
         counts0 = {name: bridge_counts(client, name) for name in bridge_names(args)}
         pids = [node.process.pid for node in path]
         cpu0, wall0 = sum(cpu_seconds(p) for p in pids), time.monotonic()
+        map_cpu0 = cpu_seconds(map_server.process.pid)
         client.spin_for(args.seconds)
         idle = 100 * (sum(cpu_seconds(p) for p in pids) - cpu0) / (time.monotonic() - wall0)
+        map_idle = 100 * (cpu_seconds(map_server.process.pid) - map_cpu0) / (
+            time.monotonic() - wall0)
         cpu0, wall0 = sum(cpu_seconds(p) for p in pids), time.monotonic()
         touch_pub.publish(String(data=touch_yaml([unit], distance_mm=1.0,
                                                  duration_s=args.touch_s)))
@@ -152,7 +156,8 @@ def run(args, version, work):
                 if figures else 'no touched frame reached the listener')
     print(f'{args.units} units, version {version} ({shape}), {layout}: {accepted} samples '
           f'accepted, {lost} missing, {dropped} dropped; CPU idle {idle:.0f} %, touched '
-          f'{touched:.0f} % of a core; {answered}', flush=True)
+          f'{touched:.0f} % of a core (the map server idle {map_idle:.0f} %); {answered}',
+          flush=True)
 
 
 def bridge_names(args):

@@ -63,7 +63,7 @@ from skin_reflex.ros.parameters.tables import MAP_SERVER
 from skin_reflex.ros.paths import default_map_file, default_urdf
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.ros.sources import from_node, resolve_node, SourcedInputs
-from skin_reflex.wire.tile_message import tile_from_yaml, tile_info_text, tile_result_text
+from skin_reflex.wire.tile_message import tile_from_yaml, tile_result_text, TileInfoTexts
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
@@ -115,6 +115,7 @@ class MapServer(Node):
             messages.Float32MultiArray, messages.ACTIVE_TILE_JACOBIAN, messages.LATCHED)
         self.info_pub = self.create_publisher(String, messages.ACTIVE_TILE_INFO,
                                               messages.LATCHED)
+        self.info_texts = TileInfoTexts()
         self.result_pub = self.create_publisher(String, messages.TILE_RESULT, 10)
         self.reader = PolledReader(self, 'joint_states')
         self.js_sub = self.reader.subscribe(JointState, messages.JOINT_STATES,
@@ -241,7 +242,7 @@ class MapServer(Node):
         if jacobian is not None:
             self.jacobian_pub.publish(messages.to_multiarray(jacobian,
                                                              ('unit', 'axis', 'dof')))
-        self.info_pub.publish(String(data=tile_info_text(
+        self.info_pub.publish(String(data=self.info_texts.text(
             index, distance, tile, self.smmap.su_ids, self.smmap.dof_names, len(self.smmap),
             lateral, jacobian, **info)))
 

@@ -7,10 +7,10 @@ The tile's texts on the graph: a new tile, the answer to it, the active tile's i
 - ``/sensory_motor_map/tile_result`` (String, YAML): ``id``, ``stored`` (bool),
   ``message``: the map server's answer to it;
 - ``/sensory_motor_map/active_tile_info`` (String, YAML): the active tile's ``index``,
-  ``distance`` (rad), ``pose`` by joint name, the table's row and column labels
-  ``su_ids`` and ``dof_names``, the map's ``tiles``, the tile's ``method``, whether it has
-  a Jacobian, the digests of its table and Jacobians (``tile_identity``: which arrays
-  it goes with), and with tile blending the ``blend``.
+  ``distance`` (rad, to 12 significant digits), ``pose`` by joint name, the table's
+  row and column labels ``su_ids`` and ``dof_names``, the map's ``tiles``, the tile's
+  ``method``, whether it has a Jacobian, the digests of its table and Jacobians
+  (``tile_identity``: which arrays it goes with), and with tile blending the ``blend``.
 
 Every text is read with the limits of ``wire.yaml_text``.
 """
@@ -94,14 +94,46 @@ def tile_identity(lateral, jacobian=None):
             'jacobian_crc32': None if jacobian is None else array_digest(jacobian)}
 
 
-def tile_info_text(index, distance, tile, su_ids, dof_names, tiles, lateral, jacobian,
-                   **extra):
-    """Return the active_tile_info text of a map's active tile (the arrays it goes with)."""
-    return dump_yaml_text({
-        'index': index, 'distance': distance, 'pose': tile.pose_by_name(),
-        'su_ids': list(su_ids), 'dof_names': list(dof_names), 'tiles': tiles,
-        'method': tile.method, 'jacobian': jacobian is not None,
-        **tile_identity(lateral, jacobian), **extra}, default_flow_style=None)
+def tile_info(index, distance, tile, su_ids, dof_names, tiles, lateral, jacobian, **extra):
+    """Return the active_tile_info of a map's active tile (the arrays it goes with)."""
+    return {'index': index, 'distance': info_distance(distance), 'pose': tile.pose_by_name(),
+            'su_ids': list(su_ids), 'dof_names': list(dof_names), 'tiles': tiles,
+            'method': tile.method, 'jacobian': jacobian is not None,
+            **tile_identity(lateral, jacobian), **extra}
+
+
+def info_distance(distance):
+    """
+    Return a distance as the info gives it: to 12 significant digits.
+
+    An arm at rest reads a distance that differs in its last bits from one selection to
+    the next; so rounded, the info of a period is the last one's.
+    """
+    return float(f'{float(distance):.12g}')
+
+
+def tile_info_text(*args, **extra):
+    """Return the active_tile_info text of a map's active tile (``tile_info``'s arguments)."""
+    return dump_yaml_text(tile_info(*args, **extra), default_flow_style=None)
+
+
+class TileInfoTexts:
+    """
+    ``tile_info_text`` for its publisher, every period; a repeat is not written again.
+
+    An info equal to the last one (an arm at rest on its tile) gives the last text: at a
+    thousand units the text's writing is most of the map server's work.
+    """
+
+    def __init__(self):
+        self._info, self._text = None, None
+
+    def text(self, *args, **extra):
+        info = tile_info(*args, **extra)
+        if info != self._info:
+            self._info = info
+            self._text = dump_yaml_text(info, default_flow_style=None)
+        return self._text
 
 
 def parse_tile_info(text):

@@ -1,12 +1,15 @@
 """The formats of wire/: the explorer's progress lines, the tile's texts, the YAML reader."""
 
+import math
+
 import numpy as np
 import pytest
 from skin_reflex.core.smmap import SensoryMotorMap, Tile
 from skin_reflex.wire import mixer_status, progress, yaml_text
-from skin_reflex.wire.tile_message import (parse_tile_info, parse_tile_result, tile_from_yaml,
-                                           tile_identity, tile_info_text, tile_result_text,
-                                           tile_to_yaml, TileRefused)
+from skin_reflex.wire.tile_message import (info_distance, parse_tile_info, parse_tile_result,
+                                           tile_from_yaml, tile_identity, tile_info_text,
+                                           tile_result_text, tile_to_yaml, TileInfoTexts,
+                                           TileRefused)
 
 
 def test_the_progress_lines_are_read_back_as_written():
@@ -50,6 +53,36 @@ def test_a_tile_result_and_a_tile_info_are_read_back_and_checked():
         parse_tile_info('{index: 0, distance: 0.0, su_ids: [1], dof_names: [a]}')
     with pytest.raises(ValueError, match='lacks or mistypes'):
         parse_tile_info('[1, 2]')
+
+
+def test_the_info_texts_of_a_publisher_are_tile_info_texts_and_a_repeat_is_not_rewritten():
+    tile = Tile([1, 2], ['a', 'b'], [0.1, 0.2], [[0.5, -0.5], [0.25, 0.0]])
+    other = Tile([1, 2], ['a', 'b'], [0.1, 0.2], [[0.5, -0.5], [0.25, 0.5]])
+    texts = TileInfoTexts()
+    first = texts.text(0, 0.25, tile, [1, 2], ['a', 'b'], 2, tile.lateral, None)
+    assert first == tile_info_text(0, 0.25, tile, [1, 2], ['a', 'b'], 2, tile.lateral, None)
+    # the arm at rest on its tile: the text of the period before, itself
+    assert texts.text(0, 0.25, tile, [1, 2], ['a', 'b'], 2, tile.lateral, None) is first
+    # anything of the info changed: its own text
+    for args, extra in (((0, 0.26, tile, [1, 2], ['a', 'b'], 2, tile.lateral, None), {}),
+                        ((0, 0.25, other, [1, 2], ['a', 'b'], 2, other.lateral, None), {}),
+                        ((0, 0.25, tile, [1, 2], ['a', 'b'], 2, tile.lateral, None),
+                         {'source': 'explored'}),
+                        ((0, 0.25, tile, [1, 2], ['a', 'b'], 2, tile.lateral,
+                          np.zeros((2, 3, 2))), {})):
+        text = texts.text(*args, **extra)
+        assert text == tile_info_text(*args, **extra) and text != first
+    assert parse_tile_info(texts.text(0, 0.25, tile, [1, 2], ['a', 'b'], 2, tile.lateral,
+                                      None))['distance'] == 0.25
+    # an arm at rest: its distance differs in the last bits (as read in the sim), the
+    # text does not
+    at_rest = texts.text(0, 3.821854272169497e-06, tile, [1, 2], ['a', 'b'], 2, tile.lateral,
+                         None)
+    assert texts.text(0, 3.821854272169496e-06, tile, [1, 2], ['a', 'b'], 2, tile.lateral,
+                      None) is at_rest
+    assert parse_tile_info(at_rest)['distance'] == 3.82185427217e-06
+    assert info_distance(0.0) == 0.0 and info_distance(1e-17) == 1e-17
+    assert info_distance(math.inf) == math.inf and math.isnan(info_distance(math.nan))
 
 
 def a_whole_body_tile(n_units=1260):
