@@ -363,7 +363,10 @@ class FrameAssembler:
         self.counters['accepted'] += len(accel)
         self.last_seq[rows] = sequence
         # frozen: the same accelerometer and proximity counts as the unit's last sample
-        same = (accel == self.accel[rows]).all(axis=1) & (proximity == self.prox[rows])
+        # (axis by axis: an all() along the rows' three values costs twice as much)
+        last = self.accel[rows]
+        same = ((accel[:, 0] == last[:, 0]) & (accel[:, 1] == last[:, 1])
+                & (accel[:, 2] == last[:, 2]) & (proximity == self.prox[rows]))
         counts = self.same_count[rows] + 1
         counts[~same] = 0
         self.same_count[rows] = counts

@@ -147,7 +147,10 @@ class ReflexMixer(Node):
             self.create_subscription(messages.Float32MultiArray, messages.SKIN_TEMPERATURE,
                                      self.on_temperature, messages.RELIABLE)
         # the arm's positions and a task's joint velocities, the newest taken with each frame
-        self.js_sub = self.reader.subscribe(JointState, messages.JOINT_STATES, messages.SENSOR)
+        # (the joint states as CDR bytes: only the newest is read, in place)
+        self.js_sub = self.reader.subscribe(JointState, messages.JOINT_STATES, messages.SENSOR,
+                                            raw=True)
+        self.state_reader = messages.JointStateReader()
         # (~ of this node, not of the reader's own node)
         self.task_sub = self.reader.subscribe(
             Float64MultiArray, self.resolve_topic_name('~/task_commands'), messages.RELIABLE)
@@ -394,9 +397,15 @@ class ReflexMixer(Node):
     def take_arm_inputs(self):
         """Give the mixer the newest joint positions and task command (lock held)."""
         now = messages.clock_s(self)
-        state = self.js_sub.newest()
-        if state is not None:
-            self.mixer.set_joint_state(state.name, state.position, now)
+        raw = self.js_sub.newest()
+        if raw is not None:
+            try:
+                state = self.state_reader.read(raw)
+            except ValueError as err:
+                self.get_logger().warn(f'/joint_states ignored: {err}',
+                                       throttle_duration_sec=2.0)
+            else:
+                self.mixer.set_joint_state(state.name, state.position, now)
         task = self.task_sub.newest()
         if task is not None:
             self.mixer.set_task(task.data, now)

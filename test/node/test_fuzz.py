@@ -14,6 +14,7 @@ from chain_arm import ARM, publish_joint_states
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
+from sensor_msgs.msg import JointState
 from skin_reflex.core.frame_assembly import BAD
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import datagram_counters
@@ -207,7 +208,10 @@ def test_fuzzed_skin_and_tile_messages_leave_the_mixers_commands_safe(graph):
         'info': map_server.create_publisher(String, messages.ACTIVE_TILE_INFO,
                                             messages.LATCHED),
         'units': node.create_publisher(UInt16MultiArray, messages.SKIN_UNITS,
-                                       messages.LATCHED)}
+                                       messages.LATCHED),
+        # bytes that are no JointState's CDR, beside the arm's own joint states
+        'joint_states': node.create_publisher(JointState, messages.JOINT_STATES,
+                                              messages.RELIABLE)}
     commands = []
     client.subscribe(Float64MultiArray, messages.COMMANDS, messages.RELIABLE,
                      on_message=lambda m: commands.append(list(m.data)))
@@ -236,10 +240,13 @@ def test_fuzzed_skin_and_tile_messages_leave_the_mixers_commands_safe(graph):
             pubs['prox'].publish(rng.choice([random_multiarray(rng), to_multiarray(
                 np.array([rng.choice([0.0, 400.0, 1000.0]) for _ in range(3)]), ('unit',))]))
         if n % 50 == 0:
+            pubs['joint_states'].publish(bytes(rng.randrange(256)
+                                               for _ in range(rng.randrange(0, 120))))
             client.spin(0.001)
     client.spin_for(1.0)
     assert mixer.alive(), mixer.output()[-3000:]
     assert 'reaction failed' not in mixer.output()
+    assert '/joint_states ignored: ' in mixer.output()
     assert commands, 'the mixer commanded nothing at all'
     for command in commands:
         assert len(command) == 2 and np.all(np.isfinite(command)), command
