@@ -9,9 +9,11 @@ costs a few numpy operations, not a Python step per unit. The version 1 datagram
 a read brings are decoded together too.
 
 A frame is complete when every live unit has sent a new sample, or when a unit sends a
-second sample before the others did. Each unit sample is counted once: ``accepted``,
-``discovery``, or dropped as one of ``BAD``; samples lost on the way are counted from the
-gaps in each unit's sequence numbers (``missing``). A version 2 datagram that cannot be
+second sample before the others did; a section datagram, one tick of its units, goes
+into one frame whole, and one that follows a tick its section lost begins a frame. Each
+unit sample is counted once: ``accepted``, ``discovery``, or dropped as one of ``BAD``;
+samples lost on the way are counted from the gaps in each unit's sequence numbers
+(``missing``). A version 2 datagram that cannot be
 read as a whole (its length, N, CRC, magic, version) is dropped, counted as its N unit
 samples where that N is what its length says, else as one; what is wrong with one unit of
 a readable one (a value beyond its sensor's range, an id twice, a unit of another section)
@@ -229,7 +231,7 @@ class FrameAssembler:
             self.counters['missing'] += (ahead - 1) * len(units)
         steady.sequence, steady.stamp_us, steady.seen_s = section.sequence, stamp_us, now
         self.accept(steady.rows, section.sequence, stamp_us, units['accel'],
-                    units['proximity'], units['temperature'], now)
+                    units['proximity'], units['temperature'], now, tick=ahead)
         return True
 
     def take_v1(self, run, now):
@@ -297,8 +299,11 @@ class FrameAssembler:
             accel, proximity, temperature = accel[taken:], proximity[taken:], temperature[taken:]
             sequence, stamp_us = tail(sequence, taken), tail(stamp_us, taken)
         rows = self.row_of[ids]
+        # a section's datagram: one tick of its units (version 1's: None, each its own);
+        # a tick it lost is judged by the section's own sequence only (take_steady)
+        tick = 1 if section != NO_SECTION else None
         if self.steady_samples(rows, sequence, stamp_us, section, now):
-            self.accept(rows, sequence, stamp_us, accel, proximity, temperature, now)
+            self.accept(rows, sequence, stamp_us, accel, proximity, temperature, now, tick)
             return len(rows)
         keep = rows >= 0
         if not keep.all():
@@ -337,7 +342,7 @@ class FrameAssembler:
         if not len(rows):
             return 0
         self.section_of[rows] = section
-        self.accept(rows, sequence, stamp_us, accel, proximity, temperature, now)
+        self.accept(rows, sequence, stamp_us, accel, proximity, temperature, now, tick)
         return len(rows)
 
     def steady_samples(self, rows, sequence, stamp_us, section, now):
@@ -358,7 +363,8 @@ class FrameAssembler:
         drift = stamp_us - self.last_stamp_us[rows] - (now - self.last_seen_s[rows]) * 1e6
         return not np.count_nonzero(np.abs(drift) > MAX_STAMP_JUMP_US)
 
-    def accept(self, rows, sequence, stamp_us, accel, proximity, temperature, now):
+    def accept(self, rows, sequence, stamp_us, accel, proximity, temperature, now,
+               tick=None):
         """Take samples that passed every check: the units' state, then the frame."""
         self.counters['accepted'] += len(accel)
         self.last_seq[rows] = sequence
@@ -372,11 +378,36 @@ class FrameAssembler:
         self.same_count[rows] = counts
         self.last_seen_s[rows] = now
         self.last_stamp_us[rows] = stamp_us
-        self.put(rows, accel, proximity, temperature, now)
+        if tick is None:
+            self.put(rows, accel, proximity, temperature, now)
+        else:
+            self.put_tick(rows, accel, proximity, temperature, now, tick)
+
+    def put_tick(self, rows, accel, proximity, temperature, now, ticks):
+        """
+        Write a section datagram's samples into the frame; emit the frame once complete.
+
+        They are one tick of the section's units, so they go into one frame whole. The
+        frame in progress ends before them when it holds one of their units already (it
+        is an earlier tick's), or when the section lost a tick since its last datagram
+        (``ticks`` > 1: the frame holds the other sections' samples of the tick it lost).
+        Split, a section's datagram had begun a frame and ended the next one, every frame
+        since holding most units' samples of the tick before (a lost first unit, the end
+        of discovery within a datagram).
+        """
+        if self.n_pending and (ticks > 1 or np.count_nonzero(self.pending[rows])):
+            self.emit_frame(now)
+        self.accel[rows] = accel
+        self.prox[rows] = proximity
+        self.temp[rows] = temperature
+        self.pending[rows] = True
+        self.n_pending += len(accel)
+        if self.n_pending >= self.n_alive:
+            self.emit_frame(now)
 
     def put(self, rows, accel, proximity, temperature, now):
         """
-        Write accepted samples into the frame, in order; emit each frame as it completes.
+        Write version 1 samples into the frame, in order; emit each frame as it completes.
 
         As if one at a time: a unit already in the frame ends it before its new sample
         goes in (it is the next frame's), and the frame ends once every live unit is in.

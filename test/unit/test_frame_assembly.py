@@ -190,8 +190,8 @@ def test_a_unit_of_another_section_is_dropped_while_its_own_sends_and_followed_a
                                 now)
     assert any('units [7] now come in section 1 (were in section 0' in line
                for line in logger.lines)
-    # (its sample a frame behind the others': it came back after the frame had begun)
-    assert frames[-1][1].tolist() == [31, 600, 31]
+    # one tick, its new section's datagram whole in the frame
+    assert frames[-1][1].tolist() == [31, 601, 31]
 
 
 def test_a_silent_section_makes_its_units_rows_nan():
@@ -215,3 +215,41 @@ def test_units_are_discovered_from_section_datagrams_too():
         assembly.take_datagrams([section(0, k, now, [11, 3]), section(1, k, now, [7])], now)
     assert units == [[3, 7, 11]] and frames
     assert assembly.counters['discovery'] + assembly.counters['accepted'] == 3 * 19
+
+
+def ticks_of(frames):
+    """Return the tick each frame's units' samples came from (proximity = tick), or raise."""
+    ticks = []
+    for _, prox, _ in frames:
+        assert len(set(prox.tolist())) == 1, f'a frame of several ticks: {prox.tolist()}'
+        ticks.append(int(prox[0]))
+    return ticks
+
+
+def sections_at(k, lost=(), bad_first=False):
+    """Tick k of a skin of two sections (units 3 and 7, then 11), proximity = k."""
+    first = [k, k] if not bad_first else [datagram.PROXIMITY_MAX_TICKS + 1, k]
+    return [data for number, data in ((0, section(0, k, 1.0 + k * 1e-3, [3, 7], prox=first)),
+                                      (1, section(1, k, 1.0 + k * 1e-3, [11], prox=[k])))
+            if number not in lost]
+
+
+def test_a_frame_is_one_tick_of_every_section_after_discovery_a_loss_and_a_bad_unit():
+    # discovery ends within a section's datagram (its first sample, after discovery_s):
+    # the rest of it had begun a frame, and each frame since held the tick before's
+    assembly, frames, units = assembler(su_ids=None)
+    for k in range(1, 400):
+        # tick 300 loses section 0's datagram, tick 350 has unit 3 out of range
+        assembly.take_datagrams(sections_at(k, lost=(0,) if k == 300 else (),
+                                            bad_first=k == 350), 1.0 + k * 1e-3)
+    assert units == [[3, 7, 11]]
+    # after the first frame (discovery's last tick), every frame holds one tick whole,
+    # tick after tick, but for the two that lack a unit's sample (a lost datagram, a bad
+    # value): its row holds its sample of the tick before
+    whole = [f for f in frames[1:] if not {300, 350} & set(f[1].tolist())]
+    ticks = ticks_of(whole)
+    assert ticks == [k for k in range(ticks[0], 400) if k not in (300, 350)]
+    assert ticks[0] < 250
+    for tick, rows in ((300, [299, 299, 300]), (350, [349, 350, 350])):
+        assert [f[1].tolist() for f in frames if tick in f[1].tolist()] == [rows], tick
+    assert assembly.counters['out_of_range'] == 1
