@@ -369,7 +369,7 @@ class FrameAssembler:
         self.counters['accepted'] += len(accel)
         self.last_seq[rows] = sequence
         # frozen: the same accelerometer and proximity counts as the unit's last sample
-        # (axis by axis: an all() along the rows' three values costs twice as much)
+        # (axis by axis: cheaper than an all() along each row's three values)
         last = self.accel[rows]
         same = ((accel[:, 0] == last[:, 0]) & (accel[:, 1] == last[:, 1])
                 & (accel[:, 2] == last[:, 2]) & (proximity == self.prox[rows]))
@@ -391,9 +391,9 @@ class FrameAssembler:
         frame in progress ends before them when it holds one of their units already (it
         is an earlier tick's), or when the section lost a tick since its last datagram
         (``ticks`` > 1: the frame holds the other sections' samples of the tick it lost).
-        Split, a section's datagram had begun a frame and ended the next one, every frame
-        since holding most units' samples of the tick before (a lost first unit, the end
-        of discovery within a datagram).
+        Split between two frames (a lost first unit, the end of discovery within it), a
+        datagram would leave every frame after it holding most units' samples of the tick
+        before.
         """
         if self.n_pending and (ticks > 1 or np.count_nonzero(self.pending[rows])):
             self.emit_frame(now)

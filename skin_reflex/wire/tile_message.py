@@ -114,15 +114,19 @@ def info_distance(distance):
 
 def tile_info_text(*args, **extra):
     """Return the active_tile_info text of a map's active tile (``tile_info``'s arguments)."""
-    return dump_yaml_text(tile_info(*args, **extra), default_flow_style=None)
+    return _info_text(tile_info(*args, **extra))
+
+
+def _info_text(info):
+    return dump_yaml_text(info, default_flow_style=None)
 
 
 class TileInfoTexts:
     """
     ``tile_info_text`` for its publisher, every period; a repeat is not written again.
 
-    An info equal to the last one (an arm at rest on its tile) gives the last text: at a
-    thousand units the text's writing is most of the map server's work.
+    An info equal to the last one (an arm at rest on its tile) gives the last text: one
+    of a thousand units' ids is slow to write (doc/benchmarks.md).
     """
 
     def __init__(self):
@@ -131,8 +135,7 @@ class TileInfoTexts:
     def text(self, *args, **extra):
         info = tile_info(*args, **extra)
         if info != self._info:
-            self._info = info
-            self._text = dump_yaml_text(info, default_flow_style=None)
+            self._info, self._text = info, _info_text(info)
         return self._text
 
 

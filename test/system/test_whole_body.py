@@ -19,7 +19,8 @@ from skin_reflex.core.smmap import SensoryMotorMap, Tile
 from skin_reflex.demo.trials import TouchTrials
 from skin_reflex.ros import messages
 from skin_reflex.ros.messages import datagram_counters
-from std_msgs.msg import Float32MultiArray
+from skin_reflex.wire import mixer_status
+from std_msgs.msg import Float32MultiArray, String
 
 pytestmark = pytest.mark.sim
 
@@ -59,6 +60,14 @@ def whole_body(graph, domain_id, tmp_path_factory):
     trials.wait_ready()
     client.wait(lambda: f'{UNITS} skin units' in bringup.nodes['reflex_path'].output(), 60.0,
                 'the mixer to know the units')
+    # the map server's tile, and the mixer holding it: its status no longer says "no tile"
+    # (a touch before it, on a busy machine, moved nothing)
+    client.subscribe(String, messages.ACTIVE_TILE_INFO, messages.LATCHED)
+    client.subscribe(String, '/reflex_mixer/status', messages.LATCHED)
+    client.wait_for_message(messages.ACTIVE_TILE_INFO, 60.0)
+    client.wait(lambda: '/reflex_mixer/status' in client.latest and 'no tile' not in
+                mixer_status.why_still(client.latest['/reflex_mixer/status'].data), 60.0,
+                'the mixer to hold the tile')
     return bringup, client, trials
 
 
