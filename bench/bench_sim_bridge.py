@@ -16,10 +16,13 @@ the units' sequence numbers, as the bridge counts them) and each process's CPU (
 /proc).
 
 ``--busy-loop`` adds a process spinning one core beside the system; ``--nice`` and
-``--realtime-priority`` set every node's scheduling (their parameters; 0 and 0 by default).
+``--realtime-priority`` set every node's scheduling (their parameters; 0 and 0 by default);
+``--datagram-version 1`` has the sim send version 1 datagrams (one a unit), not the
+launch's version 2 (a section datagram a millisecond).
 
     .venv/bin/python bench/bench_sim_bridge.py [--seconds 20] [--busy] [--only-sim-bridge]
         [--separate] [--busy-loop] [--nice -10] [--realtime-priority 50]
+        [--datagram-version 1]
 """
 
 import argparse
@@ -120,6 +123,8 @@ def main():
                         "file's reflex_path:=false)")
     parser.add_argument('--busy-loop', action='store_true',
                         help='a process spinning one core beside the system')
+    parser.add_argument('--datagram-version', type=int, choices=(1, 2),
+                        help="kuka_sim's datagram_version (default: the launch's, 2)")
     scheduling.add_arguments(parser)
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -132,6 +137,8 @@ def main():
     for name in executables:
         # the map in the bench's own folder, not the user's $ROS_HOME one
         own = {'map_file': os.path.join(work, 'map.yaml')} if name == 'map_server' else {}
+        if name == 'kuka_sim' and args.datagram_version:
+            own['datagram_version'] = args.datagram_version
         bringup.start(name, **schedule, **own)
     busy = (subprocess.Popen([sys.executable, '-c', 'while True: pass'])
             if args.busy_loop else None)
