@@ -391,9 +391,8 @@ class FrameAssembler:
         frame in progress ends before them when it holds one of their units already (it
         is an earlier tick's), or when the section lost a tick since its last datagram
         (``ticks`` > 1: the frame holds the other sections' samples of the tick it lost).
-        Split between two frames (a lost first unit, the end of discovery within it), a
-        datagram would leave every frame after it holding most units' samples of the tick
-        before.
+        Split between two frames (its first unit's sample lost or dropped), a datagram
+        would leave every frame after it holding most units' samples of the tick before.
         """
         if self.n_pending and (ticks > 1 or np.count_nonzero(self.pending[rows])):
             self.emit_frame(now)
@@ -484,15 +483,17 @@ class FrameAssembler:
 
     def discover_samples(self, ids, now):
         """
-        Take samples while the unit list is not fixed; return the ids after its end.
+        Take samples while the unit list is not fixed; return the ids from its end on.
 
-        Each sample before the end counts as ``discovery``; None: all of them did.
+        Each sample before the end counts as ``discovery``; None: all of them did. The
+        sample that ends it is the first one taken: the first frame begins with it (left
+        out, its unit's next sample had ended every frame, the others a tick late).
         """
         for k, unit in enumerate(ids.tolist()):
-            self.counters['discovery'] += 1
             self.discover(unit, now)
             if self.su_ids is not None:
-                return ids[k + 1:]
+                return ids[k:]
+            self.counters['discovery'] += 1
         return None
 
     def discover(self, unit_id, now):

@@ -243,13 +243,27 @@ def test_a_frame_is_one_tick_of_every_section_after_discovery_a_loss_and_a_bad_u
         assembly.take_datagrams(sections_at(k, lost=(0,) if k == 300 else (),
                                             bad_first=k == 350), 1.0 + k * 1e-3)
     assert units == [[3, 7, 11]]
-    # after the first frame (discovery's last tick), every frame holds one tick whole,
-    # tick after tick, but for the two that lack a unit's sample (a lost datagram, a bad
+    # every frame holds one tick whole, tick after tick, from the tick that ended
+    # discovery on, but for the two that lack a unit's sample (a lost datagram, a bad
     # value): its row holds its sample of the tick before
-    whole = [f for f in frames[1:] if not {300, 350} & set(f[1].tolist())]
+    whole = [f for f in frames if not {300, 350} & set(f[1].tolist())]
     ticks = ticks_of(whole)
     assert ticks == [k for k in range(ticks[0], 400) if k not in (300, 350)]
     assert ticks[0] < 250
     for tick, rows in ((300, [299, 299, 300]), (350, [349, 350, 350])):
         assert [f[1].tolist() for f in frames if tick in f[1].tolist()] == [rows], tick
     assert assembly.counters['out_of_range'] == 1
+
+
+def test_version_1_frames_are_one_tick_each_from_the_end_of_discovery():
+    # discovery ends on a read's first datagram: left out of the frame, it had made each
+    # frame since hold unit 3's new sample and the others' of the tick before
+    assembly, frames, units = assembler(su_ids=None)
+    for k in range(1, 400):
+        now = 1.0 + k * 1e-3
+        assembly.take_datagrams([datagram.encode_fields(u, k, int(now * 1e6), 0, 0, 256, k,
+                                                        2500) for u in (3, 7, 11)], now)
+    assert units == [[3, 7, 11]]
+    ticks = ticks_of(frames)
+    assert ticks == list(range(ticks[0], 400)) and ticks[0] < 250
+    assert assembly.counters['discovery'] + assembly.counters['accepted'] == 3 * 399
