@@ -13,12 +13,12 @@ second sample before the others did; a section datagram, one tick of its units, 
 into one frame whole, and one that follows a tick its section lost begins a frame. Each
 unit sample is counted once: ``accepted``, ``discovery``, or dropped as one of ``BAD``;
 samples lost on the way are counted from the gaps in each unit's sequence numbers
-(``missing``). A version 2 datagram that cannot be
-read as a whole (its length, N, CRC, magic, version) is dropped, counted as its N unit
-samples where that N is what its length says, else as one; what is wrong with one unit of
-a readable one (a value beyond its sensor's range, an id twice, a unit of another section)
-costs that unit's sample alone. A unit's lone jump in sequence or time is dropped, a
-lasting one (``RESYNC_DATAGRAMS`` in a row that agree) is followed. Rows of dead units
+(``missing``). A version 2 datagram that cannot be read as a whole (its length, N, CRC,
+magic, version) is dropped, counted as its N unit samples where that N is what its
+length says, else as one; what is wrong with one unit of a readable one (a value beyond
+its sensor's range, an id twice, a unit of another section) costs that unit's sample
+alone. A unit's lone jump in sequence or time is dropped, a lasting one
+(``RESYNC_DATAGRAMS`` in a row that agree) is followed. Rows of dead units
 (silent for ``silence_timeout_s`` or with values frozen for ``freeze_samples`` samples)
 are NaN. Silence is judged on the samples' own stamps, against the median of the units'
 last stamps, so one unit whose clock is off blinds nobody.
@@ -231,7 +231,7 @@ class FrameAssembler:
             self.counters['missing'] += (ahead - 1) * len(units)
         steady.sequence, steady.stamp_us, steady.seen_s = section.sequence, stamp_us, now
         self.accept(steady.rows, section.sequence, stamp_us, units['accel'],
-                    units['proximity'], units['temperature'], now, tick=ahead)
+                    units['proximity'], units['temperature'], now, ticks=ahead)
         return True
 
     def take_v1(self, run, now):
@@ -301,9 +301,9 @@ class FrameAssembler:
         rows = self.row_of[ids]
         # a section's datagram: one tick of its units (version 1's: None, each its own);
         # a tick it lost is judged by the section's own sequence only (take_steady)
-        tick = 1 if section != NO_SECTION else None
+        ticks = 1 if section != NO_SECTION else None
         if self.steady_samples(rows, sequence, stamp_us, section, now):
-            self.accept(rows, sequence, stamp_us, accel, proximity, temperature, now, tick)
+            self.accept(rows, sequence, stamp_us, accel, proximity, temperature, now, ticks)
             return len(rows)
         keep = rows >= 0
         if not keep.all():
@@ -342,7 +342,7 @@ class FrameAssembler:
         if not len(rows):
             return 0
         self.section_of[rows] = section
-        self.accept(rows, sequence, stamp_us, accel, proximity, temperature, now, tick)
+        self.accept(rows, sequence, stamp_us, accel, proximity, temperature, now, ticks)
         return len(rows)
 
     def steady_samples(self, rows, sequence, stamp_us, section, now):
@@ -364,8 +364,13 @@ class FrameAssembler:
         return not np.count_nonzero(np.abs(drift) > MAX_STAMP_JUMP_US)
 
     def accept(self, rows, sequence, stamp_us, accel, proximity, temperature, now,
-               tick=None):
-        """Take samples that passed every check: the units' state, then the frame."""
+               ticks=None):
+        """
+        Take samples that passed every check: the units' state, then the frame.
+
+        ``ticks``: a section datagram's ticks since its section's last one (``put_tick``),
+        None for version 1 samples (``put``).
+        """
         self.counters['accepted'] += len(accel)
         self.last_seq[rows] = sequence
         # frozen: the same accelerometer and proximity counts as the unit's last sample
@@ -378,10 +383,10 @@ class FrameAssembler:
         self.same_count[rows] = counts
         self.last_seen_s[rows] = now
         self.last_stamp_us[rows] = stamp_us
-        if tick is None:
+        if ticks is None:
             self.put(rows, accel, proximity, temperature, now)
         else:
-            self.put_tick(rows, accel, proximity, temperature, now, tick)
+            self.put_tick(rows, accel, proximity, temperature, now, ticks)
 
     def put_tick(self, rows, accel, proximity, temperature, now, ticks):
         """
@@ -487,7 +492,7 @@ class FrameAssembler:
 
         Each sample before the end counts as ``discovery``; None: all of them did. The
         sample that ends it is the first one taken: the first frame begins with it (left
-        out, its unit's next sample had ended every frame, the others a tick late).
+        out, its unit's next sample would end every frame, the others' a tick late).
         """
         for k, unit in enumerate(ids.tolist()):
             self.discover(unit, now)
