@@ -6,6 +6,7 @@ clock in the test's hand: eqs. 7 and 8, the clamp, the safety rules (no tile, a 
 far or too old, stale frames, a clock that stopped) and the quiet lease.
 """
 
+import time
 
 import numpy as np
 import pytest
@@ -79,15 +80,32 @@ def make_mixer(**changes):
     return mixer, logger
 
 
+@pytest.fixture(autouse=True)
+def booted_a_moment_ago(monkeypatch):
+    """Run each test on the monotonic clock of a machine booted 30 s ago, as CI's may be.
+
+    The tests give wall times of about 100 s. A call that took the machine's clock instead
+    (its default) among them would read as 70 s before them on such a machine, and in the
+    future on one up for a day: an age that one of them shows and the other hides.
+    """
+    offset = time.monotonic() - 30.0
+    real = time.monotonic
+    monkeypatch.setattr(time, 'monotonic', lambda: real() - offset)
+
+
 def with_jacobian(info, jacobian, table=TILE):
     """Return a tile info of a table and its Jacobians."""
     return dict(info, jacobian=True, **tile_identity(table, jacobian))
 
 
 def frame(mixer, prox, now, wall=None):
-    """Return the command of a proximity frame at now (the only branch heard then)."""
+    """Return the command of a proximity frame at now (the only branch heard then).
+
+    Its joint state comes at the frame's wall time: one wall clock a frame, the test's or
+    the machine's, never the two mixed.
+    """
     mixer.heard('', now)
-    mixer.set_joint_state(JOINTS, [0.0] * len(JOINTS), now)
+    mixer.set_joint_state(JOINTS, [0.0] * len(JOINTS), now, wall=wall)
     return mixer.react(np.array(prox, dtype=float), now, wall=wall)
 
 
