@@ -34,7 +34,10 @@ keeps the rules:
   states beyond the regression's search, ``core.regression``) is played again,
   whichever the weight method: the eq. 6 weights of such a record may miss the pattern;
 - a joint that does not come back to the pose within ``return_tolerance_rad`` is played
-  again; each of these is played up to ``max_retries`` times more.
+  again; each of these is played up to ``max_retries`` times more. A pattern's joint is
+  held to the pattern's position as well as given its velocity (``tracking``), so that
+  commands the arm ran for longer than a tick (the explorer or the mixer late) do not add
+  up to a pose it does not come back to.
 
 Where the arm stops while it moves (a pattern stopped half-way, a move aborted), it is
 ramped to rest at the move's limits (``stop_from``, ``ramp_down``), never stepped.
@@ -79,6 +82,12 @@ MOVE_TIMEOUT_S = 60.0     # sim time a move may take
 # stalled: the reflex mixer holds its task (no tile, stale data), or the arm does not answer
 STALL_RAD, STALL_S = 1e-3, 1.0
 REST_SHARE = 0.9          # of the frames before a pattern, those averaged for gravity
+# a pattern's joint is held to the pattern's position as well as given its velocity (a
+# P-controller, rad/s per rad, at most TRACK_MAX_RAD_S): a command that reaches the arm
+# late runs on it for longer than its tick (a busy machine, the explorer and then the
+# mixer), and what each leaves behind adds up; tracked, the joint comes back to the pose
+TRACK_GAIN = 5.0
+TRACK_MAX_RAD_S = 0.05
 
 
 class ExplorationAborted(RuntimeError):
@@ -91,6 +100,11 @@ class PatternInterrupted(ExplorationAborted):
 
 class FellBehind(PatternInterrupted):
     """The explorer fell behind the arm while a pattern played: play it once it keeps up."""
+
+
+def tracking(behind_rad):
+    """Return the velocity added to a pattern's for a joint behind_rad short of it."""
+    return float(np.clip(TRACK_GAIN * behind_rad, -TRACK_MAX_RAD_S, TRACK_MAX_RAD_S))
 
 
 def pattern_of(settings):
@@ -397,8 +411,8 @@ class Exploration:
         port, settings = self.port, self.settings
         port.begin_record()   # older frames are not part of the record
         commands = []
-        t0, _ = port.next_tick()
-        t = t0
+        t0, q0 = port.next_tick()
+        t, q = t0, q0
         playing = (pre_s, pre_s + max(p.duration_s for p in patterns.values()))
         total = playing[1] + post_s
         velocity = previous = np.zeros(len(joints))
@@ -408,7 +422,8 @@ class Exploration:
         while t - t0 < total:
             target = np.zeros(len(joints))
             for d, pattern in patterns.items():
-                target[d] = pattern.velocity(t - t0 - pre_s)
+                target[d] = pattern.velocity(t - t0 - pre_s) + tracking(
+                    pattern.position(t - t0 - pre_s) - (q[joints[d]] - q0[joints[d]]))
             # the pattern by the clock, as far as the arm accepts after a stall
             previous, velocity = velocity, within_reach(velocity, target, reach)
             port.command(velocity)

@@ -7,8 +7,9 @@ Jacobian C says the joints' accelerations give, plus gravity and noise: the tile
 procedure hands back has C's Jacobians and w*'s signs. The rules around it: frames that
 stop abort the exploration, a touch aborts it, an arm left on one command while a pattern
 plays (a starved explorer) plays the pattern again once the explorer keeps up, frames
-that lag the joint states are aligned or, beyond the search, played again, and the
-garbage collector is held off while a pattern plays.
+that lag the joint states are aligned or, beyond the search, played again, commands that
+reach the arm late leave it back at the pose, and the garbage collector is held off while
+a pattern plays.
 """
 
 import contextlib
@@ -204,6 +205,39 @@ def test_the_garbage_collector_is_held_off_while_a_pattern_plays():
     explore(arm)
     assert arm.collector_while_recording == {False}
     assert gc.isenabled()
+
+
+class LateArm(IdealArm):
+    """An arm the explorer hears late now and then: a busy machine, within the gap."""
+
+    def __init__(self, seed, share=0.05, hold_s=0.025):
+        super().__init__(seed)
+        self.share, self.hold_ticks = share, int(round(hold_s / DT))
+
+    def next_tick(self, timeout_s=2.0):
+        if self.rng.random() < self.share:
+            for _ in range(int(self.rng.integers(1, self.hold_ticks + 1))):
+                self.step()     # on the last command meanwhile
+        return super().next_tick(timeout_s)
+
+
+@pytest.mark.parametrize('excitation, method', [('sequential', 'paper_eq6'),
+                                                ('simultaneous', 'regression')])
+def test_commands_that_reach_the_arm_late_leave_the_joints_back_at_the_pose(
+        excitation, method):
+    """
+    One tick in twenty the arm runs up to 25 ms on a command, under max_command_gap_s.
+
+    CI: after an exploration of every joint at once on a busy machine, a joint ended
+    0.021-0.032 rad from the pose in each of five tries (return_tolerance_rad 0.02), and
+    the exploration aborted; by velocity alone, what each late command leaves adds up.
+    Held to the pattern's position too, each joint comes back within a quarter of that,
+    at the first try.
+    """
+    for seed in range(6):
+        arm = LateArm(seed)
+        explore(arm, excitation=excitation, weight_method=method, return_tolerance_rad=0.005,
+                max_retries=0)
 
 
 def test_frames_that_stop_for_good_abort_the_exploration():

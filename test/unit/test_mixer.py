@@ -82,7 +82,8 @@ def make_mixer(**changes):
 
 @pytest.fixture(autouse=True)
 def booted_a_moment_ago(monkeypatch):
-    """Run each test on the monotonic clock of a machine booted 30 s ago, as CI's may be.
+    """
+    Run each test on the monotonic clock of a machine booted 30 s ago, as CI's may be.
 
     The tests give wall times of about 100 s. A call that took the machine's clock instead
     (its default) among them would read as 70 s before them on such a machine, and in the
@@ -99,7 +100,8 @@ def with_jacobian(info, jacobian, table=TILE):
 
 
 def frame(mixer, prox, now, wall=None):
-    """Return the command of a proximity frame at now (the only branch heard then).
+    """
+    Return the command of a proximity frame at now (the only branch heard then).
 
     Its joint state comes at the frame's wall time: one wall clock a frame, the test's or
     the machine's, never the two mixed.
