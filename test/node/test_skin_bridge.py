@@ -267,8 +267,13 @@ def test_a_lone_jump_in_time_or_sequence_is_dropped_and_blinds_nobody(bridge):
 def test_a_lasting_jump_is_followed_with_a_log_line(bridge):
     bridge.frame()
     bridge.sequence[3] = 5_000_000          # unit 3 restarted with other counters
+    # while its new counters are judged, unit 3's samples are dropped, and a frame that
+    # lacks one ends at the next tick (unit 7's next sample): these ticks are sent, not
+    # each waited on (a frame a tick waited on for 10 s, one run in four beside a busy loop)
     for _ in range(6):
-        bridge.frame()
+        bridge.send_samples()
+        bridge.client.spin_for(0.01)
+    bridge.frame()
     _, prox = bridge.frame()
     assert prox[0] == 403.0
     assert 'unit 3 jumped from sequence' in bridge.bringup.nodes['skin_bridge'].output()
