@@ -456,7 +456,8 @@ class Exploration:
                 self.stop_from(joints, velocity, previous)
                 port.end_record(0)
                 raise ExplorationAborted(f'units {units} were touched while exploring')
-        self.stop_arm(joints)
+        # the pattern's velocity ends at zero, a joint's tracking not always: ramped
+        self.stop_from(joints, velocity, previous)
         expected = int(round(total * settings['skin_rate_hz']))
         deadline = time.monotonic() + LAST_FRAMES_S
         while port.recorded_frames() < expected and time.monotonic() < deadline:

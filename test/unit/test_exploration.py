@@ -331,6 +331,34 @@ def refused(arm, jerk=np.inf, upto=None):
     return broken
 
 
+class KnockedArm(RecordingArm):
+    """The ideal arm, j1 knocked knock_rad off its way at knock_at_s (once)."""
+
+    def __init__(self, knock_at_s, knock_rad):
+        super().__init__()
+        self.knock_at_s, self.knock_rad = knock_at_s, knock_rad
+
+    def step(self):
+        super().step()
+        if self.knock_at_s is not None and self.t >= self.knock_at_s:
+            self.q[0] += self.knock_rad
+            self.knock_at_s = None
+
+
+def test_a_joint_knocked_off_its_pattern_is_tracked_back_and_stopped_in_a_ramp():
+    """
+    j1 knocked 30 mrad off 0.2 s before its record ends (its pattern ended 0.3 s before).
+
+    Tracked back at most TRACK_MAX_RAD_S, it is still on its way when the record ends,
+    and the stop after it is a ramp within the arm's acceleration: a step from there to
+    zero was one the arm refuses (kuka_sim: "a command broke the acceleration limits").
+    """
+    arm = KnockedArm(1.3, 0.03)
+    explore(arm)
+    assert refused(arm) == set()
+    assert arm.lines == ['pose: dof 1/2 j1', 'pose: dof 1/2 j1 (retry 1)', 'pose: dof 2/2 j2']
+
+
 class TouchedArm(RecordingArm):
     """Unit 2 touched from touch_at_s, as the explorer reads the skin while a pattern plays."""
 
