@@ -104,7 +104,7 @@ class FellBehind(PatternInterrupted):
 
 def tracking(behind_rad):
     """Return the velocity added to a pattern's for a joint behind_rad short of it."""
-    return float(np.clip(TRACK_GAIN * behind_rad, -TRACK_MAX_RAD_S, TRACK_MAX_RAD_S))
+    return min(max(TRACK_GAIN * float(behind_rad), -TRACK_MAX_RAD_S), TRACK_MAX_RAD_S)
 
 
 def pattern_of(settings):
@@ -409,6 +409,7 @@ class Exploration:
         positions)], 'command': [(t, velocities...)], 'q_end': {joint: position}}.
         """
         port, settings = self.port, self.settings
+        peaks = {d: pattern.peak_velocity() for d, pattern in patterns.items()}
         port.begin_record()   # older frames are not part of the record
         commands = []
         t0, q0 = port.next_tick()
@@ -422,8 +423,11 @@ class Exploration:
         while t - t0 < total:
             target = np.zeros(len(joints))
             for d, pattern in patterns.items():
-                target[d] = pattern.velocity(t - t0 - pre_s) + tracking(
-                    pattern.position(t - t0 - pre_s) - (q[joints[d]] - q0[joints[d]]))
+                pattern_t, joint = t - t0 - pre_s, joints[d]
+                tracked = float(pattern.velocity(pattern_t)) + tracking(
+                    pattern.position(pattern_t) - (q[joint] - q0[joint]))
+                # (never faster than the pattern itself, which passed the limits)
+                target[d] = min(max(tracked, -peaks[d]), peaks[d])
             # the pattern by the clock, as far as the arm accepts after a stall
             previous, velocity = velocity, within_reach(velocity, target, reach)
             port.command(velocity)

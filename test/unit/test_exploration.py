@@ -352,11 +352,18 @@ def test_a_joint_knocked_off_its_pattern_is_tracked_back_and_stopped_in_a_ramp()
     Tracked back at most TRACK_MAX_RAD_S, it is still on its way when the record ends,
     and the stop after it is a ramp within the arm's acceleration: a step from there to
     zero was one the arm refuses (kuka_sim: "a command broke the acceleration limits").
+    Knocked back near the pattern's peak, it is tracked no faster than the pattern goes,
+    whose peak passed the limits.
     """
     arm = KnockedArm(1.3, 0.03)
     explore(arm)
     assert refused(arm) == set()
     assert arm.lines == ['pose: dof 1/2 j1', 'pose: dof 1/2 j1 (retry 1)', 'pose: dof 2/2 j2']
+    # knocked back as the pattern nears its peak: tracked, never faster than the pattern
+    arm = KnockedArm(0.6, -0.03)
+    explore(arm)
+    assert refused(arm) == set()
+    assert max(np.max(np.abs(v)) for t, v in arm.commands if t < 1.5) <= 0.4
 
 
 class TouchedArm(RecordingArm):
