@@ -102,12 +102,36 @@ def test_touching_unit_11_moves_it_away_inverted_toward_inhibited_not(system):
     bringup.check_alive()
 
 
+def touch_commanded(client, trials, units):
+    """touch(), and the fastest joint velocity the mixer commanded in it (rad/s)."""
+    back = client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
+    assert back.success, back.message
+    fastest = [0.0]
+
+    def on_command(msg):
+        fastest[0] = max([fastest[0]] + [abs(v) for v in msg.data])
+
+    with commands(client, on_command):
+        client.wait_for_message(messages.COMMANDS, 10.0)    # a keepalive zero: matched
+        moved = trials.touch(units, duration_s=0.15)[11]
+    return moved, fastest[0]
+
+
 def test_more_units_react_more_and_opposite_units_cancel(system):
+    """
+    Eq. 8 sums the units' reactions: four units side by side command a faster evasion.
+
+    How far the unit moves in a touch of 0.15 s of sim time is no measure of it: both
+    ramps are at the acceleration limit for much of the touch, and on a busy machine a
+    reaction that ends early (stale joint states stop it) moves less: in one CI run four
+    units moved it less than one. The fastest command is the measure.
+    """
     client, trials = system.client, system.trials
-    alone = touch(client, trials, [11])
-    together = touch(client, trials, [11, 12, 13, 14])
+    alone, alone_speed = touch_commanded(client, trials, [11])
+    together, together_speed = touch_commanded(client, trials, [11, 12, 13, 14])
     opposite = touch(client, trials, [10, 11])
-    assert together < alone < 0, (together, alone)
+    assert together < 0 and alone < 0, (together, alone)
+    assert together_speed > 1.2 * alone_speed, (together_speed, alone_speed)
     assert abs(opposite) < 0.5 * abs(alone), (opposite, alone)
 
 
