@@ -87,7 +87,8 @@ class Recorder:
         return float(np.max(np.abs(np.diff(commands, axis=0)))) if len(commands) > 1 else 0.0
 
     def now(self):
-        return self.trials.sim_time() if '/clock' in self.client.latest else 0.0
+        now = self.trials.sim_time()
+        return 0.0 if now is None else now
 
     def on_poses(self, msg):
         from skin_reflex.ros.messages import from_multiarray

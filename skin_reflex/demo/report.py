@@ -98,10 +98,12 @@ def exploration_traces(trace_dir, out_dir, unit=8, dof=1):
 def touch_table(results, out_dir):
     """Write touch_table.md: how each measured unit moved along its normal."""
     lines = ['| reaction | scenario | touched units | measured unit | displacement along its '
-             'normal, mm | direction |', '|---|---|---|---|---|---|']
+             'normal, mm | direction | fastest joint velocity commanded, rad/s |',
+             '|---|---|---|---|---|---|---|']
     for r in results:
         lines.append(f'| {r.get("reaction", "lateral_eq8")} | {r["name"]} | {r["touched"]} | '
-                     f'{r["measured"]} | {r["displacement_mm"]:+.1f} | {r["direction"]} |')
+                     f'{r["measured"]} | {r["displacement_mm"]:+.1f} | {r["direction"]} | '
+                     f'{r["fastest_command_rad_s"]:.3f} |')
     path = os.path.join(out_dir, 'touch_table.md')
     with open(path, 'w', encoding='utf-8') as stream:
         stream.write('\n'.join(lines) + '\n\nNegative: away from the hand (the hand is on the '

@@ -47,11 +47,13 @@ def play_demo(bringup, client, scenarios):
             result = client.set_parameters('reflex_mixer', **{'psi.proximity': psi})[0]
             if not result.successful:
                 raise RuntimeError(f'psi.proximity not set: {result.reason}')
-            moved = trials.touch(scenario['touch'], duration_s=0.15)[scenario['measure']]
+            moved, fastest = trials.touch_commanded(scenario['touch'], duration_s=0.15)
+            moved = moved[scenario['measure']]
             results.append({'name': scenario['name'], 'reaction': reaction_name,
                             'touched': scenario['touch'], 'measured': scenario['measure'],
                             'displacement_mm': 1000.0 * moved,
-                            'direction': 'away' if moved < 0 else 'toward'})
+                            'direction': 'away' if moved < 0 else 'toward',
+                            'fastest_command_rad_s': fastest})
             print(f'  {scenario["name"]}: unit {scenario["measure"]} moved '
                   f'{1000.0 * moved:+.1f} mm along its normal', flush=True)
     client.set_parameters('reflex_mixer', **{'psi.proximity': [0.4]},
@@ -71,7 +73,7 @@ def run(out):
     from skin_reflex.core.smmap import MapError, SensoryMotorMap
     from skin_reflex.demo import real_arm, report
     from skin_reflex.demo.far_touch import calibration_report, far_touches, STILL_MM
-    from skin_reflex.demo.trials import STILL_AT_REST_MM
+    from skin_reflex.demo.trials import STILL_AT_REST_MM, STRONGER
     from skin_reflex.ros.paths import default_urdf, share_path
     from skin_reflex.sim.map_compare import compare_map, table
     from skin_reflex.wire.yaml_text import read_yaml_file
@@ -111,7 +113,9 @@ def run(out):
     report.accuracy_table(accuracy, out)
     print(table(accuracy), flush=True)
     moved = {(r['reaction'], r['name']): r['displacement_mm'] for r in results}
+    fastest = {(r['reaction'], r['name']): r['fastest_command_rad_s'] for r in results}
     alone, together, cancel, follow = (moved['lateral_eq8', s['name']] for s in scenarios)
+    alone_speed, together_speed = (fastest['lateral_eq8', s['name']] for s in scenarios[:2])
     summary = {
         'tiles': [{'pose': t.pose_by_name(), 'exploration_s': round(t.duration_s, 1)}
                   for t in smmap.tiles],
@@ -121,7 +125,8 @@ def run(out):
                                               'normal_fraction')} for r in accuracy],
         'checks': {
             'unit 11 alone evades': alone < 0,
-            'units 11-14 together move unit 11 farther than 11 alone': together < alone,
+            'units 11-14 together evade faster than 11 alone (the fastest command)':
+                together < 0 and together_speed > STRONGER * alone_speed,
             'units 10 and 11 together move unit 11 much less than 11 alone':
                 abs(cancel) < 0.5 * abs(alone),
             'unit 4 inverted follows the hand': follow > 0,

@@ -10,8 +10,8 @@ so evading is a negative displacement along the normal and following a positive 
 
 import numpy as np
 from rosgraph_msgs.msg import Clock
-from skin_reflex.ros.messages import COMMANDS, from_multiarray, RELIABLE, SKIN_TEMPERATURE, \
-    stamp_to_s
+from skin_reflex.ros.messages import CLOCK, COMMANDS, from_multiarray, RELIABLE, \
+    SKIN_TEMPERATURE, stamp_to_s
 from skin_reflex.wire.touch import touch_yaml
 from std_msgs.msg import Float32MultiArray, Float64MultiArray, String
 import yaml
@@ -24,6 +24,11 @@ TEMPERATURE = '/' + SKIN_TEMPERATURE
 NORMAL_K = 1.0
 AT_REST_S = 2.0
 STILL_AT_REST_MM = 1.0
+# eq. 8 sums the units' reactions: units touched together react more when their fastest
+# command is this much faster than one unit's alone. How far a short touch moves a unit
+# is no measure of it: both ramps are at the acceleration limit for much of the touch,
+# and on a busy machine a reaction that ends early (stale inputs stop it) moves less
+STRONGER = 1.2
 
 
 class TouchTrials:
@@ -32,22 +37,36 @@ class TouchTrials:
     def __init__(self, client, su_ids):
         self.client = client
         self.row = {u: i for i, u in enumerate(su_ids)}
-        client.subscribe(Float32MultiArray, SU_POSES)
-        client.subscribe(Clock, '/clock')
+        # both at 100 Hz, read when a trial looks: polled, not a spin's callback each
+        self.clock = client.polled(Clock, CLOCK)
+        self.unit_poses = client.polled(Float32MultiArray, SU_POSES)
+        self.clock_s = None
         self.publisher = client.node.create_publisher(String, TOUCH, 10)
 
     def wait_ready(self, timeout_s=60.0):
-        self.client.wait_for_message(SU_POSES, timeout_s)
-        self.client.wait_for_message('/clock', timeout_s)
+        self.poses(timeout_s)
+        self.client.wait(lambda: self.sim_time() is not None, timeout_s,
+                         f'a message on {CLOCK}')
         self.client.wait(lambda: self.publisher.get_subscription_count() > 0, timeout_s,
                          f'kuka_sim to subscribe {TOUCH}')
 
     def sim_time(self):
-        return stamp_to_s(self.client.latest['/clock'].clock)
+        """Return the sim's newest time (s), None before its first /clock."""
+        newest = self.clock.newest()
+        if newest is not None:
+            self.clock_s = stamp_to_s(newest.clock)
+        return self.clock_s
 
-    def poses(self):
+    def poses(self, timeout_s=10.0):
         """Return the next unit poses: rows x (x, y, z, nx, ny, nz), world frame."""
-        return from_multiarray(self.client.wait_for_message(SU_POSES, 10.0), ('unit', 'value'))
+        self.unit_poses.take_all()          # the next poses, not those that waited
+        taken = []
+
+        def arrived():
+            taken.append(self.unit_poses.take())
+            return taken[-1] is not None
+        self.client.wait(arrived, timeout_s, f'a message on {SU_POSES}')
+        return from_multiarray(taken[-1], ('unit', 'value'))
 
     def touch(self, units, duration_s, distance_mm=1.0, settle_timeout_s=30.0,
               still_m=1e-4):
@@ -71,6 +90,18 @@ class TouchTrials:
         self.moved = {u: (now[r, :3] - start[r, :3], start[r, 3:]) for u, r in zip(units, rows)}
         return {u: float(np.dot(now[r, :3] - start[r, :3], start[r, 3:]))
                 for u, r in zip(units, rows)}
+
+    def touch_commanded(self, units, duration_s):
+        """Return touch(), and the fastest joint velocity the mixer commanded in it (rad/s)."""
+        fastest = [0.0]
+
+        def on_command(msg):
+            fastest[0] = max([fastest[0]] + [abs(v) for v in msg.data])
+        with self.client.subscribed(Float64MultiArray, '/' + COMMANDS, RELIABLE, on_command):
+            # a keepalive zero of the reacting mixer: the subscription is matched
+            self.client.wait_for_message('/' + COMMANDS, 10.0)
+            moved = self.touch(units, duration_s)
+        return moved, fastest[0]
 
     def temperatures(self):
         """Return the next temperature frame of the skin (deg C, /skin/units order)."""

@@ -12,9 +12,8 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 from skin_reflex.core.smmap import SensoryMotorMap
-from skin_reflex.demo.trials import TouchTrials
+from skin_reflex.demo.trials import STRONGER, TouchTrials
 from skin_reflex.ros import messages
-from skin_reflex.ros.messages import stamp_to_s
 from skin_reflex.ros.polling import PolledReader
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
@@ -103,35 +102,21 @@ def test_touching_unit_11_moves_it_away_inverted_toward_inhibited_not(system):
 
 
 def touch_commanded(client, trials, units):
-    """touch(), and the fastest joint velocity the mixer commanded in it (rad/s)."""
+    """touch(), and the fastest command in it (``TouchTrials.touch_commanded``)."""
     back = client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
     assert back.success, back.message
-    fastest = [0.0]
-
-    def on_command(msg):
-        fastest[0] = max([fastest[0]] + [abs(v) for v in msg.data])
-
-    with commands(client, on_command):
-        client.wait_for_message(messages.COMMANDS, 10.0)    # a keepalive zero: matched
-        moved = trials.touch(units, duration_s=0.15)[11]
-    return moved, fastest[0]
+    moved, fastest = trials.touch_commanded(units, duration_s=0.15)
+    return moved[11], fastest
 
 
 def test_more_units_react_more_and_opposite_units_cancel(system):
-    """
-    Eq. 8 sums the units' reactions: four units side by side command a faster evasion.
-
-    How far the unit moves in a touch of 0.15 s of sim time is no measure of it: both
-    ramps are at the acceleration limit for much of the touch, and on a busy machine a
-    reaction that ends early (stale joint states stop it) moves less: in one CI run four
-    units moved it less than one. The fastest command is the measure.
-    """
+    """Eq. 8 sums the units' reactions: four units side by side command a faster evasion."""
     client, trials = system.client, system.trials
     alone, alone_speed = touch_commanded(client, trials, [11])
     together, together_speed = touch_commanded(client, trials, [11, 12, 13, 14])
     opposite = touch(client, trials, [10, 11])
     assert together < 0 and alone < 0, (together, alone)
-    assert together_speed > 1.2 * alone_speed, (together_speed, alone_speed)
+    assert together_speed > STRONGER * alone_speed, (together_speed, alone_speed)
     assert abs(opposite) < 0.5 * abs(alone), (opposite, alone)
 
 
@@ -248,13 +233,13 @@ def wait_for_log(node, start, text, timeout_s=120.0):
     raise TimeoutError(f'no {text!r} in the log of {node.name} in {timeout_s:g} s')
 
 
-def assert_arm_stops(client):
+def assert_arm_stops(system):
     """Assert that every joint is still half a second of sim time later."""
+    client, trials = system.client, system.trials
     reader = PolledReader(client.node, 'joint_states')
     joint_states = reader.subscribe(JointState, messages.JOINT_STATES, messages.LATEST)
-    start = stamp_to_s(client.wait_for_message('/clock').clock)
-    client.wait(lambda: stamp_to_s(client.latest['/clock'].clock) > start + 0.5, 30.0,
-                '0.5 s of sim time')
+    start = trials.sim_time()
+    client.wait(lambda: trials.sim_time() > start + 0.5, 30.0, '0.5 s of sim time')
     client.wait(lambda: joint_states.wait(0.0), 10.0, 'a joint state')
     assert np.max(np.abs(joint_states.newest().velocity)) < 0.01
     reader.close()
@@ -268,7 +253,7 @@ def test_ctrl_c_while_exploring_stops_cleanly_and_the_arm_stops(system):
     reacting = mixer_log().count(']: reacting')
     assert explorer.stop() == 0                          # SIGINT, as Ctrl-C
     assert 'Traceback' not in explorer.output()
-    assert_arm_stops(client)       # its stop as it ended, or the sim's command timeout
+    assert_arm_stops(system)       # its stop as it ended, or the sim's command timeout
     # the mixer reacts again: the explorer hands it back as it ends, or, had it not
     # (killed), nobody renews the quiet lease and it lapses
     client.wait(lambda: 'quiet lease lapsed' in mixer_log()
@@ -635,7 +620,7 @@ def test_skin_frames_pausing_replay_the_pattern_and_stopping_abort_and_stop_the_
         answer = future.result()
         assert not answer.success
         assert 'skin frames stopped: none for' in answer.message   # the live check, not the end
-        assert_arm_stops(client)
+        assert_arm_stops(system)
     finally:
         bridge.process.send_signal(signal.SIGCONT)
         bridge.stop()
