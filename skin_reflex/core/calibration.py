@@ -33,9 +33,8 @@ from dataclasses import asdict, dataclass, field
 import itertools
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from skin_reflex.core.robot_model import REST_READING_M_S2
+from skin_reflex.core.robot_model import REST_READING_M_S2, rotation_of_rpy, rpy_of, turn
 
 MAX_RESIDUAL = 0.25          # a unit whose best fit leaves more is left out
 RESTART_RESIDUAL = 0.08      # a fit leaving more is tried again from the 24 orientations
@@ -72,7 +71,7 @@ class Mount:
     @property
     def rotation(self):
         """Return the unit frame's rotation in the parent link's frame (3 x 3)."""
-        return Rotation.from_euler('xyz', self.rpy).as_matrix()
+        return rotation_of_rpy(self.rpy)
 
     def as_dict(self):
         return asdict(self)
@@ -104,8 +103,8 @@ def turn_onto(a, b):
             return np.eye(3)
         other = np.eye(3)[np.argmin(np.abs(a))]
         axis = np.cross(a, other)
-        return Rotation.from_rotvec(np.pi * axis / np.linalg.norm(axis)).as_matrix()
-    return Rotation.from_rotvec(axis / sine * np.arctan2(sine, cosine)).as_matrix()
+        return turn(np.pi * axis / np.linalg.norm(axis))
+    return turn(axis / sine * np.arctan2(sine, cosine))
 
 
 def cube_rotations():
@@ -195,7 +194,7 @@ class Fit:
             jtj, jtr = j.T @ j, j.T @ r
             step = -np.linalg.solve(jtj + damping * (np.diag(np.diag(jtj)) + 1e-9 * np.eye(7)),
                                     jtr)
-            new_rotation = Rotation.from_rotvec(step[:3]).as_matrix() @ rotation
+            new_rotation = turn(step[:3]) @ rotation
             new_t = t + step[3:6]
             new_gain = float(np.clip(gain + step[6], 1.0 - MAX_GAIN_ERROR, 1.0 + MAX_GAIN_ERROR))
             new_cost = np.sum(self.residual_vector(new_rotation, new_t, new_gain) ** 2)
@@ -329,7 +328,7 @@ def calibrate_unit(model, su_id, data, bodies):
                      note=f'no link fits it: the best, {link}, leaves a residual of '
                           f'{residual:.2f} (more than {MAX_RESIDUAL}); left out of the model')
     return Mount(su_id, 'fitted', link, body, t.tolist(),
-                 Rotation.from_matrix(rotation).as_euler('xyz').tolist(), residual,
+                 rpy_of(rotation).tolist(), residual,
                  gravity_error_deg(rotation, fit), fit.gain,
                  describe_null(fit.unobservable(rotation, t), link))
 
@@ -352,7 +351,7 @@ def base_mount(model, su_id, data, up):
     g /= np.linalg.norm(g)
     rotation = turn_onto(g, up[0])
     return Mount(su_id, 'base', link, 0, [0.0, 0.0, 0.0],
-                 Rotation.from_matrix(rotation).as_euler('xyz').tolist(), 0.0,
+                 rpy_of(rotation).tolist(), 0.0,
                  float(np.degrees(np.arccos(np.clip(up[0] @ rotation @ g, -1.0, 1.0)))),
                  unobservable=[f'a turn about [0.000 0.000 1.000] of {link}',
                                f'its position on {link}'],

@@ -24,6 +24,21 @@ from skin_reflex.wire.skin_urdf import parse, SkinUrdfError, unit_id
 REST_READING_M_S2 = np.array([0.0, 0.0, 9.81])
 
 
+def rotation_of_rpy(rpy):
+    """Return the rotation (3 x 3) of a URDF roll, pitch and yaw (rad)."""
+    return pinocchio.rpy.rpyToMatrix(np.asarray(rpy, dtype=np.float64))
+
+
+def rpy_of(rotation):
+    """Return a rotation's URDF roll, pitch and yaw (rad; the pitch within +-pi/2)."""
+    return pinocchio.rpy.matrixToRpy(np.asarray(rotation, dtype=np.float64))
+
+
+def turn(vector):
+    """Return the rotation of a turn about vector's direction by its length (rad)."""
+    return pinocchio.exp3(np.asarray(vector, dtype=np.float64))
+
+
 class RobotModelError(ValueError):
     """A URDF Pinocchio cannot model, or a joint it does not have; the message says why."""
 

@@ -80,7 +80,7 @@ def far_touches(map_file, out, running_system):
 def calibration_report(map_file, urdf, out):
     """Write calibration.md and the far pose's picture; return (rows, picture path)."""
     from skin_reflex.core.calibration import Mount, mount_errors
-    from skin_reflex.core.robot_model import RobotModel
+    from skin_reflex.core.robot_model import RobotModel, rpy_of
     from skin_reflex.sim.picture import calibration_picture
     from skin_reflex.wire.skin_urdf import beside_map
     with open(urdf, encoding='utf-8') as f:
@@ -88,7 +88,7 @@ def calibration_report(map_file, urdf, out):
     with open(beside_map(map_file), encoding='utf-8') as f:
         estimate = RobotModel(f.read())
     mounts = [Mount(u, 'fitted', estimate.link_of(body), body, list(t),
-                    list(_rpy(rotation)))
+                    list(rpy_of(rotation)))
               for u, (body, t, rotation) in sorted(estimate.unit_mounts().items())]
     rows = mount_errors(truth, mounts)
     lines = ['| unit | link (true link) | position error, mm | normal error, deg |',
@@ -111,11 +111,6 @@ def calibration_report(map_file, urdf, out):
         os.path.join(out, 'calibration_far_pose.png'),
         'the far pose: each unit where it is (green) and where the calibration puts it (red)')
     return rows, picture
-
-
-def _rpy(rotation):
-    from scipy.spatial.transform import Rotation
-    return Rotation.from_matrix(rotation).as_euler('xyz')
 
 
 def _figure(value, digits):

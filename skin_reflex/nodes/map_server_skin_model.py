@@ -209,8 +209,7 @@ class MapServerSkinModel:
     def calibrate(self, response):
         """Calibrate (the busy lock held); fill in and return the response."""
         # imported when first asked, after the busy check (a second call is not kept waiting
-        # on the first's import): it brings scipy.spatial, which every start of a server that
-        # never calibrates would load for nothing
+        # on the first's import): a server that never calibrates never loads it
         from skin_reflex.core.calibration import calibrate_isolated, CalibrationError, summary
         node = self.node
         try:

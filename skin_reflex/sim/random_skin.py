@@ -10,8 +10,7 @@ the robot's URDF with the units as ``su_<id>`` links (``wire.skin_urdf.with_skin
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation
-from skin_reflex.core.robot_model import RobotModel
+from skin_reflex.core.robot_model import RobotModel, rpy_of, turn
 from skin_reflex.wire.skin_urdf import strip_skin, with_skin
 
 OUT_M = 0.06
@@ -47,10 +46,9 @@ def random_skin(robot_text, n_units, rng):
 def tilted_frame_rpy(radial, rng, max_tilt_rad=MAX_TILT_RAD):
     """Return the rpy of a unit frame whose normal (z) is radial tilted at random."""
     tilt_axis = np.cross(radial, rng.standard_normal(3))
-    tilt = Rotation.from_rotvec(tilt_axis / np.linalg.norm(tilt_axis)
-                                * rng.uniform(0.0, max_tilt_rad))
-    normal = tilt.apply(radial)
+    tilt = turn(tilt_axis / np.linalg.norm(tilt_axis) * rng.uniform(0.0, max_tilt_rad))
+    normal = tilt @ radial
     x = np.cross(normal, [0.0, 0.0, 1.0] if abs(normal[2]) < 0.9 else [1.0, 0.0, 0.0])
     x /= np.linalg.norm(x)
     frame = np.column_stack([x, np.cross(normal, x), normal])
-    return Rotation.from_matrix(frame).as_euler('xyz')
+    return rpy_of(frame)
