@@ -13,7 +13,6 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
-from skin_reflex.ros.polling import PolledReader
 
 # a request that sets or reads a state, without an answer this long, is sent again
 # (GraphClient.call)
@@ -55,7 +54,6 @@ class GraphClient:
         self.counts = {}
         self.clients = {}       # (service type, name) -> its client
         self.others = {}        # name -> a node of this client's under that name
-        self.reader = None      # the polled subscriptions' node (made on first use)
 
     def named_node(self, name, namespace=None):
         """
@@ -91,18 +89,6 @@ class GraphClient:
             if on_message is not None:
                 on_message(msg)
         return self.node.create_subscription(msg_type, topic, callback, qos)
-
-    def polled(self, msg_type, topic, qos=10):
-        """
-        Return a subscription that no spin wakes for (``ros.polling``): take its messages.
-
-        For a topic read now and then, as the touch trials read the sim's clock and the
-        unit poses: the executor runs rclpy's Python for every message of a subscription
-        it serves, and a waiting client spins all along.
-        """
-        if self.reader is None:
-            self.reader = PolledReader(self.node, 'polled')
-        return self.reader.subscribe(msg_type, topic, qos)
 
     @contextlib.contextmanager
     def subscribed(self, msg_type, topic, qos=10, on_message=None):
@@ -174,7 +160,5 @@ class GraphClient:
         self.executor.shutdown()
         for other in self.others.values():
             other.destroy_node()
-        if self.reader is not None:
-            self.reader.close()
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)

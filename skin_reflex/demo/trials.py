@@ -37,36 +37,30 @@ class TouchTrials:
     def __init__(self, client, su_ids):
         self.client = client
         self.row = {u: i for i, u in enumerate(su_ids)}
-        # both at 100 Hz, read when a trial looks: polled, not a spin's callback each
-        self.clock = client.polled(Clock, CLOCK)
-        self.unit_poses = client.polled(Float32MultiArray, SU_POSES)
-        self.clock_s = None
+        client.subscribe(Float32MultiArray, SU_POSES)
+        client.subscribe(Clock, CLOCK)
         self.publisher = client.node.create_publisher(String, TOUCH, 10)
 
     def wait_ready(self, timeout_s=60.0):
-        self.poses(timeout_s)
-        self.client.wait(lambda: self.sim_time() is not None, timeout_s,
-                         f'a message on {CLOCK}')
+        self.client.wait_for_message(SU_POSES, timeout_s)
+        self.client.wait_for_message(CLOCK, timeout_s)
         self.client.wait(lambda: self.publisher.get_subscription_count() > 0, timeout_s,
                          f'kuka_sim to subscribe {TOUCH}')
 
     def sim_time(self):
-        """Return the sim's newest time (s), None before its first /clock."""
-        newest = self.clock.newest()
-        if newest is not None:
-            self.clock_s = stamp_to_s(newest.clock)
-        return self.clock_s
+        """
+        Return the sim's time (s) as far as the client has spun, None before its first.
 
-    def poses(self, timeout_s=10.0):
+        The clock comes through the client's executor, in turn with the other topics it
+        serves: a wait on sim time is a wait for the executor to get there, so that the
+        newest message of another topic (``client.latest``) is as fresh as the time.
+        """
+        latest = self.client.latest.get(CLOCK)
+        return None if latest is None else stamp_to_s(latest.clock)
+
+    def poses(self):
         """Return the next unit poses: rows x (x, y, z, nx, ny, nz), world frame."""
-        self.unit_poses.take_all()          # the next poses, not those that waited
-        taken = []
-
-        def arrived():
-            taken.append(self.unit_poses.take())
-            return taken[-1] is not None
-        self.client.wait(arrived, timeout_s, f'a message on {SU_POSES}')
-        return from_multiarray(taken[-1], ('unit', 'value'))
+        return from_multiarray(self.client.wait_for_message(SU_POSES, 10.0), ('unit', 'value'))
 
     def touch(self, units, duration_s, distance_mm=1.0, settle_timeout_s=30.0,
               still_m=1e-4):

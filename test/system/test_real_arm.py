@@ -26,6 +26,7 @@ from skin_reflex.core.robot_model import RobotModel
 from skin_reflex.demo.real_arm import bound_evading_unit, kuka_limits, SimLimitCounts
 from skin_reflex.demo.trials import TouchTrials
 from skin_reflex.ros import messages
+from skin_reflex.ros.messages import stamp_to_s
 from skin_reflex.wire.joint_limits import read_limits_yaml, urdf_limits
 from skin_reflex.wire.tile_message import parse_tile_info
 from skin_reflex.wire.touch import touch_yaml
@@ -151,8 +152,11 @@ def test_a_task_goes_on_beside_a_touch_and_stops_when_it_goes_silent(strict_syst
     status = yaml.safe_load(client.latest['/reflex_mixer/status'].data)
     assert status['task'] == 'passed' and status['state'] == 'task', status
     assert abs(np.array(client.latest[messages.JOINT_STATES].velocity)[0] - task[0]) < 0.05
-    # silent: the arm stops within task_timeout_s and the ramp
-    client.spin_for(1.0)
+    # silent: the arm stops within task_timeout_s and the ramp, in sim time (twice under
+    # the suite's load the newest joint state a second of wall time later was in the ramp)
+    silent_s = trials.sim_time()
+    client.wait(lambda: stamp_to_s(client.latest[messages.JOINT_STATES].header.stamp)
+                > silent_s + 0.5, 30.0, 'a joint state 0.5 s of sim time after the task')
     js = client.latest[messages.JOINT_STATES]
     assert np.max(np.abs(js.velocity)) < 0.01, js.velocity
     assert_the_arm_took_every_command(bringup, client)
