@@ -47,10 +47,15 @@ def system(graph, domain_id, tmp_path_factory):
                            port=port)
 
 
-def touch(client, trials, units, measured=11):
-    """Return how far unit 11 moved along its normal for a touch, from the explored pose."""
+def back_to_pose(client):
+    """Return the arm to the explored pose (the explorer's ~/return_to_pose)."""
     back = client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
     assert back.success, back.message
+
+
+def touch(client, trials, units, measured=11):
+    """Return how far unit 11 moved along its normal for a touch, from the explored pose."""
+    back_to_pose(client)
     return trials.touch(units, duration_s=0.15)[measured]
 
 
@@ -103,8 +108,7 @@ def test_touching_unit_11_moves_it_away_inverted_toward_inhibited_not(system):
 
 def touch_commanded(client, trials, units):
     """touch(), and the fastest command in it (``TouchTrials.touch_commanded``)."""
-    back = client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
-    assert back.success, back.message
+    back_to_pose(client)
     moved, fastest = trials.touch_commanded(units, duration_s=0.15)
     return moved[11], fastest
 
@@ -370,8 +374,7 @@ def test_a_simultaneous_exploration_gives_the_urdfs_jacobians_in_two_seconds(sys
 
 def command_direction(client, trials, units):
     """Return the mean command, normalised, of a touch of units from the explored pose."""
-    back = client.call(Trigger, '/pose_explorer/return_to_pose', timeout_s=120.0)
-    assert back.success, back.message
+    back_to_pose(client)
     seen = []     # the mixer's commands of the touch, not the explorer's of the way back
     with commands(client, on_message=lambda msg: seen.append(np.array(msg.data))):
         trials.touch(units, duration_s=0.15)
