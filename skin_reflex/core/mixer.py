@@ -13,6 +13,7 @@ Jacobians (``normal_dls``); the command is scaled as a whole into the velocity l
   complete the last complete one serves;
 - no complete tile, none completed for ``tile_timeout_s`` or one farther than
   ``max_tile_distance_rad`` from the pose: zero velocity;
+- on sim time, a clock at zero (no /clock yet): zero velocity;
 - skin data older than ``stale_timeout_s`` (of any branch of the skin): zero velocity;
 - on sim time, a clock that has not moved while more skin frames came than
   ``skin_rate_hz`` / ``clock_rate_hz`` allow, times ``CLOCK_STOP_MARGIN``, and for
@@ -136,7 +137,7 @@ class Mixer:
         state = {'period_s': STATE_PERIOD_S, 'gap_s': STATE_GAP_S}
         self.stale_warning = CountedWarning(logger, **state)
         self.frame_warnings = CountedWarnings(logger, **state)
-        self.tile_warnings = {}     # one state a kind of problem: its template -> warning
+        self.problem_warnings = {}  # one state a kind of problem: its template -> warning
         self.clock_warning = CountedWarning(logger, **state)
         self.input_warnings = CountedWarnings(logger, **state)
         self.task_began = CountedWarning(logger, level='info', **state)
@@ -464,8 +465,15 @@ class Mixer:
             self.fallback_said = False
         self.tile_info = info
 
-    def tile_problem(self, now):
-        """Return why no tile may be used now, (a template, its value), or None."""
+    def motion_problem(self, now):
+        """
+        Return why nothing may move now, (a template, its value), or None.
+
+        On sim time the clock reads zero until its first message: no age of a frame or a
+        tile can be told (each would be 0 s old for as long as no /clock came).
+        """
+        if self.sim_time and now <= 0.0:
+            return 'no /clock yet (use_sim_time), no age can be told: no motion', None
         if self.tile is None or self.tile_info is None:
             return 'no tile: no motion', None
         if now - self.tile_rx_s > self.settings.tile_timeout_s:
@@ -478,11 +486,11 @@ class Mixer:
                     self.tile_info['distance'])
         return None
 
-    def say_tile_problem(self, template, value):
-        """Say a problem with the tile: once as it begins, then every STATE_PERIOD_S."""
-        warning = self.tile_warnings.get(template)
+    def say_problem(self, template, value):
+        """Say why nothing moves: once as it begins, then every STATE_PERIOD_S."""
+        warning = self.problem_warnings.get(template)
         if warning is None:
-            warning = self.tile_warnings[template] = CountedWarning(
+            warning = self.problem_warnings[template] = CountedWarning(
                 self.logger, period_s=STATE_PERIOD_S, gap_s=STATE_GAP_S, digits=2)
         warning(template, value)
 
@@ -503,9 +511,9 @@ class Mixer:
         if not len(touched) and task is None:
             self.box = None
             return self.settle('still')    # no unit reacts and no task: eq. 8 gives zero
-        problem = self.tile_problem(now)
+        problem = self.motion_problem(now)
         if problem is not None:
-            self.say_tile_problem(*problem)
+            self.say_problem(*problem)
             template, value = problem
             return self.settle('stopping', template.format(
                 '' if value is None else f'{value:.2f}').split(': no motion')[0])

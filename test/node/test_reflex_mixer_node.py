@@ -536,9 +536,12 @@ def test_no_zero_command_falls_between_reactions_while_frames_arrive(graph):
         # a busy machine hands the mixer the frames in bursts, and it reacts to a burst's
         # newest: one reaction to these frames at least, before the clock jumps again. The
         # tile goes again meanwhile: one that came before this jump of the clock is stamped
-        # with the time before it (a mixer that just started: 0 s), too old now
+        # with the time before it (a mixer that just started: 0 s), too old now. So does
+        # the clock: a mixer whose /clock reader matched after the last one reads zero,
+        # and moves nothing
 
         def reacted():
+            clock_pub.publish(Clock(clock=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)))
             publishers[messages.ACTIVE_TILE].publish(to_multiarray(TILE, ('unit', 'dof')))
             publishers[messages.ACTIVE_TILE_INFO].publish(String(data=info_yaml()))
             publishers[messages.SKIN_PROXIMITY].publish(touched)

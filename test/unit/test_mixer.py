@@ -197,6 +197,29 @@ def test_a_clock_that_stops_while_frames_come_gives_zero_within_its_margin():
                for k in range(2 * limit))
 
 
+def test_on_sim_time_a_clock_at_zero_moves_nothing_until_the_clock_runs():
+    """
+    On sim time the clock reads zero until the first /clock comes: no age can be told.
+
+    A mixer whose /clock reader had not matched yet reacted at a time of zero, where every
+    frame and tile it had was 0 s old and would stay so: a touch that ended as the skin
+    went silent would have left the arm moving. Then the first /clock made the tile it
+    had 100 s old, and a zero fell between two reactions (test_reflex_mixer_node, CI).
+    """
+    mixer, logger = make_mixer()
+    mixer.sim_time = True
+    mixer.set_tile_info(dict(INFO), 0.0)
+    mixer.set_tile(TILE, 0.0)
+    assert not np.any(frame(mixer, [400, 0, 0], 0.0))
+    assert any('no /clock yet' in line for line in logger.lines), logger.lines
+    assert mixer.status()['state'] == 'stopping'
+    mixer.set_tile(TILE, 0.005)         # the tile again, at the clock's first time
+    np.testing.assert_allclose(frame(mixer, [400, 0, 0], 0.01), 0.4 * TILE[0])
+    # on wall time a time of zero is only a time
+    mixer.sim_time = False
+    assert np.any(frame(mixer, [400, 0, 0], 0.0))
+
+
 def test_a_burst_of_frames_between_two_ticks_is_no_stopped_clock():
     """
     A bridge starved of the CPU sends the frames waiting in its socket at once.
