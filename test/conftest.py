@@ -1,6 +1,8 @@
 """Shared fixtures: an isolated ROS domain per test module, real node processes, a client."""
 
+import atexit
 import os
+import shutil
 import tempfile
 
 import pytest
@@ -11,8 +13,11 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 for _variable in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_variable, '1')
 os.environ.setdefault('ROS_PYTHON_CHECK_FIELDS', '1')
-# the nodes' per-user files (the default map, ros2 logs) go to a folder of this run's
-os.environ['ROS_HOME'] = tempfile.mkdtemp(prefix='skin_reflex_test_ros_home_')
+# the nodes' per-user files (the default map, ros2 logs) go to a folder of this run's,
+# which goes with the run (each pytest process, each xdist worker, has its own): the
+# nodes' output the tests read is in the Bringup's log folder, under pytest's basetemp
+ROS_HOME = os.environ['ROS_HOME'] = tempfile.mkdtemp(prefix='skin_reflex_test_ros_home_')
+atexit.register(shutil.rmtree, ROS_HOME, ignore_errors=True)
 
 
 def pytest_report_header(config):

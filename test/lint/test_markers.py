@@ -5,7 +5,7 @@ The tests' markers say what a test needs: ``-m "not sim"`` runs every test but t
   ``'kuka_sim'`` first, or one that starts the whole system), or imports pybullet or a
   module of ``skin_reflex.sim`` that does.
 - ``environment``: the module checks the environment the nodes run in (the set-up's
-  .pyc files, BLAS threads), not the package's behaviour.
+  .pyc files, BLAS threads, the suite's ROS_HOME), not the package's behaviour.
 
 A static check of every test module's source: the mark is where the rule says, and
 nowhere else.
@@ -17,7 +17,7 @@ import re
 
 ROOT = Path(__file__).resolve().parents[2]
 SIM = ROOT / 'skin_reflex' / 'sim'
-ENVIRONMENT = {'test_bytecode.py', 'test_blas_threads.py'}
+ENVIRONMENT = {'test_bytecode.py', 'test_blas_threads.py', 'test_ros_home.py'}
 
 
 def imported(tree):
