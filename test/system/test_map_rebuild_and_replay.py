@@ -131,21 +131,23 @@ def test_map_rebuild_gives_the_tile_the_explorer_stored(session, capsys):
     np.testing.assert_allclose(tile.pose, stored[0].pose, atol=1e-3)
     diff = np.abs(tile.lateral - stored[0].lateral)
     print(f'rebuilt against stored: mean |dw| {diff.mean():.5f}, max {diff.max():.5f}')
-    # the same frames give the same weights, to the bit (measured: 6 of 7 columns); a
-    # record may start a frame off where the recorder saw the progress line and the
-    # frames in another order than the explorer did. That moves a weight a unit feels
-    # well (|w| >= 0.1) by under 0.01, and may flip the sign of one it barely feels (eq.
-    # 6's ratio of a joint that hardly moves the unit, the paper's own caveat): measured
-    # -0.0528 against +0.0528 once, and 0.23 apart once in 12 runs. Where a weight is
-    # well defined the URDF says: the joint moves the unit well (>= 0.1 m/rad) and not
-    # only sideways (|w*| >= 0.1). Elsewhere eq. 6's ratio is noise of either sign (a
-    # joint that moves a unit along its surface: w* = 0 with a large Jacobian)
+    # the same frames give the same weights, to the bit; a record may start some frames
+    # off where the recorder saw the progress line and the frames in another order than
+    # the explorer did (on a busy machine, up to 5 frames either way). Its ends then hold
+    # other noise, and eq. 6's peak-to-peak amplitudes with them: a weight a unit feels
+    # well moves by a percent or two of itself (a CI run's bag rebuilt at each shift of 1
+    # to 12 frames: 1.5 % at the most, 0.0117 of 0.784), under 0.02. One it barely feels
+    # may flip its sign (eq. 6's ratio of a joint that hardly moves the unit, the paper's
+    # own caveat). Where a weight is well defined the URDF says: the joint moves the unit
+    # well (>= 0.1 m/rad) and not only sideways (|w*| >= 0.1). Elsewhere eq. 6's ratio is
+    # noise of either sign (a joint that moves a unit along its surface: w* = 0 with a
+    # large Jacobian)
     w = np.maximum(np.abs(stored[0].lateral), np.abs(tile.lateral))
     truth = urdf_jacobians(stored[0])
     ideal = np.array([ideal_lateral(c) for c in truth])
     defined = (np.linalg.norm(truth, axis=1) >= 0.1) & (np.abs(ideal) >= 0.1)
     assert defined.sum() >= 0.2 * defined.size, defined.sum()    # 27 of 105 here
-    assert np.all(diff[defined] < 0.01), (diff, defined)
+    assert np.all(diff[defined] < 0.02), (diff[defined].max(), diff, defined)
     assert np.all(diff[~defined] <= 2 * w[~defined] + 0.01), (diff, defined)
     assert diff.mean() < 0.005, diff.mean()
     # with the other method: that method's tile, from the same records
