@@ -12,11 +12,15 @@ again offline, with the method used online or another one. What a bag must hold
   (the regression's Jacobian, kept in every tile).
 
 Each joint's record is what the explorer took: the ``pre_s + duration_s + post_s``
-seconds of frames at ``skin_rate_hz`` that arrived after its progress line (the explorer
-publishes the line and starts recording at once; the recorder sees both streams in the
-order the explorer did, give or take a frame), turned into a column of the tile by the
-same functions (``core.exploration``: ``fill_gaps``, ``joint_column``). The pattern's
-parameters are the explorer's defaults. ``/sensory_motor_map/new_tile``, when
+seconds of frames at ``skin_rate_hz`` from the first one it recorded, which its
+``recorded`` line names by ``frame_digest``, turned into a column of the tile by the same
+functions (``core.exploration``: ``fill_gaps``, ``joint_column``): the same weights, to
+the bit. Without that line (a bag of an older explorer), or where the bag lacks that
+frame, the record is the frames that arrived after the joint's progress line (the
+explorer publishes the line and starts recording at once; the recorder sees both streams
+in nearly the order the explorer did, a few frames off on a busy machine), and the tile's
+line in the report says which joints were so aligned. The pattern's parameters are the
+explorer's defaults. ``/sensory_motor_map/new_tile``, when
 recorded, holds the tiles the explorer sent: each rebuilt tile is compared with its own.
 """
 
@@ -31,7 +35,7 @@ from skin_reflex.core.smmap import MapError, SensoryMotorMap, Tile
 from skin_reflex.ros import messages
 from skin_reflex.ros.parameters.tables import POSE_EXPLORER
 from skin_reflex.wire.bag import BagError, BagReader
-from skin_reflex.wire.progress import DofLine, parse_line
+from skin_reflex.wire.progress import DofLine, frame_digest, parse_line, RecordedLine
 from skin_reflex.wire.tile_message import tile_from_yaml
 from std_msgs.msg import String, UInt16MultiArray
 
@@ -43,6 +47,8 @@ DEFAULTS = {row.name: row.default for row in POSE_EXPLORER}
 # a joint state this soon after an exploration began still gives its pose: the explorer
 # reads it, then holds the arm still, before the first pattern
 POSE_AFTER_NS = 50_000_000
+# how far from where the progress line falls a record's first frame is looked for
+SEARCH_FRAMES = 500
 
 
 class RebuildError(RuntimeError):
@@ -57,7 +63,9 @@ class Exploration:
     joints: list
     start_ns: int                                  # receive time of 'dof 1/n'
     joint_start_ns: dict = field(default_factory=dict)   # joint -> its last attempt's line
+    first_frame: dict = field(default_factory=dict)      # joint -> its record's digest
     aborted: str = ''
+    by_arrival: list = field(default_factory=list)       # joints aligned by arrival
 
 
 def find_explorations(progress):
@@ -71,6 +79,12 @@ def find_explorations(progress):
                 explorations.append(current)
                 current = None
             continue
+        if isinstance(line, RecordedLine):
+            of = line.of
+            if current is not None and of is not None and of.n == len(current.joints) \
+                    and current.joints[of.d - 1] == of.joint:
+                current.first_frame[of.joint] = line.digest
+            continue
         if not isinstance(line, DofLine):
             continue            # 'pose 2/3: moving there'
         if line.d == 1 and (current is None or line.joint not in current.joint_start_ns
@@ -82,6 +96,7 @@ def find_explorations(progress):
             continue            # the bag began mid-exploration
         current.joints[line.d - 1] = line.joint
         current.joint_start_ns[line.joint] = stamp_ns
+        current.first_frame.pop(line.joint, None)    # an attempt's record: its own line
     if current is not None:
         explorations.append(current)
     return explorations
@@ -121,8 +136,9 @@ def rebuild(path, method=METHOD_PAPER):
     """
     Return the tiles of a bag's complete explorations and what was left out.
 
-    ([(rebuilt tile, the explorer's tile or None)], [why each other one was left out]);
-    RebuildError when no tile can be rebuilt, saying what is missing.
+    ([(rebuilt tile, the explorer's tile or None, the joints whose record was aligned by
+    arrival)], [why each other one was left out]); RebuildError when no tile can be
+    rebuilt, saying what is missing.
     """
     check_weight_method(method)
     data = read_bag(path)
@@ -136,7 +152,7 @@ def rebuild(path, method=METHOD_PAPER):
         except (RebuildError, ExplorationAborted) as err:
             left_out.append(f'{exploration.label} at {exploration.start_ns * 1e-9:.3f} s: {err}')
             continue
-        rebuilt.append((tile, explorer_tile(tile, data['tiles'])))
+        rebuilt.append((tile, explorer_tile(tile, data['tiles']), exploration.by_arrival))
     if not rebuilt:
         raise RebuildError(f'{path} holds no complete exploration: ' + '; '.join(left_out))
     return rebuilt, left_out
@@ -169,6 +185,11 @@ def rebuild_tile(exploration, data, method):
     rest = []
     for d, joint in enumerate(joints):
         first = np.searchsorted(accel_ns, exploration.joint_start_ns[joint], side='right')
+        found = find_frame(data['accel'], frames, first, exploration.first_frame.get(joint))
+        if found is None:
+            exploration.by_arrival.append(joint)
+        else:
+            first = found
         chosen = data['accel'][first:first + expected]
         if len(chosen) < MIN_FRAME_SHARE * expected:
             raise RebuildError(f'{joint} has {len(chosen)} of {expected} skin frames in '
@@ -199,6 +220,20 @@ def rebuild_tile(exploration, data, method):
                 jacobian=jacobian, gravity=gravity)
 
 
+def find_frame(accel, reader, near, digest):
+    """Return the index of the frame of ``digest`` nearest to ``near``, or None."""
+    if digest is None:
+        return None
+    found = []
+    for k in range(max(near - SEARCH_FRAMES, 0), min(near + SEARCH_FRAMES, len(accel))):
+        try:
+            if frame_digest(reader.read(accel[k][1], ('unit', 'axis'))) == digest:
+                found.append(k)
+        except ValueError:
+            continue        # a frame that does not fit the units is no record's first
+    return min(found, key=lambda k: abs(k - near)) if found else None
+
+
 def explorer_tile(tile, sent):
     """Return the tile the explorer sent for the same pose, in tile's order, or None."""
     for candidate in sent:
@@ -219,7 +254,7 @@ def rebuild_map(path, out, method=METHOD_PAPER):
     tiles, left_out = rebuild(path, method)
     smmap = SensoryMotorMap()
     lines = [f'left out: {why}' for why in left_out]
-    for n, (tile, theirs) in enumerate(tiles):
+    for n, (tile, theirs, by_arrival) in enumerate(tiles):
         smmap.add(tile)
         pose = ', '.join(f'{q:.3f}' for q in tile.pose)
         line = f'tile {n}: pose [{pose}], {len(tile.su_ids)} units x {len(tile.dof_names)} ' \
@@ -228,6 +263,10 @@ def rebuild_map(path, out, method=METHOD_PAPER):
             diff = np.abs(tile.lateral - theirs.lateral)
             line += (f"; against the explorer's tile ({theirs.method}): mean |dw| "
                      f'{diff.mean():.4f}, max {diff.max():.4f}')
+        if by_arrival:
+            which = 'every joint' if by_arrival == list(tile.dof_names) else by_arrival
+            line += (f'; {which} aligned by arrival (the bag holds no "recorded" line of it, '
+                     'or not its first frame): a record may be a few frames off')
         lines.append(line)
     smmap.save(out)
     lines.append(f'wrote {len(tiles)} tiles to {out}')

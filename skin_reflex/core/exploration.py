@@ -57,7 +57,7 @@ from skin_reflex.core.pattern import ExplorationPattern, SIMULTANEOUS_EDGE_S, si
 from skin_reflex.core.regression import MAX_LAG_S, regress_jacobians, regress_simultaneous
 from skin_reflex.core.smmap import Tile
 from skin_reflex.core.weights import lateral_weights
-from skin_reflex.wire.progress import all_dofs_line, dof_line, moving_line
+from skin_reflex.wire.progress import all_dofs_line, dof_line, moving_line, recorded_line
 
 # a record needs this share of its frames; a unit missing from more of them is dead
 MIN_FRAME_SHARE = 0.98
@@ -345,6 +345,8 @@ class Exploration:
                 # while a pattern plays, it runs after, the arm still
                 with collection_held_off():
                     record = self.play(joints, patterns, pre_s, post_s)
+                # which frames it took: a recording of the session finds the same ones
+                self.port.progress(recorded_line(line_of(attempt), record['accel']))
                 back = {joints[d]: abs(record['q_end'][joints[d]] - pose[joints[d]])
                         for d in patterns}
                 worst = max(back, key=back.get)

@@ -18,6 +18,7 @@ import pytest
 from rclpy.serialization import deserialize_message
 from skin_reflex.clients import bag_session, map_rebuild
 from skin_reflex.core.compare import ideal_lateral
+from skin_reflex.core.names import METHOD_PAPER
 from skin_reflex.core.smmap import SensoryMotorMap
 from skin_reflex.demo.trials import TouchTrials
 from skin_reflex.ros import messages
@@ -25,6 +26,7 @@ from skin_reflex.ros.paths import default_urdf
 from skin_reflex.ros.polling import PolledReader
 from skin_reflex.wire.bag import BagReader
 from skin_reflex.wire.joint_limits import read_limits_yaml
+from skin_reflex.wire.progress import parse_line, RecordedLine
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 import yaml
@@ -125,24 +127,37 @@ def test_map_rebuild_gives_the_tile_the_explorer_stored(session, capsys):
     assert len(stored) == 1
     tiles, left_out = map_rebuild.rebuild(session.work / 'exploring')
     assert len(tiles) == 1 and not left_out, (len(tiles), left_out)
-    tile, theirs = tiles[0]
+    tile, theirs, by_arrival = tiles[0]
     assert theirs is not None          # the tile on /sensory_motor_map/new_tile
     np.testing.assert_allclose(theirs.lateral, stored[0].lateral, atol=1e-9)
     np.testing.assert_allclose(tile.pose, stored[0].pose, atol=1e-3)
-    diff = np.abs(tile.lateral - stored[0].lateral)
-    print(f'rebuilt against stored: mean |dw| {diff.mean():.5f}, max {diff.max():.5f}')
-    # the same frames give the same weights, to the bit; a record may start some frames
-    # off where the recorder saw the progress line and the frames in another order than
-    # the explorer did (on a busy machine, up to 5 frames either way). Its ends then hold
-    # other noise, and eq. 6's peak-to-peak amplitudes with them: a weight a unit feels
-    # well moves by a percent or two of itself (a CI run's bag rebuilt at each shift of 1
-    # to 12 frames: 1.5 % at the most, 0.0117 of 0.784), under 0.02. One it barely feels
-    # may flip its sign (eq. 6's ratio of a joint that hardly moves the unit, the paper's
-    # own caveat). Where a weight is well defined the URDF says: the joint moves the unit
-    # well (>= 0.1 m/rad) and not only sideways (|w*| >= 0.1). Elsewhere eq. 6's ratio is
-    # noise of either sign (a joint that moves a unit along its surface: w* = 0 with a
-    # large Jacobian)
-    w = np.maximum(np.abs(stored[0].lateral), np.abs(tile.lateral))
+    # every joint's record found by its first frame (the explorer's "recorded" line): the
+    # frames the explorer took, so its weights, to the bit
+    assert by_arrival == []
+    np.testing.assert_array_equal(tile.lateral, stored[0].lateral)
+    # a bag without those lines (an older explorer's): each record is the frames that
+    # arrived after its progress line, which may start some frames off where the
+    # recorder saw the line and the frames in another order than the explorer did (on a
+    # busy machine, up to 5 frames either way). Its ends then hold other noise, and eq.
+    # 6's peak-to-peak amplitudes with them: a weight a unit feels well moves by a
+    # percent or two of itself (a CI run's bag rebuilt at each shift of 1 to 12 frames:
+    # 1.5 % at the most, 0.0117 of 0.784), under 0.02. One it barely feels may flip its
+    # sign (eq. 6's ratio of a joint that hardly moves the unit, the paper's own caveat).
+    # Where a weight is well defined the URDF says: the joint moves the unit well (>= 0.1
+    # m/rad) and not only sideways (|w*| >= 0.1). Elsewhere eq. 6's ratio is noise of
+    # either sign (a joint that moves a unit along its surface: w* = 0 with a large
+    # Jacobian)
+    data = map_rebuild.read_bag(session.work / 'exploring')
+    older = [(stamp, text) for stamp, text in data['progress']
+             if not isinstance(parse_line(text), RecordedLine)]
+    assert len(older) < len(data['progress'])
+    exploration, = map_rebuild.find_explorations(older)
+    arrived = map_rebuild.rebuild_tile(exploration, data, METHOD_PAPER)
+    assert exploration.by_arrival == list(tile.dof_names)
+    diff = np.abs(arrived.lateral - stored[0].lateral)
+    print(f'rebuilt by arrival against stored: mean |dw| {diff.mean():.5f}, max '
+          f'{diff.max():.5f}')
+    w = np.maximum(np.abs(stored[0].lateral), np.abs(arrived.lateral))
     truth = urdf_jacobians(stored[0])
     ideal = np.array([ideal_lateral(c) for c in truth])
     defined = (np.linalg.norm(truth, axis=1) >= 0.1) & (np.abs(ideal) >= 0.1)
@@ -151,7 +166,7 @@ def test_map_rebuild_gives_the_tile_the_explorer_stored(session, capsys):
     assert np.all(diff[~defined] <= 2 * w[~defined] + 0.01), (diff, defined)
     assert diff.mean() < 0.005, diff.mean()
     # with the other method: that method's tile, from the same records
-    (other, _), = map_rebuild.rebuild(session.work / 'exploring', 'regression')[0]
+    (other, _, _), = map_rebuild.rebuild(session.work / 'exploring', 'regression')[0]
     assert other.method == 'regression' and other.jacobian is not None
     # (on the paper's rectangular window, which does not suit it: the significance test
     # zeroes some cells, 6 of 25 strong ones in one run; those it keeps agree in sign)

@@ -23,6 +23,7 @@ from skin_reflex.core.compare import ideal_lateral
 from skin_reflex.core.exploration import Exploration, ExplorationAborted
 from skin_reflex.core.joint_names import JointNames
 from skin_reflex.wire.joint_limits import JointLimits
+from skin_reflex.wire.progress import parse_line, recorded_line, RecordedLine
 
 JOINTS = ['j1', 'j2']
 UNITS = [1, 2, 3]
@@ -61,6 +62,7 @@ class IdealArm:
         self.collector_while_recording = set()
         self.stalls = []     # (sim time, how long): the explorer hears nothing meanwhile
         self.lines = []
+        self.recorded = []
 
     def su_ids(self):
         return list(UNITS)
@@ -122,7 +124,9 @@ class IdealArm:
         return self.t
 
     def progress(self, text):
-        self.lines.append(text)
+        # the lines of the patterns as they begin; those of the records taken apart
+        (self.recorded if isinstance(parse_line(text), RecordedLine) else self.lines).append(
+            text)
 
 
 def explore(arm, **changes):
@@ -144,6 +148,9 @@ def test_an_exploration_gives_the_jacobians_and_the_signs_of_the_weights(method)
     strong = np.abs(ideal) >= 0.1
     assert np.all(np.sign(tile.lateral[strong]) == np.sign(ideal[strong])), tile.lateral
     assert arm.lines == ['pose: dof 1/2 j1', 'pose: dof 2/2 j2']
+    # each record said once taken, by its first frame: what a recording finds it by
+    assert arm.recorded == [recorded_line(line, records[joint]['accel'])
+                            for line, joint in zip(arm.lines, JOINTS)]
     # the rest before each pattern: what the units read of gravity
     np.testing.assert_allclose(tile.gravity, GRAVITY, atol=0.01)
     # a pattern's sim time, the moves back to the pose left out: 2 x 1.5 s, and a little

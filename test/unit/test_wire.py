@@ -22,6 +22,21 @@ def test_the_progress_lines_are_read_back_as_written():
     assert progress.parse_line(progress.all_dofs_line('pose', 7)) is None
 
 
+def test_a_recorded_line_names_its_pattern_and_the_first_frame_by_its_float32_values():
+    rng = np.random.default_rng(3)
+    frames = rng.normal(0.0, 9.81, (1500, 15, 3)).astype(np.float32)
+    line = progress.recorded_line(progress.dof_line('pose', 2, 7, 'lbr_iiwa_joint_3'), frames)
+    parsed = progress.parse_line(line)
+    assert parsed == progress.RecordedLine(progress.DofLine('pose', 3, 7, 'lbr_iiwa_joint_3'),
+                                           1500, progress.frame_digest(frames[0]))
+    # the same values in float64 (as a reader of the topic holds them): the same digest
+    assert progress.frame_digest(frames[0].astype(np.float64)) == parsed.digest
+    assert progress.frame_digest(frames[1]) != parsed.digest
+    # a simultaneous pattern's record: no joint of its own
+    line = progress.recorded_line(progress.all_dofs_line('pose', 7), frames)
+    assert progress.parse_line(line).of is None
+
+
 def test_a_tile_goes_through_its_message_whole():
     tile = Tile([1, 2], ['a', 'b'], [0.1, 0.2], [[0.5, -0.5], [0.25, 0.0]], 1.5,
                 method='regression', jacobian=np.ones((2, 3, 2)) * 0.01)
