@@ -103,6 +103,30 @@ def task_driver(client, trials, task):
     return drive
 
 
+def task_passing(client, drive, task, more_s=2.0):
+    """
+    Drive the task on until the mixer passes it and the arm follows it; return the status.
+
+    A stall of the skin frames beyond ``stale_timeout_s`` (a busy machine: 20 ms of sim
+    time) stops the arm, as stale inputs must, and the task passes again once the frames
+    come: one look at the status could fall in such a stop (a landing CI run: 'stopping',
+    'skin data stale'). Gives up after ``more_s`` of sim time; the caller asserts.
+    """
+    end = None
+    while True:
+        status = yaml.safe_load(client.latest['/reflex_mixer/status'].data)
+        state = client.latest[messages.JOINT_STATES]
+        if status['task'] == 'passed' and status['state'] == 'task' and \
+                abs(state.velocity[0] - task[0]) < 0.05:
+            return status
+        now = stamp_to_s(state.header.stamp)
+        if end is None:
+            end = now + more_s
+        elif now > end:
+            return status
+        drive(0.05)
+
+
 def assert_the_arm_took_every_command(bringup, client):
     """Assert the strict sim refused nothing, each step kept the ramp, every node is up."""
     counts = client.sim_limits.counts()
@@ -137,7 +161,7 @@ def test_a_task_goes_on_beside_a_touch_and_stops_when_it_goes_silent(strict_syst
     drive(0.5)
     swept = before - positions(client)[0]
     assert swept > 0.05, swept        # the task moves the arm (0.2 rad/s for 0.5 s)
-    status = yaml.safe_load(client.latest['/reflex_mixer/status'].data)
+    status = task_passing(client, drive, task)
     assert status['task'] == 'passed', status
     # touched midway: the unit evades while the task goes on
     unit = 15
@@ -149,7 +173,7 @@ def test_a_task_goes_on_beside_a_touch_and_stops_when_it_goes_silent(strict_syst
     assert moved * 1000.0 < -1.0, moved
     # after the touch: the task's own command again
     drive(0.4)
-    status = yaml.safe_load(client.latest['/reflex_mixer/status'].data)
+    status = task_passing(client, drive, task)
     assert status['task'] == 'passed' and status['state'] == 'task', status
     assert abs(np.array(client.latest[messages.JOINT_STATES].velocity)[0] - task[0]) < 0.05
     # silent: the arm stops within task_timeout_s and the ramp, in sim time (twice under
