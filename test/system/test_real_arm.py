@@ -238,6 +238,7 @@ def test_a_task_stops_in_a_ramp_when_the_skin_goes_quiet_stale_or_blind(strict_s
              0.6, None),
             (lambda: stick(5), lambda: stick(0), 1.2, 'stopped: units [5] send no proximity')):
         drive(0.3)
+        task_passing(client, drive, task)
         assert moving() > 0.15, (client.latest[messages.JOINT_STATES].velocity, status())
         stop()
         try:
@@ -248,6 +249,7 @@ def test_a_task_stops_in_a_ramp_when_the_skin_goes_quiet_stale_or_blind(strict_s
             resume()
         client.spin_for(0.5)
     drive(0.5)
+    task_passing(client, drive, task)
     assert moving() > 0.15, (client.latest[messages.JOINT_STATES].velocity, status())
     assert status()['task'] == 'passed', status()
     assert_the_arm_took_every_command(bringup, client)
