@@ -65,7 +65,6 @@ class Exploration:
     joint_start_ns: dict = field(default_factory=dict)   # joint -> its last attempt's line
     first_frame: dict = field(default_factory=dict)      # joint -> its record's digest
     aborted: str = ''
-    by_arrival: list = field(default_factory=list)       # joints aligned by arrival
 
 
 def find_explorations(progress):
@@ -148,18 +147,22 @@ def rebuild(path, method=METHOD_PAPER):
     rebuilt, left_out = [], []
     for exploration in explorations:
         try:
-            tile = rebuild_tile(exploration, data, method)
+            tile, by_arrival = rebuild_tile(exploration, data, method)
         except (RebuildError, ExplorationAborted) as err:
             left_out.append(f'{exploration.label} at {exploration.start_ns * 1e-9:.3f} s: {err}')
             continue
-        rebuilt.append((tile, explorer_tile(tile, data['tiles']), exploration.by_arrival))
+        rebuilt.append((tile, explorer_tile(tile, data['tiles']), by_arrival))
     if not rebuilt:
         raise RebuildError(f'{path} holds no complete exploration: ' + '; '.join(left_out))
     return rebuilt, left_out
 
 
 def rebuild_tile(exploration, data, method):
-    """Return the tile of one exploration, or raise RebuildError saying what it lacks."""
+    """
+    Return (the tile of one exploration, the joints whose record was aligned by arrival).
+
+    RebuildError when it cannot be rebuilt, saying what the bag lacks.
+    """
     if exploration.aborted:
         raise RebuildError(exploration.aborted)
     joints = exploration.joints
@@ -182,12 +185,12 @@ def rebuild_tile(exploration, data, method):
     q0 = messages.positions_by_name(data['js'][before][1])
     lateral = np.zeros((len(su_ids), len(joints)))
     jacobian = np.zeros((len(su_ids), 3, len(joints)))
-    rest = []
+    rest, by_arrival = [], []
     for d, joint in enumerate(joints):
         first = np.searchsorted(accel_ns, exploration.joint_start_ns[joint], side='right')
         found = find_frame(data['accel'], frames, first, exploration.first_frame.get(joint))
         if found is None:
-            exploration.by_arrival.append(joint)
+            by_arrival.append(joint)
         else:
             first = found
         chosen = data['accel'][first:first + expected]
@@ -217,7 +220,7 @@ def rebuild_tile(exploration, data, method):
             lateral[:, d] = joint_column(None, joints, d, accel, method, *column)[0]
     gravity = rest_gravity(rest, int(DEFAULTS['pre_s'] * rate))
     return Tile(su_ids, joints, [q0[j] for j in joints], lateral, method=method,
-                jacobian=jacobian, gravity=gravity)
+                jacobian=jacobian, gravity=gravity), by_arrival
 
 
 def find_frame(accel, reader, near, digest):

@@ -152,8 +152,8 @@ def test_map_rebuild_gives_the_tile_the_explorer_stored(session, capsys):
              if not isinstance(parse_line(text), RecordedLine)]
     assert len(older) < len(data['progress'])
     exploration, = map_rebuild.find_explorations(older)
-    arrived = map_rebuild.rebuild_tile(exploration, data, METHOD_PAPER)
-    assert exploration.by_arrival == list(tile.dof_names)
+    arrived, by_arrival = map_rebuild.rebuild_tile(exploration, data, METHOD_PAPER)
+    assert by_arrival == list(tile.dof_names)
     diff = np.abs(arrived.lateral - stored[0].lateral)
     print(f'rebuilt by arrival against stored: mean |dw| {diff.mean():.5f}, max '
           f'{diff.max():.5f}')
