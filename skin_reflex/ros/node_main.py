@@ -27,6 +27,10 @@ LAST_WORDS_MATCH_S = 5.0
 LAST_WORDS_ACK_S = 0.5
 _ARGS = {'args': None}      # the command line run() was given, for last_words
 SIGNAL_POLL_S = 0.2
+# CPython's report of a signal that came as its handler became SIG_IGN (signalmodule.c)
+_RACE_REPORTS = {f'Signal {int(signum)} ignored due to race condition'
+                 for signum in (signal.SIGINT, signal.SIGTERM)}
+_IGNORING = []      # the unraisable hook that leaves those reports unsaid, once installed
 
 
 class StartupError(RuntimeError):
@@ -121,12 +125,32 @@ def run(node_class, args=None, connect=None):
                 close()
             close_clock(node)
         teardown(nodes)
-        # from here on the interpreter ends: it puts the default action back on the signals
-        # it handles, and a SIGINT that came then (launch's, after the terminal's) killed
-        # the process (exit code -2) instead of letting it end with its own code
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, signal.SIG_IGN)
+        ignore_signals_to_the_end()
     return code
+
+
+def ignore_signals_to_the_end():
+    """
+    Ignore SIGINT and SIGTERM from now on, to the interpreter's end, and say nothing of them.
+
+    As the interpreter ends it puts the default action back on the signals it handles, and
+    a SIGINT that came then (launch's, after the terminal's) killed the process (exit code
+    -2) instead of letting it end with its own code: they are ignored (SIG_IGN) instead. A
+    signal that another thread (DDS's) took just as its handler became SIG_IGN is one
+    CPython then reports as "Signal 2 ignored due to race condition", a traceback on
+    stderr: ignored, as asked, so that report alone is left unsaid.
+    """
+    if not _IGNORING:
+        previous = sys.unraisablehook
+
+        def hook(unraisable):
+            if not (isinstance(unraisable.exc_value, OSError)
+                    and str(unraisable.exc_value) in _RACE_REPORTS):
+                previous(unraisable)
+        sys.unraisablehook = hook
+        _IGNORING.append(hook)
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, signal.SIG_IGN)
 
 
 def last_words(node, publisher, message):

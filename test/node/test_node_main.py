@@ -112,6 +112,57 @@ def test_sigints_that_keep_coming_while_a_node_ends_leave_its_exit_code_0(tmp_pa
         assert 'Traceback' not in output, output[-2000:]
 
 
+IGNORING = """
+import signal, sys, threading, time
+from skin_reflex.ros.node_main import ignore_signals_to_the_end
+
+def handler(signum, frame):
+    pass
+
+# the signals go to another thread, at any moment of the main thread's, as DDS's take them
+threading.Thread(target=time.sleep, args=(60,), daemon=True).start()
+signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+print('ready', flush=True)
+for _ in range(100_000):
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, handler)
+    ignore_signals_to_the_end()
+print('done', flush=True)
+"""
+
+
+def test_a_sigint_as_a_node_ignores_the_signals_to_its_end_prints_nothing(tmp_path):
+    """
+    A SIGINT that another thread took just as the handler became SIG_IGN printed a traceback.
+
+    CPython reports it as "OSError: Signal 2 ignored due to race condition" (a fresh-clone
+    CI run beside a busy loop, the test above, map_server's output). Here the handlers go
+    back and forth under a SIGINT every 50 us, each time ignored as a node's end ignores
+    them: the window comes many times a run (18 reports in 8556 SIGINTs before the fix).
+    """
+    with open(tmp_path / 'stderr', 'w') as stderr:
+        process = subprocess.Popen([sys.executable, '-c', IGNORING], stdout=subprocess.PIPE,
+                                   stderr=stderr, text=True)
+        try:
+            assert process.stdout.readline() == 'ready\n'
+            sent = 0
+            while process.poll() is None:
+                try:
+                    process.send_signal(signal.SIGINT)
+                except ProcessLookupError:
+                    break
+                sent += 1
+                time.sleep(0.00005)
+            process.wait(timeout=60)
+        finally:
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+    output = (tmp_path / 'stderr').read_text()
+    assert process.returncode == 0 and sent > 100, (process.returncode, sent, output[-2000:])
+    assert output == '', output[-2000:]
+
+
 COMMANDER = """
 import sys, threading
 import rclpy
