@@ -119,6 +119,8 @@ from skin_reflex.ros.node_main import ignore_signals_to_the_end
 def handler(signum, frame):
     pass
 
+for signum in (signal.SIGINT, signal.SIGTERM):      # before the first SIGINT comes
+    signal.signal(signum, handler)
 # the signals go to another thread, at any moment of the main thread's, as DDS's take them
 threading.Thread(target=time.sleep, args=(60,), daemon=True).start()
 signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
