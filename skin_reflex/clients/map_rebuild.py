@@ -224,17 +224,25 @@ def rebuild_tile(exploration, data, method):
 
 
 def find_frame(accel, reader, near, digest):
-    """Return the index of the frame of ``digest`` nearest to ``near``, or None."""
+    """
+    Return the index of the frame of ``digest`` nearest to ``near``, or None.
+
+    Looked for outward from ``near`` (the earlier of two as near first), within
+    SEARCH_FRAMES: the first found is the nearest, and the search ends there.
+    """
     if digest is None:
         return None
-    found = []
-    for k in range(max(near - SEARCH_FRAMES, 0), min(near + SEARCH_FRAMES, len(accel))):
-        try:
-            if frame_digest(reader.read(accel[k][1], ('unit', 'axis'))) == digest:
-                found.append(k)
-        except ValueError:
-            continue        # a frame that does not fit the units is no record's first
-    return min(found, key=lambda k: abs(k - near)) if found else None
+    low, high = max(near - SEARCH_FRAMES, 0), min(near + SEARCH_FRAMES, len(accel))
+    for offset in range(SEARCH_FRAMES + 1):
+        for k in (near - offset, near + offset) if offset else (near,):
+            if not low <= k < high:
+                continue
+            try:
+                if frame_digest(reader.read(accel[k][1], ('unit', 'axis'))) == digest:
+                    return k
+            except ValueError:
+                continue        # a frame that does not fit the units is no record's first
+    return None
 
 
 def explorer_tile(tile, sent):
